@@ -1,0 +1,55 @@
+"""Periodic gait u = A0 + sum_k A_k sin(k phi) + B_k cos(k phi), with a phase that never jumps."""
+
+import math
+
+import numpy as np
+
+# Bounds shared by the env's action spec, the oracle search and the agent (docs/model.md).
+AMPLITUDE_BOUND = 1.0   # |A0|, |A_k|, |B_k| <= 1 N: the best gaits found use < 1 N.
+OMEGA_MIN = 0.0         # rad/s; a negative omega is a sign flip of the B_k, so it adds nothing.
+OMEGA_MAX = 40.0        # rad/s; ~1.8x the 22.4 rad/s body resonance, 2nd harmonic far below Nyquist.
+DEFAULT_HARMONICS = 2
+
+
+def action_size(n_harmonics):
+  return 2 * n_harmonics + 2
+
+
+def bounds(n_harmonics=DEFAULT_HARMONICS):
+  """(low, high) of a = (A0, A1..A_N, B1..B_N, omega)."""
+  n = action_size(n_harmonics)
+  low = np.full(n, -AMPLITUDE_BOUND)
+  high = np.full(n, AMPLITUDE_BOUND)
+  low[-1], high[-1] = OMEGA_MIN, OMEGA_MAX
+  return low, high
+
+
+def names(n_harmonics=DEFAULT_HARMONICS):
+  return (['A0'] + [f'A{k}' for k in range(1, n_harmonics + 1)]
+          + [f'B{k}' for k in range(1, n_harmonics + 1)] + ['omega'])
+
+
+def force(params, phase):
+  """u(phi) for gait parameters a = (A0, A1..A_N, B1..B_N, omega)."""
+  n = (len(params) - 2) // 2
+  u = params[0]
+  for k in range(1, n + 1):
+    u += params[k] * math.sin(k * phase) + params[n + k] * math.cos(k * phase)
+  return float(u)
+
+
+class Gait:
+  """Phase oscillator: phi advances by omega * dt per control step, so changing omega is smooth.
+
+  With a constant omega, phi(t) = omega * t and u equals the paper's sin(k omega t) form.
+  """
+
+  def __init__(self, dt, phase=0.0):
+    self.dt = dt
+    self.phase = phase
+
+  def step(self, params):
+    """Force for this control step, then advance the phase."""
+    u = force(params, self.phase)
+    self.phase = math.fmod(self.phase + params[-1] * self.dt, 2.0 * math.pi)
+    return u

@@ -1,0 +1,65 @@
+"""Offscreen gait videos: roll out a gait (or any policy) and write an mp4 with imageio.
+
+  python -m crawler_env.video --gait 0 1 0 0 0 20 --out gait.mp4 [--xml FILE] [--seconds 3]
+"""
+
+import argparse
+
+import imageio.v2 as imageio
+import numpy as np
+
+import crawler_env
+from crawler_env import gait
+
+
+def rollout_frames(env, policy, seconds, width=480, height=360, camera='track', fps=50):
+  """Steps a dm_control crawler env under policy(observation) -> action; returns frames and states."""
+  dt = env.control_timestep()
+  every = max(1, int(round(1.0 / (fps * dt))))
+  ts = env.reset()
+  frames, states = [], []
+  for i in range(int(round(seconds / dt))):
+    if i % every == 0:
+      frames.append(env.physics.render(height, width, camera_id=camera))
+    ts = env.step(policy(ts.observation))
+    states.append(np.concatenate([[env.physics.data.time], env.physics.positions(),
+                                  env.physics.center_of_mass()[:1]]))
+    if ts.last():
+      frames.append(env.physics.render(height, width, camera_id=camera))
+      break
+  return frames, np.array(states)
+
+
+def write_mp4(path, frames, fps=50):
+  with imageio.get_writer(path, fps=fps, codec='libx264', quality=7, macro_block_size=8) as w:
+    for f in frames:
+      w.append_data(f)
+  return path
+
+
+def gait_video(path, params, xml_file=None, seconds=3.0, fps=50, **render_kw):
+  """Writes an mp4 of a fixed gait on a clean-sensor env; returns the rollout states."""
+  env = crawler_env.load(xml_file, sensor_noise=False, n_harmonics=(len(params) - 2) // 2)
+  params = np.asarray(params, dtype=float)
+  frames, states = rollout_frames(env, lambda obs: params, seconds, fps=fps, **render_kw)
+  write_mp4(path, frames, fps)
+  return states
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('--gait', type=float, nargs='+', default=[0, 1, 0, 0, 0, 20],
+                 help=f'gait parameters {" ".join(gait.names())}')
+  p.add_argument('--xml', default=None, help='crawler MJCF (default: the shipped body)')
+  p.add_argument('--out', default='gait.mp4')
+  p.add_argument('--seconds', type=float, default=3.0)
+  p.add_argument('--fps', type=int, default=50)
+  a = p.parse_args(argv)
+  if len(a.gait) < 4 or len(a.gait) % 2:
+    p.error('--gait needs A0, N sines, N cosines and omega (an even count >= 4)')
+  states = gait_video(a.out, a.gait, a.xml, a.seconds, a.fps)
+  print(f'wrote {a.out}: {len(states) * 0.01:.2f} s, centre of mass moved {states[-1, 3]:.3f} m')
+
+
+if __name__ == '__main__':
+  main()
