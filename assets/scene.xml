@@ -1,7 +1,8 @@
 <!-- World around the crawler: floor with distance marks, goal line, TOF wall, light. -->
 <mujoco>
   <asset>
-    <texture name="grid" type="2d" builtin="checker" rgb1=".82 .82 .78" rgb2=".74 .74 .70"
+    <texture name="sky" type="skybox" builtin="gradient" rgb1=".4 .6 .8" rgb2="0 0 0" width="256" height="256"/>
+    <texture name="grid" type="2d" builtin="checker" rgb1=".86 .86 .82" rgb2=".62 .64 .66"
              width="200" height="200" mark="edge" markrgb=".45 .45 .45"/>
     <material name="floor" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0"/>
     <material name="mark" rgba=".15 .15 .15 1"/>
@@ -11,6 +12,7 @@
 
   <visual>
     <headlight ambient=".4 .4 .4" diffuse=".6 .6 .6" specular="0 0 0"/>
+    <rgba haze=".15 .25 .35 1"/>
     <global offwidth="640" offheight="480"/>
   </visual>
 

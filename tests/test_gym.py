@@ -1,0 +1,80 @@
+"""The gymnasium face: check_env, vector envs, info, and an unmodified SB3 learner."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import crawler_env
+from crawler_env.gym_env import ENV_ID
+
+
+@pytest.mark.parametrize('mode', ['gait', 'force'])
+def test_check_env(mode):
+  env = gym.make(ENV_ID, action_mode=mode)
+  check_env(env.unwrapped, skip_render_check=True)
+  assert env.observation_space.shape == (4,)
+
+
+def test_info_carries_true_state_and_terms():
+  env = gym.make(ENV_ID, sensor_noise=False)
+  obs, info = env.reset(seed=0)
+  np.testing.assert_allclose(obs[2:], [1.97, 1.87], atol=1e-6)
+  for _ in range(10):
+    obs, r, term, trunc, info = env.step(np.array([0, 1, 0, 0, 0, 20], np.float32))
+  ph = env.unwrapped.physics
+  assert info['com_position'] == ph.center_of_mass()[0]
+  assert info['strain'] == ph.strain()[0]
+  assert r == pytest.approx(info['r1'] + info['r2'] + info['r4'] + info['r5'])
+
+
+def test_success_terminates_and_time_limit_truncates():
+  env = gym.make(ENV_ID, sensor_noise=False)
+  env.reset(seed=0)
+  for n in range(1, 500):
+    _, r, term, trunc, info = env.step(np.array([0, 1, 0, 0, 0, 20], np.float32))
+    if term or trunc:
+      break
+  assert term and not trunc and info['is_success'] and info['r5'] == 2.0
+  short = gym.make(ENV_ID, sensor_noise=False, time_limit=0.2)
+  short.reset(seed=0)
+  out = [short.step(np.zeros(6, np.float32)) for _ in range(20)]
+  assert out[-1][3] and not out[-1][2] and out[-1][4]['r5'] == -1.0
+  assert not any(o[2] or o[3] for o in out[:-1])
+
+
+def test_reset_seed_reproduces_noise():
+  env = gym.make(ENV_ID)
+  a, _ = env.reset(seed=5)
+  b, _ = env.reset(seed=5)
+  c, _ = env.reset(seed=6)
+  np.testing.assert_array_equal(a, b)
+  assert not np.allclose(a, c)
+
+
+@pytest.mark.parametrize('mode', ['sync', 'async'])
+def test_make_vec(mode):
+  envs = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode=mode, vector_kwargs=None)
+  obs, _ = envs.reset(seed=[1, 2])
+  assert obs.shape == (2, 4) and not np.allclose(obs[0], obs[1])
+  obs, r, term, trunc, info = envs.step(np.tile(np.array([0, 1, 0, 0, 0, 20], np.float32), (2, 1)))
+  assert obs.shape == (2, 4) and r.shape == (2,)
+  envs.close()
+
+
+def test_render_rgb_array():
+  env = gym.make(ENV_ID, render_mode='rgb_array', width=64, height=48)
+  env.reset(seed=0)
+  frame = env.render()
+  assert frame.shape == (48, 64, 3) and frame.dtype == np.uint8 and frame.std() > 5
+
+
+@pytest.mark.parametrize('algo', ['PPO', 'SAC'])
+def test_stable_baselines3_trains(algo):
+  import stable_baselines3 as sb3
+  env = gym.make(ENV_ID, time_limit=0.5)
+  kw = dict(n_steps=64, batch_size=32, n_epochs=1) if algo == 'PPO' else dict(learning_starts=32, batch_size=32)
+  model = getattr(sb3, algo)('MlpPolicy', env, seed=0, device='cpu', **kw)
+  model.learn(total_timesteps=128)
+  action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+  assert env.action_space.contains(action)

@@ -1,0 +1,82 @@
+"""Shipped variant bodies and clear errors for broken crawler XML."""
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+import crawler_env
+from crawler_env import CrawlerModelError
+
+
+def test_default_xml_path_exists():
+  assert os.path.isfile(crawler_env.DEFAULT_XML)
+
+
+@pytest.mark.parametrize('name,check', [
+    ('heavy_head', lambda b: np.allclose(b.masses, [0.2, 0.4])),
+    ('stiff_body', lambda b: b.stiffness == 100.0),
+    ('weak_anisotropy', lambda b: b.anisotropy == 2.0),
+])
+def test_variant_loads_runs_and_differs(name, check):
+  path = crawler_env.variants()[name]
+  env = crawler_env.load(path, sensor_noise=False)
+  assert check(env.physics.body)
+  env.reset()
+  for _ in range(100):
+    ts = env.step([0, 1, 0, 0, 0, 20])
+  assert np.isfinite(ts.observation['imu']).all() and env.physics.center_of_mass()[0] > 0.05
+
+
+def test_three_variants_shipped():
+  assert len(crawler_env.variants()) >= 3
+
+
+def _broken(tmp_path, old, new, name='broken.xml'):
+  text = open(crawler_env.DEFAULT_XML).read()
+  assert old in text, old
+  shutil.copy(os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'scene.xml'), tmp_path)
+  path = tmp_path / name
+  path.write_text(text.replace(old, new))
+  return str(path)
+
+
+BROKEN = [
+    ('<body name="head"', '<body name="nose"', 'body named "head"'),
+    ('<joint name="base_x"/>', '<joint name="base_x" type="hinge" axis="0 0 1"/>', 'type="slide"'),
+    ('"body_spring"', '"spring"', 'fixed tendon named "body_spring"'),
+    ('tendon="body_spring" gear', 'tendon="body_visual" gear', 'must act on tendon "body_spring"'),
+    ('<joint joint="base_x" coef="-1"/>', '<joint joint="base_x" coef="1"/>', 'coef -1 on base_x'),
+    ('<motor name="drive"', '<motor name="engine"', 'actuator named "drive"'),
+    ('<rangefinder name="head_tof" site="head_tof"/>', '', 'sensor named "head_tof"'),
+    ('<accelerometer name="base_imu" site="base_imu"/>', '<rangefinder name="base_imu" site="base_imu"/>',
+     'sensor "base_imu" must be a accelerometer'),
+    ('<numeric name="friction_smoothing" data="0.01"/>', '', 'numeric name="friction_smoothing"'),
+    ('<numeric name="friction_amplitude" data="1 1"/>', '<numeric name="friction_amplitude" data="1"/>',
+     'has 1 value(s), needs 2'),
+    ('<numeric name="friction_anisotropy" data="1.5"/>', '<numeric name="friction_anisotropy" data="0.5"/>',
+     'N_f must be > 1'),
+    ('timestep="0.001"', 'timestep="0.003"', 'must divide'),
+    ('<include file="scene.xml"/>', '', 'hit nothing'),
+    ('<sensor>', '<sensor', 'could not load'),
+]
+
+
+@pytest.mark.parametrize('old,new,message', BROKEN, ids=[b[2][:24] for b in BROKEN])
+def test_broken_xml_gives_one_clear_error(tmp_path, old, new, message):
+  path = _broken(tmp_path, old, new)
+  with pytest.raises(CrawlerModelError, match='broken.xml') as e:
+    crawler_env.load(path)
+  assert message in str(e.value)
+
+
+def test_missing_file(tmp_path):
+  with pytest.raises(CrawlerModelError, match='not found'):
+    crawler_env.load(str(tmp_path / 'nope.xml'))
+
+
+def test_gym_env_reports_the_same_error(tmp_path):
+  import gymnasium as gym
+  with pytest.raises(CrawlerModelError, match='body named "head"'):
+    gym.make('crawler_env/Crawler-v0', xml_file=_broken(tmp_path, '<body name="head"', '<body name="x"'))
