@@ -34,6 +34,7 @@ SELF_INTERSECTION_EPS = 0.01
 GOAL_BONUS, FAILURE_PENALTY = 2.0, -1.0
 
 ACTION_MODES = ('gait', 'force')
+_SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 class CrawlerModelError(ValueError):
@@ -115,6 +116,7 @@ class CrawlerBody:
     self.ctrl_range = (tuple(model.actuator_ctrlrange[a]) if model.actuator_ctrllimited[a]
                        else (-np.inf, np.inf))
     self.masses = np.array([model.body_mass[b] for b in self.body_ids])
+    self.mass_list = self.masses.tolist()
     _require(np.all(self.masses > 0), path, 'bodies "base" and "head" need mass > 0')
 
     self.imu_adr, self.tof_adr = [], []
@@ -132,7 +134,7 @@ class CrawlerBody:
     self.smoothing = float(_numeric(model, 'friction_smoothing', 1, path)[0])
     self.imu_bias = float(_numeric(model, 'imu_bias', 1, path)[0])
     try:
-      self.v_offset = friction.v_offset(self.anisotropy, self.smoothing)
+      self.sigma_v = friction.scalar_sigma(self.anisotropy, self.smoothing)
     except ValueError as e:
       raise CrawlerModelError(f'{path}: {e}') from None
 
@@ -165,9 +167,6 @@ class Physics(dm_mujoco.Physics):
 
   def _bind(self):
     self._m, self._d = self.model.ptr, self.data.ptr
-    self._xfrc = self._d.xfrc_applied
-    self._qvel = self._d.qvel
-    self._sensordata = self._d.sensordata
 
   def _reload_from_data(self, data):
     super()._reload_from_data(data)
@@ -181,33 +180,38 @@ class Physics(dm_mujoco.Physics):
     self._process_noise = float(intensity)
     self._noise_random = random
 
-  def _apply_ground_forces(self, noise=None):
-    b, v, f = self.body, self._qvel, self._xfrc
-    n, e, off = b.anisotropy, b.smoothing, b.v_offset
-    i1, i2 = b.body_ids
-    f1 = b.friction_amplitude[0] * friction.sigma_scalar(v[b.dof_adr[0]], n, e, off)
-    f2 = b.friction_amplitude[1] * friction.sigma_scalar(v[b.dof_adr[1]], n, e, off)
-    if noise is not None:
-      f1 += noise[0]
-      f2 += noise[1]
-    f[i1, 0] = f1
-    f[i2, 0] = f2
-
   def step(self, nstep=1):
-    """Substeps with friction refreshed each time, then sensors synced to the final state."""
-    m, d = self._m, self._d
-    noise = None
+    """Substeps with ground friction refreshed before each, then sensors synced to the final state."""
+    m, d, b = self._m, self._d, self.body
+    f, v = d.xfrc_applied, d.qvel
+    (i1, i2), (j1, j2) = b.body_ids, b.dof_adr
+    a1, a2 = float(b.friction_amplitude[0]), float(b.friction_amplitude[1])
+    sig, step = b.sigma_v, mujoco.mj_step
     if self._process_noise > 0:
-      # Euler-Maruyama: a force held for dt with std q / sqrt(dt) gives velocity noise q/m dW.
+      # Euler-Maruyama: a force held for dt with std q / sqrt(dt) gives velocity noise (q / m) dW.
       noise = self._noise_random.normal(0.0, self._process_noise / math.sqrt(m.opt.timestep),
-                                        size=(nstep, 2))
+                                        size=(nstep, 2)).tolist()
+    else:
+      noise = ((0.0, 0.0),) * nstep
+    opt = m.opt
     with self.check_invalid_state():
-      for i in range(nstep):
-        self._apply_ground_forces(None if noise is None else noise[i])
-        mujoco.mj_step(m, d)
+      # Sensors are read once per control step: skip them (ray casts) inside the substeps.
+      opt.disableflags |= _SENSOR_OFF
+      try:
+        for n1, n2 in noise:
+          f[i1, 0] = a1 * sig(v.item(j1)) + n1
+          f[i2, 0] = a2 * sig(v.item(j2)) + n2
+          step(m, d)
+      finally:
+        opt.disableflags &= ~_SENSOR_OFF
       # mj_step leaves sensordata one substep stale; mj_forward brings it to the new state.
       self._apply_ground_forces()
       mujoco.mj_forward(m, d)
+
+  def _apply_ground_forces(self):
+    b, f, v = self.body, self._d.xfrc_applied, self._d.qvel
+    for i, j, a in zip(b.body_ids, b.dof_adr, b.friction_amplitude.tolist()):
+      f[i, 0] = a * b.sigma_v(v.item(j))
 
   def after_reset(self):
     if hasattr(self, 'body'):
@@ -217,18 +221,18 @@ class Physics(dm_mujoco.Physics):
   # Physical quantities (true state; the agent never sees these).
   def positions(self):
     """(x1, x2): base and head displacement from the rest pose, m."""
-    q = self.data.qpos
-    return np.array([q[self.body.qpos_adr[0]], q[self.body.qpos_adr[1]]])
+    q, (i, j) = self._d.qpos, self.body.qpos_adr
+    return np.array([q.item(i), q.item(j)])
 
   def velocities(self):
     """(v1, v2), m/s."""
-    v = self.data.qvel
-    return np.array([v[self.body.dof_adr[0]], v[self.body.dof_adr[1]]])
+    v, (i, j) = self._d.qvel, self.body.dof_adr
+    return np.array([v.item(i), v.item(j)])
 
   def center_of_mass(self):
     """(s1, w1): centre-of-mass position and velocity."""
-    m = self.body.masses
-    return np.array([m @ self.positions(), m @ self.velocities()]) / m.sum()
+    (m1, m2), (x1, x2), (v1, v2) = self.body.mass_list, self.positions(), self.velocities()
+    return np.array([(m1 * x1 + m2 * x2) / (m1 + m2), (m1 * v1 + m2 * v2) / (m1 + m2)])
 
   def strain(self):
     """(s2, w2) = (x2 - x1, v2 - v1)."""
@@ -241,11 +245,13 @@ class Physics(dm_mujoco.Physics):
 
   def acceleration(self):
     """True accelerometer readings along the crawl axis (base, head), m/s^2."""
-    return self.data.sensordata[self.body.imu_adr].copy()
+    s, (i, j) = self._d.sensordata, self.body.imu_adr
+    return np.array([s.item(i), s.item(j)])
 
   def tof_range(self):
     """True rangefinder distances to the wall (base, head), m."""
-    return self.data.sensordata[self.body.tof_adr].copy()
+    s, (i, j) = self._d.sensordata, self.body.tof_adr
+    return np.array([s.item(i), s.item(j)])
 
   def ground_force(self):
     """Friction forces F_sigma_i sigma(v_i) on (base, head), N."""
@@ -273,9 +279,16 @@ class Crawler(base.Task):
                        else int(round(self.time_limit / _CONTROL_TIMESTEP)))
     if action_mode == 'gait':
       self._low, self._high = gait.bounds(n_harmonics)
+    self._spec = None
     super().__init__(random=random)
 
   def action_spec(self, physics):
+    if self._spec is None:
+      self._spec = self._make_action_spec(physics)
+      self._lo_list, self._hi_list = self._spec.minimum.tolist(), self._spec.maximum.tolist()
+    return self._spec
+
+  def _make_action_spec(self, physics):
     if self.action_mode == 'force':
       lo, hi = physics.body.ctrl_range
       return specs.BoundedArray((1,), np.float64, [lo], [hi], name='force')
@@ -294,31 +307,35 @@ class Crawler(base.Task):
     super().initialize_episode(physics)
 
   def _checked_action(self, action, physics):
+    """The action as a list of floats clipped to the spec; shape and NaN errors are raised."""
     spec = self.action_spec(physics)
     a = np.asarray(action, dtype=np.float64)
+    if a.shape != spec.shape and a.size == spec.shape[0]:
+      a = a.reshape(spec.shape)   # accept (1, n) from batched callers
     if a.shape != spec.shape:
-      a = a.reshape(-1) if a.size == spec.shape[0] else a
-      if a.shape != spec.shape:
-        raise ValueError(f'{self.action_mode} action must have shape {spec.shape}, got {np.shape(action)}')
-    if not np.all(np.isfinite(a)):
-      raise ValueError(f'action contains NaN or inf: {a.tolist()}')
-    return np.clip(a, spec.minimum, spec.maximum)
+      raise ValueError(f'{self.action_mode} action must have shape {spec.shape}, got {np.shape(action)}')
+    a = a.tolist()
+    if not all(map(math.isfinite, a)):
+      raise ValueError(f'action contains NaN or inf: {a}')
+    return [lo if x < lo else (hi if x > hi else x) for x, lo, hi in zip(a, self._lo_list, self._hi_list)]
 
   def before_step(self, action, physics):
     a = self._checked_action(action, physics)
     if self.action_mode == 'gait':
-      self.gait_params = a
+      self.gait_params = np.array(a)
       u = self._gait.step(a)
     else:
-      u = float(a[0])
+      u = a[0]
     lo, hi = physics.body.ctrl_range
     self.u = min(max(u, lo), hi)
     physics.set_control([self.u])
 
   def after_step(self, physics):
     self._steps += 1
-    s1, w1 = physics.center_of_mass()
-    s2 = physics.strain()[0]
+    (m1, m2), (x1, x2) = physics.body.mass_list, physics.positions().tolist()
+    s1 = (m1 * x1 + m2 * x2) / (m1 + m2)
+    w1 = physics.center_of_mass().item(1)
+    s2 = x2 - x1
     u, (u1, u2) = self.u, self._u_hist
     self.success = s1 - self._s1_start >= self.goal_distance
     failed = not self.success and self._steps >= self._max_steps
@@ -334,8 +351,9 @@ class Crawler(base.Task):
     """IMU and TOF on (base, head) only; noisy unless sensor_noise=False."""
     imu, tof = physics.acceleration(), physics.tof_range()
     if self.sensor_noise:
-      imu = imu + physics.body.imu_bias + self.random.normal(0.0, IMU_NOISE_STD, 2)
-      tof = tof + self.random.normal(0.0, TOF_NOISE_STD, 2)
+      noise = self.random.normal(0.0, 1.0, 4)
+      imu += physics.body.imu_bias + IMU_NOISE_STD * noise[:2]
+      tof += TOF_NOISE_STD * noise[2:]
     return collections.OrderedDict(imu=imu, tof=tof)
 
   def get_reward(self, physics):

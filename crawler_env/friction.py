@@ -23,8 +23,12 @@ def sigma(v, anisotropy, smoothing):
   return 0.5 * ((1.0 + anisotropy) / (1.0 + np.exp(z)) + 1.0 - anisotropy)
 
 
-def sigma_scalar(v, anisotropy, smoothing, off):
-  """Scalar sigma for the physics substep loop (math is ~20x faster than numpy here)."""
-  z = (v + off) / smoothing
-  z = _MAX_EXPONENT if z > _MAX_EXPONENT else (-_MAX_EXPONENT if z < -_MAX_EXPONENT else z)
-  return 0.5 * ((1.0 + anisotropy) / (1.0 + math.exp(z)) + 1.0 - anisotropy)
+def scalar_sigma(anisotropy, smoothing):
+  """sigma as a scalar closure for the substep loop (math is ~20x faster than numpy here)."""
+  off, inv_eps = v_offset(anisotropy, smoothing), 1.0 / smoothing
+  c1, c0, lim, exp = 0.5 * (1.0 + anisotropy), 0.5 * (1.0 - anisotropy), _MAX_EXPONENT, math.exp
+
+  def sigma_v(v):
+    z = (v + off) * inv_eps
+    return c1 / (1.0 + exp(lim if z > lim else (-lim if z < -lim else z))) + c0
+  return sigma_v

@@ -98,8 +98,8 @@ def test_sigma_zero_at_rest_and_limits():
     assert friction.sigma(-1e3, n, e) == pytest.approx(1.0)            # backward: full resistance
     assert friction.sigma(1e3, n, e) == pytest.approx((1 - n) / 2)     # forward: (1 - N_f) / 2
     v = np.linspace(-0.5, 0.5, 101)
-    np.testing.assert_allclose([friction.sigma_scalar(x, n, e, friction.v_offset(n, e)) for x in v],
-                               friction.sigma(v, n, e), rtol=1e-12)
+    np.testing.assert_allclose([friction.scalar_sigma(n, e)(x) for x in v],
+                               friction.sigma(v, n, e), rtol=1e-12, atol=1e-15)
   assert np.all(np.diff(friction.sigma(np.linspace(-1, 1, 201), 1.5, 0.01)) <= 0)
   with pytest.raises(ValueError, match='N_f must be > 1'):
     friction.v_offset(1.0, 0.01)

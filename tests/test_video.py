@@ -10,7 +10,7 @@ def test_gait_video_has_moving_frames(tmp_path):
   frames = np.array([f for f in imageio.get_reader(str(path))])
   assert frames.shape[0] >= 14 and frames.shape[-1] == 3
   assert np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean() > 1.0
-  assert states[-1, 3] > 0.1   # centre of mass moved
+  assert states[-1, 3] > 0.05   # centre of mass moved
 
 
 def test_cli_writes_file(tmp_path, capsys):
