@@ -1,0 +1,93 @@
+"""The paper's figures as PNG (matplotlib, headless)."""
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def locomotion(path, t, x_base, x_head, com, goal=0.5, title='learned gait'):
+  fig, ax = plt.subplots(figsize=(6, 3.2))
+  ax.plot(t, x_head, color='tab:orange', label='head $x_2$')
+  ax.plot(t, x_base, color='tab:blue', label='base $x_1$')
+  ax.plot(t, com, color='tab:green', label='centre of mass $s_1$')
+  ax.axhline(goal, color='k', ls=':', lw=1, label='goal')
+  ax.set(xlabel='time (s)', ylabel='displacement (m)', title=title)
+  ax.legend(loc='upper left', fontsize=8)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def observations(path, t, imu, tof):
+  fig, (a, b) = plt.subplots(2, 1, figsize=(6, 4.2), sharex=True)
+  for i, (name, c) in enumerate((('base', 'tab:blue'), ('head', 'tab:orange'))):
+    a.plot(t, imu[:, i], color=c, lw=0.8, label=name)
+    b.plot(t, tof[:, i], color=c, lw=0.8, label=name)
+  a.set(ylabel='IMU (m/s$^2$)', title='onboard sensors (noisy)')
+  b.set(ylabel='TOF (m)', xlabel='time (s)')
+  a.legend(fontsize=8)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def moving_average(x, window=20):
+  x = np.asarray(x, float)
+  c = np.cumsum(np.insert(x, 0, 0.0))
+  out = np.empty_like(x)
+  for i in range(len(x)):
+    lo = max(0, i + 1 - window)
+    out[i] = (c[i + 1] - c[lo]) / (i + 1 - lo)
+  return out
+
+
+def returns(path, runs, window=20, xlabel='episode'):
+  """runs: list of (x, episode_return) arrays, one per run; mean and spread of the moving average."""
+  fig, ax = plt.subplots(figsize=(6, 3.2))
+  n = min(len(r[1]) for r in runs)
+  if n == 0:
+    ax.text(0.5, 0.5, 'no finished episodes yet', ha='center', transform=ax.transAxes)
+  else:
+    ma = np.array([moving_average(r[1][:n], window) for r in runs])
+    x = np.asarray(runs[0][0][:n])
+    if len(runs) == 1:
+      ax.plot(x, runs[0][1][:n], color='tab:blue', alpha=0.25, lw=0.8, label='episode return')
+    mean, std = ma.mean(0), ma.std(0)
+    ax.plot(x, mean, color='tab:blue', label=f'{window}-episode moving average'
+            + (f' (mean of {len(runs)} runs)' if len(runs) > 1 else ''))
+    if len(runs) > 1:
+      ax.fill_between(x, mean - std, mean + std, color='tab:blue', alpha=0.2, label='± 1 std across runs')
+  ax.set(xlabel=xlabel, ylabel='return', title='training return')
+  ax.legend(fontsize=8)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def forecast(path, t, actual, predicted, s1_latent, com, t0, horizon_t, names):
+  """Open-loop predictions from t0: sensors (one row each) and latent s1 against the true COM."""
+  k = actual.shape[1]
+  fig, axes = plt.subplots(k + 1, 1, figsize=(6, 1.6 * (k + 1)), sharex=True)
+  for i in range(k):
+    axes[i].plot(t, actual[:, i], color='0.4', lw=0.8, label='actual')
+    axes[i].plot(t, predicted[:, i], color='tab:red', lw=1.0, label='open-loop prediction')
+    axes[i].set_ylabel(names[i], fontsize=8)
+  ax = axes[-1]
+  ax.plot(t, com, color='tab:green', label='true centre of mass')
+  # The latent s1 is defined up to an affine map; fit it on the filtered part only.
+  obs = t <= t0
+  A = np.stack([s1_latent[obs], np.ones(obs.sum())], 1)
+  coef = np.linalg.lstsq(A, com[obs], rcond=None)[0] if obs.sum() > 1 else np.array([1.0, 0.0])
+  ax.plot(t, s1_latent * coef[0] + coef[1], color='tab:purple', label='latent $s_1$ (affine fit on filtered part)')
+  ax.set(ylabel='COM (m)', xlabel='time (s)')
+  for a in axes:
+    a.axvline(t0, color='k', ls=':', lw=1)
+    a.axvline(t0 + horizon_t, color='k', ls='--', lw=0.8)
+  axes[0].legend(fontsize=7, loc='upper right')
+  ax.legend(fontsize=7, loc='upper left')
+  axes[0].set_title('open-loop forecast (dotted: start, dashed: H steps later)', fontsize=9)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)

@@ -1,0 +1,134 @@
+"""Physics-informed recurrent latent world model (paper, Section III).
+
+Latent S = (s1, w1, s2, w2, z): a rigid block (s1, w1), an internal block (s2, w2) and free dims z.
+The prior's mean integrates positions by velocities, s <- s + w dt; learned networks give the velocity
+updates: F1(w1, w2) for the rigid motion (translation invariant), F2(s2, w1, w2, a, z) for the
+internal motion.
+"""
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torch.distributions import kl_divergence
+
+from agent.nets import GaussianHead, gaussian, mlp, sg
+
+PHYS = 4  # (s1, w1, s2, w2)
+
+
+class WorldModel(nn.Module):
+
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt):
+    super().__init__()
+    self.cfg, self.dt, self.act_dim = cfg, dt, act_dim
+    self.latent = PHYS + cfg.free_latent
+    h, e = cfg.hidden, cfg.embed
+    self.enc_imu = mlp(imu_dim, h, 2)
+    self.enc_imu_head = GaussianHead(h, e, cfg.min_std)
+    self.enc_tof = mlp(tof_dim, h, 2)
+    self.enc_tof_head = GaussianHead(h, e, cfg.min_std)
+    self.rnn_in = mlp(self.latent + act_dim, cfg.recurrent_in, 1)
+    self.gru = nn.GRUCell(cfg.recurrent_in, cfg.deter)
+    # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
+    self.f1 = mlp(2, h, 2, 1)
+    self.f2 = mlp(3 + act_dim + cfg.free_latent, h, 2, 1)
+    self.prior_net = mlp(cfg.deter, h, 2)
+    self.prior_head = GaussianHead(h, self.latent, cfg.min_std)
+    # Posterior ("state transition (obs)", 1 x 100).
+    self.post_net = mlp(cfg.deter + 2 * e, h, 1)
+    self.post_head = GaussianHead(h, self.latent, cfg.min_std)
+    feat = self.latent + cfg.deter
+    self.dec_imu = mlp(feat, h, 2, imu_dim)
+    self.dec_tof = mlp(feat, h, 2, tof_dim)
+    self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
+    self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
+
+  def initial(self, batch):
+    z = torch.zeros(batch, self.latent, device=self.gru.weight_hh.device)
+    return dict(h=torch.zeros(batch, self.cfg.deter, device=z.device), s=z)
+
+  @staticmethod
+  def feat(state):
+    return torch.cat([state['s'], state['h']], -1)
+
+  def encode(self, imu, tof):
+    """Reparameterised Gaussian embeddings A_t (IMU) and Z_t (TOF)."""
+    a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
+    z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
+    return a_mean + a_std * torch.randn_like(a_std), z_mean + z_std * torch.randn_like(z_std)
+
+  def prior(self, h, s_prev, action):
+    """q(S_t | h_t) with the kinematic mean: positions advance by the previous velocities."""
+    s1, w1, s2, w2 = s_prev[..., :PHYS].unbind(-1)
+    free = s_prev[..., PHYS:]
+    dw1 = self.f1(torch.stack([w1, w2], -1))[..., 0]
+    dw2 = self.f2(torch.cat([torch.stack([s2, w1, w2], -1), action, free], -1))[..., 0]
+    mean, std = self.prior_head(self.prior_net(h))
+    phys = torch.stack([s1 + w1 * self.dt, w1 + dw1 * self.dt, s2 + w2 * self.dt, w2 + dw2 * self.dt], -1)
+    mean = torch.cat([phys, mean[..., PHYS:]], -1)
+    return mean, std
+
+  def posterior(self, h, a_emb, z_emb):
+    """p(S_t | h_t, A_t, Z_t)."""
+    return self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
+
+  def img_step(self, state, action, sample=True):
+    """One prior step: h_t = f(h_{t-1}, S_{t-1}, u_{t-1}), S_t ~ q(S_t | h_t)."""
+    h = self.gru(self.rnn_in(torch.cat([state['s'], action], -1)), state['h'])
+    mean, std = self.prior(h, state['s'], action)
+    s = mean + std * torch.randn_like(std) if sample else mean
+    return dict(h=h, s=s), (mean, std)
+
+  def obs_step(self, state, action, imu, tof, is_first):
+    """Prior then posterior for one observed step; is_first resets the carry."""
+    keep = (1.0 - is_first.float())[:, None]
+    state = {k: v * keep for k, v in state.items()}
+    action = action * keep
+    prior_state, prior = self.img_step(state, action, sample=False)
+    a_emb, z_emb = self.encode(imu, tof)
+    mean, std = self.posterior(prior_state['h'], a_emb, z_emb)
+    s = mean + std * torch.randn_like(std)
+    return dict(h=prior_state['h'], s=s), prior, (mean, std)
+
+  def observe(self, state, actions, imu, tof, is_first):
+    """Posterior states over a (B, T) sequence; returns stacked states, priors, posteriors."""
+    states, priors, posts = [], [], []
+    for t in range(actions.shape[1]):
+      state, prior, post = self.obs_step(state, actions[:, t], imu[:, t], tof[:, t], is_first[:, t])
+      states.append(state)
+      priors.append(prior)
+      posts.append(post)
+    stack = lambda xs, i: torch.stack([x[i] for x in xs], 1)
+    states = {k: torch.stack([s[k] for s in states], 1) for k in ('h', 's')}
+    return states, (stack(priors, 0), stack(priors, 1)), (stack(posts, 0), stack(posts, 1)), state
+
+  def loss(self, batch, state=None):
+    """beta1 max(I, KL_dyn) + beta1 max(I, KL_rep) + beta2 (recon + reward + cont NLL)."""
+    cfg = self.cfg
+    B = batch['reward'].shape[0]
+    state = state or self.initial(B)
+    states, prior, post, last = self.observe(state, batch['prev_action'], batch['imu'], batch['tof'],
+                                             batch['is_first'])
+    kl_dyn, kl_rep = kl_terms(prior, post)
+    loss_dyn = torch.clamp(kl_dyn, min=cfg.free_bits).mean()
+    loss_rep = torch.clamp(kl_rep, min=cfg.free_bits).mean()
+    feat = self.feat(states)
+    rec_imu = 0.5 * (self.dec_imu(feat) - batch['imu']).pow(2).sum(-1).mean()
+    rec_tof = 0.5 * (self.dec_tof(feat) - batch['tof']).pow(2).sum(-1).mean()
+    rew = 0.5 * (self.dec_reward(feat)[..., 0] - batch['reward']).pow(2).mean()
+    cont = F.binary_cross_entropy_with_logits(self.dec_cont(feat)[..., 0], 1.0 - batch['is_terminal'])
+    pred = rec_imu + rec_tof + rew + cont
+    total = cfg.beta_dyn * loss_dyn + cfg.beta_rep * loss_rep + cfg.beta_pred * pred
+    metrics = dict(kl_dyn=kl_dyn.mean(), kl_rep=kl_rep.mean(), loss_dyn=loss_dyn, loss_rep=loss_rep,
+                   recon_imu=rec_imu, recon_tof=rec_tof, reward_nll=rew, cont_nll=cont,
+                   prior_std=prior[1].mean(), post_std=post[1].mean(), model_loss=total)
+    return total, states, {k: float(v.detach()) for k, v in metrics.items()}, last
+
+
+def kl_terms(prior, post):
+  """KL_dyn = KL[sg(post) || prior] trains the prior; KL_rep = KL[post || sg(prior)] the posterior."""
+  p_mean, p_std = prior
+  q_mean, q_std = post
+  kl_dyn = kl_divergence(gaussian(sg(q_mean), sg(q_std)), gaussian(p_mean, p_std))
+  kl_rep = kl_divergence(gaussian(q_mean, q_std), gaussian(sg(p_mean), sg(p_std)))
+  return kl_dyn, kl_rep
