@@ -23,10 +23,14 @@ import torch
 import crawler_env
 from agent import plots
 from agent.agent import Agent
-from agent.config import Config, make_config
+from agent.config import Config, apply_overrides, make_config
 from agent.replay import Replay
 
 CHECKPOINT = 'checkpoint.pt'
+
+
+class RunError(RuntimeError):
+  """A run directory or checkpoint that cannot be used."""
 
 
 class AgentEnv:
@@ -120,19 +124,25 @@ def _atomic_write(path, write):
 def load_checkpoint(logdir):
   path = os.path.join(logdir, CHECKPOINT)
   if not os.path.isfile(path):
-    raise FileNotFoundError(f'no checkpoint in {logdir} (expected {path})')
+    raise RunError(f'no checkpoint in {logdir} (expected {path})')
   try:
-    return torch.load(path, map_location='cpu', weights_only=False)
+    ckpt = torch.load(path, map_location='cpu', weights_only=False)
   except (pickle.UnpicklingError, EOFError, RuntimeError, ValueError) as e:
-    raise RuntimeError(f'checkpoint {path} is corrupt or truncated: {e}') from None
+    raise RunError(f'checkpoint {path} is corrupt or truncated: {e}') from None
+  if not isinstance(ckpt, dict) or not {'agent', 'counters'} <= set(ckpt):
+    raise RunError(f'checkpoint {path} is not a crawler agent checkpoint')
+  return ckpt
 
 
 def load_config(logdir):
   path = os.path.join(logdir, 'config.json')
   if not os.path.isfile(path):
-    raise FileNotFoundError(f'{logdir} is not a run directory (no config.json)')
-  with open(path) as f:
-    return Config(**json.load(f))
+    raise RunError(f'{logdir} is not a run directory (no config.json)')
+  try:
+    with open(path) as f:
+      return Config(**json.load(f))
+  except (json.JSONDecodeError, TypeError) as e:
+    raise RunError(f'{path} is not a valid run config: {e}') from None
 
 
 class Trainer:
@@ -166,6 +176,9 @@ class Trainer:
         self.agent.load_state_dict(load_checkpoint(init_from)['agent'], optimizers=False)
     from torch.utils.tensorboard import SummaryWriter
     self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
+    if resume:   # overrides given with --resume (e.g. more iterations) become the run's config
+      with open(os.path.join(logdir, 'config.json'), 'w') as f:
+        f.write(cfg.to_json())
 
   # Checkpoints.
   def _rng_states(self):
@@ -302,6 +315,13 @@ class Trainer:
 
 
 def main(argv=None):
+  try:
+    _main(argv)
+  except (RunError, crawler_env.CrawlerModelError, ValueError) as e:
+    sys.exit(f'error: {e}')
+
+
+def _main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--logdir', help='run directory (created)')
   p.add_argument('--resume', metavar='DIR', help='continue the run in DIR from its last checkpoint')
@@ -315,7 +335,7 @@ def main(argv=None):
   a = p.parse_args(argv)
   if a.resume:
     logdir = a.resume
-    cfg = load_config(logdir)
+    cfg = apply_overrides(load_config(logdir), a.overrides)   # e.g. iterations=... to extend a run
   else:
     if not a.logdir:
       p.error('--logdir or --resume is required')

@@ -63,9 +63,9 @@ class Config:
 PRESETS = {
     'paper': {},
     # Sized for a 2-core CPU: reaches the goal in minutes (docs/results.md).
-    'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=256, iterations=60,
-                grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=3e-4,
-                actor_lr=1e-4, critic_lr=2e-4, eval_every=5, checkpoint_every=5),
+    'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60,
+                grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=6e-4,
+                actor_lr=3e-4, critic_lr=3e-4, eval_every=5, checkpoint_every=5),
     # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
     'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,
                   free_latent=4, batch=4, seq_len=8, imag_starts=16, horizon=5, iterations=4,
@@ -78,7 +78,11 @@ def make_config(preset='paper', overrides=None):
   """Config for a preset with `field=value` overrides (values parsed as JSON where possible)."""
   if preset not in PRESETS:
     raise ValueError(f'unknown preset {preset!r}; choose from {sorted(PRESETS)}')
-  cfg = Config(**PRESETS[preset])
+  return apply_overrides(Config(**PRESETS[preset]), overrides)
+
+
+def apply_overrides(cfg, overrides):
+  """Sets `field=value` items on cfg in place and returns it."""
   fields = {f.name: f for f in dataclasses.fields(Config)}
   for item in overrides or []:
     if '=' not in item:

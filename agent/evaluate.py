@@ -107,7 +107,11 @@ def main(argv=None):
   p.add_argument('--xml', help='evaluate on another body')
   p.add_argument('--episodes', type=int, default=1)
   a = p.parse_args(argv)
-  out = evaluate_run(a.run_dirs[0], xml=a.xml, episodes=a.episodes, runs=a.run_dirs)
+  import train
+  try:
+    out = evaluate_run(a.run_dirs[0], xml=a.xml, episodes=a.episodes, runs=a.run_dirs)
+  except (train.RunError, ValueError) as e:
+    raise SystemExit(f'error: {e}') from None
   print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return',
                                         'gait_params_first')}, indent=2))
 

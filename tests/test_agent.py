@@ -1,0 +1,158 @@
+"""The learner's maths: shapes, gradients, KL terms, lambda-returns, normaliser, kinematic prior."""
+
+import numpy as np
+import pytest
+import torch
+
+from agent.agent import Agent
+from agent.behavior import Actor, ReturnNormalizer, lambda_return
+from agent.config import make_config
+from agent.replay import Replay
+from agent.world_model import WorldModel, kl_terms
+
+IMU, TOF, ACT, DT = 20, 20, 6, 0.1
+
+
+def small_cfg(**kw):
+  return make_config('smoke', [f'{k}={v}' for k, v in kw.items()])
+
+
+def batch(B=3, T=5, seed=0):
+  g = torch.Generator().manual_seed(seed)
+  first = torch.zeros(B, T)
+  first[:, 0] = 1
+  return dict(imu=torch.randn(B, T, IMU, generator=g), tof=torch.randn(B, T, TOF, generator=g),
+              prev_action=torch.rand(B, T, ACT, generator=g) * 2 - 1, reward=torch.randn(B, T, generator=g),
+              is_first=first, is_terminal=torch.zeros(B, T))
+
+
+def test_shapes_and_gradient_flow():
+  cfg = small_cfg()
+  wm = WorldModel(cfg, IMU, TOF, ACT, DT)
+  loss, states, metrics, _ = wm.loss(batch())
+  assert states['h'].shape == (3, 5, cfg.deter) and states['s'].shape == (3, 5, 4 + cfg.free_latent)
+  loss.backward()
+  for name in ('enc_imu', 'enc_tof', 'gru', 'f1', 'f2', 'prior_net', 'post_net', 'dec_imu', 'dec_tof',
+               'dec_reward', 'dec_cont'):
+    grads = [p.grad for p in getattr(wm, name).parameters()]
+    assert all(g is not None for g in grads) and sum(g.abs().sum() for g in grads) > 0, name
+  for k in ('kl_dyn', 'kl_rep', 'recon_imu', 'recon_tof', 'reward_nll'):
+    assert np.isfinite(metrics[k])
+
+
+def _gauss(n, seed):
+  g = torch.Generator().manual_seed(seed)
+  return (torch.randn(n, 3, generator=g).requires_grad_(), (torch.rand(n, 3, generator=g) + 0.5).requires_grad_())
+
+
+def test_kl_terms_send_gradients_where_they_should():
+  prior, post = _gauss(4, 1), _gauss(4, 2)
+  kl_dyn, kl_rep = kl_terms(prior, post)
+  torch.testing.assert_close(kl_dyn, kl_rep)   # same value, different gradient paths
+  g = torch.autograd.grad(kl_dyn.sum(), [*prior, *post], allow_unused=True)
+  assert g[0] is not None and g[1] is not None and g[2] is None and g[3] is None   # dyn trains the prior
+  kl_dyn, kl_rep = kl_terms(prior, post)
+  g = torch.autograd.grad(kl_rep.sum(), [*prior, *post], allow_unused=True)
+  assert g[0] is None and g[1] is None and g[2] is not None and g[3] is not None   # rep trains the posterior
+  # Closed form for one dimension: KL[N(m1, s1) || N(m2, s2)].
+  m1, s1, m2, s2 = 0.3, 0.5, -0.2, 1.5
+  expected = np.log(s2 / s1) + (s1 ** 2 + (m1 - m2) ** 2) / (2 * s2 ** 2) - 0.5
+  kd, _ = kl_terms((torch.tensor([[m2]]), torch.tensor([[s2]])), (torch.tensor([[m1]]), torch.tensor([[s1]])))
+  assert kd.item() == pytest.approx(expected, rel=1e-6)
+
+
+def test_free_bits_clamp_stops_gradient_below_two_nats():
+  cfg = small_cfg()
+  wm = WorldModel(cfg, IMU, TOF, ACT, DT)
+  b = batch()
+  _, _, metrics, _ = wm.loss(b)
+  assert metrics['loss_dyn'] >= cfg.free_bits - 1e-6 and metrics['loss_rep'] >= cfg.free_bits - 1e-6
+  kl = torch.tensor([0.5, 1.0, 3.0], requires_grad=True)
+  clamped = torch.clamp(kl, min=2.0).sum()
+  clamped.backward()
+  np.testing.assert_array_equal(kl.grad.numpy(), [0.0, 0.0, 1.0])
+  assert clamped.item() == pytest.approx(2.0 + 2.0 + 3.0)
+
+
+def test_lambda_return_hand_computed():
+  r = torch.tensor([[1.0], [2.0]])
+  v = torch.tensor([[0.5], [1.0], [3.0]])
+  c = torch.tensor([[1.0], [0.5]])
+  g, lam = 0.9, 0.8
+  R1 = 2.0 + g * 0.5 * 3.0                          # last step bootstraps from v_H
+  R0 = 1.0 + g * 1.0 * ((1 - lam) * 1.0 + lam * R1)
+  torch.testing.assert_close(lambda_return(r, v, c, g, lam), torch.tensor([[R0], [R1]]))
+  # lam = 0 is the one-step TD target, lam = 1 the discounted Monte-Carlo return bootstrapped at H.
+  torch.testing.assert_close(lambda_return(r, v, c, g, 0.0)[:, 0], torch.tensor([1 + g * 1.0, 2 + g * 0.5 * 3.0]))
+  torch.testing.assert_close(lambda_return(r, v, torch.ones_like(c), g, 1.0)[0, 0],
+                             torch.tensor(1 + g * 2 + g * g * 3.0))
+
+
+def test_return_normaliser_percentiles_and_ema():
+  n = ReturnNormalizer(decay=0.99)
+  x = torch.arange(101, dtype=torch.float32)      # P5 = 5, P95 = 95
+  assert n.update(x) == pytest.approx(90.0)
+  assert n.update(x * 0) == pytest.approx(0.99 * 90.0)
+  assert n.divisor() == pytest.approx(89.1)
+  small = ReturnNormalizer()
+  small.update(torch.full((10,), 0.3))
+  assert small.divisor() == 1.0                    # max(1, S)
+
+
+def test_prior_positions_integrate_velocities_exactly():
+  cfg = small_cfg()
+  wm = WorldModel(cfg, IMU, TOF, ACT, DT)
+  s_prev = torch.randn(7, 4 + cfg.free_latent)
+  h = torch.randn(7, cfg.deter)
+  mean, std = wm.prior(h, s_prev, torch.rand(7, ACT))
+  torch.testing.assert_close(mean[:, 0], s_prev[:, 0] + DT * s_prev[:, 1])
+  torch.testing.assert_close(mean[:, 2], s_prev[:, 2] + DT * s_prev[:, 3])
+  # F1 sees only velocities: shifting the positions leaves the rigid velocity update unchanged.
+  shifted = s_prev.clone()
+  shifted[:, 0] += 5.0
+  m2, _ = wm.prior(h, shifted, torch.rand(7, ACT))
+  torch.testing.assert_close(m2[:, 1], mean[:, 1])
+  assert (std > 0).all()
+
+
+def test_actor_samples_stay_in_bounds_and_log_prob_is_consistent():
+  torch.manual_seed(0)
+  actor = Actor(8, ACT, 16)
+  feat = torch.randn(2000, 8) * 10
+  a, pre = actor.sample(feat)
+  assert a.min() >= -1 and a.max() <= 1
+  low, high = np.array([-1, -1, -1, -1, -1, 0.0]), np.array([1, 1, 1, 1, 1, 40.0])
+  env_a = low + (a.numpy() + 1) / 2 * (high - low)
+  assert (env_a >= low).all() and (env_a <= high).all()
+  # tanh change of variables against the direct formula.
+  d = actor.dist(feat[:5])
+  lp = Actor.log_prob(d, pre[:5])
+  direct = (d.log_prob(pre[:5]) - torch.log(1 - torch.tanh(pre[:5]) ** 2)).sum(-1)
+  torch.testing.assert_close(lp, direct, rtol=1e-4, atol=1e-4)
+
+
+def test_replay_sampling_is_consecutive_and_marks_first():
+  rep = Replay(50, dict(imu=2, tof=2, prev_action=3))
+  for i in range(80):   # wraps around the ring
+    rep.add(dict(imu=[i, i], tof=[0, 0], prev_action=[0, 0, 0], reward=i, is_first=float(i % 10 == 0),
+                 is_terminal=0.0))
+  assert len(rep) == 50
+  s = rep.sample(64, 6, np.random.default_rng(0))
+  r = s['reward']
+  assert s['imu'].shape == (64, 6, 2)
+  np.testing.assert_array_equal(np.diff(r, axis=1), np.ones((64, 5)))   # consecutive, never across the write head
+  assert r.min() >= 30 and r.max() <= 79                                  # only the 50 newest steps
+  assert (s['is_first'][:, 0] == 1).all()
+  with pytest.raises(ValueError, match='fewer than'):
+    Replay(10, dict(imu=2, tof=2, prev_action=3)).sample(1, 5, np.random.default_rng(0))
+
+
+def test_one_agent_train_step_reduces_nothing_to_nan():
+  cfg = small_cfg()
+  agent = Agent(cfg, IMU, TOF, ACT, DT)
+  b = {k: v.numpy() for k, v in batch(4, 8).items()}
+  m = agent.train(b)
+  for k in ('model_loss', 'actor_loss', 'critic_loss', 'ret_005', 'ret_095', 'adv_std', 'ent'):
+    assert np.isfinite(m[k]), k
+  action, carry = agent.policy(dict(imu=np.zeros(IMU), tof=np.zeros(TOF)), agent.initial(), True)
+  assert action.shape == (ACT,) and np.abs(action).max() <= 1

@@ -1,0 +1,94 @@
+"""train.py end to end: the smoke preset writes every artifact; resume continues after kill -9."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _train(*args, timeout=170):
+  return subprocess.run([sys.executable, os.path.join(ROOT, 'train.py'), *args], cwd=ROOT, timeout=timeout,
+                        capture_output=True, text=True)
+
+
+def _rows(run):
+  with open(os.path.join(run, 'metrics.csv')) as f:
+    return list(csv.DictReader(f))
+
+
+def test_smoke_run_writes_every_artifact(tmp_path):
+  run = str(tmp_path / 'run')
+  t = time.time()
+  out = _train('--logdir', run, '--preset', 'smoke', 'seed=3')
+  assert out.returncode == 0, out.stderr[-2000:]
+  assert time.time() - t < 180
+  for name in ('config.json', 'metrics.csv', 'episodes.csv', 'checkpoint.pt', 'eval.json', 'gait.mp4',
+               'locomotion.png', 'observations.png', 'returns.png', 'forecast.png'):
+    assert os.path.getsize(os.path.join(run, name)) > 100, name
+  assert any(f.startswith('events.out.tfevents') for f in os.listdir(os.path.join(run, 'tb')))
+  cfg = json.load(open(os.path.join(run, 'config.json')))
+  assert cfg['seed'] == 3 and cfg['deter'] == 32
+  ev = json.load(open(os.path.join(run, 'eval.json')))
+  for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return', 'gait_params_first'):
+    assert k in ev
+  assert len(ev['gait_params_first']) == 6 and 0 <= ev['gait_params_first'][-1] <= 40
+  rows = _rows(run)
+  assert [int(r['iteration']) for r in rows] == [1, 2, 3, 4]
+  steps = [int(r['step']) for r in rows]
+  assert steps == sorted(steps) and len(set(steps)) == 4
+  for k in ('kl_dyn', 'kl_rep', 'recon_imu', 'recon_tof', 'ret_005', 'ret_095', 'adv_std', 'ent'):
+    assert np.isfinite(float(rows[-1][k])), k
+
+
+def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
+  run = str(tmp_path / 'run')
+  args = ['--logdir', run, '--preset', 'smoke', 'iterations=400', 'eval_every=1000', '--no-eval']
+  proc = subprocess.Popen([sys.executable, os.path.join(ROOT, 'train.py'), *args], cwd=ROOT,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+  deadline = time.time() + 120
+  while time.time() < deadline:
+    if os.path.exists(os.path.join(run, 'checkpoint.pt')) and os.path.exists(os.path.join(run, 'metrics.csv')) \
+        and len(_rows(run)) >= 3:
+      break
+    time.sleep(0.2)
+  proc.send_signal(signal.SIGKILL)
+  proc.wait()
+  killed_rows = len(_rows(run))
+  assert 3 <= killed_rows < 400
+  import torch
+  done = torch.load(os.path.join(run, 'checkpoint.pt'), weights_only=False)['counters']['iteration']
+  target = done + 3
+  out = _train('--resume', run, f'iterations={target}', '--no-eval')
+  assert out.returncode == 0, out.stderr[-2000:]
+  rows = _rows(run)
+  assert [int(r['iteration']) for r in rows] == list(range(1, target + 1))   # nothing repeated or skipped
+  steps = [int(r['step']) for r in rows]
+  assert all(b > a for a, b in zip(steps, steps[1:]))
+  grad = [int(r['grad_steps']) for r in rows]
+  assert grad == [2 * i for i in range(1, target + 1)]
+  assert torch.load(os.path.join(run, 'checkpoint.pt'), weights_only=False)['counters']['iteration'] == target
+
+
+def test_corrupt_checkpoint_gives_clear_error(tmp_path):
+  run = tmp_path / 'run'
+  run.mkdir()
+  (run / 'config.json').write_text(json.dumps({'deter': 32}))
+  (run / 'checkpoint.pt').write_bytes(b'not a checkpoint')
+  out = _train('--resume', str(run))
+  assert out.returncode != 0 and 'corrupt or truncated' in out.stderr
+
+
+def test_broken_xml_fails_fast(tmp_path):
+  bad = tmp_path / 'bad.xml'
+  bad.write_text('<mujoco><worldbody/></mujoco>')
+  out = _train('--logdir', str(tmp_path / 'r'), '--preset', 'smoke', '--xml', str(bad))
+  assert out.returncode != 0 and 'missing body named "base"' in out.stderr
+  assert not os.path.exists(tmp_path / 'r' / 'checkpoint.pt')
