@@ -20,6 +20,10 @@ def bounds(n_harmonics=DEFAULT_HARMONICS):
   n = action_size(n_harmonics)
   low = np.full(n, -AMPLITUDE_BOUND)
   high = np.full(n, AMPLITUDE_BOUND)
+  # A1 >= 0: flipping the first harmonic's sign is (for the dominant harmonic) a half-period phase
+  # shift, so it adds no gaits; left in, it makes every gait's mirror equally good and pins a
+  # symmetric policy's mean (its deterministic gait) at zero amplitude.
+  low[1] = 0.0
   low[-1], high[-1] = OMEGA_MIN, OMEGA_MAX
   return low, high
 

@@ -133,7 +133,7 @@ def test_gait_force_matches_formula():
 def test_action_bounds_clipping_and_errors():
   env = crawler_env.load(sensor_noise=False)
   spec = env.action_spec()
-  np.testing.assert_array_equal(spec.minimum, [-1, -1, -1, -1, -1, 0])
+  np.testing.assert_array_equal(spec.minimum, [-1, 0, -1, -1, -1, 0])
   np.testing.assert_array_equal(spec.maximum, [1, 1, 1, 1, 1, 40])
   env.reset()
   env.step([5.0, 0, 0, 0, 0, 100.0])
