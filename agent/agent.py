@@ -44,6 +44,7 @@ class Agent:
     self.actor_opt = torch.optim.Adam(self.ac.actor.parameters(), lr=cfg.actor_lr, eps=1e-6)
     self.critic_opt = torch.optim.Adam(self.ac.critic.parameters(), lr=cfg.critic_lr, eps=1e-6)
     self.norm = dict(imu=RunningNorm(imu_dim), tof=RunningNorm(tof_dim))
+    self.updates = 0
 
   # Acting.
   def initial(self):
@@ -88,6 +89,10 @@ class Agent:
     model_loss.backward()
     metrics['model_grad_norm'] = float(torch.nn.utils.clip_grad_norm_(self.wm.parameters(), cfg.grad_clip))
     self.model_opt.step()
+    self.updates += 1
+    if self.updates <= cfg.ac_warmup:   # let the model learn before the actor can exploit its errors
+      metrics.update({k: float('nan') for k in ActorCritic.METRICS})
+      return metrics
 
     start = {k: v.detach().reshape(-1, v.shape[-1]) for k, v in states.items()}
     n = start['h'].shape[0]
@@ -112,12 +117,13 @@ class Agent:
     return dict(wm=self.wm.state_dict(), ac=self.ac.state_dict(), ret_norm=self.ac.norm.state_dict(),
                 model_opt=self.model_opt.state_dict(), actor_opt=self.actor_opt.state_dict(),
                 critic_opt=self.critic_opt.state_dict(),
-                obs_norm={k: v.state_dict() for k, v in self.norm.items()})
+                obs_norm={k: v.state_dict() for k, v in self.norm.items()}, updates=self.updates)
 
   def load_state_dict(self, d, optimizers=True):
     self.wm.load_state_dict(d['wm'])
     self.ac.load_state_dict(d['ac'])
     self.ac.norm.load_state_dict(d['ret_norm'])
+    self.updates = d['updates']
     for k, v in d['obs_norm'].items():
       self.norm[k].load_state_dict(v)
     if optimizers:

@@ -89,6 +89,9 @@ class Critic(nn.Module):
 
 class ActorCritic(nn.Module):
 
+  METRICS = ('actor_loss', 'critic_loss', 'ret_005', 'ret_050', 'ret_095', 'ret_scale', 'adv_std', 'adv_mean',
+             'ent', 'action_std', 'imag_reward', 'imag_cont', 'value')
+
   def __init__(self, cfg, feat, act_dim):
     super().__init__()
     self.cfg = cfg

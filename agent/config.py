@@ -31,6 +31,7 @@ class Config:
   critic_ema: float = 0.02      # slow target critic for the lambda-return bootstrap
   imag_starts: int = 512        # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0
+  ac_warmup: int = 0            # gradient steps of world model alone before the actor-critic starts
   # Data and schedule (paper: 1000 iterations x 100 gradient steps, batch 32 x 64).
   batch: int = 32
   seq_len: int = 64
@@ -65,7 +66,7 @@ PRESETS = {
     # Sized for a 2-core CPU: reaches the goal in minutes (docs/results.md).
     'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60,
                 grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=6e-4,
-                actor_lr=3e-4, critic_lr=3e-4, eval_every=5, checkpoint_every=5),
+                actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300, eval_every=5, checkpoint_every=5),
     # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
     'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,
                   free_latent=4, batch=4, seq_len=8, imag_starts=16, horizon=5, iterations=4,
