@@ -295,6 +295,7 @@ class Trainer:
       recent = self.episodes[-20:]
       row['train_return'] = float(np.mean([e[2] for e in recent])) if recent else float('nan')
       row['train_success'] = float(np.mean([e[4] for e in recent])) if recent else float('nan')
+      row.update(eval_return=float('nan'), eval_success=float('nan'), eval_time_to_goal=float('nan'))
       if c['iteration'] % cfg.eval_every == 0 or c['iteration'] == cfg.iterations:
         ev = self.evaluate()
         row['eval_return'] = float(np.mean([e['episode_return'] for e in ev]))
