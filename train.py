@@ -21,12 +21,12 @@ import numpy as np
 import torch
 
 import crawler_env
-from agent import plots
 from agent.agent import Agent
 from agent.config import Config, apply_overrides, make_config
 from agent.replay import Replay
 
 CHECKPOINT = 'checkpoint.pt'
+EPISODE_FIELDS = ['env_steps', 'wall_s', 'return', 'length_s', 'success']
 
 
 class RunError(RuntimeError):
@@ -36,7 +36,8 @@ class RunError(RuntimeError):
 class AgentEnv:
   """The crawler as the agent sees it: a gait held for K control steps, K stacked sensor readings."""
 
-  def __init__(self, cfg, seed, sensor_noise=True, process_noise=0.0, time_limit=None, **task_kwargs):
+  def __init__(self, cfg, seed, sensor_noise=True, process_noise=0.0, time_limit=None, record=True,
+               **task_kwargs):
     self.env = crawler_env.load(cfg.xml or None, sensor_noise=sensor_noise, process_noise=process_noise,
                                 time_limit=time_limit or cfg.time_limit, seed=seed, **task_kwargs)
     spec = self.env.action_spec()
@@ -44,7 +45,7 @@ class AgentEnv:
     self.K = cfg.action_repeat
     self.dt = self.K * self.env.control_timestep()
     self.act_dim = spec.shape[0]
-    self.render_every = 0
+    self.record, self.render_every = record, 0
     self.frames, self.trace = [], []
 
   def gait(self, action):
@@ -52,6 +53,8 @@ class AgentEnv:
     return self.low + (np.clip(action, -1, 1) + 1) / 2 * (self.high - self.low)
 
   def _record(self, ts):
+    if not self.record:
+      return
     ph = self.env.physics
     x = ph.positions()
     self.trace.append(np.concatenate([[ph.data.time], x, ph.center_of_mass()[:1], ts.observation['imu'],
@@ -148,15 +151,14 @@ def load_config(logdir):
 class Trainer:
   """Collect with the actor, train the world model and actor-critic, log, evaluate, checkpoint."""
 
-  METRIC_KEYS = None
-
   def __init__(self, cfg, logdir, resume=False, init_from=None):
     self.cfg, self.logdir = cfg, logdir
     os.makedirs(logdir, exist_ok=True)
     if cfg.threads:
       torch.set_num_threads(cfg.threads)
     seed_all(cfg.seed)
-    self.env = AgentEnv(cfg, seed=cfg.seed, process_noise=cfg.process_noise, time_limit=cfg.train_time_limit)
+    self.env = AgentEnv(cfg, seed=cfg.seed, process_noise=cfg.process_noise, time_limit=cfg.train_time_limit,
+                        record=False)
     self.agent = make_agent(cfg, self.env)
     dims = dict(imu=2 * self.env.K, tof=2 * self.env.K, prev_action=self.env.act_dim)
     self.replay = Replay(cfg.replay_capacity, dims)
@@ -164,21 +166,24 @@ class Trainer:
     self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
     self.episodes = []   # (env_steps, wall_s, return, length_s, success)
     self.first_goal = None
+    self._metric_fields = None
     if resume:
       self._restore(load_checkpoint(logdir))
     else:
-      with open(os.path.join(logdir, 'config.json'), 'w') as f:
-        f.write(cfg.to_json())
-      for name in ('metrics.csv',):
-        if os.path.exists(os.path.join(logdir, name)):
-          os.remove(os.path.join(logdir, name))
+      if os.path.exists(self._path('metrics.csv')):
+        os.remove(self._path('metrics.csv'))
       if init_from:
         self.agent.load_state_dict(load_checkpoint(init_from)['agent'], optimizers=False)
+    # On --resume, overrides (e.g. more iterations) become the run's config.
+    with open(self._path('config.json'), 'w') as f:
+      f.write(cfg.to_json())
+    self._write_csv(self._path('episodes.csv'), EPISODE_FIELDS,
+                    [dict(zip(EPISODE_FIELDS, e)) for e in self.episodes])
     from torch.utils.tensorboard import SummaryWriter
-    self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
-    if resume:   # overrides given with --resume (e.g. more iterations) become the run's config
-      with open(os.path.join(logdir, 'config.json'), 'w') as f:
-        f.write(cfg.to_json())
+    self.tb = SummaryWriter(self._path('tb'), purge_step=self.counters['env_steps'] or None)
+
+  def _path(self, name):
+    return os.path.join(self.logdir, name)
 
   # Checkpoints.
   def _rng_states(self):
@@ -204,13 +209,13 @@ class Trainer:
     self.rng.bit_generator.state = r['replay']
     self.env.env.task.random.set_state(r['env'])
     # Drop metric rows written after the checkpoint so no step is repeated.
-    path = os.path.join(self.logdir, 'metrics.csv')
+    path = self._path('metrics.csv')
     if os.path.exists(path):
       with open(path) as f:
-        rows = list(csv.DictReader(f))
-      keep = [r for r in rows if int(r['iteration']) <= self.counters['iteration']]
-      if rows:
-        self._write_csv(path, list(rows[0].keys()), keep)
+        reader = csv.DictReader(f)
+        rows = [r for r in reader if int(r['iteration']) <= self.counters['iteration']]
+        self._metric_fields = reader.fieldnames
+      self._write_csv(path, self._metric_fields, rows)
 
   @staticmethod
   def _write_csv(path, fields, rows):
@@ -223,24 +228,17 @@ class Trainer:
     _atomic_write(path, write)
 
   def _log(self, row):
-    path = os.path.join(self.logdir, 'metrics.csv')
-    new = not os.path.exists(path)
-    if not new:
-      with open(path) as f:
-        fields = next(csv.reader(f))
-    else:
-      fields = list(row.keys())
-    with open(path, 'a', newline='') as f:
-      w = csv.DictWriter(f, fieldnames=fields, extrasaction='ignore')
+    new = self._metric_fields is None
+    if new:
+      self._metric_fields = list(row)
+    with open(self._path('metrics.csv'), 'a', newline='') as f:
+      w = csv.DictWriter(f, fieldnames=self._metric_fields, extrasaction='ignore')
       if new:
         w.writeheader()
       w.writerow(row)
     for k, v in row.items():
       if k not in ('step', 'iteration') and v is not None and np.isfinite(v):
         self.tb.add_scalar(k, v, row['step'])
-    self._write_csv(os.path.join(self.logdir, 'episodes.csv'),
-                    ['env_steps', 'wall_s', 'return', 'length_s', 'success'],
-                    [dict(zip(['env_steps', 'wall_s', 'return', 'length_s', 'success'], e)) for e in self.episodes])
 
   # Data collection.
   def _add(self, obs, prev_action, reward, first, terminal):
@@ -267,6 +265,8 @@ class Trainer:
         c['episodes'] += 1
         self.episodes.append((c['env_steps'], c['wall_s'] + time.time() - self._t0, self.ep_ret,
                               self.env.env.physics.data.time, bool(success)))
+        with open(self._path('episodes.csv'), 'a', newline='') as f:
+          csv.writer(f).writerow(self.episodes[-1])
         self._start_episode()
 
   def evaluate(self, episodes=None):

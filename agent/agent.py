@@ -19,9 +19,16 @@ class RunningNorm:
     self.mean = self.mean + d / self.n
     self.m2 = self.m2 + d * (x - self.mean)
 
+  @property
+  def std(self):
+    s = np.sqrt(self.m2 / (self.n - 1)) if self.n > 1 else np.ones_like(self.mean)
+    return np.maximum(s, 1e-3)
+
   def __call__(self, x):
-    std = np.sqrt(self.m2 / max(self.n - 1, 1)) if self.n > 1 else np.ones_like(self.mean)
-    return ((x - self.mean) / np.maximum(std, 1e-3)).astype(np.float32)
+    return ((x - self.mean) / self.std).astype(np.float32)
+
+  def denormalize(self, z):
+    return z * self.std + self.mean
 
   def state_dict(self):
     return dict(n=self.n, mean=self.mean, m2=self.m2)
@@ -75,10 +82,7 @@ class Agent:
 
   # Training.
   def to_batch(self, seq):
-    out = {k: self._tensor(v) for k, v in seq.items()}
-    out['imu'] = self._tensor(self.norm['imu'](seq['imu']))
-    out['tof'] = self._tensor(self.norm['tof'](seq['tof']))
-    return out
+    return {k: self._tensor(self.norm[k](v) if k in self.norm else v) for k, v in seq.items()}
 
   def train(self, seq):
     """One world-model step then one actor-critic step on a replayed (B, T) batch."""

@@ -71,7 +71,7 @@ PRESETS = {
     'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,
                   free_latent=4, batch=4, seq_len=8, imag_starts=16, horizon=5, iterations=4,
                   grad_steps_per_iter=2, env_steps_per_iter=10, prefill=20, eval_every=2,
-                  checkpoint_every=1, train_time_limit=2.0, time_limit=3.0, video=True),
+                  checkpoint_every=1, train_time_limit=2.0, time_limit=3.0),
 }
 
 

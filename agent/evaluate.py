@@ -25,7 +25,7 @@ def _episode_returns(run_dir):
 
 
 @torch.no_grad()
-def open_loop_forecast(agent, steps, n_filter, horizon):
+def open_loop_forecast(agent, steps, n_filter):
   """Filter n_filter steps with the posterior, then predict open loop with the recorded actions."""
   wm, dev = agent.wm, agent.device
   t = lambda x: torch.as_tensor(np.asarray(x, np.float32), device=dev)[None]
@@ -39,12 +39,8 @@ def open_loop_forecast(agent, steps, n_filter, horizon):
     else:
       state, _ = wm.img_step(state, action, sample=False)
     f = wm.feat(state)
-    pred = {}
-    for k, dec in (('imu', wm.dec_imu), ('tof', wm.dec_tof)):
-      n = agent.norm[k]
-      std = np.sqrt(n.m2 / max(n.n - 1, 1))
-      pred[k] = dec(f)[0].cpu().numpy() * np.maximum(std, 1e-3) + n.mean
-    preds.append(pred)
+    preds.append({k: agent.norm[k].denormalize(dec(f)[0].cpu().numpy())
+                  for k, dec in (('imu', wm.dec_imu), ('tof', wm.dec_tof))})
     latents.append(state['s'][0, 0].item())
   return preds, np.array(latents)
 
@@ -86,7 +82,7 @@ def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123)
   fenv = train.AgentEnv(cfg, seed=seed + 1, time_limit=cfg.time_limit, goal_distance=1e9)
   n_filter, n_pred = 5, 3 * cfg.horizon
   _, fsteps, ftrace = train.run_episode(agent, fenv, max_agent_steps=n_filter + n_pred)
-  preds, s1 = open_loop_forecast(agent, fsteps, n_filter, n_pred)
+  preds, s1 = open_loop_forecast(agent, fsteps, n_filter)
   K = cfg.action_repeat
   actual = ftrace[1:1 + K * (len(fsteps) - 1), 4:8]
   pred = np.concatenate([np.concatenate([p['imu'].reshape(K, 2), p['tof'].reshape(K, 2)], 1)

@@ -106,8 +106,6 @@ class CrawlerBody:
     self.stiffness = float(model.tendon_stiffness[t])
     self.damping = float(model.tendon_damping[t])
     _require(self.stiffness > 0, path, 'tendon "body_spring" needs stiffness > 0')
-    self.spring_length = float(model.tendon_lengthspring[t][0])
-    self.strain_range = (tuple(model.tendon_range[t]) if model.tendon_limited[t] else None)
 
     a = _named_id(model, obj.mjOBJ_ACTUATOR, 'drive', path, 'actuator')
     _require(model.nu == 1, path, f'needs exactly one actuator ("drive"), has {model.nu}')
@@ -332,10 +330,8 @@ class Crawler(base.Task):
 
   def after_step(self, physics):
     self._steps += 1
-    (m1, m2), (x1, x2) = physics.body.mass_list, physics.positions().tolist()
-    s1 = (m1 * x1 + m2 * x2) / (m1 + m2)
-    w1 = physics.center_of_mass().item(1)
-    s2 = x2 - x1
+    s1, w1 = physics.center_of_mass().tolist()
+    s2 = physics.strain().item(0)
     u, (u1, u2) = self.u, self._u_hist
     self.success = s1 - self._s1_start >= self.goal_distance
     failed = not self.success and self._steps >= self._max_steps
