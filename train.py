@@ -174,6 +174,7 @@ class Trainer:
         os.remove(self._path('metrics.csv'))
       if init_from:
         self.agent.load_state_dict(load_checkpoint(init_from)['agent'], optimizers=False)
+    self.pretrained = bool(init_from)
     # On --resume, overrides (e.g. more iterations) become the run's config.
     with open(self._path('config.json'), 'w') as f:
       f.write(cfg.to_json())
@@ -196,7 +197,10 @@ class Trainer:
                  config=dataclasses.asdict(self.cfg))
     buf = io.BytesIO()
     torch.save(state, buf)
-    _atomic_write(os.path.join(self.logdir, CHECKPOINT), lambda f: f.write(buf.getvalue()))
+    _atomic_write(self._path(CHECKPOINT), lambda f: f.write(buf.getvalue()))
+    progress = json.dumps(dict(counters=self.counters, first_goal=self.first_goal,
+                               grad_steps_per_s=self.counters['grad_steps'] / max(self.counters['wall_s'], 1e-9)))
+    _atomic_write(self._path('progress.json'), lambda f: f.write(progress.encode()))
 
   def _restore(self, ckpt):
     self.agent.load_state_dict(ckpt['agent'])
@@ -253,7 +257,8 @@ class Trainer:
   def collect(self, n):
     c = self.counters
     for _ in range(n):
-      mode = 'random' if len(self.replay) < self.cfg.prefill else 'sample'
+      # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
+      mode = 'random' if len(self.replay) < self.cfg.prefill and not self.pretrained else 'sample'
       action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
       self.obs, r, done, success = self.env.step(action)
       self.first = False

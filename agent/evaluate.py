@@ -45,10 +45,12 @@ def open_loop_forecast(agent, steps, n_filter):
   return preds, np.array(latents)
 
 
-def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123):
-  """Writes eval.json, gait.mp4 and figures into run_dir; returns the eval summary."""
+def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123, out_dir=None):
+  """Writes eval.json, gait.mp4 and figures into out_dir (default run_dir); returns the eval summary."""
   import train  # the wiring: the agent package itself never imports the simulator
   cfg = train.load_config(run_dir)
+  out_dir = out_dir or run_dir
+  os.makedirs(out_dir, exist_ok=True)
   if xml:
     cfg.xml = os.path.abspath(xml)
   env = train.AgentEnv(cfg, seed=seed, time_limit=cfg.time_limit)
@@ -69,15 +71,15 @@ def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123)
                                   if any(r['reached_goal'] for r in results) else None),
              all_episodes=results, gait_param_names=['A0'] + [f'A{k}' for k in range(1, (env.act_dim - 2) // 2 + 1)]
              + [f'B{k}' for k in range(1, (env.act_dim - 2) // 2 + 1)] + ['omega'])
-  with open(os.path.join(run_dir, 'eval.json'), 'w') as f:
+  with open(os.path.join(out_dir, 'eval.json'), 'w') as f:
     json.dump(out, f, indent=2)
   if frames:
     from crawler_env import video
-    video.write_mp4(os.path.join(run_dir, 'gait.mp4'), frames, fps=50)
+    video.write_mp4(os.path.join(out_dir, 'gait.mp4'), frames, fps=50)
   t = trace[:, 0]
-  plots.locomotion(os.path.join(run_dir, 'locomotion.png'), t, trace[:, 1], trace[:, 2] + 0.1, trace[:, 3])
-  plots.observations(os.path.join(run_dir, 'observations.png'), t, trace[:, 4:6], trace[:, 6:8])
-  plots.returns(os.path.join(run_dir, 'returns.png'), [_episode_returns(r) for r in (runs or [run_dir])])
+  plots.locomotion(os.path.join(out_dir, 'locomotion.png'), t, trace[:, 1], trace[:, 2] + 0.1, trace[:, 3])
+  plots.observations(os.path.join(out_dir, 'observations.png'), t, trace[:, 4:6], trace[:, 6:8])
+  plots.returns(os.path.join(out_dir, 'returns.png'), [_episode_returns(r) for r in (runs or [run_dir])])
   # Open-loop forecast: filter 5 agent steps, then predict 3H steps (goal disabled so it keeps going).
   fenv = train.AgentEnv(cfg, seed=seed + 1, time_limit=cfg.time_limit, goal_distance=1e9)
   n_filter, n_pred = 5, 3 * cfg.horizon
@@ -91,7 +93,7 @@ def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123)
   com_agent = ftrace[np.arange(len(fsteps)) * K, 3]
   s1_t = np.repeat(s1, K)[:len(tt)]
   com_t = np.repeat(com_agent, K)[:len(tt)]
-  plots.forecast(os.path.join(run_dir, 'forecast.png'), tt, actual, pred, s1_t, com_t,
+  plots.forecast(os.path.join(out_dir, 'forecast.png'), tt, actual, pred, s1_t, com_t,
                  t0=n_filter * env.dt, horizon_t=cfg.horizon * env.dt,
                  names=['IMU base', 'IMU head', 'TOF base', 'TOF head'])
   return out
@@ -102,10 +104,11 @@ def main(argv=None):
   p.add_argument('run_dirs', nargs='+')
   p.add_argument('--xml', help='evaluate on another body')
   p.add_argument('--episodes', type=int, default=1)
+  p.add_argument('--out', help='write the results here instead of into the run directory')
   a = p.parse_args(argv)
   import train
   try:
-    out = evaluate_run(a.run_dirs[0], xml=a.xml, episodes=a.episodes, runs=a.run_dirs)
+    out = evaluate_run(a.run_dirs[0], xml=a.xml, episodes=a.episodes, runs=a.run_dirs, out_dir=a.out)
   except (train.RunError, ValueError) as e:
     raise SystemExit(f'error: {e}') from None
   print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return',

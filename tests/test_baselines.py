@@ -1,0 +1,62 @@
+"""Oracle search, the sweep runner and compare.py's quick mode."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import crawler_env
+from baselines import oracle
+from baselines.sweep import Trial, python, run_trials
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_oracle_rollout_matches_the_env_and_search_beats_the_start():
+  env = crawler_env.load(sensor_noise=False, time_limit=5.0)
+  r = oracle.rollout(env, np.array([0, 1, 0, 0, 0, 20.0]))
+  assert r['reached_goal'] and r['time_to_goal_s'] == pytest.approx(1.47, abs=0.011)
+  low, high = env.action_spec().minimum, env.action_spec().maximum
+  start = oracle.rollout(env, oracle.gait_from_unit(np.zeros(6), low, high))['episode_return']
+  out = oracle.search(evals=36, seed=0)
+  assert out['episode_return'] > start and out['reached_goal']
+  assert np.all(np.array(out['gait_params_first']) >= low) and np.all(np.array(out['gait_params_first']) <= high)
+
+
+def _trials(tmp_path):
+  ok = Trial('ok', str(tmp_path / 'ok'), python('-c', f"import json; json.dump({{'x': 1}}, open({str(tmp_path / 'ok' / 'eval.json')!r}, 'w'))"))
+  bad = Trial('bad', str(tmp_path / 'bad'), python('-c', 'raise SystemExit("boom")'))
+  done_dir = tmp_path / 'done'
+  done_dir.mkdir(exist_ok=True)
+  (done_dir / 'eval.json').write_text('{}')
+  done = Trial('done', str(done_dir), python('-c', 'raise SystemExit(3)'))
+  return [bad, ok, done]
+
+
+@pytest.mark.parametrize('engine', ['serial', 'ray'])
+def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engine):
+  out = {name: (status, detail) for name, status, detail in
+         run_trials(_trials(tmp_path), engine=engine, cpus_per_trial=1, cwd=ROOT)}
+  assert out['bad'][0] == 'failed' and 'boom' in out['bad'][1]
+  assert out['ok'][0] == 'ok' and json.load(open(tmp_path / 'ok' / 'eval.json')) == {'x': 1}
+  assert out['done'][0] == 'skipped'
+  again = {name: status for name, status, _ in run_trials(_trials(tmp_path)[1:2], engine='serial', cwd=ROOT)}
+  assert again == {'ok': 'skipped'}
+
+
+def test_compare_quick_writes_the_table(tmp_path):
+  out_md = tmp_path / 'table.md'
+  r = subprocess.run([sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'serial',
+                      '--root', str(tmp_path / 'runs'), '--out', str(out_md)], cwd=ROOT, capture_output=True,
+                     text=True, timeout=600)
+  assert r.returncode == 0, r.stderr[-2000:]
+  text = out_md.read_text()
+  for method in ('oracle', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo'):
+    assert f'| {method} |' in text, method
+  assert 'failed' not in r.stdout, r.stdout
+  assert os.path.isfile(tmp_path / 'figures' / 'compare' / 'returns_env_steps.png')
+  oracle_row = next(l for l in text.splitlines() if l.startswith('| oracle | default'))
+  assert '| 1.00 |' in oracle_row   # ratio of the oracle to itself
