@@ -15,7 +15,7 @@ class Config:
   free_latent: int = 12         # latent dims beside (s1, w1, s2, w2): gait phase and what physics misses
   free_bits: float = 2.0        # I, nats
   beta_dyn: float = 0.5         # beta1 on the dynamics term (trains the prior)
-  beta_rep: float = 0.1         # beta1' on the representation term (trains the posterior)
+  beta_rep: float = 0.5         # beta1 on the representation term too, as in the paper
   beta_pred: float = 1.0        # beta2 on reconstruction + reward + continuation NLL
   model_lr: float = 1e-4
   min_std: float = 0.05
@@ -65,7 +65,7 @@ PRESETS = {
     'paper': {},
     # Sized for a 2-core CPU: reaches the goal in minutes (docs/results.md).
     'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60,
-                grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=6e-4,
+                grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=3e-4,
                 actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300, eval_every=5, checkpoint_every=5),
     # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
     'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,

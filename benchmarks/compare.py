@@ -14,13 +14,12 @@ import sys
 
 import numpy as np
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, ROOT)
+import crawler_env
+from agent import plots
+from agent.config import make_config
+from baselines.sweep import Trial, python, run_trials
 
-import crawler_env  # noqa: E402
-from agent import plots  # noqa: E402
-from agent.config import make_config  # noqa: E402
-from baselines.sweep import Trial, python, run_trials  # noqa: E402
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def bodies(quick):
@@ -58,8 +57,10 @@ def plan(a):
         run = d('zeroshot', body, f'seed{s}')
         p2.append(Trial(f'zeroshot/{body}/{s}', run, python('-m', 'agent.evaluate', src, '--xml', xml, '--out', run)))
         run = d('adapt', body, f'seed{s}')
+        # An initialised agent needs only a replay long enough for one batch before it trains.
         p2.append(Trial(f'adapt/{body}/{s}', run, python('train.py', '--logdir', run, '--seed', str(s), '--xml', xml,
-                                                         '--init-from', src, *agent_args)))
+                                                         '--init-from', src, *agent_args,
+                                                         f'prefill={cfg.seq_len + 1}')))
   return p1, p2, budget
 
 
