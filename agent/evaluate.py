@@ -14,6 +14,8 @@ import torch
 
 from agent import plots
 
+FORECAST_DISTANCE = 1.5   # m of centre-of-mass travel
+
 
 def _episode_returns(run_dir):
   path = os.path.join(run_dir, 'episodes.csv')
@@ -80,8 +82,9 @@ def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123,
   plots.locomotion(os.path.join(out_dir, 'locomotion.png'), t, trace[:, 1], trace[:, 2] + 0.1, trace[:, 3])
   plots.observations(os.path.join(out_dir, 'observations.png'), t, trace[:, 4:6], trace[:, 6:8])
   plots.returns(os.path.join(out_dir, 'returns.png'), [_episode_returns(r) for r in (runs or [run_dir])])
-  # Open-loop forecast: filter 5 agent steps, then predict 3H steps (goal disabled so it keeps going).
-  fenv = train.AgentEnv(cfg, seed=seed + 1, time_limit=cfg.time_limit, goal_distance=1e9)
+  # Open-loop forecast: filter 5 agent steps, then predict up to 3H steps. The goal is moved to 1.5 m
+  # so the rollout goes on past 0.5 m but ends before the TOF wall (2 m), where the rays would see nothing.
+  fenv = train.AgentEnv(cfg, seed=seed + 1, time_limit=cfg.time_limit, goal_distance=FORECAST_DISTANCE)
   n_filter, n_pred = 5, 3 * cfg.horizon
   _, fsteps, ftrace = train.run_episode(agent, fenv, max_agent_steps=n_filter + n_pred)
   preds, s1 = open_loop_forecast(agent, fsteps, n_filter)
