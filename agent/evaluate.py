@@ -93,7 +93,8 @@ def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123,
   pred = np.concatenate([np.concatenate([p['imu'].reshape(K, 2), p['tof'].reshape(K, 2)], 1)
                          for p in preds[1:]])[:len(actual)]
   tt = ftrace[1:1 + len(actual), 0]
-  com_agent = ftrace[np.arange(len(fsteps)) * K, 3]
+  # The last agent step may be cut short when the rollout ends inside it.
+  com_agent = ftrace[np.minimum(np.arange(len(fsteps)) * K, len(ftrace) - 1), 3]
   s1_t = np.repeat(s1, K)[:len(tt)]
   com_t = np.repeat(com_agent, K)[:len(tt)]
   plots.forecast(os.path.join(out_dir, 'forecast.png'), tt, actual, pred, s1_t, com_t,
