@@ -26,6 +26,11 @@ def _episode_returns(run_dir):
   return np.arange(1, len(rows) + 1), np.array([float(r['return']) for r in rows])
 
 
+def step_rows(n_steps, k, n_trace):
+  """Control-step rows where each agent step starts; the last step may be cut short by the episode end."""
+  return np.minimum(np.arange(n_steps) * k, n_trace - 1)
+
+
 @torch.no_grad()
 def open_loop_forecast(agent, steps, n_filter):
   """Filter n_filter steps with the posterior, then predict open loop with the recorded actions."""
@@ -93,8 +98,7 @@ def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123,
   pred = np.concatenate([np.concatenate([p['imu'].reshape(K, 2), p['tof'].reshape(K, 2)], 1)
                          for p in preds[1:]])[:len(actual)]
   tt = ftrace[1:1 + len(actual), 0]
-  # The last agent step may be cut short when the rollout ends inside it.
-  com_agent = ftrace[np.minimum(np.arange(len(fsteps)) * K, len(ftrace) - 1), 3]
+  com_agent = ftrace[step_rows(len(fsteps), K, len(ftrace)), 3]
   s1_t = np.repeat(s1, K)[:len(tt)]
   com_t = np.repeat(com_agent, K)[:len(tt)]
   plots.forecast(os.path.join(out_dir, 'forecast.png'), tt, actual, pred, s1_t, com_t,

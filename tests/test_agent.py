@@ -156,3 +156,9 @@ def test_one_agent_train_step_reduces_nothing_to_nan():
     assert np.isfinite(m[k]), k
   action, carry = agent.policy(dict(imu=np.zeros(IMU), tof=np.zeros(TOF)), agent.initial(), True)
   assert action.shape == (ACT,) and np.abs(action).max() <= 1
+
+
+def test_forecast_rows_survive_an_episode_ending_inside_an_agent_step():
+  from agent.evaluate import step_rows
+  np.testing.assert_array_equal(step_rows(4, 10, 41), [0, 10, 20, 30])
+  np.testing.assert_array_equal(step_rows(5, 10, 35), [0, 10, 20, 30, 34])
