@@ -78,8 +78,6 @@ def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123,
                                   if any(r['reached_goal'] for r in results) else None),
              all_episodes=results, gait_param_names=['A0'] + [f'A{k}' for k in range(1, (env.act_dim - 2) // 2 + 1)]
              + [f'B{k}' for k in range(1, (env.act_dim - 2) // 2 + 1)] + ['omega'])
-  with open(os.path.join(out_dir, 'eval.json'), 'w') as f:
-    json.dump(out, f, indent=2)
   if frames:
     from crawler_env import video
     video.write_mp4(os.path.join(out_dir, 'gait.mp4'), frames, fps=50)
@@ -104,6 +102,9 @@ def evaluate_run(run_dir, agent=None, xml=None, episodes=1, runs=None, seed=123,
   plots.forecast(os.path.join(out_dir, 'forecast.png'), tt, actual, pred, s1_t, com_t,
                  t0=n_filter * env.dt, horizon_t=cfg.horizon * env.dt,
                  names=['IMU base', 'IMU head', 'TOF base', 'TOF head'])
+  # Written last: a sweep treats a directory with eval.json as finished.
+  with open(os.path.join(out_dir, 'eval.json'), 'w') as f:
+    json.dump(out, f, indent=2)
   return out
 
 

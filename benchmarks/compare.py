@@ -108,6 +108,7 @@ def table(root, quick):
       gps = _median([p.get('grad_steps_per_s') for _, p, _ in runs])
       rows.append(dict(method=m, body=body, ttg=ttg, ratio=(ttg / o if ttg and o else None),
                        speed=_median([ev['mean_speed_mps'] for ev, _, _ in runs]),
+                       ret=_median([ev['episode_return'] for ev, _, _ in runs]),
                        steps=_median([f['env_steps'] for f in first if f]),
                        wall=_median([f['wall_s'] for f in first if f]), gps=gps,
                        seeds=f"{sum(ev['reached_goal'] for ev, _, _ in runs)}/{len(runs)}"))
@@ -115,11 +116,11 @@ def table(root, quick):
 
 
 def write(rows, out_md, figdir, root, budget, argv):
-  lines = ['| method | body | time to goal (s) | / oracle | mean speed (m/s) | env steps to first goal eval | '
-           'wall-clock to it (s) | grad steps / s | seeds reaching goal |', '|' + '---|' * 9]
+  lines = ['| method | body | time to goal (s) | / oracle | mean speed (m/s) | return | env steps to first goal eval | '
+           'wall-clock to it (s) | grad steps / s | seeds reaching goal |', '|' + '---|' * 10]
   for r in rows:
     lines.append(f"| {r['method']} | {r['body']} | {_fmt(r['ttg'])} | {_fmt(r['ratio'])} | {_fmt(r['speed'], 3)} | "
-                 f"{_fmt(r['steps'], 0)} | {_fmt(r['wall'], 0)} | {_fmt(r['gps'])} | {r['seeds']} |")
+                 f"{_fmt(r['ret'])} | {_fmt(r['steps'], 0)} | {_fmt(r['wall'], 0)} | {_fmt(r['gps'])} | {r['seeds']} |")
   text = '\n'.join(lines)
   with open(out_md, 'w') as f:
     f.write('# Comparison table\n\nMade by `python benchmarks/compare.py ' + ' '.join(argv) + '` on one machine in one '
