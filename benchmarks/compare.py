@@ -10,6 +10,7 @@ import argparse
 import csv
 import json
 import os
+import shutil
 import sys
 
 import numpy as np
@@ -128,6 +129,13 @@ def write(rows, out_md, figdir, root, budget, argv):
             'Medians over seeds; time to goal and speed from each trial\'s final deterministic evaluation; '
             '"first goal eval" from its evaluations during training (oracle: none, it is a search).\n\n'
             + text + '\n\nFigures: `' + os.path.relpath(figdir, os.path.dirname(out_md)) + '/`.\n')
+  # The paper's locomotion figure for the median default-body run's learned gait.
+  agent_runs = [r for r in collect(root, 'agent', 'default') if r[0]['reached_goal']]
+  if agent_runs:
+    agent_runs.sort(key=lambda r: r[0]['time_to_goal_s'])
+    src = os.path.join(agent_runs[len(agent_runs) // 2][2], 'locomotion.png')
+    if os.path.isfile(src):
+      shutil.copy(src, os.path.join(figdir, 'locomotion_median_run.png'))
   # Training return across seeds (the paper's figure), against env steps and against wall-clock.
   for body in ('default',):
     runs = []
