@@ -2,17 +2,14 @@
 
   python train.py --logdir runs/crawl [--preset cpu] [--xml FILE] [--seed N] [field=value ...]
   python train.py --resume runs/crawl
-Writes config.json, metrics.csv, episodes.csv, TensorBoard scalars, checkpoint.pt and, at the end,
-eval.json, gait.mp4 and the paper's figures (see agent/evaluate.py).
+Writes config.json, metrics.csv, episodes.csv, TensorBoard scalars, checkpoint.pt (and the previous
+one, checkpoint.prev.pt) and, at the end, eval.json, gait.mp4 and the paper's figures (evaluate.py).
 """
 
 import argparse
-import csv
 import dataclasses
-import io
 import json
 import os
-import pickle
 import random
 import sys
 import time
@@ -21,73 +18,86 @@ import numpy as np
 import torch
 
 import crawler_env
+from agent import run_dir
 from agent.agent import Agent
-from agent.config import Config, apply_overrides, make_config
+from agent.config import LearnerConfig, RunConfig, apply_overrides, field_owner
 from agent.replay import Replay
+from agent.run_dir import RunError
+from baselines import oracle
+from crawler_env.agent_view import NEAR_ORACLE, AgentView, WorldConfig, oracle_ratio, summary
 
-CHECKPOINT = 'checkpoint.pt'
-EPISODE_FIELDS = ['env_steps', 'wall_s', 'return', 'length_s', 'success']
+@dataclasses.dataclass
+class Config:
+  """world (crawler_env), learner and run (agent): one `field=value` namespace across the three."""
+  world: WorldConfig = dataclasses.field(default_factory=WorldConfig)
+  learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
+  run: RunConfig = dataclasses.field(default_factory=RunConfig)
 
+  def parts(self):
+    return (self.world, self.learner, self.run)
 
-class RunError(RuntimeError):
-  """A run directory or checkpoint that cannot be used."""
+  def to_dict(self):
+    return dataclasses.asdict(self)
 
-
-class AgentEnv:
-  """The crawler as the agent sees it: a gait held for K control steps, K stacked sensor readings."""
-
-  def __init__(self, cfg, seed, sensor_noise=True, process_noise=0.0, time_limit=None, record=True,
-               **task_kwargs):
-    self.env = crawler_env.load(cfg.xml or None, sensor_noise=sensor_noise, process_noise=process_noise,
-                                time_limit=time_limit or cfg.time_limit, seed=seed, **task_kwargs)
-    spec = self.env.action_spec()
-    self.low, self.high = spec.minimum, spec.maximum
-    self.K = cfg.action_repeat
-    self.dt = self.K * self.env.control_timestep()
-    self.act_dim = spec.shape[0]
-    self.record, self.render_every = record, 0
-    self.frames, self.trace = [], []
-
-  def gait(self, action):
-    """[-1, 1]^d -> the env's gait bounds."""
-    return self.low + (np.clip(action, -1, 1) + 1) / 2 * (self.high - self.low)
-
-  def _record(self, ts):
-    if not self.record:
-      return
-    ph = self.env.physics
-    x = ph.positions()
-    self.trace.append(np.concatenate([[ph.data.time], x, ph.center_of_mass()[:1], ts.observation['imu'],
-                                      ts.observation['tof'], [self.env.task.u]]))
-    if self.render_every and len(self.trace) % self.render_every == 1 and len(self.frames) < 500:
-      self.frames.append(ph.render(360, 480, camera_id='track'))
-
-  def _stack(self, readings):
-    readings = readings + [readings[-1]] * (self.K - len(readings))
-    return dict(imu=np.concatenate([r.observation['imu'] for r in readings]),
-                tof=np.concatenate([r.observation['tof'] for r in readings]))
-
-  def reset(self):
-    self.frames, self.trace = [], []
-    ts = self.env.reset()
-    self._record(ts)
-    return self._stack([ts] * self.K)
-
-  def step(self, action):
-    params = self.gait(action)
-    readings, reward = [], 0.0
-    for _ in range(self.K):
-      ts = self.env.step(params)
-      self._record(ts)
-      reward += ts.reward
-      readings.append(ts)
-      if ts.last():
-        break
-    return self._stack(readings), reward, ts.last(), self.env.task.success
+  @classmethod
+  def from_dict(cls, d, source='config'):
+    """From config.json's nested layout; unknown or missing parts and fields are a RunError."""
+    parts = dict(world=WorldConfig, learner=LearnerConfig, run=RunConfig)
+    if not isinstance(d, dict) or set(d) != set(parts):
+      raise RunError(f'{source}: expected the parts {sorted(parts)}, got {sorted(d) if isinstance(d, dict) else d!r}')
+    try:
+      return cls(**{k: parts[k](**v) for k, v in d.items()})
+    except TypeError as e:
+      raise RunError(f'{source}: {e}') from None
 
 
-def make_agent(cfg, env):
-  return Agent(cfg, imu_dim=2 * env.K, tof_dim=2 * env.K, act_dim=env.act_dim, dt=env.dt)
+PRESETS = {
+    'paper': {},
+    # Sized for a 2-core CPU (docs/results.md).
+    'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60,
+                grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=3e-4,
+                actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300, eval_every=5, checkpoint_every=5),
+    # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
+    'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,
+                  free_latent=4, batch=4, seq_len=8, imag_starts=16, horizon=5, iterations=4,
+                  grad_steps_per_iter=2, env_steps_per_iter=10, prefill=20, eval_every=2,
+                  checkpoint_every=1, train_time_limit=2.0, time_limit=3.0, oracle_evals=24),
+}
+
+
+def make_config(preset='paper', overrides=None):
+  """Config for a preset with `field=value` overrides."""
+  if preset not in PRESETS:
+    raise ValueError(f'unknown preset {preset!r}; choose from {sorted(PRESETS)}')
+  cfg = Config()
+  apply_overrides(cfg.parts(), [f'{k}={v}' for k, v in PRESETS[preset].items()])
+  apply_overrides(cfg.parts(), overrides)
+  return cfg
+
+
+def load_config(logdir):
+  return Config.from_dict(run_dir.read_config(logdir), os.path.join(logdir, run_dir.CONFIG))
+
+
+def make_agent(cfg, view):
+  return Agent(cfg.learner, imu_dim=view.obs_dims['imu'], tof_dim=view.obs_dims['tof'], act_dim=view.act_dim,
+               dt=view.dt, device=cfg.run.device)
+
+
+def load_weights(agent, logdir):
+  """Loads the agent weights of the run in logdir (RunError if they do not fit this agent)."""
+  ckpt = run_dir.load_checkpoint(logdir)
+  try:
+    agent.load_state_dict(ckpt['agent'], optimizers=False)
+  except (KeyError, RuntimeError, ValueError, TypeError) as e:
+    raise RunError(f'checkpoint in {logdir} does not fit this agent: {type(e).__name__}: '
+                   f'{str(e).splitlines()[0] if str(e) else ""}') from None
+  return agent
+
+
+def speed_oracle(cfg):
+  """The body's speed-oracle time to goal (cached), or None when disabled."""
+  return oracle.reference(cfg.world.xml or None, cfg.run.oracle_evals)['time_to_goal_s'] if cfg.run.oracle_evals else None
 
 
 def seed_all(seed):
@@ -96,56 +106,30 @@ def seed_all(seed):
   torch.manual_seed(seed)
 
 
-def run_episode(agent, env, mode='mode', max_agent_steps=None):
-  """One episode with the agent; returns the summary and the per-agent-step data."""
-  obs, carry, first = env.reset(), agent.initial(), True
-  ret, gaits, steps, done, success = 0.0, [], [dict(obs=obs, prev_action=np.zeros(env.act_dim))], False, False
+def run_episode(agent, view, mode='mode', max_agent_steps=None, oracle_s=None):
+  """One episode with the agent; returns the eval summary, the per-agent-step data and the trace."""
+  obs, carry, first = view.reset(), agent.initial(), True
+  ret, gaits, steps, done, success = 0.0, [], [dict(obs=obs, prev_action=np.zeros(view.act_dim))], False, False
   while not done and (max_agent_steps is None or len(gaits) < max_agent_steps):
     action, carry = agent.policy(obs, carry, first, mode)
-    obs, r, done, success = env.step(action)
+    obs, r, done, success = view.step(action)
     ret += r
-    gaits.append(env.gait(action))
+    gaits.append(view.gait(action))
     steps.append(dict(obs=obs, prev_action=action))
     first = False
-  trace = np.array(env.trace)
-  t_end = trace[-1, 0]
-  return dict(reached_goal=bool(success), time_to_goal_s=float(t_end) if success else None,
-              mean_speed_mps=float(trace[-1, 3] / t_end), episode_return=float(ret),
-              episode_time_s=float(t_end), gait_params_first=gaits[0].tolist(),
-              gait_params_mean=np.mean(gaits, 0).tolist()), steps, trace
+  trace = view.trace()
+  return summary(trace, ret, success, gaits, oracle_s), steps, trace
 
 
-def _atomic_write(path, write):
-  tmp = path + '.tmp'
-  with open(tmp, 'wb') as f:
-    write(f)
-    f.flush()
-    os.fsync(f.fileno())
-  os.replace(tmp, path)
+def _np_state(state):
+  """numpy's legacy RNG state with its key as a list, so a weights-only checkpoint can hold it."""
+  name, key, pos, has_gauss, cached = state
+  return [name, np.asarray(key).tolist(), int(pos), int(has_gauss), float(cached)]
 
 
-def load_checkpoint(logdir):
-  path = os.path.join(logdir, CHECKPOINT)
-  if not os.path.isfile(path):
-    raise RunError(f'no checkpoint in {logdir} (expected {path})')
-  try:
-    ckpt = torch.load(path, map_location='cpu', weights_only=False)
-  except (pickle.UnpicklingError, EOFError, RuntimeError, ValueError) as e:
-    raise RunError(f'checkpoint {path} is corrupt or truncated: {e}') from None
-  if not isinstance(ckpt, dict) or not {'agent', 'counters'} <= set(ckpt):
-    raise RunError(f'checkpoint {path} is not a crawler agent checkpoint')
-  return ckpt
-
-
-def load_config(logdir):
-  path = os.path.join(logdir, 'config.json')
-  if not os.path.isfile(path):
-    raise RunError(f'{logdir} is not a run directory (no config.json)')
-  try:
-    with open(path) as f:
-      return Config(**json.load(f))
-  except (json.JSONDecodeError, TypeError) as e:
-    raise RunError(f'{path} is not a valid run config: {e}') from None
+def _set_np_state(rs, state):
+  name, key, pos, has_gauss, cached = state
+  rs.set_state((name, np.asarray(key, dtype=np.uint32), int(pos), int(has_gauss), float(cached)))
 
 
 class Trainer:
@@ -153,95 +137,74 @@ class Trainer:
 
   def __init__(self, cfg, logdir, resume=False, init_from=None):
     self.cfg, self.logdir = cfg, logdir
+    w, run = cfg.world, cfg.run
     os.makedirs(logdir, exist_ok=True)
-    if cfg.threads:
-      torch.set_num_threads(cfg.threads)
-    seed_all(cfg.seed)
-    self.env = AgentEnv(cfg, seed=cfg.seed, process_noise=cfg.process_noise, time_limit=cfg.train_time_limit,
-                        record=False)
-    self.agent = make_agent(cfg, self.env)
-    dims = dict(imu=2 * self.env.K, tof=2 * self.env.K, prev_action=self.env.act_dim)
-    self.replay = Replay(cfg.replay_capacity, dims)
-    self.rng = np.random.default_rng(cfg.seed)
+    if run.threads:
+      torch.set_num_threads(run.threads)
+    seed_all(run.seed)
+    self.view = AgentView(w, seed=run.seed, train=True, record=False)
+    self.agent = make_agent(cfg, self.view)
+    self.replay = Replay(cfg.learner.replay_capacity, dict(self.view.obs_dims, prev_action=self.view.act_dim))
+    self.rng = np.random.default_rng(run.seed)
     self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
     self.episodes = []   # (env_steps, wall_s, return, length_s, success)
     self.first_goal = None
-    self._metric_fields = None
+    self.first_near_oracle = None   # first evaluation within NEAR_ORACLE x the speed oracle's time
+    self.last_eval = dict(time_to_goal=None, oracle_ratio=None)
+    self.oracle_s = speed_oracle(cfg)
+    self.metrics = run_dir.MetricsLog(logdir)
     if resume:
-      self._restore(load_checkpoint(logdir))
+      self._restore(run_dir.load_checkpoint(logdir))
     else:
-      if os.path.exists(self._path('metrics.csv')):
-        os.remove(self._path('metrics.csv'))
+      self.metrics.reset()
       if init_from:
-        self.agent.load_state_dict(load_checkpoint(init_from)['agent'], optimizers=False)
+        load_weights(self.agent, init_from)
     self.pretrained = bool(init_from)
     # On --resume, overrides (e.g. more iterations) become the run's config.
-    with open(self._path('config.json'), 'w') as f:
-      f.write(cfg.to_json())
-    self._write_csv(self._path('episodes.csv'), EPISODE_FIELDS,
-                    [dict(zip(EPISODE_FIELDS, e)) for e in self.episodes])
+    run_dir.write_config(logdir, cfg.to_dict())
+    run_dir.write_episodes(logdir, self.episodes)
     from torch.utils.tensorboard import SummaryWriter
-    self.tb = SummaryWriter(self._path('tb'), purge_step=self.counters['env_steps'] or None)
-
-  def _path(self, name):
-    return os.path.join(self.logdir, name)
+    self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
 
   # Checkpoints.
   def _rng_states(self):
-    return dict(python=random.getstate(), numpy=np.random.get_state(), torch=torch.get_rng_state(),
-                replay=self.rng.bit_generator.state, env=self.env.env.task.random.get_state())
+    return dict(python=list(random.getstate()), numpy=_np_state(np.random.get_state()), torch=torch.get_rng_state(),
+                replay=self.rng.bit_generator.state, env=_np_state(self.view.env.task.random.get_state()))
 
   def save(self):
     state = dict(agent=self.agent.state_dict(), replay=self.replay.state_dict(), counters=self.counters,
-                 episodes=self.episodes, first_goal=self.first_goal, rng=self._rng_states(),
-                 config=dataclasses.asdict(self.cfg))
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    _atomic_write(self._path(CHECKPOINT), lambda f: f.write(buf.getvalue()))
-    progress = json.dumps(dict(counters=self.counters, first_goal=self.first_goal,
-                               grad_steps_per_s=self.counters['grad_steps'] / max(self.counters['wall_s'], 1e-9)))
-    _atomic_write(self._path('progress.json'), lambda f: f.write(progress.encode()))
+                 episodes=[list(e) for e in self.episodes], first_goal=self.first_goal,
+                 first_near_oracle=self.first_near_oracle, last_eval=self.last_eval, rng=self._rng_states(),
+                 config=self.cfg.to_dict())
+    run_dir.save_checkpoint(self.logdir, state)
+    c = self.counters
+    run_dir.write_json(self.logdir, run_dir.PROGRESS, dict(
+        counters=c, first_goal=self.first_goal, first_near_oracle=self.first_near_oracle,
+        oracle_time_to_goal_s=self.oracle_s, grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9)))
 
   def _restore(self, ckpt):
-    self.agent.load_state_dict(ckpt['agent'])
-    self.replay.load_state_dict(ckpt['replay'])
-    self.counters, self.episodes, self.first_goal = ckpt['counters'], ckpt['episodes'], ckpt['first_goal']
-    r = ckpt['rng']
-    random.setstate(r['python'])
-    np.random.set_state(r['numpy'])
-    torch.set_rng_state(r['torch'])
-    self.rng.bit_generator.state = r['replay']
-    self.env.env.task.random.set_state(r['env'])
-    # Drop metric rows written after the checkpoint so no step is repeated.
-    path = self._path('metrics.csv')
-    if os.path.exists(path):
-      with open(path) as f:
-        reader = csv.DictReader(f)
-        rows = [r for r in reader if int(r['iteration']) <= self.counters['iteration']]
-        self._metric_fields = reader.fieldnames
-      self._write_csv(path, self._metric_fields, rows)
-
-  @staticmethod
-  def _write_csv(path, fields, rows):
-    def write(f):
-      s = io.StringIO()
-      w = csv.DictWriter(s, fieldnames=fields)
-      w.writeheader()
-      w.writerows(rows)
-      f.write(s.getvalue().encode())
-    _atomic_write(path, write)
+    try:
+      self.agent.load_state_dict(ckpt['agent'])
+      self.replay.load_state_dict(ckpt['replay'])
+      self.counters, self.first_goal = ckpt['counters'], ckpt['first_goal']
+      self.episodes = [tuple(e) for e in ckpt['episodes']]
+      self.first_near_oracle, self.last_eval = ckpt['first_near_oracle'], ckpt['last_eval']
+      r = ckpt['rng']
+      py = r['python']
+      random.setstate((py[0], tuple(py[1]), py[2]))
+      _set_np_state(np.random, r['numpy'])
+      torch.set_rng_state(r['torch'])
+      self.rng.bit_generator.state = r['replay']
+      _set_np_state(self.view.env.task.random, r['env'])
+    except (KeyError, RuntimeError, ValueError, TypeError) as e:
+      raise RunError(f'checkpoint in {self.logdir} does not fit this version or config: '
+                     f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}') from None
+    self.metrics.truncate(self.counters['iteration'])
 
   def _log(self, row):
-    new = self._metric_fields is None
-    if new:
-      self._metric_fields = list(row)
-    with open(self._path('metrics.csv'), 'a', newline='') as f:
-      w = csv.DictWriter(f, fieldnames=self._metric_fields, extrasaction='ignore')
-      if new:
-        w.writeheader()
-      w.writerow(row)
+    self.metrics.append(row)
     for k, v in row.items():
-      if k not in ('step', 'iteration') and v is not None and np.isfinite(v):
+      if k not in ('step', 'iteration') and v is not None and np.isfinite(v):   # None: empty cell
         self.tb.add_scalar(k, v, row['step'])
 
   # Data collection.
@@ -251,47 +214,46 @@ class Trainer:
                          is_first=float(first), is_terminal=float(terminal)))
 
   def _start_episode(self):
-    self.obs, self.carry, self.first, self.ep_ret = self.env.reset(), self.agent.initial(), True, 0.0
-    self._add(self.obs, np.zeros(self.env.act_dim), 0.0, True, False)
+    self.obs, self.carry, self.first, self.ep_ret = self.view.reset(), self.agent.initial(), True, 0.0
+    self._add(self.obs, np.zeros(self.view.act_dim), 0.0, True, False)
 
   def collect(self, n):
     c = self.counters
     for _ in range(n):
       # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
-      mode = 'random' if len(self.replay) < self.cfg.prefill and not self.pretrained else 'sample'
+      mode = 'random' if len(self.replay) < self.cfg.run.prefill and not self.pretrained else 'sample'
       action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
-      self.obs, r, done, success = self.env.step(action)
+      self.obs, r, done, success = self.view.step(action)
       self.first = False
       self.ep_ret += r
       c['agent_steps'] += 1
-      c['env_steps'] = c['agent_steps'] * self.env.K
+      c['env_steps'] = c['agent_steps'] * self.view.K
       self._add(self.obs, action, r, False, success)
       if done:
         c['episodes'] += 1
         self.episodes.append((c['env_steps'], c['wall_s'] + time.time() - self._t0, self.ep_ret,
-                              self.env.env.physics.data.time, bool(success)))
-        with open(self._path('episodes.csv'), 'a', newline='') as f:
-          csv.writer(f).writerow(self.episodes[-1])
+                              self.view.physics.data.time, bool(success)))
+        run_dir.append_episode(self.logdir, self.episodes[-1])
         self._start_episode()
 
   def evaluate(self, episodes=None):
-    env = AgentEnv(self.cfg, seed=10_000 + self.counters['iteration'], time_limit=self.cfg.time_limit)
-    results = [run_episode(self.agent, env)[0] for _ in range(episodes or self.cfg.eval_episodes)]
-    return results
+    view = AgentView(self.cfg.world, seed=10_000 + self.counters['iteration'])
+    return [run_episode(self.agent, view, oracle_s=self.oracle_s)[0]
+            for _ in range(episodes or self.cfg.run.eval_episodes)]
 
   def run(self):
     from tqdm import tqdm
-    cfg, c = self.cfg, self.counters
+    run, learner, c = self.cfg.run, self.cfg.learner, self.counters
     self._t0 = time.time()
     wall0 = c['wall_s']
     self._start_episode()
-    bar = tqdm(total=cfg.iterations, initial=c['iteration'], desc='train', dynamic_ncols=True,
+    bar = tqdm(total=run.iterations, initial=c['iteration'], desc='train', dynamic_ncols=True,
                file=sys.stderr, mininterval=1.0)
-    while c['iteration'] < cfg.iterations:
-      self.collect(max(cfg.prefill - len(self.replay), 0) + cfg.env_steps_per_iter)
-      ms = [self.agent.train(self.replay.sample(cfg.batch, cfg.seq_len, self.rng))
-            for _ in range(cfg.grad_steps_per_iter)]
-      c['grad_steps'] += cfg.grad_steps_per_iter
+    while c['iteration'] < run.iterations:
+      self.collect(max(run.prefill - len(self.replay), 0) + run.env_steps_per_iter)
+      ms = [self.agent.train(self.replay.sample(learner.batch, learner.seq_len, self.rng))
+            for _ in range(run.grad_steps_per_iter)]
+      c['grad_steps'] += run.grad_steps_per_iter
       c['iteration'] += 1
       c['wall_s'] = wall0 + time.time() - self._t0
       row = dict(step=c['env_steps'], iteration=c['iteration'], grad_steps=c['grad_steps'],
@@ -300,24 +262,37 @@ class Trainer:
       recent = self.episodes[-20:]
       row['train_return'] = float(np.mean([e[2] for e in recent])) if recent else float('nan')
       row['train_success'] = float(np.mean([e[4] for e in recent])) if recent else float('nan')
-      row.update(eval_return=float('nan'), eval_success=float('nan'), eval_time_to_goal=float('nan'))
-      if c['iteration'] % cfg.eval_every == 0 or c['iteration'] == cfg.iterations:
-        ev = self.evaluate()
-        row['eval_return'] = float(np.mean([e['episode_return'] for e in ev]))
-        row['eval_success'] = float(np.mean([e['reached_goal'] for e in ev]))
-        times = [e['time_to_goal_s'] for e in ev if e['reached_goal']]
-        row['eval_time_to_goal'] = float(np.mean(times)) if times else float('nan')
-        if times and self.first_goal is None:
-          self.first_goal = dict(env_steps=c['env_steps'], grad_steps=c['grad_steps'], wall_s=c['wall_s'],
-                                 iteration=c['iteration'], time_to_goal_s=row['eval_time_to_goal'])
+      row.update(eval_return=None, eval_success=None, eval_time_to_goal=None, eval_oracle_ratio=None)
+      if c['iteration'] % run.eval_every == 0 or c['iteration'] == run.iterations:
+        self._evaluation(row)
       self._log(row)
       bar.update(1)
+      le = self.last_eval
       bar.set_postfix(ret=f"{row['train_return']:.2f}", eps=c['episodes'], model=f"{row['model_loss']:.2f}",
-                      ttg=f"{row.get('eval_time_to_goal', float('nan')):.2f}", refresh=False)
-      if c['iteration'] % cfg.checkpoint_every == 0 or c['iteration'] == cfg.iterations:
+                      ttg='fail' if le['time_to_goal'] is None else f"{le['time_to_goal']:.2f}",
+                      oracle='-' if le['oracle_ratio'] is None else f"{le['oracle_ratio']:.2f}x", refresh=False)
+      if c['iteration'] % run.checkpoint_every == 0 or c['iteration'] == run.iterations:
         self.save()
     bar.close()
     self.tb.close()
+
+  def _evaluation(self, row):
+    c = self.counters
+    ev = self.evaluate()
+    row['eval_return'] = float(np.mean([e['episode_return'] for e in ev]))
+    row['eval_success'] = float(np.mean([e['reached_goal'] for e in ev]))
+    # An evaluation counts as reaching the goal only if every episode does.
+    times = [e['time_to_goal_s'] for e in ev]
+    ttg = float(np.mean(times)) if all(t is not None for t in times) else None
+    ratio = oracle_ratio(ttg, self.oracle_s)
+    row['eval_time_to_goal'], row['eval_oracle_ratio'] = ttg, ratio
+    self.last_eval = dict(time_to_goal=ttg, oracle_ratio=ratio)
+    at = dict(env_steps=c['env_steps'], grad_steps=c['grad_steps'], wall_s=c['wall_s'], iteration=c['iteration'],
+              time_to_goal_s=ttg, oracle_ratio=ratio)
+    if ttg is not None and self.first_goal is None:
+      self.first_goal = at
+    if ratio is not None and ratio <= NEAR_ORACLE and self.first_near_oracle is None:
+      self.first_near_oracle = at
 
 
 def main(argv=None):
@@ -331,7 +306,7 @@ def _main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--logdir', help='run directory (created)')
   p.add_argument('--resume', metavar='DIR', help='continue the run in DIR from its last checkpoint')
-  p.add_argument('--preset', default='paper', help='paper (default), cpu or smoke')
+  p.add_argument('--preset', default='paper', help=f'one of {sorted(PRESETS)} (default paper)')
   p.add_argument('--xml', help='crawler MJCF to train on (default: the shipped body)')
   p.add_argument('--seed', type=int)
   p.add_argument('--device', help='cpu (default) or cuda')
@@ -341,7 +316,8 @@ def _main(argv=None):
   a = p.parse_args(argv)
   if a.resume:
     logdir = a.resume
-    cfg = apply_overrides(load_config(logdir), a.overrides)   # e.g. iterations=... to extend a run
+    cfg = load_config(logdir)
+    apply_overrides(cfg.parts(), a.overrides)   # e.g. iterations=... to extend a run
   else:
     if not a.logdir:
       p.error('--logdir or --resume is required')
@@ -349,19 +325,21 @@ def _main(argv=None):
     cfg = make_config(a.preset, a.overrides)
     for field, value in (('xml', a.xml), ('seed', a.seed), ('device', a.device)):
       if value is not None:
-        setattr(cfg, field, value)
-    if cfg.xml:
-      cfg.xml = os.path.abspath(cfg.xml)
-      crawler_env.load(cfg.xml)   # fail fast on a broken body, before any work
-  if cfg.device.startswith('cuda') and not torch.cuda.is_available():
+        setattr(field_owner(cfg.parts())[field], field, value)
+    if cfg.world.xml:
+      cfg.world.xml = os.path.abspath(cfg.world.xml)
+      crawler_env.load(cfg.world.xml)   # fail fast on a broken body, before any work
+    if a.init_from:
+      run_dir.load_checkpoint(a.init_from)   # fail fast on a broken source run
+  if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():
     p.error('--device cuda requested but torch sees no CUDA device')
   trainer = Trainer(cfg, logdir, resume=bool(a.resume), init_from=a.init_from)
   trainer.run()
   if not a.no_eval:
-    from agent.evaluate import evaluate_run
-    summary = evaluate_run(logdir, agent=trainer.agent)
-    print(json.dumps({k: summary[k] for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps',
-                                              'episode_return')}, indent=2))
+    from evaluate import evaluate_run
+    out = evaluate_run(logdir, agent=trainer.agent)
+    print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'oracle_ratio', 'mean_speed_mps',
+                                          'episode_return')}, indent=2))
 
 
 if __name__ == '__main__':

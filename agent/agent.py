@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from agent.behavior import ActorCritic
+from agent.behavior import ActorCritic, actor_critic_loss, imagined_returns
 from agent.world_model import WorldModel
 
 
@@ -40,9 +40,9 @@ class RunningNorm:
 class Agent:
   """initial / policy for acting; train for one gradient step; state_dict for checkpoints."""
 
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt):
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu'):
     self.cfg = cfg
-    self.device = torch.device(cfg.device)
+    self.device = torch.device(device)
     self.act_dim = act_dim
     self.wm = WorldModel(cfg, imu_dim, tof_dim, act_dim, dt).to(self.device)
     feat = self.wm.latent + cfg.deter
@@ -69,6 +69,8 @@ class Agent:
     """Action in [-1, 1]^d for one observation; carry holds the filtered latent and last action."""
     imu = self._tensor(self.norm['imu'](obs['imu']))[None]
     tof = self._tensor(self.norm['tof'](obs['tof']))[None]
+    assert imu.shape == (1, self.norm['imu'].mean.size) and tof.shape == (1, self.norm['tof'].mean.size), \
+        (imu.shape, tof.shape)
     first = torch.tensor([float(is_first)], device=self.device)
     state, _, _ = self.wm.obs_step(carry['state'], carry['action'], imu, tof, first)
     feat = self.wm.feat(state)
@@ -104,11 +106,15 @@ class Agent:
       idx = torch.randperm(n, device=self.device)[:cfg.imag_starts]
       start = {k: v[idx] for k, v in start.items()}
     self.wm.requires_grad_(False)
-    actor_loss, critic_loss, ac_metrics = self.ac.loss(self.wm, start)
+    traj = self.wm.imagine(self.ac.actor.sample, start, cfg.horizon)
+    ret, weight = imagined_returns(self.ac.target, traj, cfg.gamma, cfg.lam)
+    scale = self.ac.norm.update(ret)
+    losses, ac_metrics = actor_critic_loss(self.ac, traj, ret, weight, self.ac.norm.divisor(), cfg.entropy)
+    ac_metrics['ret_scale'] = scale
     self.wm.requires_grad_(True)
     self.actor_opt.zero_grad(set_to_none=True)
     self.critic_opt.zero_grad(set_to_none=True)
-    (actor_loss + critic_loss).backward()
+    (losses['actor'] + losses['critic']).backward()
     torch.nn.utils.clip_grad_norm_(self.ac.actor.parameters(), cfg.grad_clip)
     torch.nn.utils.clip_grad_norm_(self.ac.critic.parameters(), cfg.grad_clip)
     self.actor_opt.step()

@@ -88,6 +88,7 @@ class Critic(nn.Module):
 
 
 class ActorCritic(nn.Module):
+  """Actor, critic, slow target critic and the return normaliser (updated by the caller)."""
 
   METRICS = ('actor_loss', 'critic_loss', 'ret_005', 'ret_050', 'ret_095', 'ret_scale', 'adv_std', 'adv_mean',
              'ent', 'action_std', 'imag_reward', 'imag_cont', 'value')
@@ -100,45 +101,39 @@ class ActorCritic(nn.Module):
     self.target = copy.deepcopy(self.critic).requires_grad_(False)
     self.norm = ReturnNormalizer(cfg.return_norm_decay)
 
-  def imagine(self, wm, start):
-    """Roll the prior H steps from start states with actor samples (no gradients through the model)."""
-    feats, pres, rewards, conts = [wm.feat(start)], [], [], []
-    state = start
-    with torch.no_grad():
-      for _ in range(self.cfg.horizon):
-        action, pre = self.actor.sample(feats[-1])
-        state, _ = wm.img_step(state, action)
-        f = wm.feat(state)
-        feats.append(f)
-        pres.append(pre)
-        rewards.append(wm.dec_reward(f)[..., 0])
-        conts.append(torch.sigmoid(wm.dec_cont(f)[..., 0]))
-    return torch.stack(feats), torch.stack(pres), torch.stack(rewards), torch.stack(conts)
-
-  def loss(self, wm, start):
-    cfg = self.cfg
-    feats, pres, reward, cont = self.imagine(wm, start)
-    with torch.no_grad():
-      value_t = self.target(feats)
-      ret = lambda_return(reward, value_t, cont, cfg.gamma, cfg.lam)
-      # Weight of state t: probability the episode is still running there.
-      weight = torch.cumprod(torch.cat([torch.ones_like(cont[:1]), cont[:-1]]), 0)
-      scale = self.norm.update(ret)
-    value = self.critic(feats[:-1])
-    adv = sg((ret - value) / self.norm.divisor())
-    dist = self.actor.dist(feats[:-1])
-    logp = Actor.log_prob(dist, pres)
-    ent = dist.entropy().sum(-1)
-    actor_loss = -(weight * (adv * logp + cfg.entropy * ent)).mean()
-    critic_loss = (weight * 0.5 * (value - ret).pow(2)).mean()
-    q = torch.quantile(ret.flatten(), torch.tensor([0.05, 0.5, 0.95]))
-    metrics = dict(actor_loss=actor_loss, critic_loss=critic_loss, ret_005=q[0], ret_050=q[1],
-                   ret_095=q[2], ret_scale=scale, adv_std=adv.std(), adv_mean=adv.mean(), ent=ent.mean(),
-                   action_std=dist.stddev.mean(), imag_reward=reward.mean(), imag_cont=cont.mean(),
-                   value=value.mean())
-    return actor_loss, critic_loss, {k: float(torch.as_tensor(v).detach()) for k, v in metrics.items()}
-
   def update_target(self):
     with torch.no_grad():
       for p, t in zip(self.critic.parameters(), self.target.parameters()):
         t.lerp_(p, self.cfg.critic_ema)
+
+
+def imagined_returns(target, traj, gamma, lam):
+  """lambda-returns (H, N) of imagined states 0..H-1 under the target critic, and each state's weight:
+  the probability that the episode is still running there."""
+  with torch.no_grad():
+    value_t = target(traj['feat'])
+    ret = lambda_return(traj['reward'], value_t, traj['cont'], gamma, lam)
+    cont = traj['cont']
+    weight = torch.cumprod(torch.cat([torch.ones_like(cont[:1]), cont[:-1]]), 0)
+  return ret, weight
+
+
+def actor_critic_loss(ac, traj, ret, weight, divisor, entropy):
+  """REINFORCE actor with entropy bonus and a regression critic; returns (losses, metrics)."""
+  feats, pres = traj['feat'], traj['pre']
+  H, N = ret.shape
+  assert feats.shape[:2] == (H + 1, N) and pres.shape[:2] == (H, N) and weight.shape == (H, N), \
+      (feats.shape, pres.shape, weight.shape)
+  value = ac.critic(feats[:-1])
+  adv = sg((ret - value) / divisor)
+  dist = ac.actor.dist(feats[:-1])
+  logp = Actor.log_prob(dist, pres)
+  ent = dist.entropy().sum(-1)
+  actor_loss = -(weight * (adv * logp + entropy * ent)).mean()
+  critic_loss = (weight * 0.5 * (value - ret).pow(2)).mean()
+  q = torch.quantile(ret.flatten(), torch.tensor([0.05, 0.5, 0.95], device=ret.device))
+  metrics = dict(actor_loss=actor_loss, critic_loss=critic_loss, ret_005=q[0], ret_050=q[1], ret_095=q[2],
+                 adv_std=adv.std(), adv_mean=adv.mean(), ent=ent.mean(), action_std=dist.stddev.mean(),
+                 imag_reward=traj['reward'].mean(), imag_cont=traj['cont'].mean(), value=value.mean())
+  return (dict(actor=actor_loss, critic=critic_loss),
+          {k: float(torch.as_tensor(v).detach()) for k, v in metrics.items()})

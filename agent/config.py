@@ -1,12 +1,16 @@
-"""Learner configuration: the paper's values as defaults, plus named presets."""
+"""Learner and run configuration: the paper's values as defaults; `field=value` overrides.
+
+The world's part (body, noise, time limits, action repeat) is `crawler_env.agent_view.WorldConfig`;
+`train.py` puts the three together and holds the presets.
+"""
 
 import dataclasses
-import json
 
 
 @dataclasses.dataclass
-class Config:
-  # World model (paper's table).
+class LearnerConfig:
+  """The paper's table, and what it leaves open."""
+  # World model.
   deter: int = 512              # GRU output (recurrent state h)
   hidden: int = 100             # state transition, encoder, decoder layers
   recurrent_in: int = 100       # input projection of the GRU (1 layer)
@@ -32,70 +36,58 @@ class Config:
   imag_starts: int = 512        # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0
   ac_warmup: int = 0            # gradient steps of world model alone before the actor-critic starts
-  # Data and schedule (paper: 1000 iterations x 100 gradient steps, batch 32 x 64).
+  # Replay (paper: batch 32 x 64).
   batch: int = 32
   seq_len: int = 64
+  replay_capacity: int = 200_000
+
+
+@dataclasses.dataclass
+class RunConfig:
+  """Seed, device, schedule and logging (paper: 1000 iterations x 100 gradient steps)."""
+  seed: int = 0
+  device: str = 'cpu'
   iterations: int = 1000
   grad_steps_per_iter: int = 100
   env_steps_per_iter: int = 100  # agent steps (each holds the gait for action_repeat control steps)
   prefill: int = 500            # agent steps of random gaits before training starts
-  replay_capacity: int = 200_000
-  action_repeat: int = 10       # the gait may change every 10 control steps (0.1 s)
-  # Environment.
-  xml: str = ''
-  sensor_noise: bool = True
-  process_noise: float = 0.02
-  time_limit: float = 200.0
-  train_time_limit: float = 20.0  # shorter training episodes: a gait that needs > 20 s is already bad
-  # Run.
-  seed: int = 0
-  device: str = 'cpu'
   eval_every: int = 10           # iterations
   eval_episodes: int = 1
   checkpoint_every: int = 10     # iterations
-  log_every: int = 1             # iterations
   threads: int = 0               # torch threads; 0 = torch's default
   video: bool = True
-
-  def to_json(self):
-    return json.dumps(dataclasses.asdict(self), indent=2)
+  oracle_evals: int = 600        # speed-oracle search budget for eval_oracle_ratio (cached); 0 = off
 
 
-PRESETS = {
-    'paper': {},
-    # Sized for a 2-core CPU: reaches the goal in minutes (docs/results.md).
-    'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60,
-                grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=3e-4,
-                actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300, eval_every=5, checkpoint_every=5),
-    # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
-    'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,
-                  free_latent=4, batch=4, seq_len=8, imag_starts=16, horizon=5, iterations=4,
-                  grad_steps_per_iter=2, env_steps_per_iter=10, prefill=20, eval_every=2,
-                  checkpoint_every=1, train_time_limit=2.0, time_limit=3.0),
-}
+def field_owner(parts):
+  """{field name: part} over several config dataclasses; names must be unique across them."""
+  owner = {}
+  for part in parts:
+    for f in dataclasses.fields(part):
+      if f.name in owner:
+        raise ValueError(f'config field {f.name!r} is defined twice')
+      owner[f.name] = part
+  return owner
 
 
-def make_config(preset='paper', overrides=None):
-  """Config for a preset with `field=value` overrides (values parsed as JSON where possible)."""
-  if preset not in PRESETS:
-    raise ValueError(f'unknown preset {preset!r}; choose from {sorted(PRESETS)}')
-  return apply_overrides(Config(**PRESETS[preset]), overrides)
-
-
-def apply_overrides(cfg, overrides):
-  """Sets `field=value` items on cfg in place and returns it."""
-  fields = {f.name: f for f in dataclasses.fields(Config)}
+def apply_overrides(parts, overrides):
+  """Sets `field=value` items (values parsed by the field's type) on whichever part owns the field."""
+  owner = field_owner(parts)
   for item in overrides or []:
     if '=' not in item:
       raise ValueError(f'override {item!r} must look like field=value')
     key, raw = item.split('=', 1)
     key = key.lstrip('-').replace('-', '_')
-    if key not in fields:
+    if key not in owner:
       raise ValueError(f'unknown config field {key!r}')
-    typ = type(getattr(cfg, key))
+    part = owner[key]
+    typ = type(getattr(part, key))
     if typ is bool:
       value = raw.lower() in ('1', 'true', 'yes', 'on')
     else:
-      value = typ(raw)
-    setattr(cfg, key, value)
-  return cfg
+      try:
+        value = typ(raw)
+      except ValueError:
+        raise ValueError(f'override {item!r}: {key} needs a {typ.__name__}') from None
+    setattr(part, key, value)
+  return parts

@@ -43,9 +43,15 @@ def moving_average(x, window=20):
   return out
 
 
-def returns(path, runs, window=20, xlabel='episode'):
-  """runs: list of (x, episode_return) arrays, one per run; mean and spread of the moving average."""
-  fig, ax = plt.subplots(figsize=(6, 3.2))
+def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, time_limit=None):
+  """runs: list of (x, episode_return) arrays, one per run; mean and spread of the moving average.
+
+  evals: per run, (env_steps, time_to_goal or nan where it failed) of its evaluations; adds a second
+  panel, evaluation time to goal against env steps with the speed oracle's time as a line.
+  """
+  fig, axes = plt.subplots(1, 2 if evals is not None else 1, figsize=(11 if evals is not None else 6, 3.4),
+                           squeeze=False)
+  ax = axes[0, 0]
   n = min(len(r[1]) for r in runs)
   if n == 0:
     ax.text(0.5, 0.5, 'no finished episodes yet', ha='center', transform=ax.transAxes)
@@ -61,6 +67,20 @@ def returns(path, runs, window=20, xlabel='episode'):
       ax.fill_between(x, mean - std, mean + std, color='tab:blue', alpha=0.2, label='± 1 std across runs')
   ax.set(xlabel=xlabel, ylabel='return', title='training return')
   ax.legend(fontsize=8)
+  if evals is not None:
+    ax = axes[0, 1]
+    top = time_limit or 20.0
+    for i, (steps, ttg) in enumerate(evals):
+      steps, ttg = np.asarray(steps, float), np.asarray(ttg, float)
+      failed = ~np.isfinite(ttg)
+      ax.plot(steps, np.where(failed, np.nan, ttg), 'o-', ms=3, lw=1, color=f'C{i % 10}',
+              label='evaluation' if i == 0 else None)
+      ax.plot(steps[failed], np.full(failed.sum(), top), 'x', color=f'C{i % 10}',
+              label='failed (drawn at the time limit)' if i == 0 and failed.any() else None)
+    if oracle_s:
+      ax.axhline(oracle_s, color='k', ls='--', lw=1, label=f'speed oracle {oracle_s:.2f} s')
+    ax.set(xlabel='env steps', ylabel='time to goal (s)', title='deterministic evaluation', ylim=(0, top * 1.05))
+    ax.legend(fontsize=8)
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)

@@ -92,6 +92,11 @@ class WorldModel(nn.Module):
 
   def observe(self, state, actions, imu, tof, is_first):
     """Posterior states over a (B, T) sequence; returns stacked states, priors, posteriors."""
+    B, T = actions.shape[:2]
+    assert actions.shape == (B, T, self.act_dim), actions.shape
+    assert imu.shape[:2] == (B, T) and tof.shape[:2] == (B, T) and is_first.shape == (B, T), \
+        (imu.shape, tof.shape, is_first.shape)
+    assert state['h'].shape == (B, self.cfg.deter) and state['s'].shape == (B, self.latent)
     states, priors, posts = [], [], []
     for t in range(actions.shape[1]):
       state, prior, post = self.obs_step(state, actions[:, t], imu[:, t], tof[:, t], is_first[:, t])
@@ -101,6 +106,29 @@ class WorldModel(nn.Module):
     stack = lambda xs, i: torch.stack([x[i] for x in xs], 1)
     states = {k: torch.stack([s[k] for s in states], 1) for k in ('h', 's')}
     return states, (stack(priors, 0), stack(priors, 1)), (stack(posts, 0), stack(posts, 1)), state
+
+  def imagine(self, policy, start, horizon):
+    """Rolls the prior `horizon` steps from (N, .) start states with policy(feat) -> (action, pre_squash).
+
+    Returns feat (H + 1, N, F) of states 0..H, pre (H, N, A) the actions' pre-squash samples, and the
+    decoded reward and continuation probability (H, N) of states 1..H. No gradients reach the model.
+    """
+    assert start['h'].ndim == 2 and start['s'].shape == (start['h'].shape[0], self.latent), \
+        (start['h'].shape, start['s'].shape)
+    feats, pres, rewards, conts = [self.feat(start)], [], [], []
+    state = start
+    with torch.no_grad():
+      for _ in range(horizon):
+        action, pre = policy(feats[-1])
+        assert action.shape == (start['h'].shape[0], self.act_dim), action.shape
+        state, _ = self.img_step(state, action)
+        f = self.feat(state)
+        feats.append(f)
+        pres.append(pre)
+        rewards.append(self.dec_reward(f)[..., 0])
+        conts.append(torch.sigmoid(self.dec_cont(f)[..., 0]))
+    return dict(feat=torch.stack(feats), pre=torch.stack(pres), reward=torch.stack(rewards),
+                cont=torch.stack(conts))
 
   def loss(self, batch, state=None):
     """beta1 max(I, KL_dyn) + beta1 max(I, KL_rep) + beta2 (recon + reward + cont NLL)."""

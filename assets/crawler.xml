@@ -12,11 +12,13 @@
   <include file="scene.xml"/>
 
   <custom>
-    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2) -->
+    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2); gait box: amplitude bound (N), omega_max
+         (rad/s). N_f and the gait box are calibrated by benchmarks/landscape.py --sweep (docs/model.md). -->
     <numeric name="friction_amplitude" data="1 1"/>
-    <numeric name="friction_anisotropy" data="1.5"/>
+    <numeric name="friction_anisotropy" data="2"/>
     <numeric name="friction_smoothing" data="0.01"/>
     <numeric name="imu_bias" data="0.05"/>
+    <numeric name="gait_bounds" data="0.6 40"/>
   </custom>
 
   <default>

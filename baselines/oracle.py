@@ -1,77 +1,146 @@
-"""Oracle gait: CMA-ES over the gait parameters on the true simulator with clean sensors.
+"""Oracle gait: CMA-ES with restarts over one fixed gait on the true simulator, clean sensors.
 
-  python -m baselines.oracle [--xml FILE] [--logdir DIR] [--evals 400] [--seed 0]
-Maximises the same episode return the agent gets, over one fixed gait held for the whole episode
-(cf. Shen et al.'s optimal periodic control). Writes eval.json with the fields of agent.evaluate.
+  python -m baselines.oracle [--xml FILE] [--logdir DIR] [--objective time|return] [--evals 600]
+`time` (default) minimises the time to the goal (a gait that fails within 20 s scores 20 s plus
+20 s per goal length left); `return` maximises the paper's episode return, as the agent's reward
+does (cf. Shen et al.'s optimal periodic control). Writes eval.json with the fields of every
+other method's evaluation.
 """
 
 import argparse
+import hashlib
 import json
 import os
 import time
 
 import cma
+import mujoco
 import numpy as np
 
 import crawler_env
+from agent import run_dir
+from crawler_env import gait, rollout
+from crawler_env.agent_view import AgentView, WorldConfig, oracle_ratio, summary
 
-# Episodes longer than this are already far from optimal (random gaits reach the goal in 1-4 s);
-# cutting them keeps each evaluation cheap. The final gait is re-run with the full 200 s limit.
-SEARCH_TIME_LIMIT = 20.0
-
-
-def gait_from_unit(x, low, high):
-  """[-1, 1]^d -> gait bounds, the same affine map the agent's actions go through."""
-  return low + (np.clip(x, -1, 1) + 1) / 2 * (high - low)
+SEARCH_TIME_LIMIT = rollout.TRAIN_TIME_LIMIT
+OBJECTIVES = ('time', 'return')
 
 
-def rollout(env, params):
-  """Episode under a fixed gait: return, whether and when the goal was reached, mean speed."""
-  env.reset()
-  ret, ts = 0.0, None
-  while ts is None or not ts.last():
-    ts = env.step(params)
-    ret += ts.reward
-  t = env.physics.data.time
-  success = bool(env.task.success)
-  return dict(reached_goal=success, time_to_goal_s=float(t) if success else None,
-              mean_speed_mps=float(env.physics.center_of_mass()[0] / t), episode_return=float(ret),
-              episode_time_s=float(t))
+def episode(xml, params, numerics=None, time_limit=None):
+  """A deterministic episode under one fixed gait, through the same AgentView as every learner
+  (clean sensors): the eval.json summary fields."""
+  world = WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit)
+  view = AgentView(world, seed=0, sensor_noise=False, numerics=numerics)
+  action = gait.to_unit(params, view.low, view.high)
+  view.reset()
+  ret, done, success, n = 0.0, False, False, 0
+  while not done:
+    _, r, done, success = view.step(action)
+    ret += r
+    n += 1
+  return summary(view.trace(), ret, success, [view.gait(action)])
 
 
-def search(xml=None, evals=400, seed=0, popsize=12, sigma0=0.5):
-  """CMA-ES maximising the clean-sensor episode return; returns the eval.json dict."""
-  env = crawler_env.load(xml, sensor_noise=False, time_limit=SEARCH_TIME_LIMIT)
-  spec = env.action_spec()
-  low, high = spec.minimum, spec.maximum
-  es = cma.CMAEvolutionStrategy(np.zeros(len(low)), sigma0,
-                                dict(bounds=[-1, 1], popsize=popsize, seed=seed + 1, verbose=-9,
-                                     maxfevals=evals))
-  t0 = time.time()
-  n = 0
+def _cma(f, dim, x0, evals, seed, sigma0, popsize):
+  es = cma.CMAEvolutionStrategy(x0, sigma0, dict(bounds=[-1, 1], popsize=popsize, seed=seed, verbose=-9,
+                                                 maxfevals=evals, tolfun=1e-4))
   while not es.stop():
     xs = es.ask()
-    es.tell(xs, [-rollout(env, gait_from_unit(x, low, high))['episode_return'] for x in xs])
-    n += len(xs)
-  best = gait_from_unit(es.result.xbest, low, high)
-  final = rollout(crawler_env.load(xml, sensor_noise=False), best)
-  return dict(final, method='oracle', xml=xml or 'default', gait_params_first=best.tolist(),
-              gait_params_mean=best.tolist(), evaluations=n, search_wall_s=time.time() - t0,
-              search_env_steps=None)
+    es.tell(xs, [f(x) for x in xs])
+  return es.result.xbest, es.result.fbest, es.result.evaluations
+
+
+def search(xml=None, evals=600, seed=0, objective='time', restarts=3, popsize=12, sigma0=0.5, numerics=None,
+           fixed=None):
+  """CMA-ES over the gait box in [-1, 1] coordinates, `restarts` runs from random starts (the first from
+  the box centre) sharing the budget; returns the eval.json dict of the best gait.
+
+  fixed: gait parameters held at a value by name (e.g. a pure sine: dict(A0=0, A2=0, B1=0, B2=0)).
+  """
+  if objective not in OBJECTIVES:
+    raise ValueError(f'objective must be one of {OBJECTIVES}, got {objective!r}')
+  physics = rollout.physics_for(xml, **(numerics or {}))
+  low, high = physics.body.gait_bounds()
+  names = gait.names((len(low) - 2) // 2)
+  fixed = fixed or {}
+  unknown = set(fixed) - set(names)
+  if unknown:
+    raise ValueError(f'fixed names {sorted(unknown)} are not gait parameters {names}')
+  free = [i for i, n in enumerate(names) if n not in fixed]
+  base = gait.to_unit([fixed.get(n, 0.0) for n in names], low, high)
+
+  def full(x):
+    u = base.copy()
+    u[free] = x
+    return gait.from_unit(u, low, high)
+
+  t0 = time.time()
+  if objective == 'time':
+    f = lambda x: rollout.fail_score(*rollout.time_to_goal(physics, full(x), bounds=(low, high)))
+  else:
+    f = lambda x: -episode(xml, full(x), numerics, SEARCH_TIME_LIMIT)['episode_return']
+  rng = np.random.default_rng(seed)
+  best_x, best_f, n = None, np.inf, 0
+  for r in range(restarts):
+    x0 = np.zeros(len(free)) if r == 0 else rng.uniform(-0.8, 0.8, len(free))
+    x, fx, used = _cma(f, len(free), x0, max(evals // restarts, popsize), seed + 1 + r, sigma0, popsize)
+    n += used
+    if fx < best_f:
+      best_x, best_f = x, fx
+  best = full(best_x)
+  out = episode(xml, best, numerics)
+  return dict(out, method='oracle' if objective == 'time' else f'oracle_{objective}', xml=xml or 'default',
+              objective=objective, evaluations=n, search_wall_s=time.time() - t0, restarts=restarts,
+              oracle_time_to_goal_s=out['time_to_goal_s'], oracle_ratio=oracle_ratio(out['time_to_goal_s'],
+                                                                                      out['time_to_goal_s']))
+
+
+def cache_dir():
+  return os.environ.get('CRAWLER_CACHE', os.path.join(os.path.expanduser('~'), '.cache', 'soft-crawler'))
+
+
+def body_key(physics, evals, seed):
+  """Identifies a compiled body (includes and numerics resolved) and the search budget."""
+  m = physics.model.ptr
+  buf = np.zeros(mujoco.mj_sizeModel(m), np.uint8)
+  mujoco.mj_saveModel(m, None, buf)
+  return f'{hashlib.sha1(buf.tobytes()).hexdigest()[:16]}-e{evals}-s{seed}'
+
+
+def reference(xml=None, evals=600, seed=0, numerics=None):
+  """The speed oracle's eval dict for a body, cached on disk by the compiled model and budget."""
+  key = body_key(rollout.physics_for(xml, **(numerics or {})), evals, seed)
+  path = os.path.join(cache_dir(), 'oracle', key + '.json')
+  if os.path.isfile(path):
+    try:
+      with open(path) as f:
+        return json.load(f)
+    except (OSError, json.JSONDecodeError):
+      pass   # a broken cache entry is recomputed
+  out = search(xml, evals, seed, numerics=numerics)
+  os.makedirs(os.path.dirname(path), exist_ok=True)
+  tmp = f'{path}.{os.getpid()}.tmp'
+  with open(tmp, 'w') as f:
+    json.dump(out, f)
+  os.replace(tmp, path)
+  return out
 
 
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--xml')
   p.add_argument('--logdir')
-  p.add_argument('--evals', type=int, default=400)
+  p.add_argument('--objective', choices=OBJECTIVES, default='time')
+  p.add_argument('--evals', type=int, default=600)
+  p.add_argument('--restarts', type=int, default=3)
   p.add_argument('--seed', type=int, default=0)
   a = p.parse_args(argv)
-  out = search(a.xml, a.evals, a.seed)
+  try:
+    out = search(a.xml, a.evals, a.seed, a.objective, a.restarts)
+  except crawler_env.CrawlerModelError as e:
+    raise SystemExit(f'error: {e}') from None
   if a.logdir:
-    os.makedirs(a.logdir, exist_ok=True)
-    with open(os.path.join(a.logdir, 'eval.json'), 'w') as f:
-      json.dump(out, f, indent=2)
+    run_dir.write_json(a.logdir, run_dir.EVAL, out)
   print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return',
                                         'gait_params_first', 'evaluations')}, indent=2))
 

@@ -1,78 +1,42 @@
 """Model-free baselines: stable-baselines3 SAC and PPO with the agent's action space and sensors.
 
   python -m baselines.sb3 --algo sac --logdir DIR [--xml FILE] [--seed 0] [--env-steps 12000]
-Like the agent, the policy picks a gait every 10 control steps and sees the 10 sensor readings
-since its last pick; the budget counts control steps, as the agent's env_steps do. Writes
-eval.json (the fields of agent.evaluate), episodes.csv and progress.json.
+Through the same AgentView as the agent (crawler_env/agent_view.py): a gait in [-1, 1]^6 held for
+10 control steps, the 10 stacked readings since the last pick (imu then tof) as the observation;
+the budget counts control steps, as the agent's env_steps do. Writes eval.json (the fields of every
+method), episodes.csv and progress.json.
 """
 
 import argparse
-import csv
 import json
 import os
 import time
 
-import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
-import crawler_env
-from crawler_env.gym_env import ENV_ID
-
-ACTION_REPEAT = 10
-EPISODE_FIELDS = ['env_steps', 'wall_s', 'return', 'length_s', 'success']
+from agent import run_dir
+from baselines import oracle
+from crawler_env.agent_view import NEAR_ORACLE, AgentView, AgentViewEnv, WorldConfig, flat_obs, summary
 
 
-class GaitHold(gym.Wrapper):
-  """Holds each gait for k control steps; the observation is the k readings of the 4 sensors."""
-
-  def __init__(self, env, k=ACTION_REPEAT):
-    super().__init__(env)
-    self.k = k
-    self.observation_space = spaces.Box(-np.inf, np.inf, (4 * k,), np.float32)
-    self.control_steps = 0
-
-  def reset(self, **kw):
-    obs, info = self.env.reset(**kw)
-    return np.tile(obs, self.k), info
-
-  def step(self, action):
-    readings, total = [], 0.0
-    for _ in range(self.k):
-      obs, r, term, trunc, info = self.env.step(action)
-      self.control_steps += 1
-      readings.append(obs)
-      total += r
-      if term or trunc:
-        break
-    readings += [readings[-1]] * (self.k - len(readings))
-    return np.concatenate(readings), total, term, trunc, info
-
-
-def make_env(xml=None, train=True, seed=0, time_limit=None):
-  env = gym.make(ENV_ID, xml_file=xml, sensor_noise=True,
-                 process_noise=crawler_env.TRAINING_PROCESS_NOISE if train else None,
-                 time_limit=time_limit or (20.0 if train else 200.0))
-  env = GaitHold(env)
+def make_env(xml=None, seed=0):
+  """The training env: the agent's view (train noise, 20 s episodes) as a gymnasium env."""
+  env = AgentViewEnv(WorldConfig(xml=xml or ''), seed=seed, train=True)
   env.reset(seed=seed)
   return env
 
 
-def evaluate(model, xml=None, seed=123, time_limit=200.0):
-  """Deterministic rollout on the true env (noisy sensors, no process noise): agent.evaluate's fields."""
-  env = make_env(xml, train=False, seed=seed, time_limit=time_limit)
-  obs, _ = env.reset(seed=seed)
-  ret, gaits, done = 0.0, [], False
+def evaluate(model, xml=None, seed=123, time_limit=None, oracle_s=None):
+  """Deterministic rollout with noisy sensors, no process noise: the summary every method reports."""
+  view = AgentView(WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit), seed=seed)
+  obs, ret, gaits, done, success = view.reset(), 0.0, [], False, False
   while not done:
-    action, _ = model.predict(obs, deterministic=True)
-    obs, r, term, trunc, info = env.step(action)
+    action, _ = model.predict(flat_obs(obs), deterministic=True)
+    action = np.clip(action, -1, 1)
+    obs, r, done, success = view.step(action)
     ret += r
-    gaits.append(np.clip(action, env.action_space.low, env.action_space.high))
-    done = term or trunc
-  t = info['time']
-  return dict(reached_goal=bool(term), time_to_goal_s=float(t) if term else None,
-              mean_speed_mps=float(info['com_position'] / t), episode_return=float(ret), episode_time_s=float(t),
-              gait_params_first=gaits[0].tolist(), gait_params_mean=np.mean(gaits, 0).tolist())
+    gaits.append(view.gait(action))
+  return summary(view.trace(), ret, success, gaits, oracle_s)
 
 
 def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, eval_time_limit=200.0):
@@ -81,11 +45,13 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
   from stable_baselines3.common.callbacks import BaseCallback
 
   os.makedirs(logdir, exist_ok=True)
+  oracle_s = oracle.reference(xml)['time_to_goal_s']
   env = make_env(xml, seed=seed)
+  k = env.view.K
   kw = dict(learning_starts=200, batch_size=64) if algo == 'SAC' else dict(n_steps=256, batch_size=64)
   model = getattr(sb3, algo)('MlpPolicy', env, seed=seed, device='cpu', verbose=0, **kw)
   t0 = time.time()
-  progress = dict(first_goal=None, evaluations=[])
+  progress = dict(first_goal=None, first_near_oracle=None, oracle_time_to_goal_s=oracle_s, evaluations=[])
   episodes = []
 
   class Track(BaseCallback):
@@ -101,28 +67,27 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
         self.ret = 0.0
       if env.control_steps >= self.next_eval:
         self.next_eval += eval_every
-        ev = evaluate(self.model, xml, time_limit=eval_time_limit)
+        ev = evaluate(self.model, xml, time_limit=eval_time_limit, oracle_s=oracle_s)
         progress['evaluations'].append(dict(env_steps=env.control_steps, wall_s=time.time() - t0, **ev))
+        at = dict(env_steps=env.control_steps, wall_s=time.time() - t0, time_to_goal_s=ev['time_to_goal_s'],
+                  oracle_ratio=ev['oracle_ratio'])
         if ev['reached_goal'] and progress['first_goal'] is None:
-          progress['first_goal'] = dict(env_steps=env.control_steps, wall_s=time.time() - t0,
-                                        time_to_goal_s=ev['time_to_goal_s'])
+          progress['first_goal'] = at
+        if ev['oracle_ratio'] is not None and ev['oracle_ratio'] <= NEAR_ORACLE and progress['first_near_oracle'] is None:
+          progress['first_near_oracle'] = at
       return True
 
-  model.learn(total_timesteps=env_steps // ACTION_REPEAT, callback=Track())
+  model.learn(total_timesteps=env_steps // k, callback=Track())
   wall = time.time() - t0
   # SAC counts gradient steps in _n_updates; PPO counts epochs, each of n_steps / batch_size minibatches.
   grad_steps = model._n_updates * (model.n_steps // model.batch_size if algo == 'PPO' else 1)
   progress['grad_steps_per_s'] = grad_steps / wall
-  out = dict(evaluate(model, xml, time_limit=eval_time_limit), method=algo.lower(), xml=xml or 'default', env_steps=env.control_steps,
+  out = dict(evaluate(model, xml, time_limit=eval_time_limit, oracle_s=oracle_s), method=algo.lower(),
+             xml=xml or 'default', env_steps=env.control_steps,
              wall_s=wall, grad_steps_per_s=progress['grad_steps_per_s'])
-  with open(os.path.join(logdir, 'eval.json'), 'w') as f:
-    json.dump(out, f, indent=2)
-  with open(os.path.join(logdir, 'progress.json'), 'w') as f:
-    json.dump(progress, f, indent=2)
-  with open(os.path.join(logdir, 'episodes.csv'), 'w', newline='') as f:
-    w = csv.writer(f)
-    w.writerow(EPISODE_FIELDS)
-    w.writerows(episodes)
+  run_dir.write_json(logdir, run_dir.PROGRESS, progress)
+  run_dir.write_episodes(logdir, episodes)
+  run_dir.write_json(logdir, run_dir.EVAL, out)   # last: a sweep treats a directory with eval.json as finished
   return out
 
 

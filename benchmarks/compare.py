@@ -16,9 +16,9 @@ import sys
 import numpy as np
 
 import crawler_env
-from agent import plots
-from agent.config import make_config
+from agent import plots, run_dir
 from baselines.sweep import Trial, python, run_trials
+from train import make_config
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -33,10 +33,11 @@ def plan(a):
   """Two phases of trials: phase 2 (zero-shot, adaptation) needs phase 1's default-body agents."""
   preset = 'smoke' if a.quick else 'cpu'
   cfg = make_config(preset, [f'iterations={a.iterations}'] if a.iterations else [])
-  agent_args = ['--preset', preset, 'eval_every=1', f'iterations={cfg.iterations}']
-  budget = (cfg.prefill + cfg.iterations * cfg.env_steps_per_iter) * cfg.action_repeat
+  run = cfg.run
+  agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}']
+  budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
   sb3_args = ['--env-steps', str(budget), '--eval-every', str(budget if a.quick else budget // 10),
-              '--eval-time-limit', str(cfg.time_limit)]
+              '--eval-time-limit', str(cfg.world.time_limit)]
   oracle_evals = '24' if a.quick else '400'
   d = lambda *p: os.path.join(a.root, *p)
   p1, p2 = [], []
@@ -56,20 +57,17 @@ def plan(a):
       if body != 'default':
         src = d('agent', 'default', f'seed{s}')
         run = d('zeroshot', body, f'seed{s}')
-        p2.append(Trial(f'zeroshot/{body}/{s}', run, python('-m', 'agent.evaluate', src, '--xml', xml, '--out', run)))
+        p2.append(Trial(f'zeroshot/{body}/{s}', run, python('evaluate.py', src, '--xml', xml, '--out', run)))
         run = d('adapt', body, f'seed{s}')
         # An initialised agent needs only a replay long enough for one batch before it trains.
         p2.append(Trial(f'adapt/{body}/{s}', run, python('train.py', '--logdir', run, '--seed', str(s), '--xml', xml,
                                                          '--init-from', src, *agent_args,
-                                                         f'prefill={cfg.seq_len + 1}')))
+                                                         f'prefill={cfg.learner.seq_len + 1}')))
   return p1, p2, budget
 
 
 def _json(path):
-  if not os.path.isfile(path):
-    return None
-  with open(path) as f:
-    return json.load(f)
+  return run_dir.read_json(os.path.dirname(path), os.path.basename(path))
 
 
 def collect(root, method, body):

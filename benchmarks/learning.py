@@ -6,15 +6,14 @@ time-to-goal and mean speed, and gradient steps per second. Does not assert.
 """
 
 import argparse
-import json
 import os
 import subprocess
 import sys
 import time
 
-import torch
-
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+from agent import run_dir  # noqa: E402
 
 
 def main():
@@ -28,9 +27,9 @@ def main():
   subprocess.run([sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', a.logdir, '--preset', a.preset,
                   '--seed', str(a.seed), *a.overrides], check=True)
   total = time.time() - t
-  ckpt = torch.load(os.path.join(a.logdir, 'checkpoint.pt'), weights_only=False)
-  c, first = ckpt['counters'], ckpt['first_goal']
-  ev = json.load(open(os.path.join(a.logdir, 'eval.json')))
+  progress = run_dir.read_json(a.logdir, run_dir.PROGRESS)
+  c, first = progress['counters'], progress['first_goal']
+  ev = run_dir.read_json(a.logdir, run_dir.EVAL)
   print(f'preset {a.preset}, seed {a.seed}: {c["iterations"] if "iterations" in c else c["iteration"]} iterations, '
         f'{c["env_steps"]} env steps, {c["grad_steps"]} gradient steps, {c["episodes"]} episodes')
   if first:

@@ -51,9 +51,12 @@ def get_model_and_assets(xml_file=None):
 
 def load(xml_file=None, *, action_mode='gait', sensor_noise=True, process_noise=None,
          time_limit=_DEFAULT_TIME_LIMIT, seed=None, n_harmonics=gait.DEFAULT_HARMONICS,
-         **task_kwargs):
-  """The crawler as a `control.Environment` with a 0.01 s control step."""
-  physics = Physics.from_crawler_xml(get_model_and_assets(xml_file))
+         numerics=None, **task_kwargs):
+  """The crawler as a `control.Environment` with a 0.01 s control step.
+
+  numerics: `<custom><numeric>` values to replace, e.g. dict(friction_anisotropy=2.0).
+  """
+  physics = Physics.from_crawler_xml(get_model_and_assets(xml_file), numerics)
   task = Crawler(action_mode=action_mode, sensor_noise=sensor_noise,
                  process_noise=process_noise or 0.0, time_limit=time_limit,
                  n_harmonics=n_harmonics, random=seed, **task_kwargs)
@@ -114,6 +117,8 @@ class CrawlerBody:
     self.ctrl_range = (tuple(model.actuator_ctrlrange[a]) if model.actuator_ctrllimited[a]
                        else (-np.inf, np.inf))
     self.masses = np.array([model.body_mass[b] for b in self.body_ids])
+    # Distance of the head's origin ahead of the base's at rest (positions() are displacements from it).
+    self.rest_length = float(model.body_pos[self.body_ids[1], 0] - model.body_pos[self.body_ids[0], 0])
     self.mass_list = self.masses.tolist()
     _require(np.all(self.masses > 0), path, 'bodies "base" and "head" need mass > 0')
 
@@ -131,6 +136,13 @@ class CrawlerBody:
     self.anisotropy = float(_numeric(model, 'friction_anisotropy', 1, path)[0])
     self.smoothing = float(_numeric(model, 'friction_smoothing', 1, path)[0])
     self.imu_bias = float(_numeric(model, 'imu_bias', 1, path)[0])
+    # Optional: the gait box (amplitude bound in N, omega_max in rad/s); gait.py's defaults otherwise.
+    if mujoco.mj_name2id(model, obj.mjOBJ_NUMERIC, 'gait_bounds') >= 0:
+      amp, omega_max = _numeric(model, 'gait_bounds', 2, path).tolist()
+      _require(amp > 0 and omega_max > 0, path, 'numeric "gait_bounds" (amplitude, omega_max) must be > 0')
+      self.gait_amplitude, self.gait_omega_max = amp, omega_max
+    else:
+      self.gait_amplitude, self.gait_omega_max = gait.AMPLITUDE_BOUND, gait.OMEGA_MAX
     try:
       self.sigma_v = friction.scalar_sigma(self.anisotropy, self.smoothing)
     except ValueError as e:
@@ -141,6 +153,11 @@ class CrawlerBody:
              f'timestep {model.opt.timestep} must divide the {_CONTROL_TIMESTEP} s control step')
 
 
+  def gait_bounds(self, n_harmonics=gait.DEFAULT_HARMONICS):
+    """(low, high) of the gait parameters on this body."""
+    return gait.bounds(n_harmonics, self.gait_amplitude, self.gait_omega_max)
+
+
 class Physics(dm_mujoco.Physics):
   """Crawler physics: ground friction before every substep, named physical quantities."""
 
@@ -148,12 +165,31 @@ class Physics(dm_mujoco.Physics):
   _noise_random = None
 
   @classmethod
-  def from_crawler_xml(cls, path):
-    """Loads and checks a crawler MJCF; every problem is one CrawlerModelError."""
+  def from_crawler_xml(cls, path, numerics=None):
+    """Loads and checks a crawler MJCF; every problem is one CrawlerModelError.
+
+    numerics replace (or add) `<custom><numeric>` values by name, so a sweep can vary a body in memory.
+    """
     try:
-      model = mujoco.MjModel.from_xml_path(path)
+      if not numerics:
+        model = mujoco.MjModel.from_xml_path(path)
+      else:
+        spec = mujoco.MjSpec.from_file(path)
+        for name, value in numerics.items():
+          data = np.atleast_1d(np.asarray(value, dtype=float)).tolist()
+          n = spec.numeric(name)
+          if n is None:
+            spec.add_numeric(name=name, data=data, size=len(data))
+          else:
+            n.data, n.size = data, len(data)
+        model = spec.compile()
     except ValueError as e:
       raise CrawlerModelError(f'{path}: MuJoCo could not load it: {e}') from None
+    return cls.from_crawler_model(model, path)
+
+  @classmethod
+  def from_crawler_model(cls, model, path):
+    """Checks a compiled crawler MjModel (path names it in errors)."""
     body = CrawlerBody(model, path)
     physics = cls.from_model(dm_mujoco.wrapper.MjModel(model))
     physics.body = body
@@ -275,8 +311,6 @@ class Crawler(base.Task):
     self.goal_distance = float(goal_distance)
     self._max_steps = (math.inf if math.isinf(self.time_limit)
                        else int(round(self.time_limit / _CONTROL_TIMESTEP)))
-    if action_mode == 'gait':
-      self._low, self._high = gait.bounds(n_harmonics)
     self._spec = None
     super().__init__(random=random)
 
@@ -290,7 +324,8 @@ class Crawler(base.Task):
     if self.action_mode == 'force':
       lo, hi = physics.body.ctrl_range
       return specs.BoundedArray((1,), np.float64, [lo], [hi], name='force')
-    return specs.BoundedArray(self._low.shape, np.float64, self._low, self._high, name='gait')
+    low, high = physics.body.gait_bounds(self.n_harmonics)
+    return specs.BoundedArray(low.shape, np.float64, low, high, name='gait')
 
   def initialize_episode(self, physics):
     physics.set_process_noise(self.process_noise, self.random)

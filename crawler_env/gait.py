@@ -4,8 +4,9 @@ import math
 
 import numpy as np
 
-# Bounds shared by the env's action spec, the oracle search and the agent (docs/model.md).
-AMPLITUDE_BOUND = 1.0   # |A0|, |A_k|, |B_k| <= 1 N: the best gaits found use < 1 N.
+# Fallback gait box for a body without <numeric name="gait_bounds">; the shipped bodies set it
+# (calibrated by benchmarks/landscape.py --sweep, docs/model.md).
+AMPLITUDE_BOUND = 0.6   # |A0|, |A_k|, |B_k| <= 0.6 N
 OMEGA_MIN = 0.0         # rad/s; a negative omega is a sign flip of the B_k, so it adds nothing.
 OMEGA_MAX = 40.0        # rad/s; ~1.8x the 22.4 rad/s body resonance, 2nd harmonic far below Nyquist.
 DEFAULT_HARMONICS = 2
@@ -15,17 +16,28 @@ def action_size(n_harmonics):
   return 2 * n_harmonics + 2
 
 
-def bounds(n_harmonics=DEFAULT_HARMONICS):
-  """(low, high) of a = (A0, A1..A_N, B1..B_N, omega)."""
+def bounds(n_harmonics=DEFAULT_HARMONICS, amplitude=None, omega_max=None):
+  """(low, high) of a = (A0, A1..A_N, B1..B_N, omega); amplitude and omega_max override the defaults."""
   n = action_size(n_harmonics)
-  low = np.full(n, -AMPLITUDE_BOUND)
-  high = np.full(n, AMPLITUDE_BOUND)
+  amp = AMPLITUDE_BOUND if amplitude is None else float(amplitude)
+  low = np.full(n, -amp)
+  high = np.full(n, amp)
   # A1 >= 0: flipping the first harmonic's sign is (for the dominant harmonic) a half-period phase
   # shift, so it adds no gaits; left in, it makes every gait's mirror equally good and pins a
   # symmetric policy's mean (its deterministic gait) at zero amplitude.
   low[1] = 0.0
-  low[-1], high[-1] = OMEGA_MIN, OMEGA_MAX
+  low[-1], high[-1] = OMEGA_MIN, OMEGA_MAX if omega_max is None else float(omega_max)
   return low, high
+
+
+def from_unit(x, low, high):
+  """[-1, 1]^d -> [low, high], the one affine map every learner's actions go through."""
+  return low + (np.clip(x, -1, 1) + 1) / 2 * (high - low)
+
+
+def to_unit(params, low, high):
+  """Inverse of from_unit."""
+  return 2 * (np.asarray(params, dtype=float) - low) / (high - low) - 1
 
 
 def names(n_harmonics=DEFAULT_HARMONICS):

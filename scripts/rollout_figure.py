@@ -1,6 +1,6 @@
 """Rollout picture for docs/model.md: head, base and centre of mass under a fixed gait.
 
-  python scripts/rollout_figure.py [--gait 0 1 0 0 0 20] [--out docs/rollout.png]
+  python scripts/rollout_figure.py [--gait 0.16 0.6 0.56 -0.6 -0.58 19.5] [--out docs/rollout.png]
 """
 
 import argparse
@@ -13,9 +13,9 @@ from agent import plots
 
 def main():
   p = argparse.ArgumentParser()
-  p.add_argument('--gait', type=float, nargs='+', default=[0, 1, 0, 0, 0, 20])
+  p.add_argument('--gait', type=float, nargs='+', default=[0.16, 0.6, 0.56, -0.6, -0.58, 19.5])
   p.add_argument('--out', default='docs/rollout.png')
-  p.add_argument('--seconds', type=float, default=2.0)
+  p.add_argument('--seconds', type=float, default=4.0)
   a = p.parse_args()
   env = crawler_env.load(sensor_noise=False, goal_distance=1e9)
   env.reset()
@@ -24,9 +24,9 @@ def main():
     env.step(a.gait)
     rows.append([env.physics.data.time, *env.physics.positions(), env.physics.center_of_mass()[0]])
   r = np.array(rows)
-  # Head drawn at its world offset (rest length 0.1 m) so the body's extent is visible.
-  plots.locomotion(a.out, r[:, 0], r[:, 1], r[:, 2] + 0.1, r[:, 3],
-                   title=f'fixed gait a = {a.gait} (clean sensors, no process noise)')
+  # Head drawn at its rest offset ahead of the base so the body's extent is visible.
+  plots.locomotion(a.out, r[:, 0], r[:, 1], r[:, 2] + env.physics.body.rest_length, r[:, 3],
+                   title=f'fixed gait a = {a.gait}, clean')
   print(f'wrote {a.out}; centre of mass at {a.seconds} s: {r[-1, 3]:.3f} m')
 
 

@@ -6,7 +6,7 @@ import torch
 
 from agent.agent import Agent
 from agent.behavior import Actor, ReturnNormalizer, lambda_return
-from agent.config import make_config
+from train import make_config
 from agent.replay import Replay
 from agent.world_model import WorldModel, kl_terms
 
@@ -14,7 +14,7 @@ IMU, TOF, ACT, DT = 20, 20, 6, 0.1
 
 
 def small_cfg(**kw):
-  return make_config('smoke', [f'{k}={v}' for k, v in kw.items()])
+  return make_config('smoke', [f'{k}={v}' for k, v in kw.items()]).learner
 
 
 def batch(B=3, T=5, seed=0):
@@ -159,6 +159,6 @@ def test_one_agent_train_step_reduces_nothing_to_nan():
 
 
 def test_forecast_rows_survive_an_episode_ending_inside_an_agent_step():
-  from agent.evaluate import step_rows
+  from agent.forecast import step_rows
   np.testing.assert_array_equal(step_rows(4, 10, 41), [0, 10, 20, 30])
   np.testing.assert_array_equal(step_rows(5, 10, 35), [0, 10, 20, 30, 34])

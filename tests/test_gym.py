@@ -8,6 +8,8 @@ from gymnasium.utils.env_checker import check_env
 import crawler_env
 from crawler_env.gym_env import ENV_ID
 
+FAST_GAIT = [0.16, 0.6, 0.56, -0.6, -0.58, 19.5]   # 3.68 s to the goal on the default body
+
 
 @pytest.mark.parametrize('mode', ['gait', 'force'])
 def test_check_env(mode):
@@ -21,7 +23,7 @@ def test_info_carries_true_state_and_terms():
   obs, info = env.reset(seed=0)
   np.testing.assert_allclose(obs[2:], [1.97, 1.87], atol=1e-6)
   for _ in range(10):
-    obs, r, term, trunc, info = env.step(np.array([0, 1, 0, 0, 0, 20], np.float32))
+    obs, r, term, trunc, info = env.step(np.array(FAST_GAIT, np.float32))
   ph = env.unwrapped.physics
   assert info['com_position'] == ph.center_of_mass()[0]
   assert info['strain'] == ph.strain()[0]
@@ -32,7 +34,7 @@ def test_success_terminates_and_time_limit_truncates():
   env = gym.make(ENV_ID, sensor_noise=False)
   env.reset(seed=0)
   for n in range(1, 500):
-    _, r, term, trunc, info = env.step(np.array([0, 1, 0, 0, 0, 20], np.float32))
+    _, r, term, trunc, info = env.step(np.array(FAST_GAIT, np.float32))
     if term or trunc:
       break
   assert term and not trunc and info['is_success'] and info['r5'] == 2.0
@@ -57,7 +59,7 @@ def test_make_vec(mode):
   envs = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode=mode, vector_kwargs=None)
   obs, _ = envs.reset(seed=[1, 2])
   assert obs.shape == (2, 4) and not np.allclose(obs[0], obs[1])
-  obs, r, term, trunc, info = envs.step(np.tile(np.array([0, 1, 0, 0, 0, 20], np.float32), (2, 1)))
+  obs, r, term, trunc, info = envs.step(np.tile(np.array(FAST_GAIT, np.float32), (2, 1)))
   assert obs.shape == (2, 4) and r.shape == (2,)
   envs.close()
 

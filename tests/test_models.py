@@ -15,9 +15,11 @@ def test_default_xml_path_exists():
 
 
 @pytest.mark.parametrize('name,check', [
-    ('heavy_head', lambda b: np.allclose(b.masses, [0.2, 0.4])),
-    ('stiff_body', lambda b: b.stiffness == 100.0),
-    ('weak_anisotropy', lambda b: b.anisotropy == 2.0),
+    ('easy_grip', lambda b: b.anisotropy == 1.5 and b.gait_amplitude == 1.0),
+    ('stiff_body', lambda b: b.stiffness == 400.0),
+    ('soft_body', lambda b: b.stiffness == 6.25),
+    ('heavy_body', lambda b: np.allclose(b.masses, [0.6, 0.6])),
+    ('sticky_ground', lambda b: np.allclose(b.friction_amplitude, [2.0, 2.0])),
 ])
 def test_variant_loads_runs_and_differs(name, check):
   path = crawler_env.variants()[name]
@@ -25,12 +27,20 @@ def test_variant_loads_runs_and_differs(name, check):
   assert check(env.physics.body)
   env.reset()
   for _ in range(100):
-    ts = env.step([0, 1, 0, 0, 0, 20])
-  assert np.isfinite(ts.observation['imu']).all() and env.physics.center_of_mass()[0] > 0.05
+    ts = env.step([0, 0.6, 0, 0, 0, 20])
+  assert np.isfinite(ts.observation['imu']).all() and np.isfinite(env.physics.center_of_mass()).all()
 
 
-def test_three_variants_shipped():
-  assert len(crawler_env.variants()) >= 3
+def test_default_body_is_the_calibrated_one():
+  b = crawler_env.load().physics.body
+  assert (b.anisotropy, b.smoothing, b.gait_amplitude, b.gait_omega_max) == (2.0, 0.01, 0.6, 40.0)
+  low, high = b.gait_bounds()
+  np.testing.assert_array_equal(low, [-0.6, 0, -0.6, -0.6, -0.6, 0])
+  np.testing.assert_array_equal(high, [0.6, 0.6, 0.6, 0.6, 0.6, 40])
+
+
+def test_five_variants_shipped():
+  assert set(crawler_env.variants()) >= {'easy_grip', 'stiff_body', 'soft_body', 'heavy_body', 'sticky_ground'}
 
 
 def _broken(tmp_path, old, new, name='broken.xml'):
@@ -55,7 +65,7 @@ BROKEN = [
     ('<numeric name="friction_smoothing" data="0.01"/>', '', 'numeric name="friction_smoothing"'),
     ('<numeric name="friction_amplitude" data="1 1"/>', '<numeric name="friction_amplitude" data="1"/>',
      'has 1 value(s), needs 2'),
-    ('<numeric name="friction_anisotropy" data="1.5"/>', '<numeric name="friction_anisotropy" data="0.5"/>',
+    ('<numeric name="friction_anisotropy" data="2"/>', '<numeric name="friction_anisotropy" data="0.5"/>',
      'N_f must be > 1'),
     ('timestep="0.001"', 'timestep="0.003"', 'must divide'),
     ('<include file="scene.xml"/>', '', 'hit nothing'),

@@ -52,7 +52,7 @@ def test_dynamics_match_independent_ode_over_10s():
 def test_parameters_read_from_model_are_the_papers():
   p = ode_params(crawler_env.load().physics)
   np.testing.assert_allclose(p['m'], [0.2, 0.2])
-  assert (p['k'], p['c'], p['N'], p['eps']) == (50.0, 0.1, 1.5, 0.01)
+  assert (p["k"], p["c"], p["N"], p["eps"]) == (50.0, 0.1, 2.0, 0.01)   # N_f calibrated (docs/model.md)
   np.testing.assert_allclose(p['F'], [1.0, 1.0])
 
 

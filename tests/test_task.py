@@ -9,7 +9,8 @@ import crawler_env
 from crawler_env import crawler, gait
 from tests.test_physics import ode_params, ode_rhs
 
-GAIT = np.array([0.0, 1.0, 0.0, 0.0, 0.0, 20.0])
+# Near the speed oracle's gait on the default body: reaches the goal in 3.68 s (benchmarks/landscape.py).
+GAIT = np.array([0.16, 0.6, 0.56, -0.6, -0.58, 19.5])
 
 
 def test_observation_is_sensors_only():
@@ -93,7 +94,7 @@ def test_success_ends_episode_with_bonus():
   assert env.task.success and ts.discount == 0.0
   assert env.task.reward_terms['r5'] == 2.0
   assert env.physics.center_of_mass()[0] >= 0.5
-  assert 100 < n < 200   # this gait reaches the goal in ~1.5 s
+  assert n == 368   # this gait reaches the goal in 3.68 s
 
 
 def test_time_limit_ends_episode_with_penalty():
@@ -133,12 +134,12 @@ def test_gait_force_matches_formula():
 def test_action_bounds_clipping_and_errors():
   env = crawler_env.load(sensor_noise=False)
   spec = env.action_spec()
-  np.testing.assert_array_equal(spec.minimum, [-1, 0, -1, -1, -1, 0])
-  np.testing.assert_array_equal(spec.maximum, [1, 1, 1, 1, 1, 40])
+  np.testing.assert_array_equal(spec.minimum, [-0.6, 0, -0.6, -0.6, -0.6, 0])
+  np.testing.assert_array_equal(spec.maximum, [0.6, 0.6, 0.6, 0.6, 0.6, 40])
   env.reset()
   env.step([5.0, 0, 0, 0, 0, 100.0])
-  np.testing.assert_array_equal(env.task.gait_params, [1.0, 0, 0, 0, 0, 40.0])
-  assert env.task.u == 1.0
+  np.testing.assert_array_equal(env.task.gait_params, [0.6, 0, 0, 0, 0, 40.0])
+  assert env.task.u == 0.6
   with pytest.raises(ValueError, match='NaN or inf'):
     env.step([np.nan, 0, 0, 0, 0, 1])
   with pytest.raises(ValueError, match='shape'):

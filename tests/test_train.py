@@ -35,7 +35,7 @@ def test_smoke_run_writes_every_artifact(tmp_path):
     assert os.path.getsize(os.path.join(run, name)) > 100, name
   assert any(f.startswith('events.out.tfevents') for f in os.listdir(os.path.join(run, 'tb')))
   cfg = json.load(open(os.path.join(run, 'config.json')))
-  assert cfg['seed'] == 3 and cfg['deter'] == 32
+  assert cfg['run']['seed'] == 3 and cfg['learner']['deter'] == 32 and cfg['world']['action_repeat'] == 10
   ev = json.load(open(os.path.join(run, 'eval.json')))
   for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return', 'gait_params_first'):
     assert k in ev
@@ -64,7 +64,7 @@ def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
   killed_rows = len(_rows(run))
   assert 3 <= killed_rows < 400
   import torch
-  done = torch.load(os.path.join(run, 'checkpoint.pt'), weights_only=False)['counters']['iteration']
+  done = torch.load(os.path.join(run, 'checkpoint.pt'), weights_only=True)['counters']['iteration']
   target = done + 3
   out = _train('--resume', run, f'iterations={target}', '--no-eval')
   assert out.returncode == 0, out.stderr[-2000:]
@@ -74,16 +74,20 @@ def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
   assert all(b > a for a, b in zip(steps, steps[1:]))
   grad = [int(r['grad_steps']) for r in rows]
   assert grad == [2 * i for i in range(1, target + 1)]
-  assert torch.load(os.path.join(run, 'checkpoint.pt'), weights_only=False)['counters']['iteration'] == target
+  assert torch.load(os.path.join(run, 'checkpoint.pt'), weights_only=True)['counters']['iteration'] == target
 
 
 def test_corrupt_checkpoint_gives_clear_error(tmp_path):
   run = tmp_path / 'run'
   run.mkdir()
   (run / 'config.json').write_text(json.dumps({'deter': 32}))
+  out = _train('--resume', str(run))
+  assert out.returncode != 0 and 'config.json: expected the parts' in out.stderr and 'Traceback' not in out.stderr
+  import train
+  (run / 'config.json').write_text(json.dumps(train.make_config('smoke').to_dict()))
   (run / 'checkpoint.pt').write_bytes(b'not a checkpoint')
   out = _train('--resume', str(run))
-  assert out.returncode != 0 and 'corrupt or truncated' in out.stderr
+  assert out.returncode != 0 and 'checkpoint.pt is unreadable' in out.stderr and 'Traceback' not in out.stderr
 
 
 def test_broken_xml_fails_fast(tmp_path):

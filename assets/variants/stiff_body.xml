@@ -1,4 +1,5 @@
-<!-- Variant of ../crawler.xml: body stiffness doubled to k = 100 N/m (resonance 31.6 rad/s). -->
+<!-- Variant of ../crawler.xml: k = 400 N/m, 8x stiffer. Resonance sqrt(k mu) = 63 rad/s lies above omega_max = 40,
+     so only a second harmonic near 30 rad/s can drive it; the default body's ~20 rad/s gait goes nowhere. -->
 <mujoco model="crawler_stiff_body">
   <compiler angle="radian" autolimits="true"/>
   <!-- 1 ms substeps, 10 per 10 ms control step; MuJoCo contacts off: ground friction is ours. -->
@@ -9,11 +10,13 @@
   <include file="../scene.xml"/>
 
   <custom>
-    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2) -->
+    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2); gait box: amplitude bound (N), omega_max
+         (rad/s). N_f and the gait box are calibrated by benchmarks/landscape.py --sweep (docs/model.md). -->
     <numeric name="friction_amplitude" data="1 1"/>
-    <numeric name="friction_anisotropy" data="1.5"/>
+    <numeric name="friction_anisotropy" data="2"/>
     <numeric name="friction_smoothing" data="0.01"/>
     <numeric name="imu_bias" data="0.05"/>
+    <numeric name="gait_bounds" data="0.6 40"/>
   </custom>
 
   <default>
@@ -46,7 +49,7 @@
 
   <tendon>
     <!-- Length = x_head - x_base (the strain s2); rest at 0; range keeps a 3 cm gap. -->
-    <fixed name="body_spring" stiffness="100" damping="0.1" springlength="0"
+    <fixed name="body_spring" stiffness="400" damping="0.1" springlength="0"
            limited="true" range="-0.07 0.15">
       <joint joint="base_x" coef="-1"/>
       <joint joint="head_x" coef="1"/>

@@ -1,5 +1,6 @@
-<!-- Variant of ../crawler.xml: head mass doubled to 0.4 kg (a payload at the front). -->
-<mujoco model="crawler_heavy_head">
+<!-- Variant of ../crawler.xml: the body before calibration: N_f = 1.5 (backward friction 4x forward) and the gait box
+     |A|, |B| <= 1 N. Most gaits crawl here (docs/model.md); kept so that earlier results can be reproduced. -->
+<mujoco model="crawler_easy_grip">
   <compiler angle="radian" autolimits="true"/>
   <!-- 1 ms substeps, 10 per 10 ms control step; MuJoCo contacts off: ground friction is ours. -->
   <option timestep="0.001" integrator="Euler">
@@ -9,11 +10,13 @@
   <include file="../scene.xml"/>
 
   <custom>
-    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2) -->
+    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2); gait box: amplitude bound (N), omega_max
+         (rad/s). N_f and the gait box are calibrated by benchmarks/landscape.py --sweep (docs/model.md). -->
     <numeric name="friction_amplitude" data="1 1"/>
     <numeric name="friction_anisotropy" data="1.5"/>
     <numeric name="friction_smoothing" data="0.01"/>
     <numeric name="imu_bias" data="0.05"/>
+    <numeric name="gait_bounds" data="1 40"/>
   </custom>
 
   <default>
@@ -37,7 +40,7 @@
     </body>
     <body name="head" pos="0.1 0 0.02" childclass="segment">
       <joint name="head_x"/>
-      <inertial pos="0 0 0" mass="0.4" diaginertia="1e-4 1e-4 1e-4"/>
+      <inertial pos="0 0 0" mass="0.2" diaginertia="1e-4 1e-4 1e-4"/>
       <geom name="head_geom" rgba=".9 .45 .1 1"/>
       <site name="head_imu" pos="0 0 0"/>
       <site name="head_tof" pos="0.02 0 0" zaxis="1 0 0"/>

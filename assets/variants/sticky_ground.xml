@@ -1,5 +1,6 @@
-<!-- Variant of ../crawler.xml: N_f = 2: backward friction only 2x forward (default 4x). -->
-<mujoco model="crawler_weak_anisotropy">
+<!-- Variant of ../crawler.xml: F_sigma1 = F_sigma2 = 2 N, twice the ground friction. With amplitudes <= 0.6 N
+     only gaits that use the body's resonance to amplify the force slide at all. -->
+<mujoco model="crawler_sticky_ground">
   <compiler angle="radian" autolimits="true"/>
   <!-- 1 ms substeps, 10 per 10 ms control step; MuJoCo contacts off: ground friction is ours. -->
   <option timestep="0.001" integrator="Euler">
@@ -9,11 +10,13 @@
   <include file="../scene.xml"/>
 
   <custom>
-    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2) -->
-    <numeric name="friction_amplitude" data="1 1"/>
+    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2); gait box: amplitude bound (N), omega_max
+         (rad/s). N_f and the gait box are calibrated by benchmarks/landscape.py --sweep (docs/model.md). -->
+    <numeric name="friction_amplitude" data="2 2"/>
     <numeric name="friction_anisotropy" data="2"/>
     <numeric name="friction_smoothing" data="0.01"/>
     <numeric name="imu_bias" data="0.05"/>
+    <numeric name="gait_bounds" data="0.6 40"/>
   </custom>
 
   <default>

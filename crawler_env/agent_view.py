@@ -1,0 +1,163 @@
+"""The crawler as every learner sees it: a gait held for K control steps, K stacked sensor readings.
+
+The agent, SAC, PPO and the evaluation all go through `AgentView` (or its gymnasium face
+`AgentViewEnv`), so their numbers compare learners, not interfaces. Actions are in [-1, 1]^d and
+mapped to the body's gait box by `gait.from_unit`.
+"""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crawler_env import crawler, gait
+
+ACTION_REPEAT = 10          # the gait may change every 10 control steps (0.1 s)
+TRAIN_TIME_LIMIT = 20.0     # s: training episodes; a gait that needs longer is already bad
+EVAL_TIME_LIMIT = crawler._DEFAULT_TIME_LIMIT
+NEAR_ORACLE = 1.25          # an evaluation this close to the speed oracle's time counts as learned
+
+
+@dataclasses.dataclass
+class WorldConfig:
+  """What the learner's world is: body, noise, time limits, action repeat."""
+  xml: str = ''
+  process_noise: float = crawler.TRAINING_PROCESS_NOISE
+  time_limit: float = EVAL_TIME_LIMIT
+  train_time_limit: float = TRAIN_TIME_LIMIT
+  action_repeat: int = ACTION_REPEAT
+
+
+@dataclasses.dataclass
+class Trace:
+  """One rollout, a row per control step (the reset state first)."""
+  t: np.ndarray     # s
+  x1: np.ndarray    # base displacement, m
+  x2: np.ndarray    # head displacement, m
+  s1: np.ndarray    # centre of mass, m
+  imu: np.ndarray   # (N, 2) readings as observed (base, head)
+  tof: np.ndarray   # (N, 2)
+  u: np.ndarray     # actuator force, N
+
+  def __len__(self):
+    return len(self.t)
+
+
+class AgentView:
+  """Wraps `crawler_env.load`: step(action in [-1, 1]^d) -> (obs, summed reward, done, success)."""
+
+  def __init__(self, world, seed, train=False, sensor_noise=True, record=True, **task_kwargs):
+    self.world = world
+    self.env = crawler.load(world.xml or None, sensor_noise=sensor_noise,
+                            process_noise=world.process_noise if train else None,
+                            time_limit=world.train_time_limit if train else world.time_limit, seed=seed,
+                            **task_kwargs)
+    spec = self.env.action_spec()
+    self.low, self.high = spec.minimum, spec.maximum
+    self.K = int(world.action_repeat)
+    self.dt = self.K * self.env.control_timestep()
+    self.act_dim = spec.shape[0]
+    self.obs_dims = dict(imu=2 * self.K, tof=2 * self.K)
+    self.rest_length = self.env.physics.body.rest_length
+    self.record, self.render_every = record, 0
+    self.frames, self._rows = [], []
+
+  @property
+  def physics(self):
+    return self.env.physics
+
+  def gait(self, action):
+    """[-1, 1]^d -> the body's gait parameters."""
+    return gait.from_unit(action, self.low, self.high)
+
+  def _record(self, ts):
+    if not self.record:
+      return
+    ph = self.env.physics
+    x1, x2 = ph.positions().tolist()
+    self._rows.append((ph.data.time, x1, x2, ph.center_of_mass().item(0), *ts.observation['imu'],
+                       *ts.observation['tof'], self.env.task.u))
+    if self.render_every and len(self._rows) % self.render_every == 1 and len(self.frames) < 500:
+      self.frames.append(ph.render(360, 480, camera_id='track'))
+
+  def trace(self):
+    """The recorded rollout as named fields."""
+    r = np.array(self._rows, dtype=float).reshape(-1, 9)
+    return Trace(t=r[:, 0], x1=r[:, 1], x2=r[:, 2], s1=r[:, 3], imu=r[:, 4:6], tof=r[:, 6:8], u=r[:, 8])
+
+  def _stack(self, readings):
+    readings = readings + [readings[-1]] * (self.K - len(readings))
+    return dict(imu=np.concatenate([r.observation['imu'] for r in readings]),
+                tof=np.concatenate([r.observation['tof'] for r in readings]))
+
+  def reset(self):
+    self.frames, self._rows = [], []
+    ts = self.env.reset()
+    self._record(ts)
+    return self._stack([ts] * self.K)
+
+  def step(self, action):
+    a = np.asarray(action, dtype=float)
+    if a.shape != (self.act_dim,):
+      raise ValueError(f'action must have shape ({self.act_dim},), got {a.shape}')
+    if not np.all(np.isfinite(a)):
+      raise ValueError(f'action contains NaN or inf: {a.tolist()}')
+    params = self.gait(a)
+    readings, reward = [], 0.0
+    for _ in range(self.K):
+      ts = self.env.step(params)
+      self._record(ts)
+      reward += ts.reward
+      readings.append(ts)
+      if ts.last():
+        break
+    return self._stack(readings), reward, ts.last(), self.env.task.success
+
+
+def flat_obs(obs):
+  """The stacked readings as one vector (imu then tof), for learners that take a flat Box."""
+  return np.concatenate([obs['imu'], obs['tof']]).astype(np.float32)
+
+
+class AgentViewEnv(gym.Env):
+  """`AgentView` as a gymnasium env: Box(-1, 1) actions, flat (imu, tof) observations."""
+
+  metadata = {'render_modes': []}
+
+  def __init__(self, world=None, seed=0, train=True):
+    self.view = AgentView(world or WorldConfig(), seed=seed, train=train, record=False)
+    n = sum(self.view.obs_dims.values())
+    self.observation_space = spaces.Box(-np.inf, np.inf, (n,), np.float32)
+    self.action_space = spaces.Box(-1.0, 1.0, (self.view.act_dim,), np.float32)
+    self.control_steps = 0
+
+  def reset(self, seed=None, options=None):
+    super().reset(seed=seed)
+    if seed is not None:
+      self.view.env.task.random.seed(seed)
+    return flat_obs(self.view.reset()), {}
+
+  def step(self, action):
+    before = self.view.env.physics.data.time
+    obs, reward, done, success = self.view.step(np.asarray(action, dtype=float))
+    ph = self.view.env.physics
+    self.control_steps += int(round((ph.data.time - before) / self.view.env.control_timestep()))
+    info = dict(time=float(ph.data.time), com_position=float(ph.center_of_mass()[0]), is_success=bool(success))
+    return flat_obs(obs), float(reward), bool(done and success), bool(done and not success), info
+
+
+def summary(trace, episode_return, success, gaits, oracle_s=None):
+  """The eval.json fields every method reports for one deterministic episode."""
+  t_end = float(trace.t[-1])
+  g = np.asarray(gaits, dtype=float).reshape(-1, np.shape(gaits)[-1])
+  ttg = round(t_end, 6) if success else None
+  return dict(reached_goal=bool(success), time_to_goal_s=ttg,
+              mean_speed_mps=float((trace.s1[-1] - trace.s1[0]) / t_end), episode_return=float(episode_return),
+              episode_time_s=t_end, gait_params_first=g[0].tolist(), gait_params_mean=g.mean(0).tolist(),
+              oracle_time_to_goal_s=oracle_s, oracle_ratio=oracle_ratio(ttg, oracle_s))
+
+
+def oracle_ratio(time_s, oracle_s):
+  """Time to goal over the speed oracle's (None where either did not reach the goal)."""
+  return time_s / oracle_s if time_s is not None and oracle_s else None

@@ -1,0 +1,73 @@
+"""Fixed-gait rollouts on the true physics, without the Environment's per-step bookkeeping.
+
+One gait held for a whole episode is what the landscape, the speed oracle and the resonance check
+measure: only the centre-of-mass travel matters, so the loop steps `Physics` directly (about 3x
+faster than `Environment.step`) and gives the same trajectory (`tests/test_landscape.py`).
+"""
+
+import math
+
+import numpy as np
+
+from crawler_env import crawler, gait
+from crawler_env.agent_view import TRAIN_TIME_LIMIT
+
+
+def physics_for(xml_file=None, **numerics):
+  """The checked crawler physics of an MJCF (CrawlerModelError like `crawler_env.load`).
+
+  numerics replace `<custom><numeric>` values, e.g. friction_anisotropy=2.0, gait_bounds=(0.5, 40).
+  """
+  return crawler.Physics.from_crawler_xml(crawler.get_model_and_assets(xml_file), numerics)
+
+
+def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler._GOAL_DISTANCE,
+                 bounds=None):
+  """(time to goal in s or None, distance travelled in m) for one gait held from rest.
+
+  params are clipped to `bounds` (default: the body's gait bounds), as the task clips actions.
+  """
+  p = np.asarray(params, dtype=float)
+  if p.ndim != 1 or p.size < 4 or p.size % 2:
+    raise ValueError(f'gait params must be (A0, A1..A_N, B1..B_N, omega), got shape {p.shape}')
+  if not np.all(np.isfinite(p)):
+    raise ValueError(f'gait params contain NaN or inf: {p.tolist()}')
+  low, high = bounds if bounds is not None else physics.body.gait_bounds((p.size - 2) // 2)
+  p = np.clip(p, low, high).tolist()
+  lo, hi = physics.body.ctrl_range
+  dt = crawler._CONTROL_TIMESTEP
+  n_sub = int(round(dt / physics.model.opt.timestep))
+  steps = int(round(time_limit / dt))
+  with physics.reset_context():
+    pass
+  start = physics.center_of_mass()[0]
+  osc = gait.Gait(dt)
+  ctrl = physics.data.ctrl
+  for i in range(1, steps + 1):
+    ctrl[0] = min(max(osc.step(p), lo), hi)
+    physics.step(n_sub)
+    d = physics.center_of_mass().item(0) - start
+    if d >= goal:
+      return i * dt, float(d)
+    if not math.isfinite(d):
+      raise FloatingPointError(f'the simulation diverged under gait {p}')
+  return None, float(physics.center_of_mass()[0] - start)
+
+
+def fail_score(time_s, distance, time_limit=TRAIN_TIME_LIMIT, goal=crawler._GOAL_DISTANCE):
+  """Speed objective to minimise: the time to goal, or time_limit plus the distance left (in s at goal/time_limit)."""
+  if time_s is not None:
+    return time_s
+  return time_limit * (1.0 + max(goal - distance, 0.0) / goal)
+
+
+def random_gaits(n, bounds, seed=0):
+  """n gaits drawn uniformly from the gait box (low, high)."""
+  low, high = bounds
+  return np.random.default_rng(seed).uniform(low, high, size=(n, len(low)))
+
+
+def box_centre(bounds):
+  """Centre of the gait box (low, high)."""
+  low, high = bounds
+  return (np.asarray(low) + np.asarray(high)) / 2

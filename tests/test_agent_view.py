@@ -1,0 +1,77 @@
+"""The one interface every learner uses: gait held K steps, K stacked readings, named traces."""
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import crawler_env
+from crawler_env import gait
+from crawler_env.agent_view import AgentView, AgentViewEnv, WorldConfig, flat_obs, summary
+
+FAST_GAIT = np.array([0.16, 0.6, 0.56, -0.6, -0.58, 19.5])   # 3.68 s to the goal on the default body
+
+
+def test_unit_map_hits_the_bounds_and_inverts():
+  low, high = crawler_env.load().physics.body.gait_bounds()
+  np.testing.assert_allclose(gait.from_unit(-np.ones(6), low, high), low)
+  np.testing.assert_allclose(gait.from_unit(np.ones(6), low, high), high)
+  np.testing.assert_allclose(gait.from_unit(np.zeros(6), low, high), [0, 0.3, 0, 0, 0, 20])
+  np.testing.assert_allclose(gait.from_unit(gait.to_unit(FAST_GAIT, low, high), low, high), FAST_GAIT)
+  np.testing.assert_allclose(gait.from_unit(5 * np.ones(6), low, high), high)   # clipped
+
+
+def test_view_holds_the_gait_and_stacks_readings_like_the_env():
+  world = WorldConfig(time_limit=20.0)
+  view = AgentView(world, seed=7)
+  env = crawler_env.load(sensor_noise=True, seed=7, time_limit=20.0)
+  action = gait.to_unit(FAST_GAIT, view.low, view.high)
+  obs = view.reset()
+  env.reset()
+  assert obs['imu'].shape == (20,) and obs['tof'].shape == (20,)
+  for _ in range(3):
+    obs, r, done, success = view.step(action)
+    steps = [env.step(view.gait(action)) for _ in range(10)]
+    np.testing.assert_allclose(obs['imu'], np.concatenate([s.observation['imu'] for s in steps]))
+    np.testing.assert_allclose(obs['tof'], np.concatenate([s.observation['tof'] for s in steps]))
+    assert r == pytest.approx(sum(s.reward for s in steps)) and not done
+  tr = view.trace()
+  assert len(tr) == 31 and tr.t[0] == 0.0 and tr.t[-1] == pytest.approx(0.3)
+  ph = view.physics
+  assert tr.x1[-1] == ph.positions()[0] and tr.x2[-1] == ph.positions()[1] and tr.s1[-1] == ph.center_of_mass()[0]
+  assert tr.imu.shape == (31, 2) and tr.u[-1] == view.env.task.u
+  assert view.rest_length == pytest.approx(0.1)
+
+
+def test_episode_ends_inside_an_agent_step_and_the_summary_reports_it():
+  view = AgentView(WorldConfig(time_limit=20.0), seed=0, sensor_noise=False)
+  action = gait.to_unit(FAST_GAIT, view.low, view.high)
+  view.reset()
+  done, n, ret = False, 0, 0.0
+  while not done:
+    obs, r, done, success = view.step(action)
+    ret += r
+    n += 1
+  assert success and n == 37   # 368 control steps: the last agent step is cut after 8
+  assert obs['imu'].shape == (20,)
+  out = summary(view.trace(), ret, success, [FAST_GAIT] * n, oracle_s=3.2)
+  assert out['time_to_goal_s'] == pytest.approx(3.68) and out['oracle_ratio'] == pytest.approx(3.68 / 3.2)
+  assert out['mean_speed_mps'] == pytest.approx(view.physics.center_of_mass()[0] / 3.68)
+  assert out['gait_params_first'] == pytest.approx(FAST_GAIT.tolist())
+  with pytest.raises(ValueError, match='NaN'):
+    view.step(np.full(6, np.nan))
+  with pytest.raises(ValueError, match='shape'):
+    view.step(np.zeros(3))
+
+
+def test_gym_face_is_the_same_view():
+  check_env(AgentViewEnv(WorldConfig(), seed=3, train=False), skip_render_check=True)
+  env = AgentViewEnv(WorldConfig(), seed=3, train=False)
+  obs, _ = env.reset(seed=3)
+  view = AgentView(WorldConfig(), seed=3)
+  np.testing.assert_allclose(obs, flat_obs(view.reset()), rtol=1e-6)
+  a = np.array([0.2, 1, -0.5, 0.1, 0, 0.3], np.float32)
+  o1, r1, term, trunc, info = env.step(a)
+  o2, r2, _, _ = view.step(a.astype(float))
+  np.testing.assert_allclose(o1, flat_obs(o2), rtol=1e-6)
+  assert r1 == pytest.approx(r2) and env.control_steps == 10 and not (term or trunc)
+  assert env.action_space.low.tolist() == [-1] * 6 and env.observation_space.shape == (40,)
