@@ -48,7 +48,7 @@ def gait_video(path, params, xml_file=None, seconds=3.0, fps=50, **render_kw):
 
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--gait', type=float, nargs='+', default=[0, 1, 0, 0, 0, 20],
+  p.add_argument('--gait', type=float, nargs='+', default=[0.16, 0.6, 0.56, -0.6, -0.58, 19.5],
                  help=f'gait parameters {" ".join(gait.names())}')
   p.add_argument('--xml', default=None, help='crawler MJCF (default: the shipped body)')
   p.add_argument('--out', default='gait.mp4')

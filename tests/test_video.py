@@ -6,9 +6,9 @@ from crawler_env import video
 
 def test_gait_video_has_moving_frames(tmp_path):
   path = tmp_path / 'gait.mp4'
-  states = video.gait_video(str(path), [0, 1, 0, 0, 0, 20], seconds=0.6, fps=25)
+  states = video.gait_video(str(path), [0.16, 0.6, 0.56, -0.6, -0.58, 19.5], seconds=1.0, fps=25)
   frames = np.array([f for f in imageio.get_reader(str(path))])
-  assert frames.shape[0] >= 14 and frames.shape[-1] == 3
+  assert frames.shape[0] >= 24 and frames.shape[-1] == 3
   assert np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean() > 1.0
   assert states[-1, 3] > 0.05   # centre of mass moved
 
