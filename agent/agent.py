@@ -106,7 +106,8 @@ class Agent:
       idx = torch.randperm(n, device=self.device)[:cfg.imag_starts]
       start = {k: v[idx] for k, v in start.items()}
     self.wm.requires_grad_(False)
-    traj = self.wm.imagine(self.ac.actor.sample, start, cfg.horizon)
+    imagine = self.wm.imagine_fused if cfg.fused else self.wm.imagine
+    traj = imagine(self.ac.actor.sample, start, cfg.horizon)
     ret, weight = imagined_returns(self.ac.target, traj, cfg.gamma, cfg.lam)
     scale = self.ac.norm.update(ret)
     losses, ac_metrics = actor_critic_loss(self.ac, traj, ret, weight, self.ac.norm.divisor(), cfg.entropy)

@@ -79,7 +79,8 @@ def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, 
               label='failed (drawn at the time limit)' if i == 0 and failed.any() else None)
     if oracle_s:
       ax.axhline(oracle_s, color='k', ls='--', lw=1, label=f'speed oracle {oracle_s:.2f} s')
-    ax.set(xlabel='env steps', ylabel='time to goal (s)', title='deterministic evaluation', ylim=(0, top * 1.05))
+    ax.set_yscale('log')
+    ax.set(xlabel='env steps', ylabel='time to goal (s, log)', title='deterministic evaluation', ylim=(0.5, top * 1.3))
     ax.legend(fontsize=8)
   fig.tight_layout()
   fig.savefig(path, dpi=120)

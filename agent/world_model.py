@@ -43,6 +43,23 @@ class WorldModel(nn.Module):
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
 
+    # Per-step cells of the fused loops, optionally compiled; noise is drawn outside so that a compiled
+    # cell consumes the same random numbers as the plain loop.
+    self._obs_cell, self._img_cell = self._obs_cell_impl, self._img_cell_impl
+    if cfg.compile:
+      self._obs_cell = torch.compile(self._obs_cell_impl, dynamic=False)
+      self._img_cell = torch.compile(self._img_cell_impl, dynamic=False)
+
+  def _obs_cell_impl(self, h, s, a, a_emb, z_emb, eps):
+    h = self.gru(self.rnn_in(torch.cat([s, a], -1)), h)
+    mean, std = self.posterior(h, a_emb, z_emb)
+    return h, mean, std, mean + std * eps
+
+  def _img_cell_impl(self, h, s, a, eps):
+    h = self.gru(self.rnn_in(torch.cat([s, a], -1)), h)
+    mean, std = self.prior(h, s, a)
+    return h, mean + std * eps
+
   def initial(self, batch):
     z = torch.zeros(batch, self.latent, device=self.gru.weight_hh.device)
     return dict(h=torch.zeros(batch, self.cfg.deter, device=z.device), s=z)
@@ -130,13 +147,60 @@ class WorldModel(nn.Module):
     return dict(feat=torch.stack(feats), pre=torch.stack(pres), reward=torch.stack(rewards),
                 cont=torch.stack(conts))
 
+  def observe_fused(self, state, actions, imu, tof, is_first):
+    """`observe` with the same maths and random draws, fewer kernels: the encoders run on the whole
+    sequence at once and the prior (needed only for the KL) after the loop; the loop keeps only the
+    GRU and the posterior, which depend on the previous step."""
+    B, T = actions.shape[:2]
+    assert actions.shape == (B, T, self.act_dim) and is_first.shape == (B, T), (actions.shape, is_first.shape)
+    e, L = self.cfg.embed, self.latent
+    # Noise in observe's order (per step: A_t, Z_t, then the posterior sample).
+    dev = actions.device
+    noise = torch.stack([torch.cat([torch.randn(B, e, device=dev), torch.randn(B, e, device=dev),
+                                    torch.randn(B, L, device=dev)], -1) for _ in range(T)])
+    a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
+    z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
+    a_emb = a_mean + a_std * noise[..., :e].transpose(0, 1)
+    z_emb = z_mean + z_std * noise[..., e:2 * e].transpose(0, 1)
+    keep = 1.0 - is_first.float()
+    h, s = state['h'], state['s']
+    hs, ss, s_prev, acts, post_m, post_s = [], [], [], [], [], []
+    for t in range(T):
+      k = keep[:, t, None]
+      h, s, a = h * k, s * k, actions[:, t] * k
+      s_prev.append(s)
+      acts.append(a)
+      h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e:])
+      hs.append(h)
+      ss.append(s)
+      post_m.append(mean)
+      post_s.append(std)
+    stack = lambda xs: torch.stack(xs, 1)
+    prior = self.prior(stack(hs), stack(s_prev), stack(acts))
+    states = dict(h=stack(hs), s=stack(ss))
+    return states, prior, (stack(post_m), stack(post_s)), dict(h=h, s=s)
+
+  def imagine_fused(self, policy, start, horizon):
+    """`imagine` with the reward and continuation decoders run once on all imagined states."""
+    feats, pres = [self.feat(start)], []
+    h, s = start['h'], start['s']
+    with torch.no_grad():
+      for _ in range(horizon):
+        action, pre = policy(feats[-1])
+        h, s = self._img_cell(h, s, action, torch.randn_like(s))
+        feats.append(torch.cat([s, h], -1))
+        pres.append(pre)
+      feat = torch.stack(feats)
+      return dict(feat=feat, pre=torch.stack(pres), reward=self.dec_reward(feat[1:])[..., 0],
+                  cont=torch.sigmoid(self.dec_cont(feat[1:])[..., 0]))
+
   def loss(self, batch, state=None):
     """beta1 max(I, KL_dyn) + beta1 max(I, KL_rep) + beta2 (recon + reward + cont NLL)."""
     cfg = self.cfg
     B = batch['reward'].shape[0]
     state = state or self.initial(B)
-    states, prior, post, last = self.observe(state, batch['prev_action'], batch['imu'], batch['tof'],
-                                             batch['is_first'])
+    observe = self.observe_fused if cfg.fused else self.observe
+    states, prior, post, last = observe(state, batch['prev_action'], batch['imu'], batch['tof'], batch['is_first'])
     kl_dyn, kl_rep = kl_terms(prior, post)
     loss_dyn = torch.clamp(kl_dyn, min=cfg.free_bits).mean()
     loss_rep = torch.clamp(kl_rep, min=cfg.free_bits).mean()

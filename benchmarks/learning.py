@@ -1,8 +1,12 @@
-"""Learning benchmark: trains one run and prints when it first reached the goal and how well.
+"""Learning benchmarks.
 
   python benchmarks/learning.py [--preset cpu] [--seed 0] [--logdir runs/bench_learning] [field=value ...]
-Prints env steps, gradient steps and wall-clock to the first goal-reaching evaluation, the final
-time-to-goal and mean speed, and gradient steps per second. Does not assert.
+  python benchmarks/learning.py --throughput [--steps 20] [--threads 0]
+The first trains one run and prints when its evaluation first reached the goal and first came within
+1.25x of the speed oracle, the final time to goal and its oracle ratio, and gradient steps per second.
+--throughput times `Agent.train` on synthetic batches at the `cpu` and `paper` sizes, the plain
+per-step loops (fused=False, the reference maths) against the optimised step, and prints gradient
+steps per second and the first step's time (where compilation happens). Prints, does not assert.
 """
 
 import argparse
@@ -16,33 +20,94 @@ sys.path.insert(0, ROOT)
 from agent import run_dir  # noqa: E402
 
 
-def main():
-  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--preset', default='cpu')
-  p.add_argument('--seed', type=int, default=0)
-  p.add_argument('--logdir', default=os.path.join(ROOT, 'runs', 'bench_learning'))
-  p.add_argument('overrides', nargs='*')
-  a = p.parse_args()
+def synthetic_batch(cfg, obs_dim=20, act_dim=6, seed=0):
+  """A replay-shaped (batch, seq_len) batch of random readings, actions and rewards."""
+  import numpy as np
+  r = np.random.default_rng(seed)
+  B, T = cfg.batch, cfg.seq_len
+  f = lambda *s: r.normal(size=s).astype(np.float32)
+  return dict(imu=f(B, T, obs_dim), tof=f(B, T, obs_dim), prev_action=r.uniform(-1, 1, (B, T, act_dim)).astype(np.float32),
+              reward=f(B, T), is_first=(r.uniform(size=(B, T)) < 0.02).astype(np.float32),
+              is_terminal=np.zeros((B, T), np.float32))
+
+
+def make_agent(preset, overrides, seed=0):
+  import numpy as np
+  import torch
+  from agent.agent import Agent
+  from train import make_config
+  cfg = make_config(preset, ['ac_warmup=0', *overrides])
+  torch.manual_seed(seed)
+  agent = Agent(cfg.learner, 20, 20, 6, 0.1, device=cfg.run.device)
+  for k in agent.norm:
+    agent.norm[k].update(np.zeros(20))
+    agent.norm[k].update(np.ones(20))
+  return agent, cfg.learner
+
+
+def throughput(preset, overrides, steps):
+  """(first step s, gradient steps / s after it) of Agent.train on a fixed synthetic batch."""
+  agent, cfg = make_agent(preset, overrides)
+  batch = synthetic_batch(cfg)
+  t = time.perf_counter()
+  agent.train(batch)
+  first = time.perf_counter() - t
+  agent.train(batch)
+  t = time.perf_counter()
+  for _ in range(steps):
+    agent.train(batch)
+  return first, steps / (time.perf_counter() - t)
+
+
+def main_throughput(a):
+  import torch
+  if a.threads:
+    torch.set_num_threads(a.threads)
+  print(f'torch {torch.__version__}, {torch.get_num_threads()} threads')
+  print('| preset | step | first step (s) | gradient steps / s | speed-up |')
+  print('|---|---|---|---|---|')
+  for preset in ('cpu', 'paper'):
+    n = a.steps if preset == 'cpu' else max(a.steps // 4, 3)
+    base = None
+    for name, ov in (('plain (fused=False)', ['fused=False']), ('optimised (default)', [])):
+      first, rate = throughput(preset, ov + a.overrides, n)
+      base = base or rate
+      print(f'| {preset} | {name} | {first:.2f} | {rate:.2f} | {rate / base:.2f}x |', flush=True)
+
+
+def main_run(a):
   t = time.time()
   subprocess.run([sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', a.logdir, '--preset', a.preset,
                   '--seed', str(a.seed), *a.overrides], check=True)
   total = time.time() - t
   progress = run_dir.read_json(a.logdir, run_dir.PROGRESS)
-  c, first = progress['counters'], progress['first_goal']
-  ev = run_dir.read_json(a.logdir, run_dir.EVAL)
-  print(f'preset {a.preset}, seed {a.seed}: {c["iterations"] if "iterations" in c else c["iteration"]} iterations, '
-        f'{c["env_steps"]} env steps, {c["grad_steps"]} gradient steps, {c["episodes"]} episodes')
-  if first:
-    print(f'first goal-reaching evaluation: {first["env_steps"]} env steps, {first["grad_steps"]} gradient steps, '
-          f'{first["wall_s"]:.0f} s wall-clock (time to goal {first["time_to_goal_s"]:.2f} s)')
-  else:
-    print('no evaluation reached the goal')
-  ttg = ev['time_to_goal_s']
+  c, ev = progress['counters'], run_dir.read_json(a.logdir, run_dir.EVAL)
+  print(f'preset {a.preset}, seed {a.seed}: {c["iteration"]} iterations, {c["env_steps"]} env steps, '
+        f'{c["grad_steps"]} gradient steps, {c["episodes"]} episodes; speed oracle '
+        f'{progress["oracle_time_to_goal_s"]} s')
+  for key, label in (('first_goal', 'first goal-reaching evaluation'), ('first_near_oracle', 'first within 1.25x')):
+    f = progress.get(key)
+    print(f'{label}: ' + (f'{f["env_steps"]} env steps, {f["grad_steps"]} gradient steps, {f["wall_s"]:.0f} s '
+                          f'(time to goal {f["time_to_goal_s"]:.2f} s)' if f else 'never'))
+  ttg, ratio = ev['time_to_goal_s'], ev['oracle_ratio']
   print(f'final evaluation: reached_goal={ev["reached_goal"]}, time_to_goal={ttg if ttg is None else round(ttg, 2)} s, '
-        f'mean_speed={ev["mean_speed_mps"]:.3f} m/s, return={ev["episode_return"]:.2f}, '
-        f'gait={[round(x, 2) for x in ev["gait_params_first"]]}')
+        f'oracle ratio={ratio if ratio is None else round(ratio, 2)}, mean_speed={ev["mean_speed_mps"]:.3f} m/s, '
+        f'return={ev["episode_return"]:.2f}, gait={[round(x, 2) for x in ev["gait_params_first"]]}')
   print(f'gradient steps per second (whole run, incl. env and eval): {c["grad_steps"] / c["wall_s"]:.2f}; '
         f'training wall-clock {c["wall_s"]:.0f} s, total with final evaluation {total:.0f} s')
+
+
+def main():
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('--preset', default='cpu')
+  p.add_argument('--seed', type=int, default=0)
+  p.add_argument('--logdir', default=os.path.join(ROOT, 'runs', 'bench_learning'))
+  p.add_argument('--throughput', action='store_true')
+  p.add_argument('--steps', type=int, default=20)
+  p.add_argument('--threads', type=int, default=0, help='torch threads for --throughput (0: torch default)')
+  p.add_argument('overrides', nargs='*')
+  a = p.parse_args()
+  main_throughput(a) if a.throughput else main_run(a)
 
 
 if __name__ == '__main__':

@@ -162,3 +162,28 @@ def test_forecast_rows_survive_an_episode_ending_inside_an_agent_step():
   from agent.forecast import step_rows
   np.testing.assert_array_equal(step_rows(4, 10, 41), [0, 10, 20, 30])
   np.testing.assert_array_equal(step_rows(5, 10, 35), [0, 10, 20, 30, 34])
+
+
+def _train_metrics(fused, steps=2):
+  cfg = small_cfg(fused=fused, ac_warmup=0)
+  torch.manual_seed(0)
+  agent = Agent(cfg, IMU, TOF, ACT, DT)
+  rng = np.random.default_rng(0)
+  B, T = cfg.batch, cfg.seq_len
+  batch = dict(imu=rng.normal(size=(B, T, IMU)).astype(np.float32), tof=rng.normal(size=(B, T, TOF)).astype(np.float32),
+               prev_action=rng.uniform(-1, 1, (B, T, ACT)).astype(np.float32),
+               reward=rng.normal(size=(B, T)).astype(np.float32),
+               is_first=np.eye(B, T, 3, dtype=np.float32), is_terminal=np.zeros((B, T), np.float32))
+  torch.manual_seed(1)
+  return [agent.train(batch) for _ in range(steps)], agent
+
+
+def test_fused_step_gives_the_plain_steps_losses():
+  plain, a = _train_metrics(False)
+  fused, b = _train_metrics(True)
+  for mp, mf in zip(plain, fused):
+    assert set(mp) == set(mf)
+    for k in mp:
+      assert mf[k] == pytest.approx(mp[k], rel=1e-4, abs=1e-5), k
+  for (n, p), q in zip(a.wm.named_parameters(), b.wm.parameters()):
+    torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=n)
