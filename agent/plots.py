@@ -112,3 +112,27 @@ def forecast(path, t, actual, predicted, s1_latent, com, t0, horizon_t, names):
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)
+
+
+def eval_curves(path, curves, oracle_s=None, title='', cap=200.0):
+  """curves: {method: [(env_steps, time to goal or nan), one per seed]}; median across seeds with the
+  seed range as a band, failures drawn at `cap` (the evaluation's time limit)."""
+  fig, ax = plt.subplots(figsize=(7, 3.6))
+  for i, (method, runs) in enumerate(curves.items()):
+    runs = [r for r in runs if len(r[0])]
+    n = min(len(r[0]) for r in runs)
+    x = np.asarray(runs[0][0][:n], float)
+    y = np.array([np.where(np.isfinite(r[1][:n]), r[1][:n], cap) for r in runs])
+    med = np.median(y, 0)
+    ax.plot(x, med, '-o', ms=2.5, lw=1.2, color=f'C{i}', label=f'{method} (median of {len(runs)})')
+    if len(runs) > 1:
+      ax.fill_between(x, y.min(0), y.max(0), color=f'C{i}', alpha=0.15)
+  if oracle_s:
+    ax.axhline(oracle_s, color='k', ls='--', lw=1, label=f'speed oracle {oracle_s:.2f} s')
+  ax.set_yscale('log')
+  ax.set(xlabel='env steps', ylabel='time to goal (s, log; failed = 200)', ylim=(0.5, cap * 1.3),
+         title=f'deterministic evaluation during training{": " + title if title else ""}')
+  ax.legend(fontsize=7)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)

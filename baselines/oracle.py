@@ -1,6 +1,7 @@
 """Oracle gait: CMA-ES with restarts over one fixed gait on the true simulator, clean sensors.
 
   python -m baselines.oracle [--xml FILE] [--logdir DIR] [--objective time|return] [--evals 600]
+  python -m baselines.oracle --baseline centre|random [--env-steps 26000] [--seed N] [--logdir DIR]
 `time` (default) minimises the time to the goal (a gait that fails within 20 s scores 20 s plus
 20 s per goal length left); `return` maximises the paper's episode return, as the agent's reward
 does (cf. Shen et al.'s optimal periodic control). Writes eval.json with the fields of every
@@ -20,7 +21,7 @@ import numpy as np
 import crawler_env
 from agent import run_dir
 from crawler_env import gait, rollout
-from crawler_env.agent_view import AgentView, WorldConfig, oracle_ratio, summary
+from crawler_env.agent_view import NEAR_ORACLE, AgentView, WorldConfig, oracle_ratio, summary
 
 SEARCH_TIME_LIMIT = rollout.TRAIN_TIME_LIMIT
 OBJECTIVES = ('time', 'return')
@@ -95,6 +96,39 @@ def search(xml=None, evals=600, seed=0, objective='time', restarts=3, popsize=12
                                                                                       out['time_to_goal_s']))
 
 
+def fixed_gait_baselines(xml=None, method='random', env_steps=26_000, seed=0, oracle_s=None):
+  """The references a learner must beat, as trials: `centre`, the gait box's centre held fixed, or
+  `random`, uniform random gaits tried one 20 s training episode each (an episode that reaches the goal
+  costs its length) until env_steps control steps are spent, keeping the fastest. Returns
+  (eval.json dict, progress dict with first_near_oracle in env steps)."""
+  physics = rollout.physics_for(xml)
+  bounds = physics.body.gait_bounds()
+  t0 = time.time()
+  if method == 'centre':
+    best, used, near = rollout.box_centre(bounds), 0, None
+  elif method == 'random':
+    rng_gaits = rollout.random_gaits(max(env_steps // 50, 1), bounds, seed)
+    best, best_t, used, near, tried = None, np.inf, 0, None, 0
+    for g in rng_gaits:
+      if used >= env_steps:
+        break
+      t, _ = rollout.time_to_goal(physics, g)
+      used += int(round((t if t is not None else SEARCH_TIME_LIMIT) / 0.01))
+      tried += 1
+      if t is not None and t < best_t:
+        best, best_t = g, t
+        if near is None and oracle_s and t <= NEAR_ORACLE * oracle_s:
+          near = dict(env_steps=used, wall_s=time.time() - t0, time_to_goal_s=t, oracle_ratio=t / oracle_s)
+    if best is None:
+      best = rng_gaits[0]
+  else:
+    raise ValueError(f'method must be centre or random, got {method!r}')
+  out = episode(xml, best)
+  out.update(method=method, xml=xml or 'default', env_steps=used, oracle_time_to_goal_s=oracle_s,
+             oracle_ratio=oracle_ratio(out['time_to_goal_s'], oracle_s))
+  return out, dict(first_near_oracle=near, oracle_time_to_goal_s=oracle_s, env_steps=used)
+
+
 def cache_dir():
   return os.environ.get('CRAWLER_CACHE', os.path.join(os.path.expanduser('~'), '.cache', 'soft-crawler'))
 
@@ -134,15 +168,24 @@ def main(argv=None):
   p.add_argument('--evals', type=int, default=600)
   p.add_argument('--restarts', type=int, default=3)
   p.add_argument('--seed', type=int, default=0)
+  p.add_argument('--baseline', choices=['centre', 'random'],
+                 help='instead of the search: the box centre, or the best random gait within --env-steps')
+  p.add_argument('--env-steps', type=int, default=26_000)
   a = p.parse_args(argv)
+  progress = None
   try:
-    out = search(a.xml, a.evals, a.seed, a.objective, a.restarts)
+    if a.baseline:
+      out, progress = fixed_gait_baselines(a.xml, a.baseline, a.env_steps, a.seed, reference(a.xml)['time_to_goal_s'])
+    else:
+      out = search(a.xml, a.evals, a.seed, a.objective, a.restarts)
   except crawler_env.CrawlerModelError as e:
     raise SystemExit(f'error: {e}') from None
   if a.logdir:
+    if progress is not None:
+      run_dir.write_json(a.logdir, run_dir.PROGRESS, progress)
     run_dir.write_json(a.logdir, run_dir.EVAL, out)
-  print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return',
-                                        'gait_params_first', 'evaluations')}, indent=2))
+  print(json.dumps({k: out.get(k) for k in ('reached_goal', 'time_to_goal_s', 'oracle_ratio', 'mean_speed_mps',
+                                            'episode_return', 'gait_params_first', 'evaluations')}, indent=2))
 
 
 if __name__ == '__main__':

@@ -21,15 +21,19 @@ class Trial:
     return os.path.isfile(os.path.join(self.run_dir, 'eval.json'))
 
 
-def run_trial(trial, cwd):
-  """Runs one trial's command, its output going to run_dir/trial.log; returns (name, status, detail)."""
+def run_trial(trial, cwd, cpus=None):
+  """Runs one trial's command, its output going to run_dir/trial.log; returns (name, status, detail).
+
+  cpus caps the trial's math-library threads (OMP_NUM_THREADS), so parallel trials do not oversubscribe.
+  """
   if trial.finished():
     return trial.name, 'skipped', 'eval.json present'
   os.makedirs(trial.run_dir, exist_ok=True)
   log = os.path.join(trial.run_dir, 'trial.log')
   t = time.time()
   with open(log, 'w') as f:
-    rc = subprocess.run(trial.cmd, cwd=cwd, stdout=f, stderr=subprocess.STDOUT).returncode
+    env = dict(os.environ, OMP_NUM_THREADS=str(cpus)) if cpus else None
+    rc = subprocess.run(trial.cmd, cwd=cwd, stdout=f, stderr=subprocess.STDOUT, env=env).returncode
   if rc != 0 or not trial.finished():
     with open(log) as f:
       tail = f.read()[-400:]
@@ -47,13 +51,13 @@ def run_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None):
     except ImportError:
       engine = 'serial'
   if engine == 'serial':
-    return [run_trial(t, cwd) for t in trials]
+    return [run_trial(t, cwd, cpus_per_trial) for t in trials]
   import ray
   if not ray.is_initialized():
     ray.init(address=address, include_dashboard=False, log_to_driver=False,
              runtime_env=dict(env_vars={'PYTHONPATH': cwd}))
   remote = ray.remote(num_cpus=cpus_per_trial)(run_trial)
-  refs = [remote.remote(t, cwd) for t in trials]
+  refs = [remote.remote(t, cwd, cpus_per_trial) for t in trials]
   out = []
   for t, ref in zip(trials, refs):
     try:

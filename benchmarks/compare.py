@@ -1,14 +1,14 @@
-"""Side by side: oracle gait, the agent (from scratch, zero-shot, adapted), SAC and PPO, per body.
+"""Side by side, one machine, one run: speed oracle, box centre, random gaits, the agent, SAC and PPO
+per body, and on the hard bodies the default-body agent zero-shot and adapted (`--init-from`).
 
   python benchmarks/compare.py [--quick] [--root runs/compare] [--seeds 5] [--variant-seeds 5]
-                               [--iterations 60] [--engine auto|ray|serial] [--address ADDR]
+                               [--iterations 60] [--bodies default,soft_body,...] [--engine auto|ray|serial]
 Runs (or reuses: finished trials are skipped) ordinary run directories under --root, then writes
-docs/results-compare.md (the table) and figures beside it. Prints, does not assert.
+docs/results-compare.md (the table), docs/results-compare.json (one object per row) and a figure of
+the median evaluation time to goal against env steps with the seed spread. Prints, does not assert.
 """
 
 import argparse
-import csv
-import json
 import os
 import shutil
 import sys
@@ -18,15 +18,23 @@ import numpy as np
 import crawler_env
 from agent import plots, run_dir
 from baselines.sweep import Trial, python, run_trials
+from crawler_env.agent_view import NEAR_ORACLE
 from train import make_config
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
+METHODS = ('oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
+COLUMNS = ('method', 'body', 'time_to_goal_s', 'oracle_ratio', 'seeds_reaching', 'seeds',
+           'env_steps_to_near_oracle', 'seeds_near_oracle', 'wall_s_to_near_oracle', 'grad_steps_per_s')
 
 
-def bodies(quick):
-  out = {'default': crawler_env.DEFAULT_XML}
-  out.update(crawler_env.variants())
-  return dict(list(out.items())[:2]) if quick else out
+def bodies(a):
+  shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
+  names = a.bodies.split(',') if a.bodies else (['default', 'soft_body'] if a.quick else ['default', *HARD])
+  unknown = [n for n in names if n not in shipped]
+  if unknown:
+    raise SystemExit(f'error: unknown bodies {unknown}; shipped: {sorted(shipped)}')
+  return {n: shipped[n] for n in names}
 
 
 def plan(a):
@@ -36,51 +44,51 @@ def plan(a):
   run = cfg.run
   agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}']
   budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
-  sb3_args = ['--env-steps', str(budget), '--eval-every', str(budget if a.quick else budget // 10),
+  sb3_args = ['--env-steps', str(budget), '--eval-every', str(budget if a.quick else budget // 20),
               '--eval-time-limit', str(cfg.world.time_limit)]
-  oracle_evals = '24' if a.quick else '400'
+  oracle_evals = '24' if a.quick else '600'
   d = lambda *p: os.path.join(a.root, *p)
   p1, p2 = [], []
-  for body, xml in bodies(a.quick).items():
+  for body, xml in bodies(a).items():
     p1.append(Trial(f'oracle/{body}', d('oracle', body), python('-m', 'baselines.oracle', '--xml', xml,
                                                                 '--logdir', d('oracle', body), '--evals', oracle_evals)))
-    seeds = range(a.seeds if body == 'default' else a.variant_seeds)
-    for s in seeds:
-      run = d('agent', body, f'seed{s}')
-      p1.append(Trial(f'agent/{body}/{s}', run, python('train.py', '--logdir', run, '--seed', str(s), '--xml', xml,
-                                                       *agent_args)))
+    p1.append(Trial(f'centre/{body}', d('centre', body), python('-m', 'baselines.oracle', '--xml', xml, '--baseline',
+                                                                'centre', '--logdir', d('centre', body))))
+    for s in range(a.seeds if body == 'default' else a.variant_seeds):
+      run_d = d('random', body, f'seed{s}')
+      p1.append(Trial(f'random/{body}/{s}', run_d, python('-m', 'baselines.oracle', '--xml', xml, '--baseline', 'random',
+                                                          '--env-steps', str(budget), '--seed', str(s), '--logdir', run_d)))
+      run_d = d('agent', body, f'seed{s}')
+      p1.append(Trial(f'agent/{body}/{s}', run_d, python('train.py', '--logdir', run_d, '--seed', str(s), '--xml', xml,
+                                                         *agent_args)))
       if body == 'default' or a.sb3_on_variants:
         for algo in ('sac', 'ppo'):
-          run = d(algo, body, f'seed{s}')
-          p1.append(Trial(f'{algo}/{body}/{s}', run, python('-m', 'baselines.sb3', '--algo', algo, '--logdir', run,
-                                                            '--xml', xml, '--seed', str(s), *sb3_args)))
+          run_d = d(algo, body, f'seed{s}')
+          p1.append(Trial(f'{algo}/{body}/{s}', run_d, python('-m', 'baselines.sb3', '--algo', algo, '--logdir', run_d,
+                                                              '--xml', xml, '--seed', str(s), *sb3_args)))
       if body != 'default':
         src = d('agent', 'default', f'seed{s}')
-        run = d('zeroshot', body, f'seed{s}')
-        p2.append(Trial(f'zeroshot/{body}/{s}', run, python('evaluate.py', src, '--xml', xml, '--out', run)))
-        run = d('adapt', body, f'seed{s}')
+        run_d = d('zeroshot', body, f'seed{s}')
+        p2.append(Trial(f'zeroshot/{body}/{s}', run_d, python('evaluate.py', src, '--xml', xml, '--out', run_d)))
+        run_d = d('adapt', body, f'seed{s}')
         # An initialised agent needs only a replay long enough for one batch before it trains.
-        p2.append(Trial(f'adapt/{body}/{s}', run, python('train.py', '--logdir', run, '--seed', str(s), '--xml', xml,
-                                                         '--init-from', src, *agent_args,
-                                                         f'prefill={cfg.learner.seq_len + 1}')))
+        p2.append(Trial(f'adapt/{body}/{s}', run_d, python('train.py', '--logdir', run_d, '--seed', str(s), '--xml', xml,
+                                                           '--init-from', src, *agent_args,
+                                                           f'prefill={cfg.learner.seq_len + 1}')))
   return p1, p2, budget
 
 
-def _json(path):
-  return run_dir.read_json(os.path.dirname(path), os.path.basename(path))
-
-
 def collect(root, method, body):
-  """Per-seed (eval, progress) for one row of the table."""
+  """Per-seed (eval, progress, run dir) for one row of the table."""
   base = os.path.join(root, method, body)
   if not os.path.isdir(base):
     return []
   out = []
-  for name in sorted(os.listdir(base)) if method != 'oracle' else ['']:
+  for name in sorted(os.listdir(base)) if method not in ('oracle', 'centre') else ['']:
     run = os.path.join(base, name)
-    ev = _json(os.path.join(run, 'eval.json'))
+    ev = run_dir.read_json(run, run_dir.EVAL)
     if ev is not None:
-      out.append((ev, _json(os.path.join(run, 'progress.json')) or {}, run))
+      out.append((ev, run_dir.read_json(run, run_dir.PROGRESS) or {}, run))
   return out
 
 
@@ -89,76 +97,95 @@ def _median(xs):
   return float(np.median(xs)) if xs else None
 
 
+def curve(method, run):
+  """(env steps, time to goal or nan) of a trial's evaluations during training."""
+  if method in ('agent', 'adapt'):
+    return run_dir.eval_times(run)
+  if method in ('sac', 'ppo'):
+    ev = (run_dir.read_json(run, run_dir.PROGRESS) or {}).get('evaluations', [])
+    return (np.array([e['env_steps'] for e in ev], float),
+            np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float))
+  return np.zeros(0), np.zeros(0)
+
+
+def table(root, names):
+  rows = []
+  for body in names:
+    oracle = collect(root, 'oracle', body)
+    o = oracle[0][0]['time_to_goal_s'] if oracle else None
+    for m in METHODS:
+      runs = collect(root, m, body)
+      if not runs:
+        continue
+      times = [ev['time_to_goal_s'] for ev, _, _ in runs]
+      # A seed that fails counts as slower than any that arrives, so the median can be "fails".
+      ranked = sorted(times, key=lambda t: np.inf if t is None else t)
+      med = ranked[(len(ranked) - 1) // 2] if len(ranked) % 2 else (
+          None if None in ranked[len(ranked) // 2 - 1:len(ranked) // 2 + 1]
+          else float(np.mean(ranked[len(ranked) // 2 - 1:len(ranked) // 2 + 1])))
+      near = [p.get('first_near_oracle') for _, p, _ in runs]
+      if m == 'oracle':
+        near = [dict(env_steps=None, wall_s=None)]
+      rows.append(dict(method=m, body=body, time_to_goal_s=med, oracle_ratio=(med / o if med and o else None),
+                       seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
+                       env_steps_to_near_oracle=_median([n['env_steps'] for n in near if n]),
+                       seeds_near_oracle=sum(bool(n) for n in near) if m != 'oracle' else None,
+                       wall_s_to_near_oracle=_median([n['wall_s'] for n in near if n]),
+                       grad_steps_per_s=_median([p.get('grad_steps_per_s') for _, p, _ in runs])))
+  return rows
+
+
 def _fmt(x, nd=2):
   return '–' if x is None else (f'{x:,.0f}' if nd == 0 else f'{x:.{nd}f}')
 
 
-def table(root, quick):
-  rows, methods = [], ('oracle', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
-  oracle = {b: collect(root, 'oracle', b) for b in bodies(quick)}
-  for body in bodies(quick):
-    o = oracle[body][0][0]['time_to_goal_s'] if oracle[body] else None
-    for m in methods:
-      runs = collect(root, m, body)
-      if not runs:
-        continue
-      ttg = _median([ev['time_to_goal_s'] for ev, _, _ in runs])
-      first = [p.get('first_goal') for _, p, _ in runs]
-      gps = _median([p.get('grad_steps_per_s') for _, p, _ in runs])
-      rows.append(dict(method=m, body=body, ttg=ttg, ratio=(ttg / o if ttg and o else None),
-                       speed=_median([ev['mean_speed_mps'] for ev, _, _ in runs]),
-                       ret=_median([ev['episode_return'] for ev, _, _ in runs]),
-                       steps=_median([f['env_steps'] for f in first if f]),
-                       wall=_median([f['wall_s'] for f in first if f]), gps=gps,
-                       seeds=f"{sum(ev['reached_goal'] for ev, _, _ in runs)}/{len(runs)}"))
-  return rows
-
-
-def write(rows, out_md, figdir, root, budget, argv):
-  lines = ['| method | body | time to goal (s) | / oracle | mean speed (m/s) | return | env steps to first goal eval | '
-           'wall-clock to it (s) | grad steps / s | seeds reaching goal |', '|' + '---|' * 10]
+def write(rows, out_md, figdir, root, budget, argv, names):
+  lines = ['| method | body | median time to goal (s) | / oracle | seeds reaching goal | env steps to <= 1.25x oracle '
+           '(seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 8]
   for r in rows:
-    lines.append(f"| {r['method']} | {r['body']} | {_fmt(r['ttg'])} | {_fmt(r['ratio'])} | {_fmt(r['speed'], 3)} | "
-                 f"{_fmt(r['ret'])} | {_fmt(r['steps'], 0)} | {_fmt(r['wall'], 0)} | {_fmt(r['gps'])} | {r['seeds']} |")
+    near = '–' if r['seeds_near_oracle'] is None else f"{_fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}/{r['seeds']})"
+    lines.append(f"| {r['method']} | {r['body']} | {_fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
+                 f"{_fmt(r['oracle_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {near} | "
+                 f"{_fmt(r['wall_s_to_near_oracle'], 0)} | {_fmt(r['grad_steps_per_s'])} |")
   text = '\n'.join(lines)
+  rel = os.path.relpath(figdir, os.path.dirname(out_md))
   with open(out_md, 'w') as f:
     f.write('# Comparison table\n\nMade by `python benchmarks/compare.py ' + ' '.join(argv) + '` on one machine in one '
-            f'run of the script (timings comparable). Env-step budget per learning trial: {budget:,} control steps. '
-            'Medians over seeds; time to goal and speed from each trial\'s final deterministic evaluation; '
-            '"first goal eval" from its evaluations during training (oracle: none, it is a search).\n\n'
-            + text + '\n\nFigures: `' + os.path.relpath(figdir, os.path.dirname(out_md)) + '/`.\n')
-  # The paper's locomotion figure for the median default-body run's learned gait.
-  agent_runs = [r for r in collect(root, 'agent', 'default') if r[0]['reached_goal']]
+            f'run of the script (timings comparable). Env-step budget per learning trial: {budget:,} control steps '
+            '(the box centre needs none; random gaits spend the same budget one 20 s episode each). Medians over '
+            'seeds (a failing seed counts as slower than any that arrives); time to goal from each trial\'s final '
+            'deterministic evaluation (noisy sensors, 200 s); "/ oracle" divides by the speed oracle (best fixed '
+            f'gait, clean sensors); "env steps to <= {NEAR_ORACLE}x oracle" is the median over the seeds that '
+            'got there of the env steps at the first evaluation within that ratio.\n\n'
+            + text + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
+  run_dir.write_json(os.path.dirname(os.path.abspath(out_md)), os.path.basename(out_md)[:-3] + '.json', rows)
+  for body in names:
+    curves, oracle = {}, collect(root, 'oracle', body)
+    for m in ('agent', 'adapt', 'sac', 'ppo'):
+      c = [curve(m, run) for _, _, run in collect(root, m, body)]
+      if any(len(x) for x, _ in c):
+        curves[m] = c
+    if curves:
+      plots.eval_curves(os.path.join(figdir, f'eval_time_{body}.png'), curves,
+                        oracle[0][0]['time_to_goal_s'] if oracle else None, title=body)
+  agent_runs = sorted((r for r in collect(root, 'agent', 'default') if r[0]['reached_goal']),
+                      key=lambda r: r[0]['time_to_goal_s'])
   if agent_runs:
-    agent_runs.sort(key=lambda r: r[0]['time_to_goal_s'])
     src = os.path.join(agent_runs[len(agent_runs) // 2][2], 'locomotion.png')
     if os.path.isfile(src):
       shutil.copy(src, os.path.join(figdir, 'locomotion_median_run.png'))
-  # Training return across seeds (the paper's figure), against env steps and against wall-clock.
-  for body in ('default',):
-    runs = []
-    for ev, _, run in collect(root, 'agent', body):
-      path = os.path.join(run, 'episodes.csv')
-      if os.path.isfile(path):
-        with open(path) as f:
-          e = list(csv.DictReader(f))
-        runs.append(e)
-    if runs:
-      for xkey, label in (('env_steps', 'env steps'), ('wall_s', 'wall-clock (s)')):
-        plots.returns(os.path.join(figdir, f'returns_{xkey}.png'),
-                      [(np.array([float(r[xkey]) for r in e]), np.array([float(r['return']) for r in e]))
-                       for e in runs], xlabel=label)
   return text
 
 
 def main(argv=None):
   argv = sys.argv[1:] if argv is None else argv
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--quick', action='store_true', help='tiny budgets, one variant, one seed: minutes')
+  p.add_argument('--quick', action='store_true', help='tiny budgets, one hard body, one seed: minutes')
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'compare'))
   p.add_argument('--seeds', type=int, default=5)
   p.add_argument('--variant-seeds', type=int, default=5)
   p.add_argument('--iterations', type=int, default=0, help='agent iterations (default: the preset\'s)')
+  p.add_argument('--bodies', help='comma-separated body names (default: default and the hard bodies)')
   p.add_argument('--sb3-on-variants', action='store_true')
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
   p.add_argument('--address', help='Ray cluster address (default: a local Ray)')
@@ -173,7 +200,8 @@ def main(argv=None):
   for phase in (p1, p2):
     for name, status, detail in run_trials(phase, a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
       print(f'{status:8s} {name}: {detail}', flush=True)
-  print(write(table(a.root, a.quick), a.out, figdir, a.root, budget, argv))
+  names = list(bodies(a))
+  print(write(table(a.root, names), a.out, figdir, a.root, budget, argv, names))
 
 
 if __name__ == '__main__':

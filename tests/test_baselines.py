@@ -52,12 +52,16 @@ def test_compare_quick_writes_the_table(tmp_path):
   out_md = tmp_path / 'table.md'
   r = subprocess.run([sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'serial',
                       '--root', str(tmp_path / 'runs'), '--out', str(out_md)], cwd=ROOT, capture_output=True,
-                     text=True, timeout=600)
+                     text=True, timeout=900)
   assert r.returncode == 0, r.stderr[-2000:]
   text = out_md.read_text()
-  for method in ('oracle', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo'):
+  for method in ('oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo'):
     assert f'| {method} |' in text, method
   assert 'failed' not in r.stdout, r.stdout
-  assert os.path.isfile(tmp_path / 'figures' / 'compare' / 'returns_env_steps.png')
-  oracle_row = next(l for l in text.splitlines() if l.startswith('| oracle | default'))
-  assert '| 1.00 |' in oracle_row   # ratio of the oracle to itself
+  rows = json.load(open(tmp_path / 'table.json'))
+  assert {(x['method'], x['body']) for x in rows} >= {('agent', 'default'), ('adapt', 'soft_body')}
+  oracle_row = next(x for x in rows if x['method'] == 'oracle' and x['body'] == 'default')
+  assert oracle_row['oracle_ratio'] == 1.0 and oracle_row['seeds_reaching'] == 1
+  centre = next(x for x in rows if x['method'] == 'centre' and x['body'] == 'default')
+  assert centre['time_to_goal_s'] is None or centre['oracle_ratio'] > 1.25   # the calibrated centre is slow
+  assert os.path.isfile(tmp_path / 'figures' / 'compare' / 'eval_time_default.png')
