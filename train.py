@@ -57,6 +57,10 @@ PRESETS = {
     'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60,
                 grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=3e-4,
                 actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300, eval_every=5, checkpoint_every=5),
+    # The paper as written (docs/agent.md, "The literal preset"): one reading per 0.01 s step, H = 15 such
+    # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
+    # paper's KL direction; the paper's sizes and schedule.
+    'literal': dict(action_repeat=1, gait_phase='absolute', model_input='force', free_latent=0, kl='paper'),
     # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
     'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,
                   free_latent=4, batch=4, seq_len=8, imag_starts=16, horizon=5, iterations=4,
@@ -81,7 +85,7 @@ def load_config(logdir):
 
 def make_agent(cfg, view):
   return Agent(cfg.learner, imu_dim=view.obs_dims['imu'], tof_dim=view.obs_dims['tof'], act_dim=view.act_dim,
-               dt=view.dt, device=cfg.run.device)
+               dt=view.dt, device=cfg.run.device, gait_spec=view.gait_spec)
 
 
 def load_weights(agent, logdir):
@@ -144,7 +148,8 @@ class Trainer:
     seed_all(run.seed)
     self.view = AgentView(w, seed=run.seed, train=True, record=False)
     self.agent = make_agent(cfg, self.view)
-    self.replay = Replay(cfg.learner.replay_capacity, dict(self.view.obs_dims, prev_action=self.view.act_dim))
+    self.replay = Replay(cfg.learner.replay_capacity,
+                         dict(self.view.obs_dims, prev_action=self.view.act_dim, **self.view.own_dims))
     self.rng = np.random.default_rng(run.seed)
     self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
     self.episodes = []   # (env_steps, wall_s, return, length_s, success)
@@ -210,8 +215,8 @@ class Trainer:
   # Data collection.
   def _add(self, obs, prev_action, reward, first, terminal):
     self.agent.observe_stats(obs)
-    self.replay.add(dict(imu=obs['imu'], tof=obs['tof'], prev_action=prev_action, reward=reward,
-                         is_first=float(first), is_terminal=float(terminal)))
+    self.replay.add(dict(obs, prev_action=prev_action, reward=reward, is_first=float(first),
+                         is_terminal=float(terminal)))
 
   def _start_episode(self):
     self.obs, self.carry, self.first, self.ep_ret = self.view.reset(), self.agent.initial(), True, 0.0

@@ -1,5 +1,7 @@
 """The Dreamer-style crawler agent: world model + actor-critic, acting from IMU and TOF only."""
 
+import math
+
 import numpy as np
 import torch
 
@@ -30,6 +32,21 @@ class RunningNorm:
   def denormalize(self, z):
     return z * self.std + self.mean
 
+  def _imagination_policy(self, batch, idx):
+    """policy(feat) -> (model input, pre-squash sample): the actor's action, or the forces its gait
+    applies from each start state's gait clock and phase."""
+    sample = self.ac.actor.sample
+    if not self.force_input:
+      return sample
+    pick = lambda x: x.reshape(-1, 1) if idx is None else x.reshape(-1, 1)[idx]
+    gait = dict(clock=pick(batch['clock']), phase=pick(batch['phase']))
+
+    def policy(feat):
+      action, pre = sample(feat)
+      u, gait['clock'], gait['phase'] = self.gait(action, gait['clock'], gait['phase'])
+      return u, pre
+    return policy
+
   def state_dict(self):
     return dict(n=self.n, mean=self.mean, m2=self.m2)
 
@@ -37,14 +54,52 @@ class RunningNorm:
     self.n, self.mean, self.m2 = int(d['n']), np.asarray(d['mean']), np.asarray(d['m2'])
 
 
-class Agent:
-  """initial / policy for acting; train for one gradient step; state_dict for checkpoints."""
+class GaitForces:
+  """The gait u = A0 + sum_k A_k sin(k phi) + B_k cos(k phi) in torch, so that imagination can turn the
+  actor's actions into the forces a force-fed world model expects (model_input = 'force').
 
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu'):
+  spec: the interface's gait: low/high bounds of the parameters, phase ('continuous' or 'absolute'),
+  control_dt and repeat (control steps per action).
+  """
+
+  def __init__(self, spec, device):
+    self.low = torch.as_tensor(spec['low'], dtype=torch.float32, device=device)
+    self.high = torch.as_tensor(spec['high'], dtype=torch.float32, device=device)
+    self.absolute = spec['phase'] == 'absolute'
+    self.dt, self.repeat = float(spec['control_dt']), int(spec['repeat'])
+    self.k = torch.arange(self.repeat, dtype=torch.float32, device=device) * self.dt
+    self.n = (len(spec['low']) - 2) // 2
+
+  def __call__(self, action, clock, phase):
+    """Forces (N, repeat) of actions (N, d) in [-1, 1] from gait clocks and phases (N, 1); the next ones."""
+    p = self.low + (action.clamp(-1, 1) + 1) / 2 * (self.high - self.low)
+    omega = p[:, -1:]
+    phi = omega * (clock + self.k) if self.absolute else phase + omega * self.k
+    u = p[:, :1].expand_as(phi)
+    for j in range(1, self.n + 1):
+      u = u + p[:, j:j + 1] * torch.sin(j * phi) + p[:, self.n + j:self.n + j + 1] * torch.cos(j * phi)
+    return u, clock + self.repeat * self.dt, torch.remainder(phase + omega * self.repeat * self.dt, 2 * math.pi)
+
+
+class Agent:
+  """initial / policy for acting; train for one gradient step; state_dict for checkpoints.
+
+  gait_spec (the interface's gait, see GaitForces) is needed only when cfg.model_input == 'force'.
+  """
+
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu', gait_spec=None):
     self.cfg = cfg
     self.device = torch.device(device)
     self.act_dim = act_dim
-    self.wm = WorldModel(cfg, imu_dim, tof_dim, act_dim, dt).to(self.device)
+    if cfg.model_input not in ('action', 'force'):
+      raise ValueError(f"model_input must be 'action' or 'force', got {cfg.model_input!r}")
+    self.force_input = cfg.model_input == 'force'
+    if self.force_input:
+      if gait_spec is None:
+        raise ValueError("model_input='force' needs the interface's gait_spec")
+      self.gait = GaitForces(gait_spec, self.device)
+    model_in = self.gait.repeat if self.force_input else act_dim
+    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt).to(self.device)
     feat = self.wm.latent + cfg.deter
     self.ac = ActorCritic(cfg, feat, act_dim).to(self.device)
     self.model_opt = torch.optim.Adam(self.wm.parameters(), lr=cfg.model_lr, eps=1e-6)
@@ -55,7 +110,7 @@ class Agent:
 
   # Acting.
   def initial(self):
-    return dict(state=self.wm.initial(1), action=torch.zeros(1, self.act_dim, device=self.device))
+    return dict(state=self.wm.initial(1), action=torch.zeros(1, self.wm.act_dim, device=self.device))
 
   def observe_stats(self, obs):
     for k in self.norm:
@@ -72,7 +127,9 @@ class Agent:
     assert imu.shape == (1, self.norm['imu'].mean.size) and tof.shape == (1, self.norm['tof'].mean.size), \
         (imu.shape, tof.shape)
     first = torch.tensor([float(is_first)], device=self.device)
-    state, _, _ = self.wm.obs_step(carry['state'], carry['action'], imu, tof, first)
+    # The model's input for the step that led here: the forces it applied (in the observation) or the action.
+    model_in = self._tensor(obs['u'])[None] if self.force_input else carry['action']
+    state, _, _ = self.wm.obs_step(carry['state'], model_in, imu, tof, first)
     feat = self.wm.feat(state)
     if mode == 'random':
       action = torch.rand(1, self.act_dim, device=self.device) * 2 - 1
@@ -101,13 +158,13 @@ class Agent:
       return metrics
 
     start = {k: v.detach().reshape(-1, v.shape[-1]) for k, v in states.items()}
-    n = start['h'].shape[0]
+    n, idx = start['h'].shape[0], None
     if n > cfg.imag_starts:
       idx = torch.randperm(n, device=self.device)[:cfg.imag_starts]
       start = {k: v[idx] for k, v in start.items()}
     self.wm.requires_grad_(False)
     imagine = self.wm.imagine_fused if cfg.fused else self.wm.imagine
-    traj = imagine(self.ac.actor.sample, start, cfg.horizon)
+    traj = imagine(self._imagination_policy(batch, idx), start, cfg.horizon)
     ret, weight = imagined_returns(self.ac.target, traj, cfg.gamma, cfg.lam)
     scale = self.ac.norm.update(ret)
     losses, ac_metrics = actor_critic_loss(self.ac, traj, ret, weight, self.ac.norm.divisor(), cfg.entropy)
@@ -123,6 +180,21 @@ class Agent:
     self.ac.update_target()
     metrics.update(ac_metrics)
     return metrics
+
+  def _imagination_policy(self, batch, idx):
+    """policy(feat) -> (model input, pre-squash sample): the actor's action, or the forces its gait
+    applies from each start state's gait clock and phase."""
+    sample = self.ac.actor.sample
+    if not self.force_input:
+      return sample
+    pick = lambda x: x.reshape(-1, 1) if idx is None else x.reshape(-1, 1)[idx]
+    gait = dict(clock=pick(batch['clock']), phase=pick(batch['phase']))
+
+    def policy(feat):
+      action, pre = sample(feat)
+      u, gait['clock'], gait['phase'] = self.gait(action, gait['clock'], gait['phase'])
+      return u, pre
+    return policy
 
   def state_dict(self):
     return dict(wm=self.wm.state_dict(), ac=self.ac.state_dict(), ret_norm=self.ac.norm.state_dict(),

@@ -36,6 +36,8 @@ class LearnerConfig:
   imag_starts: int = 512        # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0
   ac_warmup: int = 0            # gradient steps of world model alone before the actor-critic starts
+  model_input: str = 'action'   # what the GRU and F2 get: 'action' (gait parameters) or 'force' (u, the paper)
+  kl: str = 'dreamer'           # KL direction: 'dreamer' (DreamerV3) or 'paper' (KL[prior || post])
   fused: bool = True            # batched encoders, priors and decoders (same maths as the per-step loop)
   compile: bool = False         # torch.compile the fused loops' step cells (needs a C++ compiler)
   # Replay (paper: batch 32 x 64).

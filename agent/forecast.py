@@ -17,7 +17,7 @@ def open_loop_forecast(agent, steps, n_filter):
   state = wm.initial(1)
   latents, preds = [], []
   for i, st in enumerate(steps):
-    action = t(st['prev_action'])
+    action = t(st['obs']['u'] if agent.force_input else st['prev_action'])
     if i < n_filter:
       imu, tof = t(agent.norm['imu'](st['obs']['imu'])), t(agent.norm['tof'](st['obs']['tof']))
       state, _, _ = wm.obs_step(state, action, imu, tof, torch.tensor([float(i == 0)]))

@@ -2,21 +2,25 @@
 
 import numpy as np
 
-KEYS = ('imu', 'tof', 'prev_action', 'reward', 'is_first', 'is_terminal')
+FLAGS = ('reward', 'is_first', 'is_terminal')
 
 
 class Replay:
-  """Step i holds obs_i, the action that led to it, the reward on arrival and episode flags."""
+  """Step i holds obs_i, the action that led to it, the reward on arrival and episode flags.
+
+  dims: the vector fields and their sizes (e.g. imu, tof, prev_action); the flags are scalars.
+  """
 
   def __init__(self, capacity, dims):
     self.capacity = int(capacity)
+    self.keys = tuple(dims) + FLAGS
     self.data = {k: np.zeros((self.capacity,) + tuple(np.atleast_1d(dims.get(k, ()))), np.float32)
-                 for k in KEYS}
+                 for k in self.keys}
     self.size = 0
     self.pos = 0
 
   def add(self, step):
-    for k in KEYS:
+    for k in self.keys:
       self.data[k][self.pos] = step[k]
     self.pos = (self.pos + 1) % self.capacity
     self.size = min(self.size + 1, self.capacity)
@@ -43,5 +47,5 @@ class Replay:
 
   def load_state_dict(self, d):
     self.size, self.pos = int(d['size']), int(d['pos'])
-    for k in KEYS:
-      self.data[k][:self.size] = d[k]
+    for k in self.keys:
+      self.data[k][:self.size] = np.asarray(d[k])

@@ -200,8 +200,9 @@ class WorldModel(nn.Module):
     B = batch['reward'].shape[0]
     state = state or self.initial(B)
     observe = self.observe_fused if cfg.fused else self.observe
-    states, prior, post, last = observe(state, batch['prev_action'], batch['imu'], batch['tof'], batch['is_first'])
-    kl_dyn, kl_rep = kl_terms(prior, post)
+    inputs = batch['u'] if cfg.model_input == 'force' else batch['prev_action']
+    states, prior, post, last = observe(state, inputs, batch['imu'], batch['tof'], batch['is_first'])
+    kl_dyn, kl_rep = kl_terms(prior, post, cfg.kl)
     loss_dyn = torch.clamp(kl_dyn, min=cfg.free_bits).mean()
     loss_rep = torch.clamp(kl_rep, min=cfg.free_bits).mean()
     feat = self.feat(states)
@@ -217,10 +218,25 @@ class WorldModel(nn.Module):
     return total, states, {k: float(v.detach()) for k, v in metrics.items()}, last
 
 
-def kl_terms(prior, post):
-  """KL_dyn = KL[sg(post) || prior] trains the prior; KL_rep = KL[post || sg(prior)] the posterior."""
+KL_MODES = ('dreamer', 'paper')
+
+
+def kl_terms(prior, post, mode='dreamer'):
+  """(KL_dyn, KL_rep): the first trains the prior, the second the posterior.
+
+  dreamer (DreamerV3): KL_dyn = KL[sg(post) || prior], KL_rep = KL[post || sg(prior)].
+  paper: its direction KL[prior || post]. L1 = KL[sg(prior) || post] trains the posterior, as printed;
+  L2 as printed, KL[sg(prior) || sg(post)], carries no gradient, so its nearest reading that trains
+  the prior is used: KL[prior || sg(post)].
+  """
   p_mean, p_std = prior
   q_mean, q_std = post
-  kl_dyn = kl_divergence(gaussian(sg(q_mean), sg(q_std)), gaussian(p_mean, p_std))
-  kl_rep = kl_divergence(gaussian(q_mean, q_std), gaussian(sg(p_mean), sg(p_std)))
+  if mode == 'dreamer':
+    kl_dyn = kl_divergence(gaussian(sg(q_mean), sg(q_std)), gaussian(p_mean, p_std))
+    kl_rep = kl_divergence(gaussian(q_mean, q_std), gaussian(sg(p_mean), sg(p_std)))
+  elif mode == 'paper':
+    kl_dyn = kl_divergence(gaussian(p_mean, p_std), gaussian(sg(q_mean), sg(q_std)))
+    kl_rep = kl_divergence(gaussian(sg(p_mean), sg(p_std)), gaussian(q_mean, q_std))
+  else:
+    raise ValueError(f'kl must be one of {KL_MODES}, got {mode!r}')
   return kl_dyn, kl_rep

@@ -27,6 +27,7 @@ class WorldConfig:
   time_limit: float = EVAL_TIME_LIMIT
   train_time_limit: float = TRAIN_TIME_LIMIT
   action_repeat: int = ACTION_REPEAT
+  gait_phase: str = 'continuous'   # or 'absolute': sin(k omega t) in episode time, as the paper writes it
 
 
 @dataclasses.dataclass
@@ -52,13 +53,17 @@ class AgentView:
     self.env = crawler.load(world.xml or None, sensor_noise=sensor_noise,
                             process_noise=world.process_noise if train else None,
                             time_limit=world.train_time_limit if train else world.time_limit, seed=seed,
-                            **task_kwargs)
+                            gait_phase=world.gait_phase, **task_kwargs)
     spec = self.env.action_spec()
     self.low, self.high = spec.minimum, spec.maximum
     self.K = int(world.action_repeat)
     self.dt = self.K * self.env.control_timestep()
     self.act_dim = spec.shape[0]
     self.obs_dims = dict(imu=2 * self.K, tof=2 * self.K)
+    # What the agent knows of its own actuator: the K forces of the last step, the gait clock and phase.
+    self.own_dims = dict(u=self.K, clock=1, phase=1)
+    self.gait_spec = dict(low=self.low.tolist(), high=self.high.tolist(), phase=world.gait_phase,
+                          control_dt=self.env.control_timestep(), repeat=self.K)
     self.rest_length = self.env.physics.body.rest_length
     self.record, self.render_every = record, 0
     self.frames, self._rows = [], []
@@ -86,16 +91,19 @@ class AgentView:
     r = np.array(self._rows, dtype=float).reshape(-1, 9)
     return Trace(t=r[:, 0], x1=r[:, 1], x2=r[:, 2], s1=r[:, 3], imu=r[:, 4:6], tof=r[:, 6:8], u=r[:, 8])
 
-  def _stack(self, readings):
+  def _stack(self, readings, forces):
     readings = readings + [readings[-1]] * (self.K - len(readings))
+    forces = forces + [forces[-1]] * (self.K - len(forces))
+    g = self.env.task._gait
     return dict(imu=np.concatenate([r.observation['imu'] for r in readings]),
-                tof=np.concatenate([r.observation['tof'] for r in readings]))
+                tof=np.concatenate([r.observation['tof'] for r in readings]),
+                u=np.array(forces), clock=np.array([g.t]), phase=np.array([g.phase]))
 
   def reset(self):
     self.frames, self._rows = [], []
     ts = self.env.reset()
     self._record(ts)
-    return self._stack([ts] * self.K)
+    return self._stack([ts] * self.K, [0.0] * self.K)
 
   def step(self, action):
     a = np.asarray(action, dtype=float)
@@ -104,15 +112,16 @@ class AgentView:
     if not np.all(np.isfinite(a)):
       raise ValueError(f'action contains NaN or inf: {a.tolist()}')
     params = self.gait(a)
-    readings, reward = [], 0.0
+    readings, forces, reward = [], [], 0.0
     for _ in range(self.K):
       ts = self.env.step(params)
       self._record(ts)
       reward += ts.reward
       readings.append(ts)
+      forces.append(self.env.task.u)
       if ts.last():
         break
-    return self._stack(readings), reward, ts.last(), self.env.task.success
+    return self._stack(readings, forces), reward, ts.last(), self.env.task.success
 
 
 def flat_obs(obs):

@@ -298,9 +298,12 @@ class Crawler(base.Task):
 
   def __init__(self, action_mode='gait', sensor_noise=True, process_noise=0.0,
                time_limit=_DEFAULT_TIME_LIMIT, n_harmonics=gait.DEFAULT_HARMONICS,
-               goal_distance=_GOAL_DISTANCE, random=None):
+               goal_distance=_GOAL_DISTANCE, gait_phase='continuous', random=None):
     if action_mode not in ACTION_MODES:
       raise ValueError(f'action_mode must be one of {ACTION_MODES}, got {action_mode!r}')
+    if gait_phase not in gait.PHASES:
+      raise ValueError(f'gait_phase must be one of {gait.PHASES}, got {gait_phase!r}')
+    self.gait_phase = gait_phase
     if not (isinstance(n_harmonics, int) and n_harmonics >= 1):
       raise ValueError(f'n_harmonics must be an int >= 1, got {n_harmonics!r}')
     self.action_mode = action_mode
@@ -329,7 +332,7 @@ class Crawler(base.Task):
 
   def initialize_episode(self, physics):
     physics.set_process_noise(self.process_noise, self.random)
-    self._gait = gait.Gait(_CONTROL_TIMESTEP)
+    self._gait = gait.Gait(_CONTROL_TIMESTEP, mode=self.gait_phase)
     self._s1_start = physics.center_of_mass()[0]
     self._s1_prev = self._s1_start
     self._u_hist = [0.0, 0.0]          # u(t - dt), u(t - 2 dt)

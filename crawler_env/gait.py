@@ -54,18 +54,26 @@ def force(params, phase):
   return float(u)
 
 
-class Gait:
-  """Phase oscillator: phi advances by omega * dt per control step, so changing omega is smooth.
+PHASES = ('continuous', 'absolute')
 
-  With a constant omega, phi(t) = omega * t and u equals the paper's sin(k omega t) form.
+
+class Gait:
+  """The gait's oscillator. `continuous` (default): phi advances by omega * dt per control step, so
+  changing omega is smooth. `absolute`: phi = omega * t in episode time, the paper's sin(k omega t)
+  as written, which jumps when omega changes. With a constant omega both give the same forces.
   """
 
-  def __init__(self, dt, phase=0.0):
-    self.dt = dt
-    self.phase = phase
+  def __init__(self, dt, phase=0.0, mode='continuous'):
+    if mode not in PHASES:
+      raise ValueError(f'gait phase must be one of {PHASES}, got {mode!r}')
+    self.dt, self.phase, self.mode, self.t = dt, phase, mode, 0.0
+    self._steps = 0
 
   def step(self, params):
-    """Force for this control step, then advance the phase."""
-    u = force(params, self.phase)
+    """Force for this control step, then advance the phase and the clock."""
+    phi = self.phase if self.mode == 'continuous' else params[-1] * self._steps * self.dt
+    u = force(params, phi)
     self.phase = math.fmod(self.phase + params[-1] * self.dt, 2.0 * math.pi)
+    self._steps += 1
+    self.t = self._steps * self.dt
     return u

@@ -187,3 +187,38 @@ def test_fused_step_gives_the_plain_steps_losses():
       assert mf[k] == pytest.approx(mp[k], rel=1e-4, abs=1e-5), k
   for (n, p), q in zip(a.wm.named_parameters(), b.wm.parameters()):
     torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-5, msg=n)
+
+
+@pytest.mark.parametrize('phase', ['continuous', 'absolute'])
+@pytest.mark.parametrize('repeat', [1, 10])
+def test_torch_gait_gives_the_worlds_forces(phase, repeat):
+  from agent.agent import GaitForces
+  from crawler_env.agent_view import AgentView, WorldConfig
+  view = AgentView(WorldConfig(action_repeat=repeat, gait_phase=phase), seed=0, sensor_noise=False)
+  g = GaitForces(view.gait_spec, 'cpu')
+  obs, rng = view.reset(), np.random.default_rng(1)
+  clock, ph = torch.zeros(1, 1), torch.zeros(1, 1)
+  for _ in range(15):
+    a = rng.uniform(-1, 1, 6)
+    u, clock, ph = g(torch.tensor(a, dtype=torch.float32)[None], clock, ph)
+    obs, _, _, _ = view.step(a)
+    np.testing.assert_allclose(u[0].numpy(), obs['u'], atol=1e-4)
+    assert clock.item() == pytest.approx(obs['clock'][0], abs=1e-5)
+    assert np.cos(ph.item()) == pytest.approx(np.cos(obs['phase'][0]), abs=1e-4)
+
+
+def test_paper_kl_direction_and_stop_gradients():
+  p_mean, p_std = torch.zeros(3, 4, requires_grad=True), torch.ones(3, 4, requires_grad=True)
+  q_mean, q_std = torch.full((3, 4), 0.5, requires_grad=True), torch.full((3, 4), 2.0, requires_grad=True)
+  dyn, rep = kl_terms((p_mean, p_std), (q_mean, q_std), 'paper')
+  # KL[N(0, 1) || N(0.5, 2)] per dim = log 2 + (1 + 0.25) / 8 - 1/2, times 4 dims.
+  expected = 4 * (np.log(2.0) + 1.25 / 8 - 0.5)
+  assert dyn[0].item() == pytest.approx(expected, rel=1e-5) and rep[0].item() == pytest.approx(expected, rel=1e-5)
+  g = torch.autograd.grad(dyn.sum(), [p_mean, p_std, q_mean, q_std], allow_unused=True)
+  assert g[0] is not None and g[1] is not None and g[2] is None and g[3] is None   # L2 trains the prior
+  g = torch.autograd.grad(rep.sum(), [p_mean, p_std, q_mean, q_std], allow_unused=True)
+  assert g[0] is None and g[1] is None and g[2] is not None and g[3] is not None   # L1 trains the posterior
+  d_dyn, _ = kl_terms((p_mean, p_std), (q_mean, q_std), 'dreamer')
+  assert d_dyn[0].item() != pytest.approx(expected, rel=1e-3)   # the other direction differs
+  with pytest.raises(ValueError, match='kl'):
+    kl_terms((p_mean, p_std), (q_mean, q_std), 'reverse')

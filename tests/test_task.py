@@ -159,3 +159,25 @@ def test_action_bounds_clipping_and_errors():
 def test_more_harmonics_widen_the_action():
   env = crawler_env.load(n_harmonics=3)
   assert env.action_spec().shape == (8,)
+
+
+def test_absolute_gait_phase_is_the_papers_sin_k_omega_t():
+  cont = crawler_env.load(sensor_noise=False)
+  absl = crawler_env.load(sensor_noise=False, gait_phase='absolute')
+  a, b = [0.1, 0.5, 0.2, -0.3, 0.1, 20.0], [0.1, 0.5, 0.2, -0.3, 0.1, 30.0]
+  for env in (cont, absl):
+    env.reset()
+  us = []
+  for n in range(40):
+    p = a if n < 25 else b
+    cont.step(p)
+    absl.step(p)
+    us.append((cont.task.u, absl.task.u))
+  us = np.array(us)
+  np.testing.assert_allclose(us[:25, 0], us[:25, 1], atol=1e-12)   # constant omega: the same forces
+  t = 30 * 0.01
+  assert us[30, 1] == pytest.approx(gait.force(b, 30.0 * t), abs=1e-12)   # omega' t, jumps at the switch
+  phi = 25 * 20.0 * 0.01 + 5 * 30.0 * 0.01
+  assert us[30, 0] == pytest.approx(gait.force(b, phi), abs=1e-9)      # continuous: phase carried on
+  with pytest.raises(ValueError, match='gait_phase'):
+    crawler_env.load(gait_phase='relative')

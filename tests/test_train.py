@@ -96,3 +96,30 @@ def test_broken_xml_fails_fast(tmp_path):
   out = _train('--logdir', str(tmp_path / 'r'), '--preset', 'smoke', '--xml', str(bad))
   assert out.returncode != 0 and 'missing body named "base"' in out.stderr
   assert not os.path.exists(tmp_path / 'r' / 'checkpoint.pt')
+
+
+LITERAL_SMOKE = ['deter=32', 'hidden=32', 'recurrent_in=32', 'reward_hidden=32', 'ac_hidden=32', 'embed=4', 'batch=4',
+                 'seq_len=8', 'imag_starts=16', 'horizon=5', 'iterations=3', 'grad_steps_per_iter=2',
+                 'env_steps_per_iter=20', 'prefill=40', 'eval_every=2', 'checkpoint_every=1', 'train_time_limit=1.0',
+                 'time_limit=1.5', 'oracle_evals=24']
+
+
+def test_literal_preset_trains_resumes_and_evaluates(tmp_path):
+  run = str(tmp_path / 'lit')
+  out = _train('--logdir', run, '--preset', 'literal', *LITERAL_SMOKE)
+  assert out.returncode == 0, out.stderr[-2000:]
+  cfg = json.load(open(os.path.join(run, 'config.json')))
+  assert cfg['world']['action_repeat'] == 1 and cfg['world']['gait_phase'] == 'absolute'
+  assert (cfg['learner']['model_input'], cfg['learner']['kl'], cfg['learner']['free_latent']) == ('force', 'paper', 0)
+  rows = _rows(run)
+  # The reset step is the replay's first, so prefill needs 39 more; one control step per agent step.
+  assert [int(r['step']) for r in rows] == [39 + 20 * i for i in range(1, 4)]
+  out = _train('--resume', run, 'iterations=5', '--no-eval')
+  assert out.returncode == 0, out.stderr[-2000:]
+  assert [int(r['iteration']) for r in _rows(run)] == [1, 2, 3, 4, 5]
+  r = subprocess.run([sys.executable, os.path.join(ROOT, 'evaluate.py'), run, '--out', str(tmp_path / 'ev')], cwd=ROOT,
+                     capture_output=True, text=True, timeout=170)
+  assert r.returncode == 0, r.stderr[-2000:]
+  ev = json.load(open(tmp_path / 'ev' / 'eval.json'))
+  assert ev['method'] == 'agent' and len(ev['gait_params_first']) == 6
+  assert os.path.getsize(tmp_path / 'ev' / 'forecast.png') > 1000
