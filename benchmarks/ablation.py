@@ -1,0 +1,135 @@
+"""Where the paper's ~14 s comes from: the `literal` agent against the project's, one switch at a time.
+
+  python benchmarks/ablation.py [--seeds 3] [--root runs/ablation] [--engine auto|ray|serial]
+                                [--cpus-per-trial 1] [--out docs/results-ablation.md] [--quick]
+Every row trains with the `cpu` preset's networks and budget of gradient steps (60 x 25) and env
+steps (26,000 control steps: agent steps per iteration and prefill scale with the action repeat), so
+that only the interface switches differ. Rows: `literal` (action repeat 1, absolute gait phase, GRU
+fed u, latent exactly (s1, w1, s2, w2), the paper's KL direction); one switch each from it towards
+the project's preset; the project's preset. On the default body, and literal against project on
+easy_grip. Trials go through baselines.sweep (finished ones are skipped on a rerun); the table goes
+to --out and its JSON beside it. Prints, does not assert.
+"""
+
+import argparse
+import os
+import sys
+
+import numpy as np
+
+import crawler_env
+from agent import run_dir
+from baselines.sweep import Trial, python, run_trials
+from crawler_env.agent_view import NEAR_ORACLE
+from train import make_config
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+LITERAL = dict(action_repeat=1, gait_phase='absolute', free_latent=0, model_input='force', kl='paper')
+PROJECT = dict(action_repeat=10, gait_phase='continuous', free_latent=12, model_input='action', kl='dreamer')
+ROWS = {
+    'literal': {},
+    'literal + action repeat 10': dict(action_repeat=10),
+    'literal + continuous phase': dict(gait_phase='continuous'),
+    'literal + 12 free latent dims': dict(free_latent=12),
+    'literal + GRU fed a': dict(model_input='action'),
+    'literal + DreamerV3 KL': dict(kl='dreamer'),
+    'project (cpu preset)': PROJECT,
+}
+EASY_ROWS = ('literal', 'project (cpu preset)')
+
+
+def overrides(row, quick=False):
+  """The row's field=value list: cpu preset, literal switches, the row's switch, budget in control steps."""
+  cfg = make_config('smoke' if quick else 'cpu')
+  sw = dict(LITERAL, **ROWS[row])
+  k = sw['action_repeat']
+  # The cpu preset counts agent steps of 10 control steps; keep its control-step budget at any repeat.
+  per_iter = cfg.run.env_steps_per_iter * cfg.world.action_repeat // k
+  prefill = max(cfg.run.prefill * cfg.world.action_repeat // k, cfg.learner.seq_len + 1)
+  return [f'{f}={v}' for f, v in sw.items()] + [f'env_steps_per_iter={per_iter}', f'prefill={prefill}',
+                                                 f'eval_every={2 if quick else 10}']
+
+
+def plan(a):
+  trials = []
+  shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
+  for body, rows in (('default', list(ROWS)), ('easy_grip', list(EASY_ROWS))):
+    for row in rows:
+      for s in range(a.seeds):
+        d = os.path.join(a.root, body, _slug(row), f'seed{s}')
+        trials.append(Trial(f'{body}/{_slug(row)}/{s}', d, python(
+            'train.py', '--logdir', d, '--preset', 'smoke' if a.quick else 'cpu', '--seed', str(s),
+            '--xml', shipped[body], *overrides(row, a.quick))))
+  return trials
+
+
+def _slug(row):
+  return row.replace(' + ', '+').replace(' ', '_').replace('(', '').replace(')', '')
+
+
+def table(a):
+  rows = []
+  for body, names in (('default', list(ROWS)), ('easy_grip', list(EASY_ROWS))):
+    for row in names:
+      base = os.path.join(a.root, body, _slug(row))
+      runs = []
+      for s in range(a.seeds):
+        d = os.path.join(base, f'seed{s}')
+        ev = run_dir.read_json(d, run_dir.EVAL)
+        if ev is not None:
+          runs.append((ev, run_dir.read_json(d, run_dir.PROGRESS) or {}))
+      if not runs:
+        continue
+      times = sorted((ev['time_to_goal_s'] for ev, _ in runs), key=lambda t: np.inf if t is None else t)
+      med = times[(len(times) - 1) // 2]   # lower median; a failing seed counts as slower than any arrival
+      o = runs[0][1].get('oracle_time_to_goal_s')
+      near = [p.get('first_near_oracle') for _, p in runs]
+      rows.append(dict(body=body, row=row, time_to_goal_s=med, oracle_ratio=med / o if med and o else None,
+                       seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
+                       env_steps=float(np.median([p['counters']['env_steps'] for _, p in runs])),
+                       wall_s=float(np.median([p['counters']['wall_s'] for _, p in runs])),
+                       env_steps_to_near_oracle=(float(np.median([n['env_steps'] for n in near if n]))
+                                                 if any(near) else None),
+                       seeds_near_oracle=sum(bool(n) for n in near)))
+  return rows
+
+
+def _fmt(x, nd=2):
+  return '–' if x is None else (f'{x:,.0f}' if nd == 0 else f'{x:.{nd}f}')
+
+
+def write(rows, out, argv):
+  lines = ['| body | agent | median time to goal (s) | / oracle | seeds reaching | env steps | wall-clock (s) | '
+           f'env steps to <= {NEAR_ORACLE}x oracle (seeds) |', '|' + '---|' * 8]
+  for r in rows:
+    lines.append(f"| {r['body']} | {r['row']} | {_fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
+                 f"{_fmt(r['oracle_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {_fmt(r['env_steps'], 0)} | "
+                 f"{_fmt(r['wall_s'], 0)} | {_fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}) |")
+  text = '\n'.join(lines)
+  with open(out, 'w') as f:
+    f.write('# Ablation: the literal agent against the project\'s\n\nMade by `python benchmarks/ablation.py '
+            + ' '.join(argv) + '` on one machine in one run. Lower median over seeds of the final deterministic '
+            'evaluation (noisy sensors, 200 s; a failing seed counts as slower than any arrival); "/ oracle" '
+            'divides by the speed oracle of the body.\n\n' + text + '\n')
+  run_dir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
+  return text
+
+
+def main(argv=None):
+  argv = sys.argv[1:] if argv is None else argv
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('--seeds', type=int, default=3)
+  p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'ablation'))
+  p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
+  p.add_argument('--address')
+  p.add_argument('--cpus-per-trial', type=int, default=1)
+  p.add_argument('--quick', action='store_true', help='smoke-size networks and budget: minutes, for tests')
+  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-ablation.md'))
+  a = p.parse_args(argv)
+  for name, status, detail in run_trials(plan(a), a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
+    print(f'{status:8s} {name}: {detail}', flush=True)
+  print(write(table(a), a.out, argv))
+
+
+if __name__ == '__main__':
+  main()
