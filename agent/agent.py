@@ -32,21 +32,6 @@ class RunningNorm:
   def denormalize(self, z):
     return z * self.std + self.mean
 
-  def _imagination_policy(self, batch, idx):
-    """policy(feat) -> (model input, pre-squash sample): the actor's action, or the forces its gait
-    applies from each start state's gait clock and phase."""
-    sample = self.ac.actor.sample
-    if not self.force_input:
-      return sample
-    pick = lambda x: x.reshape(-1, 1) if idx is None else x.reshape(-1, 1)[idx]
-    gait = dict(clock=pick(batch['clock']), phase=pick(batch['phase']))
-
-    def policy(feat):
-      action, pre = sample(feat)
-      u, gait['clock'], gait['phase'] = self.gait(action, gait['clock'], gait['phase'])
-      return u, pre
-    return policy
-
   def state_dict(self):
     return dict(n=self.n, mean=self.mean, m2=self.m2)
 
