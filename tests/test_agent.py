@@ -121,8 +121,9 @@ def test_actor_samples_stay_in_bounds_and_log_prob_is_consistent():
   feat = torch.randn(2000, 8) * 10
   a, pre = actor.sample(feat)
   assert a.min() >= -1 and a.max() <= 1
-  low, high = np.array([-1, 0, -1, -1, -1, 0.0]), np.array([1, 1, 1, 1, 1, 40.0])
-  env_a = low + (a.numpy() + 1) / 2 * (high - low)
+  from crawler_env import gait
+  low, high = gait.bounds()
+  env_a = gait.from_unit(a.numpy(), low, high)
   assert (env_a >= low).all() and (env_a <= high).all()
   # tanh change of variables against the direct formula.
   d = actor.dist(feat[:5])
