@@ -47,7 +47,7 @@ def overrides(row, quick=False):
   per_iter = cfg.run.env_steps_per_iter * cfg.world.action_repeat // k
   prefill = max(cfg.run.prefill * cfg.world.action_repeat // k, cfg.learner.seq_len + 1)
   return [f'{f}={v}' for f, v in sw.items()] + [f'env_steps_per_iter={per_iter}', f'prefill={prefill}',
-                                                 f'eval_every={2 if quick else 10}']
+                                                 f'eval_every={2 if quick else 30}']
 
 
 def plan(a):
