@@ -53,8 +53,11 @@ def overrides(row, quick=False):
 def plan(a):
   trials = []
   shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
+  only = set(a.only.split(',')) if a.only else None
   for body, rows in (('default', list(ROWS)), ('easy_grip', list(EASY_ROWS))):
     for row in rows:
+      if only and f'{body}/{_slug(row)}' not in only:
+        continue
       for s in range(a.seeds):
         d = os.path.join(a.root, body, _slug(row), f'seed{s}')
         trials.append(Trial(f'{body}/{_slug(row)}/{s}', d, python(
@@ -124,6 +127,7 @@ def main(argv=None):
   p.add_argument('--address')
   p.add_argument('--cpus-per-trial', type=int, default=1)
   p.add_argument('--quick', action='store_true', help='smoke-size networks and budget: minutes, for tests')
+  p.add_argument('--only', help='comma-separated body/row names (e.g. default/literal) to run; the table shows all')
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-ablation.md'))
   a = p.parse_args(argv)
   for name, status, detail in run_trials(plan(a), a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
