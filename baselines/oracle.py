@@ -34,11 +34,10 @@ def episode(xml, params, numerics=None, time_limit=None):
   view = AgentView(world, seed=0, sensor_noise=False, numerics=numerics)
   action = gait.to_unit(params, view.low, view.high)
   view.reset()
-  ret, done, success, n = 0.0, False, False, 0
+  ret, done, success = 0.0, False, False
   while not done:
     _, r, done, success = view.step(action)
     ret += r
-    n += 1
   return summary(view.trace(), ret, success, [view.gait(action)])
 
 

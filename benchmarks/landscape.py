@@ -24,6 +24,7 @@ from multiprocessing import Pool
 import numpy as np
 
 import crawler_env
+from agent import run_dir
 from baselines import oracle
 from crawler_env import rollout
 
@@ -46,8 +47,9 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
            for g in rollout.random_gaits(n_random, bounds, seed)]
   t = np.array([math.inf if x is None else x for x in times]) if times else np.full(1, np.nan)
   best = oracle.search(xml, evals=oracle_evals, seed=seed, numerics=numerics) if oracle_evals else None
-  row = dict(body=os.path.basename(xml or crawler_env.DEFAULT_XML)[:-4], **numerics,
-             amplitude_bound=float(bounds[1][0]), omega_max=float(bounds[1][-1]), centre_s=centre,
+  b = physics.body
+  row = dict(body=os.path.basename(xml or crawler_env.DEFAULT_XML)[:-4], friction_anisotropy=b.anisotropy,
+             friction_smoothing=b.smoothing, amplitude_bound=float(bounds[1][0]), omega_max=float(bounds[1][-1]), centre_s=centre,
              random_n=n_random, random_reach=float(np.mean(np.isfinite(t))) if times else None, random_median_s=_finite(np.quantile(t, 0.5, method='inverted_cdf')),
              random_p10_s=_finite(np.quantile(t, 0.1, method='inverted_cdf')),
              oracle_s=best['time_to_goal_s'] if best else None, oracle_gait=best['gait_params_first'] if best else None)
@@ -84,16 +86,9 @@ def table(rows, zero_shot=False):
   return '\n'.join(lines)
 
 
-def _body_numerics(xml):
-  ph = rollout.physics_for(xml)
-  return dict(friction_anisotropy=ph.body.anisotropy, friction_smoothing=ph.body.smoothing)
-
-
 def _row_job(args):
   xml, n, seed, evals, ref = args
-  row = landscape(xml, n, seed, evals, reference_gait=ref)
-  row.update(_body_numerics(xml))
-  return row
+  return landscape(xml, n, seed, evals, reference_gait=ref)
 
 
 def _sweep_job(args):
@@ -103,11 +98,7 @@ def _sweep_job(args):
       return json.load(f)
   amp = numerics.pop('amplitude')
   row = landscape(None, n, seed, evals, numerics=dict(numerics, gait_bounds=(amp, crawler_env.gait.OMEGA_MAX)))
-  row.pop('gait_bounds')
-  tmp = path + '.tmp'
-  with open(tmp, 'w') as f:
-    json.dump(row, f)
-  os.replace(tmp, path)
+  run_dir.write_json(os.path.dirname(path), os.path.basename(path), row)
   return row
 
 

@@ -66,8 +66,13 @@ class Gait:
   def __init__(self, dt, phase=0.0, mode='continuous'):
     if mode not in PHASES:
       raise ValueError(f'gait phase must be one of {PHASES}, got {mode!r}')
-    self.dt, self.phase, self.mode, self.t = dt, phase, mode, 0.0
+    self.dt, self.phase, self.mode = dt, phase, mode
     self._steps = 0
+
+  @property
+  def t(self):
+    """Episode time of the next control step, s."""
+    return self._steps * self.dt
 
   def step(self, params):
     """Force for this control step, then advance the phase and the clock."""
@@ -75,5 +80,4 @@ class Gait:
     u = force(params, phi)
     self.phase = math.fmod(self.phase + params[-1] * self.dt, 2.0 * math.pi)
     self._steps += 1
-    self.t = self._steps * self.dt
     return u

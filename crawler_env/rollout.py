@@ -1,8 +1,8 @@
 """Fixed-gait rollouts on the true physics, without the Environment's per-step bookkeeping.
 
 One gait held for a whole episode is what the landscape, the speed oracle and the resonance check
-measure: only the centre-of-mass travel matters, so the loop steps `Physics` directly (about 3x
-faster than `Environment.step`) and gives the same trajectory (`tests/test_landscape.py`).
+measure: only the centre-of-mass travel matters, so the loop steps `Physics` directly (about 20% cheaper
+than `Environment.step`) and gives the same trajectory (`tests/test_landscape.py`).
 """
 
 import math
