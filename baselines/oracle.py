@@ -9,19 +9,17 @@ other method's evaluation.
 """
 
 import argparse
-import hashlib
 import json
-import os
 import time
 
 import cma
-import mujoco
 import numpy as np
 
 import crawler_env
 from agent import run_dir
+from baselines import cache
 from crawler_env import gait, rollout
-from crawler_env.agent_view import NEAR_ORACLE, AgentView, WorldConfig, oracle_ratio, summary
+from crawler_env.agent_view import AgentView, WorldConfig, note_milestones, oracle_ratio, summary
 
 SEARCH_TIME_LIMIT = rollout.TRAIN_TIME_LIMIT
 OBJECTIVES = ('time', 'return')
@@ -103,21 +101,21 @@ def fixed_gait_baselines(xml=None, method='random', env_steps=26_000, seed=0, or
   physics = rollout.physics_for(xml)
   bounds = physics.body.gait_bounds()
   t0 = time.time()
+  progress = dict(first_goal=None, first_near_oracle=None)
   if method == 'centre':
-    best, used, near = rollout.box_centre(bounds), 0, None
+    best, used = rollout.box_centre(bounds), 0
   elif method == 'random':
     rng_gaits = rollout.random_gaits(max(env_steps // 50, 1), bounds, seed)
-    best, best_t, used, near, tried = None, np.inf, 0, None, 0
+    best, best_t, used = None, np.inf, 0
     for g in rng_gaits:
       if used >= env_steps:
         break
       t, _ = rollout.time_to_goal(physics, g)
       used += int(round((t if t is not None else SEARCH_TIME_LIMIT) / 0.01))
-      tried += 1
       if t is not None and t < best_t:
         best, best_t = g, t
-        if near is None and oracle_s and t <= NEAR_ORACLE * oracle_s:
-          near = dict(env_steps=used, wall_s=time.time() - t0, time_to_goal_s=t, oracle_ratio=t / oracle_s)
+        note_milestones(progress, dict(env_steps=used, wall_s=time.time() - t0, time_to_goal_s=t,
+                                       oracle_ratio=oracle_ratio(t, oracle_s)))
     if best is None:
       best = rng_gaits[0]
   else:
@@ -125,38 +123,18 @@ def fixed_gait_baselines(xml=None, method='random', env_steps=26_000, seed=0, or
   out = episode(xml, best)
   out.update(method=method, xml=xml or 'default', env_steps=used, oracle_time_to_goal_s=oracle_s,
              oracle_ratio=oracle_ratio(out['time_to_goal_s'], oracle_s))
-  return out, dict(first_near_oracle=near, oracle_time_to_goal_s=oracle_s, env_steps=used)
-
-
-def cache_dir():
-  return os.environ.get('CRAWLER_CACHE', os.path.join(os.path.expanduser('~'), '.cache', 'soft-crawler'))
+  return out, dict(progress, oracle_time_to_goal_s=oracle_s, env_steps=used)
 
 
 def body_key(physics, evals, seed):
   """Identifies a compiled body (includes and numerics resolved) and the search budget."""
-  m = physics.model.ptr
-  buf = np.zeros(mujoco.mj_sizeModel(m), np.uint8)
-  mujoco.mj_saveModel(m, None, buf)
-  return f'{hashlib.sha1(buf.tobytes()).hexdigest()[:16]}-e{evals}-s{seed}'
+  return f'{cache.model_hash(physics)}-e{evals}-s{seed}'
 
 
 def reference(xml=None, evals=600, seed=0, numerics=None):
   """The speed oracle's eval dict for a body, cached on disk by the compiled model and budget."""
   key = body_key(rollout.physics_for(xml, **(numerics or {})), evals, seed)
-  path = os.path.join(cache_dir(), 'oracle', key + '.json')
-  if os.path.isfile(path):
-    try:
-      with open(path) as f:
-        return json.load(f)
-    except (OSError, json.JSONDecodeError):
-      pass   # a broken cache entry is recomputed
-  out = search(xml, evals, seed, numerics=numerics)
-  os.makedirs(os.path.dirname(path), exist_ok=True)
-  tmp = f'{path}.{os.getpid()}.tmp'
-  with open(tmp, 'w') as f:
-    json.dump(out, f)
-  os.replace(tmp, path)
-  return out
+  return cache.cached('oracle', key, lambda: search(xml, evals, seed, numerics=numerics))
 
 
 def main(argv=None):

@@ -12,16 +12,19 @@ import json
 import os
 import time
 
+import gymnasium as gym
 import numpy as np
 
+import crawler_env  # noqa: F401  (registers the gym ids)
 from agent import run_dir
 from baselines import oracle
-from crawler_env.agent_view import NEAR_ORACLE, AgentView, AgentViewEnv, WorldConfig, flat_obs, summary
+from crawler_env.agent_view import AgentView, WorldConfig, flat_obs, note_milestones, summary
+from crawler_env.gym_env import GAIT_ENV_ID
 
 
 def make_env(xml=None, seed=0):
-  """The training env: the agent's view (train noise, 20 s episodes) as a gymnasium env."""
-  env = AgentViewEnv(WorldConfig(xml=xml or ''), seed=seed, train=True)
+  """The training env: the agent's view (train noise, 20 s episodes) through its gym id."""
+  env = gym.make(GAIT_ENV_ID, xml=xml or '', seed=seed, train=True)
   env.reset(seed=seed)
   return env
 
@@ -39,6 +42,15 @@ def evaluate(model, xml=None, seed=123, time_limit=None, oracle_s=None):
   return summary(view.trace(), ret, success, gaits, oracle_s)
 
 
+def gradient_steps(model, algo):
+  """Gradient steps taken so far: SAC one per env step after learning_starts (train_freq 1); PPO
+  n_epochs passes of n_steps / batch_size minibatches per finished rollout."""
+  n = model.num_timesteps
+  if algo == 'PPO':
+    return (n // model.n_steps) * model.n_epochs * (model.n_steps // model.batch_size)
+  return max(n - model.learning_starts, 0) * model.gradient_steps // model.train_freq.frequency
+
+
 def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, eval_time_limit=200.0):
   """Trains SB3 `algo` for env_steps control steps, evaluating every eval_every; returns eval.json."""
   import stable_baselines3 as sb3
@@ -47,7 +59,7 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
   os.makedirs(logdir, exist_ok=True)
   oracle_s = oracle.reference(xml)['time_to_goal_s']
   env = make_env(xml, seed=seed)
-  k = env.view.K
+  k = env.unwrapped.view.K
   kw = dict(learning_starts=200, batch_size=64) if algo == 'SAC' else dict(n_steps=256, batch_size=64)
   model = getattr(sb3, algo)('MlpPolicy', env, seed=seed, device='cpu', verbose=0, **kw)
   t0 = time.time()
@@ -63,27 +75,23 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
       info = self.locals['infos'][0]
       self.ret += float(self.locals['rewards'][0])
       if self.locals['dones'][0]:
-        episodes.append((env.control_steps, time.time() - t0, self.ret, info['time'], bool(info['is_success'])))
+        episodes.append((env.unwrapped.control_steps, time.time() - t0, self.ret, info['time'], bool(info['is_success'])))
         self.ret = 0.0
-      if env.control_steps >= self.next_eval:
+      steps = env.unwrapped.control_steps
+      if steps >= self.next_eval:
         self.next_eval += eval_every
         ev = evaluate(self.model, xml, time_limit=eval_time_limit, oracle_s=oracle_s)
-        progress['evaluations'].append(dict(env_steps=env.control_steps, wall_s=time.time() - t0, **ev))
-        at = dict(env_steps=env.control_steps, wall_s=time.time() - t0, time_to_goal_s=ev['time_to_goal_s'],
-                  oracle_ratio=ev['oracle_ratio'])
-        if ev['reached_goal'] and progress['first_goal'] is None:
-          progress['first_goal'] = at
-        if ev['oracle_ratio'] is not None and ev['oracle_ratio'] <= NEAR_ORACLE and progress['first_near_oracle'] is None:
-          progress['first_near_oracle'] = at
+        progress['evaluations'].append(dict(env_steps=steps, wall_s=time.time() - t0, **ev))
+        note_milestones(progress, dict(env_steps=steps, wall_s=time.time() - t0, time_to_goal_s=ev['time_to_goal_s'],
+                                       oracle_ratio=ev['oracle_ratio']))
       return True
 
   model.learn(total_timesteps=env_steps // k, callback=Track())
   wall = time.time() - t0
-  # SAC counts gradient steps in _n_updates; PPO counts epochs, each of n_steps / batch_size minibatches.
-  grad_steps = model._n_updates * (model.n_steps // model.batch_size if algo == 'PPO' else 1)
+  grad_steps = gradient_steps(model, algo)
   progress['grad_steps_per_s'] = grad_steps / wall
   out = dict(evaluate(model, xml, time_limit=eval_time_limit, oracle_s=oracle_s), method=algo.lower(),
-             xml=xml or 'default', env_steps=env.control_steps,
+             xml=xml or 'default', env_steps=env.unwrapped.control_steps,
              wall_s=wall, grad_steps_per_s=progress['grad_steps_per_s'])
   run_dir.write_json(logdir, run_dir.PROGRESS, progress)
   run_dir.write_episodes(logdir, episodes)

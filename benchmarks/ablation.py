@@ -17,13 +17,15 @@ import sys
 
 import numpy as np
 
-import crawler_env
-from agent import run_dir
-from baselines.sweep import Trial, python, run_trials
-from crawler_env.agent_view import NEAR_ORACLE
-from train import make_config
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import crawler_env  # noqa: E402
+from agent import run_dir  # noqa: E402
+from baselines.sweep import Trial, python, run_trials  # noqa: E402
+from benchmarks.common import ROOT, command, fmt  # noqa: E402
+from crawler_env.agent_view import NEAR_ORACLE  # noqa: E402
+from pipeline.config import make_config  # noqa: E402
+from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LITERAL = dict(action_repeat=1, gait_phase='absolute', free_latent=0, model_input='force', kl='paper')
 PROJECT = dict(action_repeat=10, gait_phase='continuous', free_latent=12, model_input='action', kl='dreamer')
 ROWS = {
@@ -83,8 +85,8 @@ def table(a):
           runs.append((ev, run_dir.read_json(d, run_dir.PROGRESS) or {}))
       if not runs:
         continue
-      times = sorted((ev['time_to_goal_s'] for ev, _ in runs), key=lambda t: np.inf if t is None else t)
-      med = times[(len(times) - 1) // 2]   # lower median; a failing seed counts as slower than any arrival
+      times = [ev['time_to_goal_s'] for ev, _ in runs]
+      med = median_time(times)
       o = runs[0][1].get('oracle_time_to_goal_s')
       near = [p.get('first_near_oracle') for _, p in runs]
       rows.append(dict(body=body, row=row, time_to_goal_s=med, oracle_ratio=med / o if med and o else None,
@@ -97,23 +99,18 @@ def table(a):
   return rows
 
 
-def _fmt(x, nd=2):
-  return '–' if x is None else (f'{x:,.0f}' if nd == 0 else f'{x:.{nd}f}')
-
-
 def write(rows, out, argv):
   lines = ['| body | agent | median time to goal (s) | / oracle | seeds reaching | env steps | wall-clock (s) | '
            f'env steps to <= {NEAR_ORACLE}x oracle (seeds) |', '|' + '---|' * 8]
   for r in rows:
-    lines.append(f"| {r['body']} | {r['row']} | {_fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{_fmt(r['oracle_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {_fmt(r['env_steps'], 0)} | "
-                 f"{_fmt(r['wall_s'], 0)} | {_fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}) |")
+    lines.append(f"| {r['body']} | {r['row']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
+                 f"{fmt(r['oracle_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {fmt(r['env_steps'], 0)} | "
+                 f"{fmt(r['wall_s'], 0)} | {fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}) |")
   text = '\n'.join(lines)
   with open(out, 'w') as f:
-    f.write('# Ablation: the literal agent against the project\'s\n\nMade by `python benchmarks/ablation.py '
-            + ' '.join(argv) + '` on one machine in one run. Lower median over seeds of the final deterministic '
-            'evaluation (noisy sensors, 200 s; a failing seed counts as slower than any arrival); "/ oracle" '
-            'divides by the speed oracle of the body.\n\n' + text + '\n')
+    f.write('# Ablation: the literal agent against the project\'s\n\nMade by `' + command('benchmarks/ablation.py', argv)
+            + '` on one machine in one run. Time to goal of the final deterministic evaluation (noisy sensors, '
+            '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body.\n\n' + text + '\n')
   run_dir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
   return text
 

@@ -15,13 +15,15 @@ import sys
 
 import numpy as np
 
-import crawler_env
-from agent import plots, run_dir
-from baselines.sweep import Trial, python, run_trials
-from crawler_env.agent_view import NEAR_ORACLE
-from train import make_config
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+import crawler_env  # noqa: E402
+from agent import plots, run_dir  # noqa: E402
+from baselines.sweep import Trial, python, run_trials  # noqa: E402
+from benchmarks.common import ROOT, command, fmt  # noqa: E402
+from crawler_env.agent_view import NEAR_ORACLE  # noqa: E402
+from pipeline.config import make_config  # noqa: E402
+from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
 METHODS = ('oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
 COLUMNS = ('method', 'body', 'time_to_goal_s', 'oracle_ratio', 'seeds_reaching', 'seeds',
@@ -118,11 +120,7 @@ def table(root, names):
       if not runs:
         continue
       times = [ev['time_to_goal_s'] for ev, _, _ in runs]
-      # A seed that fails counts as slower than any that arrives, so the median can be "fails".
-      ranked = sorted(times, key=lambda t: np.inf if t is None else t)
-      med = ranked[(len(ranked) - 1) // 2] if len(ranked) % 2 else (
-          None if None in ranked[len(ranked) // 2 - 1:len(ranked) // 2 + 1]
-          else float(np.mean(ranked[len(ranked) // 2 - 1:len(ranked) // 2 + 1])))
+      med = median_time(times)
       near = [p.get('first_near_oracle') for _, p, _ in runs]
       if m == 'oracle':
         near = [dict(env_steps=None, wall_s=None)]
@@ -135,25 +133,21 @@ def table(root, names):
   return rows
 
 
-def _fmt(x, nd=2):
-  return '–' if x is None else (f'{x:,.0f}' if nd == 0 else f'{x:.{nd}f}')
-
-
 def write(rows, out_md, figdir, root, budget, argv, names):
   lines = ['| method | body | median time to goal (s) | / oracle | seeds reaching goal | env steps to <= 1.25x oracle '
            '(seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 8]
   for r in rows:
-    near = '–' if r['seeds_near_oracle'] is None else f"{_fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}/{r['seeds']})"
-    lines.append(f"| {r['method']} | {r['body']} | {_fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{_fmt(r['oracle_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {near} | "
-                 f"{_fmt(r['wall_s_to_near_oracle'], 0)} | {_fmt(r['grad_steps_per_s'])} |")
+    near = '–' if r['seeds_near_oracle'] is None else f"{fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}/{r['seeds']})"
+    lines.append(f"| {r['method']} | {r['body']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
+                 f"{fmt(r['oracle_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {near} | "
+                 f"{fmt(r['wall_s_to_near_oracle'], 0)} | {fmt(r['grad_steps_per_s'])} |")
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
   with open(out_md, 'w') as f:
-    f.write('# Comparison table\n\nMade by `python benchmarks/compare.py ' + ' '.join(argv) + '` on one machine in one '
+    f.write('# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` on one machine in one '
             f'run of the script (timings comparable). Env-step budget per learning trial: {budget:,} control steps '
-            '(the box centre needs none; random gaits spend the same budget one 20 s episode each). Medians over '
-            'seeds (a failing seed counts as slower than any that arrives); time to goal from each trial\'s final '
+            '(the box centre needs none; random gaits spend the same budget one 20 s episode each). ' + MEDIAN_NOTE +
+            ' Time to goal from each trial\'s final '
             'deterministic evaluation (noisy sensors, 200 s); "/ oracle" divides by the speed oracle (best fixed '
             f'gait, clean sensors); "env steps to <= {NEAR_ORACLE}x oracle" is the median over the seeds that '
             'got there of the env steps at the first evaluation within that ratio.\n\n'

@@ -35,7 +35,7 @@ def make_agent(preset, overrides, seed=0):
   import numpy as np
   import torch
   from agent.agent import Agent
-  from train import make_config
+  from pipeline.config import make_config
   cfg = make_config(preset, ['ac_warmup=0', *overrides])
   torch.manual_seed(seed)
   agent = Agent(cfg.learner, 20, 20, 6, 0.1, device=cfg.run.device)

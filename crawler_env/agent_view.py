@@ -15,7 +15,7 @@ from crawler_env import crawler, gait
 
 ACTION_REPEAT = 10          # the gait may change every 10 control steps (0.1 s)
 TRAIN_TIME_LIMIT = 20.0     # s: training episodes; a gait that needs longer is already bad
-EVAL_TIME_LIMIT = crawler._DEFAULT_TIME_LIMIT
+EVAL_TIME_LIMIT = crawler.DEFAULT_TIME_LIMIT
 NEAR_ORACLE = 1.25          # an evaluation this close to the speed oracle's time counts as learned
 
 
@@ -46,9 +46,13 @@ class Trace:
 
 
 class AgentView:
-  """Wraps `crawler_env.load`: step(action in [-1, 1]^d) -> (obs, summed reward, done, success)."""
+  """Wraps `crawler_env.load`: step(action in [-1, 1]^d) -> (obs, summed reward, done, success).
 
-  def __init__(self, world, seed, train=False, sensor_noise=True, record=True, **task_kwargs):
+  own: also observe what the agent knows of its own actuator (`own_dims`: the K forces of the last
+  step, the gait clock and phase), for learners fed forces; off, those arrays are not built.
+  """
+
+  def __init__(self, world, seed, train=False, sensor_noise=True, record=True, own=False, **task_kwargs):
     self.world = world
     self.env = crawler.load(world.xml or None, sensor_noise=sensor_noise,
                             process_noise=world.process_noise if train else None,
@@ -62,6 +66,7 @@ class AgentView:
     self.obs_dims = dict(imu=2 * self.K, tof=2 * self.K)
     # What the agent knows of its own actuator: the K forces of the last step, the gait clock and phase.
     self.own_dims = dict(u=self.K, clock=1, phase=1)
+    self.own = bool(own)
     self.gait_spec = dict(low=self.low.tolist(), high=self.high.tolist(), phase=world.gait_phase,
                           control_dt=self.env.control_timestep(), repeat=self.K)
     self.rest_length = self.env.physics.body.rest_length
@@ -93,11 +98,20 @@ class AgentView:
 
   def _stack(self, readings, forces):
     readings = readings + [readings[-1]] * (self.K - len(readings))
-    forces = forces + [forces[-1]] * (self.K - len(forces))
-    g = self.env.task._gait
-    return dict(imu=np.concatenate([r.observation['imu'] for r in readings]),
-                tof=np.concatenate([r.observation['tof'] for r in readings]),
-                u=np.array(forces), clock=np.array([g.t]), phase=np.array([g.phase]))
+    obs = dict(imu=np.concatenate([r.observation['imu'] for r in readings]),
+               tof=np.concatenate([r.observation['tof'] for r in readings]))
+    if self.own:
+      forces = forces + [forces[-1]] * (self.K - len(forces))
+      g = self.env.task.oscillator
+      obs.update(u=np.array(forces), clock=np.array([g.t]), phase=np.array([g.phase]))
+    return obs
+
+  def episode_state(self):
+    """The episode in progress (physics, task, oscillator) as plain numbers; see `load_episode_state`."""
+    return self.env.episode_state()
+
+  def load_episode_state(self, state):
+    self.env.load_episode_state(state)
 
   def reset(self):
     self.frames, self._rows = [], []
@@ -112,13 +126,13 @@ class AgentView:
     if not np.all(np.isfinite(a)):
       raise ValueError(f'action contains NaN or inf: {a.tolist()}')
     params = self.gait(a)
-    readings, forces, reward = [], [], 0.0
+    readings, forces, reward, task = [], [], 0.0, self.env.task
     for _ in range(self.K):
       ts = self.env.step(params)
       self._record(ts)
       reward += ts.reward
       readings.append(ts)
-      forces.append(self.env.task.u)
+      forces.append(task.u)
       if ts.last():
         break
     return self._stack(readings, forces), reward, ts.last(), self.env.task.success
@@ -130,21 +144,33 @@ def flat_obs(obs):
 
 
 class AgentViewEnv(gym.Env):
-  """`AgentView` as a gymnasium env: Box(-1, 1) actions, flat (imu, tof) observations."""
+  """`AgentView` as a gymnasium env: Box(-1, 1) actions, flat (imu, tof) observations.
 
-  metadata = {'render_modes': []}
+  Registered as `crawler_env/CrawlerGait-v0`: gym.make(id, xml=..., action_repeat=..., train=...).
+  train: training noise and 20 s episodes; otherwise the evaluation world (200 s, no process noise).
+  """
 
-  def __init__(self, world=None, seed=0, train=True):
-    self.view = AgentView(world or WorldConfig(), seed=seed, train=train, record=False)
+  metadata = {'render_modes': ['rgb_array']}
+
+  def __init__(self, world=None, seed=0, train=True, xml=None, action_repeat=None, render_mode=None):
+    if render_mode not in (None, 'rgb_array'):
+      raise ValueError(f'render_mode must be None or "rgb_array", got {render_mode!r}')
+    world = world or WorldConfig()
+    if xml is not None or action_repeat is not None:
+      world = dataclasses.replace(world, xml=world.xml if xml is None else str(xml),
+                                  action_repeat=world.action_repeat if action_repeat is None else int(action_repeat))
+    self.render_mode = render_mode
+    self.view = AgentView(world, seed=seed, train=train, record=False)
     n = sum(self.view.obs_dims.values())
     self.observation_space = spaces.Box(-np.inf, np.inf, (n,), np.float32)
     self.action_space = spaces.Box(-1.0, 1.0, (self.view.act_dim,), np.float32)
+    self.metadata = dict(self.metadata, render_fps=int(round(1 / self.view.dt)))
     self.control_steps = 0
 
   def reset(self, seed=None, options=None):
     super().reset(seed=seed)
     if seed is not None:
-      self.view.env.task.random.seed(seed)
+      self.view.env.task.reseed(seed)
     return flat_obs(self.view.reset()), {}
 
   def step(self, action):
@@ -154,6 +180,11 @@ class AgentViewEnv(gym.Env):
     self.control_steps += int(round((ph.data.time - before) / self.view.env.control_timestep()))
     info = dict(time=float(ph.data.time), com_position=float(ph.center_of_mass()[0]), is_success=bool(success))
     return flat_obs(obs), float(reward), bool(done and success), bool(done and not success), info
+
+  def render(self):
+    if self.render_mode == 'rgb_array':
+      return self.view.physics.render(360, 480, camera_id='track')
+    return None
 
 
 def summary(trace, episode_return, success, gaits, oracle_s=None):
@@ -170,3 +201,13 @@ def summary(trace, episode_return, success, gaits, oracle_s=None):
 def oracle_ratio(time_s, oracle_s):
   """Time to goal over the speed oracle's (None where either did not reach the goal)."""
   return time_s / oracle_s if time_s is not None and oracle_s else None
+
+
+def note_milestones(progress, at):
+  """Records `at` (an evaluation's counters with its time_to_goal_s and oracle_ratio) as progress's
+  first_goal and first_near_oracle (within NEAR_ORACLE x the speed oracle) where they are still unset."""
+  if at['time_to_goal_s'] is not None and progress.get('first_goal') is None:
+    progress['first_goal'] = at
+  if at['oracle_ratio'] is not None and at['oracle_ratio'] <= NEAR_ORACLE and progress.get('first_near_oracle') is None:
+    progress['first_near_oracle'] = at
+  return progress

@@ -20,9 +20,9 @@ _ASSETS = next(p for p in (os.path.join(_HERE, 'assets'), os.path.join(_HERE, '.
 DEFAULT_XML = os.path.normpath(os.path.join(_ASSETS, 'crawler.xml'))
 VARIANTS_DIR = os.path.normpath(os.path.join(_ASSETS, 'variants'))
 
-_CONTROL_TIMESTEP = 0.01   # s, the paper's control and sensor step
-_DEFAULT_TIME_LIMIT = 200.0
-_GOAL_DISTANCE = 0.5       # m of centre-of-mass travel
+CONTROL_TIMESTEP = 0.01   # s, the paper's control and sensor step
+DEFAULT_TIME_LIMIT = 200.0
+GOAL_DISTANCE = 0.5       # m of centre-of-mass travel
 IMU_NOISE_STD = 0.2
 TOF_NOISE_STD = 0.2
 # Training default for the SDE's G dW, as a force noise intensity in N s^0.5 (docs/model.md).
@@ -50,7 +50,7 @@ def get_model_and_assets(xml_file=None):
 
 
 def load(xml_file=None, *, action_mode='gait', sensor_noise=True, process_noise=None,
-         time_limit=_DEFAULT_TIME_LIMIT, seed=None, n_harmonics=gait.DEFAULT_HARMONICS,
+         time_limit=DEFAULT_TIME_LIMIT, seed=None, n_harmonics=gait.DEFAULT_HARMONICS,
          numerics=None, **task_kwargs):
   """The crawler as a `control.Environment` with a 0.01 s control step.
 
@@ -60,8 +60,29 @@ def load(xml_file=None, *, action_mode='gait', sensor_noise=True, process_noise=
   task = Crawler(action_mode=action_mode, sensor_noise=sensor_noise,
                  process_noise=process_noise or 0.0, time_limit=time_limit,
                  n_harmonics=n_harmonics, random=seed, **task_kwargs)
-  return control.Environment(physics, task, time_limit=time_limit,
-                             control_timestep=_CONTROL_TIMESTEP)
+  return Environment(physics, task, time_limit=time_limit, control_timestep=CONTROL_TIMESTEP)
+
+
+class Environment(control.Environment):
+  """dm_control's Environment with the state of the episode in progress as plain numbers, so a
+  checkpoint can continue an episode exactly where it stopped (the task's RNG is saved by the caller)."""
+
+  def episode_state(self):
+    physics = self.physics
+    m, d = physics.model.ptr, physics.data.ptr
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
+    return dict(physics=state, step_count=self._step_count, reset_next_step=self._reset_next_step,
+                task=self.task.episode_state())
+
+  def load_episode_state(self, state):
+    physics = self.physics
+    m, d = physics.model.ptr, physics.data.ptr
+    mujoco.mj_setState(m, d, np.asarray(state['physics'], dtype=np.float64), mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_forward(m, d)   # sensors and derived quantities of the restored state
+    self._step_count, self._reset_next_step = int(state['step_count']), bool(state['reset_next_step'])
+    self.task.load_episode_state(state['task'], physics)
 
 
 def _require(condition, path, what):
@@ -148,9 +169,9 @@ class CrawlerBody:
     except ValueError as e:
       raise CrawlerModelError(f'{path}: {e}') from None
 
-    n_sub = _CONTROL_TIMESTEP / model.opt.timestep
+    n_sub = CONTROL_TIMESTEP / model.opt.timestep
     _require(abs(n_sub - round(n_sub)) < 1e-6, path,
-             f'timestep {model.opt.timestep} must divide the {_CONTROL_TIMESTEP} s control step')
+             f'timestep {model.opt.timestep} must divide the {CONTROL_TIMESTEP} s control step')
 
 
   def gait_bounds(self, n_harmonics=gait.DEFAULT_HARMONICS):
@@ -297,8 +318,8 @@ class Crawler(base.Task):
   """Crawl 0.5 m forward; rewards r1 + r2 + r4 + r5 of the paper."""
 
   def __init__(self, action_mode='gait', sensor_noise=True, process_noise=0.0,
-               time_limit=_DEFAULT_TIME_LIMIT, n_harmonics=gait.DEFAULT_HARMONICS,
-               goal_distance=_GOAL_DISTANCE, gait_phase='continuous', random=None):
+               time_limit=DEFAULT_TIME_LIMIT, n_harmonics=gait.DEFAULT_HARMONICS,
+               goal_distance=GOAL_DISTANCE, gait_phase='continuous', random=None):
     if action_mode not in ACTION_MODES:
       raise ValueError(f'action_mode must be one of {ACTION_MODES}, got {action_mode!r}')
     if gait_phase not in gait.PHASES:
@@ -313,7 +334,7 @@ class Crawler(base.Task):
     self.n_harmonics = n_harmonics
     self.goal_distance = float(goal_distance)
     self._max_steps = (math.inf if math.isinf(self.time_limit)
-                       else int(round(self.time_limit / _CONTROL_TIMESTEP)))
+                       else int(round(self.time_limit / CONTROL_TIMESTEP)))
     self._spec = None
     super().__init__(random=random)
 
@@ -332,7 +353,7 @@ class Crawler(base.Task):
 
   def initialize_episode(self, physics):
     physics.set_process_noise(self.process_noise, self.random)
-    self._gait = gait.Gait(_CONTROL_TIMESTEP, mode=self.gait_phase)
+    self.oscillator = gait.Gait(CONTROL_TIMESTEP, mode=self.gait_phase)
     self._s1_start = physics.center_of_mass()[0]
     self._s1_prev = self._s1_start
     self._u_hist = [0.0, 0.0]          # u(t - dt), u(t - 2 dt)
@@ -341,6 +362,31 @@ class Crawler(base.Task):
     self.success = False
     self.reward_terms = dict(r1=0.0, r2=0.0, r4=0.0, r5=0.0)
     super().initialize_episode(physics)
+
+  def reseed(self, seed):
+    """A fresh sensor- and process-noise generator (it takes effect from the next reset)."""
+    self._random = np.random.RandomState(seed)
+
+  _EPISODE_FIELDS = ('_s1_start', '_s1_prev', '_u_hist', '_steps', 'u', 'success', 'reward_terms')
+
+  def episode_state(self):
+    """The task's part of the episode in progress (plain numbers)."""
+    out = {k.lstrip('_'): getattr(self, k) for k in self._EPISODE_FIELDS}
+    out['oscillator'] = self.oscillator.state_dict()
+    if hasattr(self, 'gait_params'):
+      out['gait_params'] = [float(x) for x in self.gait_params]
+    return out
+
+  def load_episode_state(self, state, physics):
+    for k in self._EPISODE_FIELDS:
+      setattr(self, k, state[k.lstrip('_')])
+    self._u_hist = [float(x) for x in self._u_hist]
+    self.reward_terms = {k: float(v) for k, v in self.reward_terms.items()}
+    self.oscillator = gait.Gait(CONTROL_TIMESTEP, mode=self.gait_phase)
+    self.oscillator.load_state_dict(state['oscillator'])
+    if 'gait_params' in state:
+      self.gait_params = np.array(state['gait_params'], dtype=float)
+    physics.set_process_noise(self.process_noise, self.random)
 
   def _checked_action(self, action, physics):
     """The action as a list of floats clipped to the spec; shape and NaN errors are raised."""
@@ -359,7 +405,7 @@ class Crawler(base.Task):
     a = self._checked_action(action, physics)
     if self.action_mode == 'gait':
       self.gait_params = np.array(a)
-      u = self._gait.step(a)
+      u = self.oscillator.step(a)
     else:
       u = a[0]
     lo, hi = physics.body.ctrl_range

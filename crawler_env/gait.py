@@ -74,6 +74,12 @@ class Gait:
     """Episode time of the next control step, s."""
     return self._steps * self.dt
 
+  def state_dict(self):
+    return dict(phase=self.phase, steps=self._steps)
+
+  def load_state_dict(self, d):
+    self.phase, self._steps = float(d['phase']), int(d['steps'])
+
   def step(self, params):
     """Force for this control step, then advance the phase and the clock."""
     phi = self.phase if self.mode == 'continuous' else params[-1] * self._steps * self.dt

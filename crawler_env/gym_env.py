@@ -7,6 +7,8 @@ from gymnasium import spaces
 from crawler_env import crawler
 
 ENV_ID = 'crawler_env/Crawler-v0'
+# The agent's interface (crawler_env.agent_view.AgentViewEnv): a gait in [-1, 1]^6 held for K steps.
+GAIT_ENV_ID = 'crawler_env/CrawlerGait-v0'
 OBS_KEYS = ('imu', 'tof')
 
 
@@ -16,7 +18,7 @@ class CrawlerEnv(gym.Env):
   metadata = {'render_modes': ['rgb_array'], 'render_fps': 100}
 
   def __init__(self, xml_file=None, action_mode='gait', sensor_noise=True, process_noise=None,
-               render_mode=None, time_limit=crawler._DEFAULT_TIME_LIMIT, width=480, height=360,
+               render_mode=None, time_limit=crawler.DEFAULT_TIME_LIMIT, width=480, height=360,
                camera='track', **task_kwargs):
     if render_mode not in (None, 'rgb_array'):
       raise ValueError(f'render_mode must be None or "rgb_array", got {render_mode!r}')
@@ -51,9 +53,9 @@ class CrawlerEnv(gym.Env):
   def reset(self, *, seed=None, options=None):
     super().reset(seed=seed)
     if seed is not None:
-      self.task._random = np.random.RandomState(seed)
+      self.task.reseed(seed)
     elif not hasattr(self, '_seeded'):
-      self.task._random = np.random.RandomState(self.np_random.integers(2**31))
+      self.task.reseed(int(self.np_random.integers(2**31)))
     self._seeded = True
     ts = self._env.reset()
     return self._obs(ts), self._info()
@@ -76,3 +78,5 @@ class CrawlerEnv(gym.Env):
 def register():
   if ENV_ID not in gym.registry:
     gym.register(ENV_ID, entry_point='crawler_env.gym_env:CrawlerEnv')
+  if GAIT_ENV_ID not in gym.registry:
+    gym.register(GAIT_ENV_ID, entry_point='crawler_env.agent_view:AgentViewEnv')

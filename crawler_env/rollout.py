@@ -21,7 +21,7 @@ def physics_for(xml_file=None, **numerics):
   return crawler.Physics.from_crawler_xml(crawler.get_model_and_assets(xml_file), numerics)
 
 
-def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler._GOAL_DISTANCE,
+def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL_DISTANCE,
                  bounds=None):
   """(time to goal in s or None, distance travelled in m) for one gait held from rest.
 
@@ -35,7 +35,7 @@ def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler._GOA
   low, high = bounds if bounds is not None else physics.body.gait_bounds((p.size - 2) // 2)
   p = np.clip(p, low, high).tolist()
   lo, hi = physics.body.ctrl_range
-  dt = crawler._CONTROL_TIMESTEP
+  dt = crawler.CONTROL_TIMESTEP
   n_sub = int(round(dt / physics.model.opt.timestep))
   steps = int(round(time_limit / dt))
   with physics.reset_context():
@@ -54,7 +54,7 @@ def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler._GOA
   return None, float(physics.center_of_mass()[0] - start)
 
 
-def fail_score(time_s, distance, time_limit=TRAIN_TIME_LIMIT, goal=crawler._GOAL_DISTANCE):
+def fail_score(time_s, distance, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL_DISTANCE):
   """Speed objective to minimise: the time to goal, or time_limit plus the distance left (in s at goal/time_limit)."""
   if time_s is not None:
     return time_s

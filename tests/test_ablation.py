@@ -6,7 +6,7 @@ import importlib
 import pytest
 
 from agent import run_dir
-from train import make_config
+from pipeline.config import make_config
 
 ablation = importlib.import_module('benchmarks.ablation')
 

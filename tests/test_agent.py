@@ -6,7 +6,7 @@ import torch
 
 from agent.agent import Agent
 from agent.behavior import Actor, ReturnNormalizer, lambda_return
-from train import make_config
+from pipeline.config import make_config
 from agent.replay import Replay
 from agent.world_model import WorldModel, kl_terms
 
@@ -195,7 +195,7 @@ def test_fused_step_gives_the_plain_steps_losses():
 def test_torch_gait_gives_the_worlds_forces(phase, repeat):
   from agent.agent import GaitForces
   from crawler_env.agent_view import AgentView, WorldConfig
-  view = AgentView(WorldConfig(action_repeat=repeat, gait_phase=phase), seed=0, sensor_noise=False)
+  view = AgentView(WorldConfig(action_repeat=repeat, gait_phase=phase), seed=0, sensor_noise=False, own=True)
   g = GaitForces(view.gait_spec, 'cpu')
   obs, rng = view.reset(), np.random.default_rng(1)
   clock, ph = torch.zeros(1, 1), torch.zeros(1, 1)

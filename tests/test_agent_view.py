@@ -75,3 +75,58 @@ def test_gym_face_is_the_same_view():
   np.testing.assert_allclose(o1, flat_obs(o2), rtol=1e-6)
   assert r1 == pytest.approx(r2) and env.control_steps == 10 and not (term or trunc)
   assert env.action_space.low.tolist() == [-1] * 6 and env.observation_space.shape == (40,)
+
+
+def test_agent_interface_gym_id_passes_the_checker_and_is_the_view():
+  import warnings
+  import gymnasium as gym
+  from crawler_env.gym_env import GAIT_ENV_ID
+  with warnings.catch_warnings():
+    warnings.simplefilter('error')
+    warnings.filterwarnings('ignore', message='.*infinity')   # unbounded readings, as gymnasium's MuJoCo envs
+    env = gym.make(GAIT_ENV_ID, action_repeat=5, train=False, render_mode='rgb_array')
+    check_env(env.unwrapped)
+  assert env.observation_space.shape == (20,) and env.unwrapped.view.K == 5
+  obs, _ = env.reset(seed=4)
+  assert env.render().shape == (360, 480, 3)
+  view = AgentView(WorldConfig(action_repeat=5), seed=4)
+  np.testing.assert_allclose(obs, flat_obs(view.reset()), rtol=1e-6)
+  a = np.array([0.2, 1, -0.5, 0.1, 0, 0.3], np.float32)
+  before = env.unwrapped.control_steps   # a running total over episodes (the SB3 budget)
+  np.testing.assert_allclose(env.step(a)[0], flat_obs(view.step(a.astype(float))[0]), rtol=1e-6)
+  assert env.unwrapped.control_steps - before == 5
+  train_env = gym.make(GAIT_ENV_ID, xml=crawler_env.variants()['soft_body'], train=True).unwrapped
+  assert train_env.view.world.xml.endswith('soft_body.xml') and train_env.view.world.action_repeat == 10
+  assert train_env.view.env.task.process_noise > 0
+
+
+def test_own_actuator_arrays_only_when_asked():
+  action = gait.to_unit(FAST_GAIT, *crawler_env.load().physics.body.gait_bounds())
+  plain, own = AgentView(WorldConfig(), seed=2), AgentView(WorldConfig(), seed=2, own=True)
+  assert set(plain.reset()) == {'imu', 'tof'} and set(own.reset()) == {'imu', 'tof', 'u', 'clock', 'phase'}
+  a, b = plain.step(action)[0], own.step(action)[0]
+  np.testing.assert_array_equal(a['imu'], b['imu'])
+  forces = [gait.force(FAST_GAIT, FAST_GAIT[-1] * 0.01 * i) for i in range(10)]
+  np.testing.assert_allclose(b['u'], forces, rtol=1e-9)
+  assert b['clock'][0] == pytest.approx(0.1) and b['phase'][0] == pytest.approx(FAST_GAIT[-1] * 0.1)
+
+
+def test_episode_state_continues_an_episode_exactly():
+  """Save mid-episode, run on, restore into a fresh view with the saved RNG: the same readings."""
+  world = WorldConfig()
+  view = AgentView(world, seed=9, train=True)
+  action = gait.to_unit(FAST_GAIT, view.low, view.high)
+  view.reset()
+  for _ in range(4):
+    view.step(action)
+  state, rng = view.episode_state(), view.env.task.random.get_state()
+  ahead = [view.step(action) for _ in range(3)]
+  other = AgentView(world, seed=1, train=True)
+  other.env.task.random.set_state(rng)
+  other.load_episode_state(state)
+  again = [other.step(action) for _ in range(3)]
+  for (o1, r1, d1, s1), (o2, r2, d2, s2) in zip(ahead, again):
+    np.testing.assert_array_equal(o1['imu'], o2['imu'])
+    np.testing.assert_array_equal(o1['tof'], o2['tof'])
+    assert (r1, d1, s1) == (r2, d2, s2)
+  assert other.physics.data.time == view.physics.data.time == pytest.approx(0.7)

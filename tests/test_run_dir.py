@@ -88,12 +88,12 @@ def test_missing_and_broken_config_and_json(tmp_path):
 
 
 def test_config_from_another_version_is_a_run_error(tmp_path):
-  import train
-  d = train.make_config('smoke').to_dict()
+  from pipeline.config import load_config, make_config
+  d = make_config('smoke').to_dict()
   d['learner']['not_a_field'] = 1
   (tmp_path / run_dir.CONFIG).write_text(json.dumps(d))
   with pytest.raises(RunError, match='not_a_field'):
-    train.load_config(str(tmp_path))
+    load_config(str(tmp_path))
 
 
 def test_metrics_log_writes_empty_cells_and_truncates(tmp_path):

@@ -83,8 +83,8 @@ def test_corrupt_checkpoint_gives_clear_error(tmp_path):
   (run / 'config.json').write_text(json.dumps({'deter': 32}))
   out = _train('--resume', str(run))
   assert out.returncode != 0 and 'config.json: expected the parts' in out.stderr and 'Traceback' not in out.stderr
-  import train
-  (run / 'config.json').write_text(json.dumps(train.make_config('smoke').to_dict()))
+  from pipeline.config import make_config
+  (run / 'config.json').write_text(json.dumps(make_config('smoke').to_dict()))
   (run / 'checkpoint.pt').write_bytes(b'not a checkpoint')
   out = _train('--resume', str(run))
   assert out.returncode != 0 and 'checkpoint.pt is unreadable' in out.stderr and 'Traceback' not in out.stderr
@@ -123,3 +123,34 @@ def test_literal_preset_trains_resumes_and_evaluates(tmp_path):
   ev = json.load(open(tmp_path / 'ev' / 'eval.json'))
   assert ev['method'] == 'agent' and len(ev['gait_params_first']) == 6
   assert os.path.getsize(tmp_path / 'ev' / 'forecast.png') > 1000
+
+
+def _table(path, drop=('wall_s',)):
+  with open(path) as f:
+    return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(f)]
+
+
+def test_resume_is_exact_and_episode_stamps_follow_the_metrics_clock(tmp_path):
+  """Stopped after 2 iterations and resumed to 4, a run writes the uninterrupted run's metrics and
+  episodes (the episode in progress at the checkpoint goes on where it stopped)."""
+  full, cut = str(tmp_path / 'full'), str(tmp_path / 'cut')
+  args = ['--preset', 'smoke', 'seed=5', '--no-eval']
+  assert _train('--logdir', full, *args).returncode == 0
+  out = _train('--logdir', cut, *args, 'iterations=2')
+  assert out.returncode == 0, out.stderr[-2000:]
+  ckpt = __import__('torch').load(os.path.join(cut, 'checkpoint.pt'), weights_only=True)
+  assert ckpt['episode']['view']['task']['steps'] > 0   # stopped inside an episode
+  out = _train('--resume', cut, 'iterations=4', '--no-eval')
+  assert out.returncode == 0, out.stderr[-2000:]
+  a, b = _table(os.path.join(full, 'metrics.csv')), _table(os.path.join(cut, 'metrics.csv'))
+  assert len(a) == 4 and a == b
+  assert _table(os.path.join(full, 'episodes.csv')) == _table(os.path.join(cut, 'episodes.csv'))
+  # Episode stamps are on the metrics clock: none later than the last row's wall_s.
+  last = float(_rows(full)[-1]['wall_s'])
+  stamps = [float(r['wall_s']) for r in run_dir_rows(full, 'episodes.csv')]
+  assert stamps and max(stamps) <= last
+
+
+def run_dir_rows(run, name):
+  with open(os.path.join(run, name)) as f:
+    return list(csv.DictReader(f))

@@ -1,0 +1,77 @@
+"""The run config: three parts (world, learner, run) behind one `field=value` namespace, and presets."""
+
+import dataclasses
+import os
+
+from agent import run_dir
+from agent.config import LearnerConfig, RunConfig, apply_overrides, field_owner
+from agent.run_dir import RunError
+from crawler_env.agent_view import WorldConfig
+
+
+@dataclasses.dataclass
+class Config:
+  """world (crawler_env), learner and run (agent): one `field=value` namespace across the three."""
+  world: WorldConfig = dataclasses.field(default_factory=WorldConfig)
+  learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
+  run: RunConfig = dataclasses.field(default_factory=RunConfig)
+
+  def parts(self):
+    return (self.world, self.learner, self.run)
+
+  def to_dict(self):
+    return dataclasses.asdict(self)
+
+  def set(self, **fields):
+    """Sets fields by name on whichever part owns them; None values are left alone."""
+    owner = field_owner(self.parts())
+    for name, value in fields.items():
+      if value is not None:
+        setattr(owner[name], name, value)
+    return self
+
+  @classmethod
+  def from_dict(cls, d, source='config'):
+    """From config.json's nested layout; unknown or missing parts and fields are a RunError."""
+    parts = dict(world=WorldConfig, learner=LearnerConfig, run=RunConfig)
+    if not isinstance(d, dict) or set(d) != set(parts):
+      raise RunError(f'{source}: expected the parts {sorted(parts)}, got {sorted(d) if isinstance(d, dict) else d!r}')
+    try:
+      return cls(**{k: parts[k](**v) for k, v in d.items()})
+    except TypeError as e:
+      raise RunError(f'{source}: {e}') from None
+
+
+PRESETS = {
+    'paper': {},
+    # Sized for a 2-core CPU (docs/results.md).
+    'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60,
+                grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=3e-4,
+                actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300, eval_every=5, checkpoint_every=5),
+    # The paper as written (docs/agent.md, "The literal preset"): one reading per 0.01 s step, H = 15 such
+    # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
+    # paper's KL direction; the paper's sizes and schedule.
+    'literal': dict(action_repeat=1, gait_phase='absolute', model_input='force', free_latent=0, kl='paper'),
+    # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
+    'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,
+                  free_latent=4, batch=4, seq_len=8, imag_starts=16, horizon=5, iterations=4,
+                  grad_steps_per_iter=2, env_steps_per_iter=10, prefill=20, eval_every=2,
+                  checkpoint_every=1, train_time_limit=2.0, time_limit=3.0, oracle_evals=24),
+}
+
+
+def make_config(preset='paper', overrides=None):
+  """Config for a preset with `field=value` overrides."""
+  if preset not in PRESETS:
+    raise ValueError(f'unknown preset {preset!r}; choose from {sorted(PRESETS)}')
+  cfg = Config()
+  apply_overrides(cfg.parts(), [f'{k}={v}' for k, v in PRESETS[preset].items()])
+  apply_overrides(cfg.parts(), overrides)
+  return cfg
+
+
+def load_config(logdir, overrides=None):
+  """The config.json of a run, with `field=value` overrides (e.g. more iterations on --resume)."""
+  cfg = Config.from_dict(run_dir.read_config(logdir), os.path.join(logdir, run_dir.CONFIG))
+  apply_overrides(cfg.parts(), overrides)
+  return cfg

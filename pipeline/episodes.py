@@ -1,0 +1,53 @@
+"""The agent in the world: views made from a config, agents and their weights, one episode."""
+
+import random
+
+import numpy as np
+import torch
+
+from agent.agent import Agent
+from agent import run_dir
+from agent.run_dir import RunError
+from crawler_env.agent_view import AgentView, summary
+
+
+def seed_all(seed):
+  random.seed(seed)
+  np.random.seed(seed)
+  torch.manual_seed(seed)
+
+
+def make_view(cfg, seed, **kwargs):
+  """The learner's view of cfg's world; a force-fed learner also observes its own actuator."""
+  return AgentView(cfg.world, seed=seed, own=cfg.learner.model_input == 'force', **kwargs)
+
+
+def make_agent(cfg, view):
+  return Agent(cfg.learner, imu_dim=view.obs_dims['imu'], tof_dim=view.obs_dims['tof'], act_dim=view.act_dim,
+               dt=view.dt, device=cfg.run.device, gait_spec=view.gait_spec)
+
+
+def load_weights(agent, logdir):
+  """Loads the agent weights of the run in logdir (RunError if they do not fit this agent)."""
+  ckpt = run_dir.load_checkpoint(logdir)
+  try:
+    agent.load_state_dict(ckpt['agent'], optimizers=False)
+  except (KeyError, RuntimeError, ValueError, TypeError) as e:
+    raise RunError(f'checkpoint in {logdir} does not fit this agent: {type(e).__name__}: '
+                   f'{str(e).splitlines()[0] if str(e) else ""}') from None
+  return agent
+
+
+def run_episode(agent, view, mode='mode', max_agent_steps=None, oracle_s=None):
+  """One episode with the agent; returns the eval summary, the per-agent-step data and the trace."""
+  obs, carry, first = view.reset(), agent.initial(), True
+  ret, gaits, steps, done, success = 0.0, [], [dict(obs=obs, prev_action=np.zeros(view.act_dim))], False, False
+  while not done and (max_agent_steps is None or len(gaits) < max_agent_steps):
+    action, carry = agent.policy(obs, carry, first, mode)
+    obs, r, done, success = view.step(action)
+    ret += r
+    gaits.append(view.gait(action))
+    steps.append(dict(obs=obs, prev_action=action))
+    first = False
+  trace = view.trace()
+  return summary(trace, ret, success, gaits, oracle_s), steps, trace

@@ -1,0 +1,238 @@
+"""The training loop: collect with the actor, train world model and actor-critic, evaluate, checkpoint.
+
+A checkpoint holds everything continuing needs (weights, optimisers, replay, every RNG, and the episode
+in progress: physics, task, oscillator, the observation and the agent's carry), so a resumed run
+writes the same metrics.csv as an uninterrupted one with the same seed (wall-clock columns aside).
+"""
+
+import os
+import random
+import sys
+import time
+
+import numpy as np
+import torch
+
+import crawler_env
+from agent import run_dir
+from agent.replay import Replay
+from agent.run_dir import RunError
+from crawler_env.agent_view import note_milestones, oracle_ratio
+from pipeline.config import load_config, make_config
+from pipeline.episodes import load_weights, make_agent, make_view, run_episode, seed_all
+from pipeline.evaluation import evaluate_run
+from pipeline.references import speed_oracle
+
+
+def _np_state(state):
+  """numpy's legacy RNG state with its key as a list, so a weights-only checkpoint can hold it."""
+  name, key, pos, has_gauss, cached = state
+  return [name, np.asarray(key).tolist(), int(pos), int(has_gauss), float(cached)]
+
+
+def _set_np_state(rs, state):
+  name, key, pos, has_gauss, cached = state
+  rs.set_state((name, np.asarray(key, dtype=np.uint32), int(pos), int(has_gauss), float(cached)))
+
+
+def _numpy(x):
+  """A checkpoint's tensors back to numpy arrays (recursively)."""
+  if isinstance(x, torch.Tensor):
+    return x.numpy()
+  if isinstance(x, dict):
+    return {k: _numpy(v) for k, v in x.items()}
+  return x
+
+
+class Trainer:
+  """Collect with the actor, train the world model and actor-critic, log, evaluate, checkpoint."""
+
+  def __init__(self, cfg, logdir, resume=False, init_from=None):
+    self.cfg, self.logdir = cfg, logdir
+    run = cfg.run
+    os.makedirs(logdir, exist_ok=True)
+    if run.threads:
+      torch.set_num_threads(run.threads)
+    seed_all(run.seed)
+    self.view = make_view(cfg, run.seed, train=True, record=False)
+    self.agent = make_agent(cfg, self.view)
+    own = self.view.own_dims if self.view.own else {}
+    self.replay = Replay(cfg.learner.replay_capacity, dict(self.view.obs_dims, prev_action=self.view.act_dim, **own))
+    self.rng = np.random.default_rng(run.seed)
+    self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
+    self.episodes = []   # (env_steps, wall_s, return, length_s, success)
+    self.milestones = dict(first_goal=None, first_near_oracle=None)
+    self.last_eval = dict(time_to_goal=None, oracle_ratio=None)
+    self.obs = None      # the episode in progress starts in run(), or comes from the checkpoint
+    self.oracle_s = speed_oracle(cfg)
+    self.metrics = run_dir.MetricsLog(logdir)
+    if resume:
+      self._restore(run_dir.load_checkpoint(logdir))
+    else:
+      self.metrics.reset()
+      if init_from:
+        load_weights(self.agent, init_from)
+    self.pretrained = bool(init_from)
+    # On --resume, overrides (e.g. more iterations) become the run's config.
+    run_dir.write_config(logdir, cfg.to_dict())
+    run_dir.write_episodes(logdir, self.episodes)
+    from torch.utils.tensorboard import SummaryWriter
+    self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
+
+  # Checkpoints.
+  def _rng_states(self):
+    return dict(python=list(random.getstate()), numpy=_np_state(np.random.get_state()), torch=torch.get_rng_state(),
+                replay=self.rng.bit_generator.state, env=_np_state(self.view.env.task.random.get_state()))
+
+  def save(self):
+    episode = dict(view=self.view.episode_state(), obs=self.obs, carry=self.carry, first=self.first,
+                   ep_ret=self.ep_ret)
+    state = dict(agent=self.agent.state_dict(), replay=self.replay.state_dict(), counters=self.counters,
+                 episodes=[list(e) for e in self.episodes], last_eval=self.last_eval, rng=self._rng_states(),
+                 config=self.cfg.to_dict(), episode=episode, **self.milestones)
+    run_dir.save_checkpoint(self.logdir, state)
+    c = self.counters
+    run_dir.write_json(self.logdir, run_dir.PROGRESS, dict(
+        counters=c, **self.milestones, oracle_time_to_goal_s=self.oracle_s,
+        grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9)))
+
+  def _restore(self, ckpt):
+    try:
+      self.agent.load_state_dict(ckpt['agent'])
+      self.replay.load_state_dict(ckpt['replay'])
+      self.counters = ckpt['counters']
+      self.episodes = [tuple(e) for e in ckpt['episodes']]
+      self.milestones = {k: ckpt[k] for k in self.milestones}
+      self.last_eval = ckpt['last_eval']
+      r = ckpt['rng']
+      py = r['python']
+      random.setstate((py[0], tuple(py[1]), py[2]))
+      _set_np_state(np.random, r['numpy'])
+      torch.set_rng_state(r['torch'])
+      self.rng.bit_generator.state = r['replay']
+      _set_np_state(self.view.env.task.random, r['env'])
+      if 'episode' in ckpt:   # checkpoints before exact resume start a fresh episode
+        ep = ckpt['episode']
+        self.view.load_episode_state(_numpy(ep['view']))
+        dev = self.agent.device
+        self.obs = _numpy(ep['obs'])
+        self.carry = dict(state={k: v.to(dev) for k, v in ep['carry']['state'].items()},
+                          action=ep['carry']['action'].to(dev))
+        self.first, self.ep_ret = bool(ep['first']), float(ep['ep_ret'])
+    except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
+      raise RunError(f'checkpoint in {self.logdir} does not fit this version or config: '
+                     f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}') from None
+    self.metrics.truncate(self.counters['iteration'])
+
+  def _log(self, row):
+    self.metrics.append(row)
+    for k, v in row.items():
+      if k not in ('step', 'iteration') and v is not None and np.isfinite(v):   # None: empty cell
+        self.tb.add_scalar(k, v, row['step'])
+
+  # Data collection.
+  def _add(self, obs, prev_action, reward, first, terminal):
+    self.agent.observe_stats(obs)
+    self.replay.add(dict(obs, prev_action=prev_action, reward=reward, is_first=float(first),
+                         is_terminal=float(terminal)))
+
+  def _start_episode(self):
+    self.obs, self.carry, self.first, self.ep_ret = self.view.reset(), self.agent.initial(), True, 0.0
+    self._add(self.obs, np.zeros(self.view.act_dim), 0.0, True, False)
+
+  def _wall(self):
+    return self._wall0 + time.time() - self._t0
+
+  def collect(self, n):
+    c = self.counters
+    for _ in range(n):
+      # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
+      mode = 'random' if len(self.replay) < self.cfg.run.prefill and not self.pretrained else 'sample'
+      action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
+      self.obs, r, done, success = self.view.step(action)
+      self.first = False
+      self.ep_ret += r
+      c['agent_steps'] += 1
+      c['env_steps'] = c['agent_steps'] * self.view.K
+      self._add(self.obs, action, r, False, success)
+      if done:
+        c['episodes'] += 1
+        self.episodes.append((c['env_steps'], self._wall(), self.ep_ret, self.view.physics.data.time, bool(success)))
+        run_dir.append_episode(self.logdir, self.episodes[-1])
+        self._start_episode()
+
+  def evaluate(self, episodes=None):
+    view = make_view(self.cfg, seed=10_000 + self.counters['iteration'])
+    return [run_episode(self.agent, view, oracle_s=self.oracle_s)[0]
+            for _ in range(episodes or self.cfg.run.eval_episodes)]
+
+  def run(self):
+    from tqdm import tqdm
+    run, learner, c = self.cfg.run, self.cfg.learner, self.counters
+    self._t0, self._wall0 = time.time(), c['wall_s']
+    if self.obs is None:
+      self._start_episode()
+    bar = tqdm(total=run.iterations, initial=c['iteration'], desc='train', dynamic_ncols=True,
+               file=sys.stderr, mininterval=1.0)
+    while c['iteration'] < run.iterations:
+      self.collect(max(run.prefill - len(self.replay), 0) + run.env_steps_per_iter)
+      ms = [self.agent.train(self.replay.sample(learner.batch, learner.seq_len, self.rng))
+            for _ in range(run.grad_steps_per_iter)]
+      c['grad_steps'] += run.grad_steps_per_iter
+      c['iteration'] += 1
+      c['wall_s'] = self._wall()
+      row = dict(step=c['env_steps'], iteration=c['iteration'], grad_steps=c['grad_steps'],
+                 episodes=c['episodes'], wall_s=c['wall_s'])
+      row.update({k: float(np.mean([m[k] for m in ms])) for k in ms[0]})
+      recent = self.episodes[-20:]
+      row['train_return'] = float(np.mean([e[2] for e in recent])) if recent else float('nan')
+      row['train_success'] = float(np.mean([e[4] for e in recent])) if recent else float('nan')
+      row.update(eval_return=None, eval_success=None, eval_time_to_goal=None, eval_oracle_ratio=None)
+      if c['iteration'] % run.eval_every == 0 or c['iteration'] == run.iterations:
+        self._evaluation(row)
+      self._log(row)
+      bar.update(1)
+      le = self.last_eval
+      bar.set_postfix(ret=f"{row['train_return']:.2f}", eps=c['episodes'], model=f"{row['model_loss']:.2f}",
+                      ttg='fail' if le['time_to_goal'] is None else f"{le['time_to_goal']:.2f}",
+                      oracle='-' if le['oracle_ratio'] is None else f"{le['oracle_ratio']:.2f}x", refresh=False)
+      if c['iteration'] % run.checkpoint_every == 0 or c['iteration'] == run.iterations:
+        self.save()
+    bar.close()
+    self.tb.close()
+
+  def _evaluation(self, row):
+    c = self.counters
+    ev = self.evaluate()
+    row['eval_return'] = float(np.mean([e['episode_return'] for e in ev]))
+    row['eval_success'] = float(np.mean([e['reached_goal'] for e in ev]))
+    # An evaluation counts as reaching the goal only if every episode does.
+    times = [e['time_to_goal_s'] for e in ev]
+    ttg = float(np.mean(times)) if all(t is not None for t in times) else None
+    ratio = oracle_ratio(ttg, self.oracle_s)
+    row['eval_time_to_goal'], row['eval_oracle_ratio'] = ttg, ratio
+    self.last_eval = dict(time_to_goal=ttg, oracle_ratio=ratio)
+    note_milestones(self.milestones, dict(env_steps=c['env_steps'], grad_steps=c['grad_steps'], wall_s=c['wall_s'],
+                                          iteration=c['iteration'], time_to_goal_s=ttg, oracle_ratio=ratio))
+
+
+def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, seed=None, device=None,
+          init_from=None, final_eval=True):
+  """Trains a new run in logdir (or continues the run in resume) and, unless final_eval is off,
+  evaluates it (eval.json, figures, video). Returns the eval summary or None."""
+  if resume:
+    logdir, cfg = resume, load_config(resume, overrides)
+  else:
+    if not logdir:
+      raise ValueError('a run directory (logdir) or a run to resume is required')
+    cfg = make_config(preset, overrides).set(xml=xml, seed=seed, device=device)
+    if cfg.world.xml:
+      cfg.world.xml = os.path.abspath(cfg.world.xml)
+      crawler_env.load(cfg.world.xml)   # fail fast on a broken body, before any work
+    if init_from:
+      run_dir.load_checkpoint(init_from)   # fail fast on a broken source run
+  if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():
+    raise ValueError('--device cuda requested but torch sees no CUDA device')
+  trainer = Trainer(cfg, logdir, resume=bool(resume), init_from=init_from)
+  trainer.run()
+  return evaluate_run(logdir, agent=trainer.agent) if final_eval else None

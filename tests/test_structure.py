@@ -1,0 +1,145 @@
+"""The tree's shape: no import circle, nothing imports the command scripts, private names stay private."""
+
+import ast
+import os
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PACKAGES = ('crawler_env', 'agent', 'pipeline', 'baselines', 'benchmarks', 'scripts')
+SCRIPTS = ('train', 'evaluate')
+# Names of other libraries' objects that are public by their own documentation.
+ALLOWED_PRIVATE = {'_replace', '_asdict', '_fields', '_make', '_exit'}
+
+
+def modules():
+  """{dotted module name: path} of every project module outside tests."""
+  out = {s: os.path.join(ROOT, s + '.py') for s in SCRIPTS}
+  for pkg in PACKAGES:
+    for dirpath, _, files in os.walk(os.path.join(ROOT, pkg)):
+      for f in files:
+        if f.endswith('.py'):
+          rel = os.path.relpath(os.path.join(dirpath, f), ROOT)[:-3].replace(os.sep, '.')
+          out[rel[:-len('.__init__')] if rel.endswith('.__init__') else rel] = os.path.join(dirpath, f)
+  return out
+
+
+def imports(path, names):
+  """Project modules imported by the file at path (module-level and inside functions)."""
+  tree = ast.parse(open(path).read(), path)
+  found = set()
+  for node in ast.walk(tree):
+    if isinstance(node, ast.Import):
+      cands = [a.name for a in node.names]
+    elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+      cands = [node.module] + [f'{node.module}.{a.name}' for a in node.names]
+    else:
+      continue
+    for c in cands:
+      while c and c not in names:
+        c = c.rpartition('.')[0]
+      if c:
+        found.add(c)
+  return found
+
+
+def graph():
+  mods = modules()
+  return {m: imports(p, mods) - {m} for m, p in mods.items()}
+
+
+def find_cycle(g):
+  """One import circle as a list of modules, or None (a package's __init__ importing its own
+  submodules is part of the package, not a circle)."""
+  def inside(a, b):
+    return b.startswith(a + '.')
+  edges = {m: {d for d in deps if not inside(m, d)} for m, deps in g.items()}
+  state, stack = {}, []
+
+  def visit(m):
+    state[m] = 1
+    stack.append(m)
+    for d in sorted(edges.get(m, ())):
+      if state.get(d) == 1:
+        return stack[stack.index(d):] + [d]
+      if d not in state:
+        c = visit(d)
+        if c:
+          return c
+    stack.pop()
+    state[m] = 2
+    return None
+
+  for m in sorted(edges):
+    if m not in state:
+      c = visit(m)
+      if c:
+        return c
+  return None
+
+
+def test_cycle_finder_finds_a_planted_circle():
+  assert find_cycle({'a': {'b'}, 'b': {'c'}, 'c': {'a'}}) == ['a', 'b', 'c', 'a']
+  assert find_cycle({'a': {'b'}, 'b': set(), 'p': {'p.x'}, 'p.x': {'b'}}) is None
+
+
+def test_no_import_circle_and_nothing_imports_a_script():
+  g = graph()
+  assert {'pipeline.trainer', 'pipeline.evaluation', 'crawler_env.agent_view', 'agent.agent'} <= set(g)
+  assert find_cycle(g) is None, ' -> '.join(find_cycle(g))
+  importers = {m: sorted(d & set(SCRIPTS)) for m, d in g.items() if d & set(SCRIPTS)}
+  assert not importers, importers
+  # The learner knows nothing of the world or the wiring.
+  for m, deps in g.items():
+    if m.startswith('agent'):
+      assert not {d for d in deps if d.split('.')[0] in ('crawler_env', 'pipeline', 'baselines')}, (m, deps)
+
+
+def own_names(tree):
+  """Underscore names the module defines itself (functions, methods, attributes it assigns)."""
+  names = set()
+  for node in ast.walk(tree):
+    if isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+      names.add(node.name)
+    elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+      names.add(node.attr)
+    elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+      names.add(node.id)
+  return names
+
+
+def private_uses(path):
+  """`x._name` where x is not self or cls and the module does not define _name: one module reaching
+  into another's private names."""
+  tree = ast.parse(open(path).read(), path)
+  out, own = [], own_names(tree)
+  for node in ast.walk(tree):
+    if isinstance(node, ast.Attribute) and node.attr.startswith('_') and not node.attr.startswith('__'):
+      base = node.value
+      if isinstance(base, ast.Name) and base.id in ('self', 'cls', 'super'):
+        continue
+      if isinstance(base, ast.Call) and isinstance(base.func, ast.Name) and base.func.id == 'super':
+        continue
+      if node.attr in ALLOWED_PRIVATE or node.attr in own:
+        continue
+      out.append(f'{os.path.relpath(path, ROOT)}:{node.lineno}: .{node.attr}')
+    if isinstance(node, ast.ImportFrom):
+      out += [f'{os.path.relpath(path, ROOT)}:{node.lineno}: import {a.name}' for a in node.names
+              if a.name.startswith('_') and not a.name.startswith('__')]
+  return out
+
+
+def test_private_use_finder_sees_one():
+  import tempfile
+  with tempfile.NamedTemporaryFile('w', suffix='.py', delete=False) as f:
+    f.write('from x import _y\nimport crawler\nt = crawler._GOAL\nclass A:\n  def _g(self):\n    return self._z\n'
+            '  @classmethod\n  def h(cls, other):\n    return other._g(), other._w\n')
+  try:
+    assert sorted(u.split(': ')[1] for u in private_uses(f.name)) == ['._GOAL', '._w', 'import _y']
+  finally:
+    os.remove(f.name)
+
+
+@pytest.mark.parametrize('module', sorted(modules()))
+def test_no_module_uses_another_modules_private_names(module):
+  assert private_uses(modules()[module]) == []
