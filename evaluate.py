@@ -1,8 +1,11 @@
-"""Evaluate a saved run: deterministic rollout, eval.json, gait video and the paper's figures.
+"""Evaluate a saved run: deterministic rollouts over sensor-noise seeds, eval.json, video, figures.
 
-  python evaluate.py RUN_DIR [RUN_DIR ...] [--xml FILE] [--episodes N] [--out DIR]
-Several run dirs: the first is evaluated, the return figure shows mean and spread across all.
-The work is done by `pipeline.evaluation.evaluate_run`.
+  python evaluate.py RUN_DIR [RUN_DIR ...] [--xml FILE] [--episodes 20] [--seed 123] [--goal 0.5]
+                     [--final best|last] [--act actor|plan] [--act-latent sample|mean] [--out DIR]
+eval.json reports the median time to goal over the seeds with its 10th and 90th percentiles and the
+fraction that arrives, against the speed oracle and the schedule limit; the same seed gives the same
+numbers on every call. Several run dirs: the first is evaluated, the return figure shows mean and
+spread across all. The work is done by `pipeline.evaluation.evaluate_run`.
 """
 
 import argparse
@@ -10,22 +13,28 @@ import json
 
 from agent.run_dir import RunError
 from crawler_env import CrawlerModelError
-from pipeline.evaluation import evaluate_run
+from pipeline.evaluation import SHOWN, evaluate_run
 
 
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('run_dirs', nargs='+')
   p.add_argument('--xml', help='evaluate on another body')
-  p.add_argument('--episodes', type=int, default=1)
+  p.add_argument('--episodes', type=int, help="sensor-noise seeds (default: the run's final_episodes, 20)")
+  p.add_argument('--seed', type=int, default=123, help='first seed (default 123)')
+  p.add_argument('--goal', help='goal distance in m (default: the run\'s, 0.5); the time limit scales with it')
+  p.add_argument('--final', choices=['best', 'last'], help="checkpoint to evaluate (default: the run's, best)")
+  p.add_argument('--act', choices=['actor', 'plan'], help="deterministic policy: the actor's mode or the latent planner")
+  p.add_argument('--act-latent', choices=['sample', 'mean'], help='filter with a posterior sample or its mean')
   p.add_argument('--out', help='write the results here instead of into the run directory')
   a = p.parse_args(argv)
+  overrides = [f'{k}={v}' for k, v in (('act', a.act), ('act_latent', a.act_latent)) if v]
   try:
-    out = evaluate_run(a.run_dirs[0], xml=a.xml, episodes=a.episodes, runs=a.run_dirs, out_dir=a.out)
+    out = evaluate_run(a.run_dirs[0], xml=a.xml, episodes=a.episodes, runs=a.run_dirs, seed=a.seed, out_dir=a.out,
+                       checkpoint=a.final, goal=a.goal, overrides=overrides)
   except (RunError, CrawlerModelError, ValueError) as e:
     raise SystemExit(f'error: {e}') from None
-  print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'oracle_ratio', 'mean_speed_mps',
-                                        'episode_return', 'gait_params_first')}, indent=2))
+  print(json.dumps({k: out[k] for k in SHOWN}, indent=2))
 
 
 if __name__ == '__main__':

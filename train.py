@@ -3,8 +3,9 @@
   python train.py --logdir runs/crawl [--preset cpu] [--xml FILE] [--seed N] [field=value ...]
   python train.py --resume runs/crawl [iterations=N]
 Writes config.json, metrics.csv, episodes.csv, TensorBoard scalars, checkpoint.pt (and the previous
-one, checkpoint.prev.pt) and, at the end, eval.json, gait.mp4 and the paper's figures. The work is
-done by `pipeline.trainer.train`.
+one, checkpoint.prev.pt), checkpoint.best.pt (the best evaluation) and, at the end, eval.json (the
+best checkpoint over 20 sensor-noise seeds; `final=last` for the last), gait.mp4 and the paper's
+figures. The work is done by `pipeline.trainer.train`.
 """
 
 import argparse
@@ -14,6 +15,7 @@ import sys
 from agent.run_dir import RunError
 from crawler_env import CrawlerModelError
 from pipeline.config import PRESETS
+from pipeline.evaluation import SHOWN
 from pipeline.trainer import train
 
 
@@ -37,8 +39,7 @@ def main(argv=None):
   except (RunError, CrawlerModelError, ValueError) as e:
     sys.exit(f'error: {e}')
   if out is not None:
-    print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'oracle_ratio', 'mean_speed_mps',
-                                          'episode_return')}, indent=2))
+    print(json.dumps({k: out[k] for k in SHOWN}, indent=2))
 
 
 if __name__ == '__main__':

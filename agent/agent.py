@@ -6,6 +6,7 @@ import numpy as np
 import torch
 
 from agent.behavior import ActorCritic, actor_critic_loss, imagined_returns
+from agent.planner import LatentPlanner
 from agent.world_model import WorldModel
 
 
@@ -78,6 +79,12 @@ class Agent:
     self.act_dim = act_dim
     if cfg.model_input not in ('action', 'force'):
       raise ValueError(f"model_input must be 'action' or 'force', got {cfg.model_input!r}")
+    if cfg.act_latent not in ('sample', 'mean'):
+      raise ValueError(f"act_latent must be 'sample' or 'mean', got {cfg.act_latent!r}")
+    if cfg.act not in ('actor', 'plan'):
+      raise ValueError(f"act must be 'actor' or 'plan', got {cfg.act!r}")
+    if cfg.act == 'plan' and cfg.model_input != 'action':
+      raise ValueError("act='plan' needs model_input='action' (plans are gaits the model takes directly)")
     self.force_input = cfg.model_input == 'force'
     if self.force_input:
       if gait_spec is None:
@@ -92,6 +99,8 @@ class Agent:
     self.critic_opt = torch.optim.Adam(self.ac.critic.parameters(), lr=cfg.critic_lr, eps=1e-6)
     self.norm = dict(imu=RunningNorm(imu_dim), tof=RunningNorm(tof_dim))
     self.updates = 0
+    self.planner = LatentPlanner(self.wm, self.ac.actor, self.ac.critic, cfg.plan_horizon, cfg.plan_candidates,
+                                 cfg.plan_rounds, cfg.plan_elites, gamma=cfg.gamma)
 
   # Acting.
   def initial(self):
@@ -106,7 +115,11 @@ class Agent:
 
   @torch.no_grad()
   def policy(self, obs, carry, is_first, mode='sample'):
-    """Action in [-1, 1]^d for one observation; carry holds the filtered latent and last action."""
+    """Action in [-1, 1]^d for one observation; carry holds the filtered latent and last action.
+
+    mode: 'sample' (exploring), 'mode' (deterministic: the actor's mode, or with cfg.act = 'plan' the
+    latent planner's pick; filtering as cfg.act_latent says) or 'random'.
+    """
     imu = self._tensor(self.norm['imu'](obs['imu']))[None]
     tof = self._tensor(self.norm['tof'](obs['tof']))[None]
     assert imu.shape == (1, self.norm['imu'].mean.size) and tof.shape == (1, self.norm['tof'].mean.size), \
@@ -114,15 +127,20 @@ class Agent:
     first = torch.tensor([float(is_first)], device=self.device)
     # The model's input for the step that led here: the forces it applied (in the observation) or the action.
     model_in = self._tensor(obs['u'])[None] if self.force_input else carry['action']
-    state, _, _ = self.wm.obs_step(carry['state'], model_in, imu, tof, first)
+    sample = mode != 'mode' or self.cfg.act_latent == 'sample'
+    state, _, _ = self.wm.obs_step(carry['state'], model_in, imu, tof, first, sample=sample)
     feat = self.wm.feat(state)
+    out = dict(state=state)
     if mode == 'random':
       action = torch.rand(1, self.act_dim, device=self.device) * 2 - 1
+    elif mode == 'mode' and self.cfg.act == 'plan':
+      action, out['plan'] = self.planner(state, None if is_first else carry.get('plan'))
     elif mode == 'mode':
       action = self.ac.actor.mode(feat)
     else:
       action = self.ac.actor.sample(feat)[0]
-    return action[0].cpu().numpy(), dict(state=state, action=action)
+    out['action'] = action
+    return action[0].cpu().numpy(), out
 
   # Training.
   def to_batch(self, seq):

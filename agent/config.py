@@ -23,6 +23,12 @@ class LearnerConfig:
   beta_pred: float = 1.0        # beta2 on reconstruction + reward + continuation NLL
   model_lr: float = 1e-4
   min_std: float = 0.05
+  act_latent: str = 'sample'    # deterministic acting filters with a posterior 'sample' or its 'mean'
+  act: str = 'actor'            # deterministic acting: the actor's mode, or 'plan' (latent CEM, agent/planner.py)
+  plan_horizon: int = 5         # agent steps the planner looks ahead
+  plan_candidates: int = 64
+  plan_rounds: int = 3
+  plan_elites: int = 8
   # Actor-critic (paper: 200 x 2 layers, lr 5e-5 / 8e-5, H = 15, eta = 1e-4).
   ac_hidden: int = 200
   actor_lr: float = 5e-5
@@ -56,11 +62,15 @@ class RunConfig:
   env_steps_per_iter: int = 100  # agent steps (each holds the gait for action_repeat control steps)
   prefill: int = 500            # agent steps of random gaits before training starts
   eval_every: int = 10           # iterations
-  eval_episodes: int = 1
+  eval_episodes: int = 5         # sensor-noise seeds per evaluation during training (the median counts)
+  final_episodes: int = 20       # seeds of the final evaluation
+  final: str = 'best'            # checkpoint the final evaluation uses: 'best' (evaluation) or 'last'
   checkpoint_every: int = 10     # iterations
   threads: int = 0               # torch threads; 0 = torch's default
   video: bool = True
   oracle_evals: int = 600        # speed-oracle search budget for eval_oracle_ratio (cached); 0 = off
+  limit_candidates: int = 96     # schedule-limit search (baselines/limit.py, cached); 0 = off
+  limit_rounds: int = 4
 
 
 def field_owner(parts):

@@ -7,14 +7,43 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def locomotion(path, t, x_base, x_head, com, goal=0.5, title='learned gait'):
+def locomotion(path, t, x_base, x_head, com, goal=0.5, title='learned gait', others=None, reference=None):
+  """One episode's base, head and centre of mass; others: (t, com) of the other episodes, drawn thin;
+  reference: (t, com, label) of a yardstick's rollout, dashed."""
   fig, ax = plt.subplots(figsize=(6, 3.2))
+  for i, (to, co) in enumerate(others or []):
+    ax.plot(to, co, color='tab:green', alpha=0.25, lw=0.7, label='other seeds' if i == 0 else None)
   ax.plot(t, x_head, color='tab:orange', label='head $x_2$')
   ax.plot(t, x_base, color='tab:blue', label='base $x_1$')
   ax.plot(t, com, color='tab:green', label='centre of mass $s_1$')
+  if reference is not None:
+    ax.plot(reference[0], reference[1], color='k', ls='--', lw=1.2, label=reference[2])
   ax.axhline(goal, color='k', ls=':', lw=1, label='goal')
   ax.set(xlabel='time (s)', ylabel='displacement (m)', title=title)
   ax.legend(loc='upper left', fontsize=8)
+  fig.tight_layout()
+  fig.savefig(path, dpi=120)
+  plt.close(fig)
+
+
+def schedule_comparison(path, runs, names, goal=0.5):
+  """Where a gait loses time against another: per run (t, com, u, step_t, gaits), the centre of mass,
+  the force, and the gait's omega and first-harmonic amplitude per agent step, on one time axis."""
+  fig, axes = plt.subplots(3, 1, figsize=(7, 6.4), sharex=True)
+  for i, (t, com, u, st, g) in enumerate(runs):
+    c, ls = f'C{i}', '-' if i == 0 else '--'
+    axes[0].plot(t, com, color=c, ls=ls, label=names[i])
+    axes[1].plot(t, u, color=c, ls=ls, lw=0.8, label=names[i])
+    g = np.asarray(g, float).reshape(len(st), -1)
+    axes[2].step(st, g[:, -1], where='post', color=c, ls=ls, label=f'omega ({names[i]})')
+    axes[2].step(st, 40 * np.hypot(g[:, 1], g[:, (g.shape[1] - 2) // 2 + 1]), where='post', color=c, ls=ls,
+                 alpha=0.45, label=f'40 x |A1, B1| ({names[i]})')
+  axes[0].axhline(goal, color='k', ls=':', lw=1)
+  axes[0].set(ylabel='centre of mass (m)', title='start-up, cruise, arrival')
+  axes[1].set(ylabel='force u (N)')
+  axes[2].set(ylabel='rad/s  |  N x 40', xlabel='time (s)')
+  for a in axes:
+    a.legend(fontsize=7, loc='upper left')
   fig.tight_layout()
   fig.savefig(path, dpi=120)
   plt.close(fig)
@@ -43,11 +72,12 @@ def moving_average(x, window=20):
   return out
 
 
-def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, time_limit=None):
+def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, time_limit=None, limit_s=None):
   """runs: list of (x, episode_return) arrays, one per run; mean and spread of the moving average.
 
   evals: per run, (env_steps, time_to_goal or nan where it failed) of its evaluations; adds a second
-  panel, evaluation time to goal against env steps with the speed oracle's time as a line.
+  panel, evaluation time to goal against env steps with the speed oracle's and the schedule limit's
+  times as dashed lines.
   """
   fig, axes = plt.subplots(1, 2 if evals is not None else 1, figsize=(11 if evals is not None else 6, 3.4),
                            squeeze=False)
@@ -77,10 +107,10 @@ def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, 
               label='evaluation' if i == 0 else None)
       ax.plot(steps[failed], np.full(failed.sum(), top), 'x', color=f'C{i % 10}',
               label='failed (drawn at the time limit)' if i == 0 and failed.any() else None)
-    if oracle_s:
-      ax.axhline(oracle_s, color='k', ls='--', lw=1, label=f'speed oracle {oracle_s:.2f} s')
+    reference_lines(ax, oracle_s, limit_s)
     ax.set_yscale('log')
-    ax.set(xlabel='env steps', ylabel='time to goal (s, log)', title='deterministic evaluation', ylim=(0.5, top * 1.3))
+    ax.set(xlabel='env steps', ylabel='median time to goal (s, log)', title='deterministic evaluation',
+           ylim=(0.4, top * 1.3))
     ax.legend(fontsize=8)
   fig.tight_layout()
   fig.savefig(path, dpi=120)
@@ -114,7 +144,14 @@ def forecast(path, t, actual, predicted, s1_latent, com, t0, horizon_t, names):
   plt.close(fig)
 
 
-def eval_curves(path, curves, oracle_s=None, title='', cap=200.0):
+def reference_lines(ax, oracle_s=None, limit_s=None):
+  if oracle_s:
+    ax.axhline(oracle_s, color='k', ls='--', lw=1, label=f'speed oracle (best fixed gait) {oracle_s:.2f} s')
+  if limit_s:
+    ax.axhline(limit_s, color='tab:red', ls='--', lw=1, label=f'schedule limit {limit_s:.2f} s')
+
+
+def eval_curves(path, curves, oracle_s=None, title='', cap=200.0, limit_s=None):
   """curves: {method: [(env_steps, time to goal or nan), one per seed]}; median across seeds with the
   seed range as a band, failures drawn at `cap` (the evaluation's time limit)."""
   fig, ax = plt.subplots(figsize=(7, 3.6))
@@ -127,10 +164,9 @@ def eval_curves(path, curves, oracle_s=None, title='', cap=200.0):
     ax.plot(x, med, '-o', ms=2.5, lw=1.2, color=f'C{i}', label=f'{method} (median of {len(runs)})')
     if len(runs) > 1:
       ax.fill_between(x, y.min(0), y.max(0), color=f'C{i}', alpha=0.15)
-  if oracle_s:
-    ax.axhline(oracle_s, color='k', ls='--', lw=1, label=f'speed oracle {oracle_s:.2f} s')
+  reference_lines(ax, oracle_s, limit_s)
   ax.set_yscale('log')
-  ax.set(xlabel='env steps', ylabel='time to goal (s, log; failed = 200)', ylim=(0.5, cap * 1.3),
+  ax.set(xlabel='env steps', ylabel='time to goal (s, log; failed = 200)', ylim=(0.4, cap * 1.3),
          title=f'deterministic evaluation during training{": " + title if title else ""}')
   ax.legend(fontsize=7)
   fig.tight_layout()

@@ -16,7 +16,7 @@ import zipfile
 import numpy as np
 import torch
 
-CONFIG, CHECKPOINT, PREVIOUS = 'config.json', 'checkpoint.pt', 'checkpoint.prev.pt'
+CONFIG, CHECKPOINT, PREVIOUS, BEST = 'config.json', 'checkpoint.pt', 'checkpoint.prev.pt', 'checkpoint.best.pt'
 METRICS, EPISODES, EVAL, PROGRESS = 'metrics.csv', 'episodes.csv', 'eval.json', 'progress.json'
 EPISODE_FIELDS = ['env_steps', 'wall_s', 'return', 'length_s', 'success']
 LAYOUT = 2   # checkpoint layout version; bumped when the saved structure changes
@@ -72,12 +72,12 @@ def to_safe(x):
   return x
 
 
-def save_checkpoint(run_dir, state):
-  """Writes the checkpoint atomically; the one it replaces becomes checkpoint.prev.pt."""
+def save_checkpoint(run_dir, state, name=CHECKPOINT):
+  """Writes the checkpoint atomically; the latest one it replaces becomes checkpoint.prev.pt."""
   buf = io.BytesIO()
   torch.save(to_safe(dict(state, layout=LAYOUT)), buf)
-  path = os.path.join(run_dir, CHECKPOINT)
-  if os.path.isfile(path):
+  path = os.path.join(run_dir, name)
+  if name == CHECKPOINT and os.path.isfile(path):
     os.replace(path, os.path.join(run_dir, PREVIOUS))
   atomic_write(path, buf.getvalue())
 
@@ -96,8 +96,16 @@ def _read_checkpoint(path):
   return ckpt
 
 
-def load_checkpoint(run_dir):
-  """The latest readable checkpoint; falls back to the previous one with a warning."""
+def load_checkpoint(run_dir, which='last'):
+  """The latest readable checkpoint ('last'; falls back to the previous one with a warning), or the
+  one of the best evaluation ('best')."""
+  if which == 'best':
+    path = os.path.join(run_dir, BEST)
+    if not os.path.isfile(path):
+      raise RunError(f'no best checkpoint in {run_dir} (expected {path}; the run has no evaluation yet)')
+    return _read_checkpoint(path)
+  if which != 'last':
+    raise RunError(f"checkpoint must be 'best' or 'last', got {which!r}")
   path, prev = os.path.join(run_dir, CHECKPOINT), os.path.join(run_dir, PREVIOUS)
   if not os.path.isfile(path):
     if os.path.isfile(prev):

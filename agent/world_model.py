@@ -68,10 +68,12 @@ class WorldModel(nn.Module):
   def feat(state):
     return torch.cat([state['s'], state['h']], -1)
 
-  def encode(self, imu, tof):
-    """Reparameterised Gaussian embeddings A_t (IMU) and Z_t (TOF)."""
+  def encode(self, imu, tof, sample=True):
+    """Reparameterised Gaussian embeddings A_t (IMU) and Z_t (TOF) (their means if not sample)."""
     a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
     z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
+    if not sample:
+      return a_mean, z_mean
     return a_mean + a_std * torch.randn_like(a_std), z_mean + z_std * torch.randn_like(z_std)
 
   def prior(self, h, s_prev, action):
@@ -96,15 +98,16 @@ class WorldModel(nn.Module):
     s = mean + std * torch.randn_like(std) if sample else mean
     return dict(h=h, s=s), (mean, std)
 
-  def obs_step(self, state, action, imu, tof, is_first):
-    """Prior then posterior for one observed step; is_first resets the carry."""
+  def obs_step(self, state, action, imu, tof, is_first, sample=True):
+    """Prior then posterior for one observed step; is_first resets the carry. sample=False takes the
+    posterior's mean (and the embeddings' means) instead of a draw."""
     keep = (1.0 - is_first.float())[:, None]
     state = {k: v * keep for k, v in state.items()}
     action = action * keep
     prior_state, prior = self.img_step(state, action, sample=False)
-    a_emb, z_emb = self.encode(imu, tof)
+    a_emb, z_emb = self.encode(imu, tof, sample)
     mean, std = self.posterior(prior_state['h'], a_emb, z_emb)
-    s = mean + std * torch.randn_like(std)
+    s = mean + std * torch.randn_like(std) if sample else mean
     return dict(h=prior_state['h'], s=s), prior, (mean, std)
 
   def observe(self, state, actions, imu, tof, is_first):

@@ -17,8 +17,8 @@ import numpy as np
 
 import crawler_env  # noqa: F401  (registers the gym ids)
 from agent import run_dir
-from baselines import oracle
-from crawler_env.agent_view import AgentView, WorldConfig, flat_obs, note_milestones, summary
+from baselines import limit, oracle
+from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, flat_obs, note_milestones, summary
 from crawler_env.gym_env import GAIT_ENV_ID
 
 
@@ -29,7 +29,7 @@ def make_env(xml=None, seed=0):
   return env
 
 
-def evaluate(model, xml=None, seed=123, time_limit=None, oracle_s=None):
+def evaluate(model, xml=None, seed=123, time_limit=None, oracle_s=None, limit_s=None):
   """Deterministic rollout with noisy sensors, no process noise: the summary every method reports."""
   view = AgentView(WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit), seed=seed)
   obs, ret, gaits, done, success = view.reset(), 0.0, [], False, False
@@ -39,7 +39,7 @@ def evaluate(model, xml=None, seed=123, time_limit=None, oracle_s=None):
     obs, r, done, success = view.step(action)
     ret += r
     gaits.append(view.gait(action))
-  return summary(view.trace(), ret, success, gaits, oracle_s)
+  return summary(view.trace(), ret, success, gaits, oracle_s, limit_s)
 
 
 def gradient_steps(model, algo):
@@ -58,12 +58,14 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
 
   os.makedirs(logdir, exist_ok=True)
   oracle_s = oracle.reference(xml)['time_to_goal_s']
+  limit_s = limit.reference(xml)['time_to_goal_s']
   env = make_env(xml, seed=seed)
   k = env.unwrapped.view.K
   kw = dict(learning_starts=200, batch_size=64) if algo == 'SAC' else dict(n_steps=256, batch_size=64)
   model = getattr(sb3, algo)('MlpPolicy', env, seed=seed, device='cpu', verbose=0, **kw)
   t0 = time.time()
-  progress = dict(first_goal=None, first_near_oracle=None, oracle_time_to_goal_s=oracle_s, evaluations=[])
+  progress = dict(dict.fromkeys(MILESTONES), oracle_time_to_goal_s=oracle_s, limit_time_to_goal_s=limit_s,
+                  evaluations=[])
   episodes = []
 
   class Track(BaseCallback):
@@ -80,17 +82,18 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
       steps = env.unwrapped.control_steps
       if steps >= self.next_eval:
         self.next_eval += eval_every
-        ev = evaluate(self.model, xml, time_limit=eval_time_limit, oracle_s=oracle_s)
+        ev = evaluate(self.model, xml, time_limit=eval_time_limit, oracle_s=oracle_s, limit_s=limit_s)
         progress['evaluations'].append(dict(env_steps=steps, wall_s=time.time() - t0, **ev))
         note_milestones(progress, dict(env_steps=steps, wall_s=time.time() - t0, time_to_goal_s=ev['time_to_goal_s'],
-                                       oracle_ratio=ev['oracle_ratio']))
+                                       oracle_ratio=ev['oracle_ratio'], limit_ratio=ev['limit_ratio']))
       return True
 
   model.learn(total_timesteps=env_steps // k, callback=Track())
   wall = time.time() - t0
   grad_steps = gradient_steps(model, algo)
   progress['grad_steps_per_s'] = grad_steps / wall
-  out = dict(evaluate(model, xml, time_limit=eval_time_limit, oracle_s=oracle_s), method=algo.lower(),
+  out = dict(evaluate(model, xml, time_limit=eval_time_limit, oracle_s=oracle_s, limit_s=limit_s),
+             method=algo.lower(),
              xml=xml or 'default', env_steps=env.unwrapped.control_steps,
              wall_s=wall, grad_steps_per_s=progress['grad_steps_per_s'])
   run_dir.write_json(logdir, run_dir.PROGRESS, progress)

@@ -88,8 +88,10 @@ def table(a):
       times = [ev['time_to_goal_s'] for ev, _ in runs]
       med = median_time(times)
       o = runs[0][1].get('oracle_time_to_goal_s')
+      lim = runs[0][1].get('limit_time_to_goal_s')
       near = [p.get('first_near_oracle') for _, p in runs]
       rows.append(dict(body=body, row=row, time_to_goal_s=med, oracle_ratio=med / o if med and o else None,
+                       limit_ratio=med / lim if med and lim else None,
                        seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
                        env_steps=float(np.median([p['counters']['env_steps'] for _, p in runs])),
                        wall_s=float(np.median([p['counters']['wall_s'] for _, p in runs])),
@@ -100,17 +102,19 @@ def table(a):
 
 
 def write(rows, out, argv):
-  lines = ['| body | agent | median time to goal (s) | / oracle | seeds reaching | env steps | wall-clock (s) | '
-           f'env steps to <= {NEAR_ORACLE}x oracle (seeds) |', '|' + '---|' * 8]
+  lines = ['| body | agent | median time to goal (s) | / oracle | / limit | seeds reaching | env steps | wall-clock (s) | '
+           f'env steps to <= {NEAR_ORACLE}x oracle (seeds) |', '|' + '---|' * 9]
   for r in rows:
     lines.append(f"| {r['body']} | {r['row']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{fmt(r['oracle_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {fmt(r['env_steps'], 0)} | "
+                 f"{fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
+                 f"{fmt(r['env_steps'], 0)} | "
                  f"{fmt(r['wall_s'], 0)} | {fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}) |")
   text = '\n'.join(lines)
   with open(out, 'w') as f:
     f.write('# Ablation: the literal agent against the project\'s\n\nMade by `' + command('benchmarks/ablation.py', argv)
             + '` on one machine in one run. Time to goal of the final deterministic evaluation (noisy sensors, '
-            '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body.\n\n' + text + '\n')
+            '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body, "/ limit" by its schedule '
+            'limit at the row\'s interface (action repeat, phase).\n\n' + text + '\n')
   run_dir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
   return text
 

@@ -25,8 +25,8 @@ from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
-METHODS = ('oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
-COLUMNS = ('method', 'body', 'time_to_goal_s', 'oracle_ratio', 'seeds_reaching', 'seeds',
+METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
+COLUMNS = ('method', 'body', 'time_to_goal_s', 'oracle_ratio', 'limit_ratio', 'seeds_reaching', 'seeds',
            'env_steps_to_near_oracle', 'seeds_near_oracle', 'wall_s_to_near_oracle', 'grad_steps_per_s')
 
 
@@ -51,7 +51,11 @@ def plan(a):
   oracle_evals = '24' if a.quick else '600'
   d = lambda *p: os.path.join(a.root, *p)
   p1, p2 = [], []
+  limit_args = ['--candidates', '16', '--rounds', '2'] if a.quick else []
   for body, xml in bodies(a).items():
+    p1.append(Trial(f'limit/{body}', d('limit', body), python('-m', 'baselines.limit', '--xml', xml, '--logdir',
+                                                              d('limit', body), '--oracle-evals', oracle_evals,
+                                                              '--out', d('limit', body, 'schedule.json'), *limit_args)))
     p1.append(Trial(f'oracle/{body}', d('oracle', body), python('-m', 'baselines.oracle', '--xml', xml,
                                                                 '--logdir', d('oracle', body), '--evals', oracle_evals)))
     p1.append(Trial(f'centre/{body}', d('centre', body), python('-m', 'baselines.oracle', '--xml', xml, '--baseline',
@@ -86,7 +90,7 @@ def collect(root, method, body):
   if not os.path.isdir(base):
     return []
   out = []
-  for name in sorted(os.listdir(base)) if method not in ('oracle', 'centre') else ['']:
+  for name in sorted(os.listdir(base)) if method not in ('limit', 'oracle', 'centre') else ['']:
     run = os.path.join(base, name)
     ev = run_dir.read_json(run, run_dir.EVAL)
     if ev is not None:
@@ -113,8 +117,9 @@ def curve(method, run):
 def table(root, names):
   rows = []
   for body in names:
-    oracle = collect(root, 'oracle', body)
+    oracle, limit = collect(root, 'oracle', body), collect(root, 'limit', body)
     o = oracle[0][0]['time_to_goal_s'] if oracle else None
+    lim = limit[0][0]['time_to_goal_s'] if limit else None
     for m in METHODS:
       runs = collect(root, m, body)
       if not runs:
@@ -122,24 +127,25 @@ def table(root, names):
       times = [ev['time_to_goal_s'] for ev, _, _ in runs]
       med = median_time(times)
       near = [p.get('first_near_oracle') for _, p, _ in runs]
-      if m == 'oracle':
+      if m in ('limit', 'oracle'):
         near = [dict(env_steps=None, wall_s=None)]
       rows.append(dict(method=m, body=body, time_to_goal_s=med, oracle_ratio=(med / o if med and o else None),
+                       limit_ratio=(med / lim if med and lim else None),
                        seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
                        env_steps_to_near_oracle=_median([n['env_steps'] for n in near if n]),
-                       seeds_near_oracle=sum(bool(n) for n in near) if m != 'oracle' else None,
+                       seeds_near_oracle=sum(bool(n) for n in near) if m not in ('limit', 'oracle') else None,
                        wall_s_to_near_oracle=_median([n['wall_s'] for n in near if n]),
                        grad_steps_per_s=_median([p.get('grad_steps_per_s') for _, p, _ in runs])))
   return rows
 
 
 def write(rows, out_md, figdir, root, budget, argv, names):
-  lines = ['| method | body | median time to goal (s) | / oracle | seeds reaching goal | env steps to <= 1.25x oracle '
-           '(seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 8]
+  lines = ['| method | body | median time to goal (s) | / oracle | / limit | seeds reaching goal | env steps to '
+           f'<= {NEAR_ORACLE}x oracle (seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 9]
   for r in rows:
     near = '–' if r['seeds_near_oracle'] is None else f"{fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}/{r['seeds']})"
     lines.append(f"| {r['method']} | {r['body']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{fmt(r['oracle_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {near} | "
+                 f"{fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {near} | "
                  f"{fmt(r['wall_s_to_near_oracle'], 0)} | {fmt(r['grad_steps_per_s'])} |")
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
@@ -148,20 +154,23 @@ def write(rows, out_md, figdir, root, budget, argv, names):
             f'run of the script (timings comparable). Env-step budget per learning trial: {budget:,} control steps '
             '(the box centre needs none; random gaits spend the same budget one 20 s episode each). ' + MEDIAN_NOTE +
             ' Time to goal from each trial\'s final '
-            'deterministic evaluation (noisy sensors, 200 s); "/ oracle" divides by the speed oracle (best fixed '
-            f'gait, clean sensors); "env steps to <= {NEAR_ORACLE}x oracle" is the median over the seeds that '
-            'got there of the env steps at the first evaluation within that ratio.\n\n'
+            'deterministic evaluation (for the agent the median over its 20 sensor-noise seeds; noisy sensors, 200 s); '
+            '"/ oracle" divides by the speed oracle (best fixed gait, clean sensors), "/ limit" by the schedule limit '
+            '(best gait schedule at the agent\'s interface, clean sensors; docs/baselines.md); '
+            f'"env steps to <= {NEAR_ORACLE}x oracle" is the median over the seeds that got there of the env steps '
+            'at the first evaluation within that ratio.\n\n'
             + text + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
   run_dir.write_json(os.path.dirname(os.path.abspath(out_md)), os.path.basename(out_md)[:-3] + '.json', rows)
   for body in names:
-    curves, oracle = {}, collect(root, 'oracle', body)
+    curves, oracle, limit = {}, collect(root, 'oracle', body), collect(root, 'limit', body)
     for m in ('agent', 'adapt', 'sac', 'ppo'):
       c = [curve(m, run) for _, _, run in collect(root, m, body)]
       if any(len(x) for x, _ in c):
         curves[m] = c
     if curves:
       plots.eval_curves(os.path.join(figdir, f'eval_time_{body}.png'), curves,
-                        oracle[0][0]['time_to_goal_s'] if oracle else None, title=body)
+                        oracle[0][0]['time_to_goal_s'] if oracle else None, title=body,
+                        limit_s=limit[0][0]['time_to_goal_s'] if limit else None)
   agent_runs = sorted((r for r in collect(root, 'agent', 'default') if r[0]['reached_goal']),
                       key=lambda r: r[0]['time_to_goal_s'])
   if agent_runs:

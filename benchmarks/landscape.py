@@ -4,9 +4,10 @@
   python benchmarks/landscape.py --sweep [--out docs/model.md] [--root runs/landscape]
 Clean sensors, no process noise, the 20 s training episode. Per body: the box centre's time to goal,
 the fraction of N seeded uniform random gaits that reach the goal, their median and 10th-percentile
-time (failures count as slower than 20 s, so a median beyond 20 s prints "> 20"), and the speed
-oracle's time and gait. With no XML: the default body and every shipped variant, and the zero-shot
-ratio (the default body's oracle gait run unchanged, over the body's own oracle time).
+time (failures count as slower than 20 s, so a median beyond 20 s prints "> 20"), the speed
+oracle's time and gait, and the schedule limit (the best gait re-picked every agent step, cached).
+With no XML: the default body and every shipped variant, and the zero-shot ratio (the default
+body's oracle gait run unchanged, over the body's own oracle time).
 --sweep runs the default body over N_f x eps_f x amplitude bound, keeps each cell's result under
 --root (a rerun skips finished cells) and writes the table into docs/model.md between markers;
 --write-docs does the same for the body rows.
@@ -25,7 +26,7 @@ import numpy as np
 
 import crawler_env
 from agent import run_dir
-from baselines import oracle
+from baselines import limit, oracle
 from crawler_env import rollout
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -37,8 +38,9 @@ SWEEP_NOTE = ('Default body, every other number as in `assets/crawler.xml`. Crit
               '<= 33%, oracle <= 5 s; the chosen cell is N_f = 2, eps_f = 0.01, amplitude 0.6.\n\n')
 
 
-def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, reference_gait=None):
-  """One body's landscape row (dict); times in s, None where the goal is not reached within 20 s."""
+def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, reference_gait=None, with_limit=False):
+  """One body's landscape row (dict); times in s, None where the goal is not reached within 20 s.
+  with_limit adds the schedule limit (baselines/limit.py, cached), the best gait schedule."""
   numerics = numerics or {}
   physics = rollout.physics_for(xml, **numerics)
   bounds = physics.body.gait_bounds()
@@ -53,6 +55,8 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
              random_n=n_random, random_reach=float(np.mean(np.isfinite(t))) if times else None, random_median_s=_finite(np.quantile(t, 0.5, method='inverted_cdf')),
              random_p10_s=_finite(np.quantile(t, 0.1, method='inverted_cdf')),
              oracle_s=best['time_to_goal_s'] if best else None, oracle_gait=best['gait_params_first'] if best else None)
+  if with_limit:
+    row['limit_s'] = limit.reference(xml, oracle_evals=oracle_evals, numerics=numerics or None)['time_to_goal_s']
   if reference_gait is not None:
     ref, _ = rollout.time_to_goal(physics, reference_gait, bounds=bounds)
     row['zero_shot_s'] = ref
@@ -71,6 +75,9 @@ def _fmt(x, nd=2, none='none'):
 def table(rows, zero_shot=False):
   head = ['body', 'N_f', 'eps_f', 'amplitude', 'centre (s)', 'random reach', 'random median (s)',
           'random p10 (s)', 'oracle (s)', 'oracle gait (A0 A1 A2 B1 B2 omega)']
+  with_limit = any('limit_s' in r for r in rows)
+  if with_limit:
+    head += ['schedule limit (s)', 'oracle / limit']
   if zero_shot:
     head += ['default gait (s)', 'zero-shot ratio']
   lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
@@ -79,6 +86,9 @@ def table(rows, zero_shot=False):
     cells = [r['body'], f"{r['friction_anisotropy']:g}", f"{r['friction_smoothing']:g}", f"{r['amplitude_bound']:g}",
              _fmt(r['centre_s']), f"{r['random_reach']:.0%} of {r['random_n']}", _fmt(r['random_median_s'], none='> 20'),
              _fmt(r['random_p10_s'], none='> 20'), _fmt(r['oracle_s']), gait]
+    if with_limit:
+      lim, o = r.get('limit_s'), r.get('oracle_s')
+      cells += [_fmt(lim), _fmt(o / lim if o and lim else None, none='–')]
     if zero_shot:
       ratio = r.get('zero_shot_ratio')
       cells += [_fmt(r.get('zero_shot_s')), 'fails' if r.get('zero_shot_s') is None else _fmt(ratio)]
@@ -88,7 +98,7 @@ def table(rows, zero_shot=False):
 
 def _row_job(args):
   xml, n, seed, evals, ref = args
-  return landscape(xml, n, seed, evals, reference_gait=ref)
+  return landscape(xml, n, seed, evals, reference_gait=ref, with_limit=evals > 0)
 
 
 def _sweep_job(args):

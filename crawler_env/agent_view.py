@@ -17,6 +17,7 @@ ACTION_REPEAT = 10          # the gait may change every 10 control steps (0.1 s)
 TRAIN_TIME_LIMIT = 20.0     # s: training episodes; a gait that needs longer is already bad
 EVAL_TIME_LIMIT = crawler.DEFAULT_TIME_LIMIT
 NEAR_ORACLE = 1.25          # an evaluation this close to the speed oracle's time counts as learned
+NEAR_LIMIT = 1.25           # the learner's target against the schedule limit
 
 
 @dataclasses.dataclass
@@ -28,6 +29,7 @@ class WorldConfig:
   train_time_limit: float = TRAIN_TIME_LIMIT
   action_repeat: int = ACTION_REPEAT
   gait_phase: str = 'continuous'   # or 'absolute': sin(k omega t) in episode time, as the paper writes it
+  goal: float = crawler.GOAL_DISTANCE   # m of centre-of-mass travel; time limits scale with it
 
 
 @dataclasses.dataclass
@@ -54,10 +56,12 @@ class AgentView:
 
   def __init__(self, world, seed, train=False, sensor_noise=True, record=True, own=False, **task_kwargs):
     self.world = world
+    goal = check_goal(world.goal)
+    scale = goal / crawler.GOAL_DISTANCE
     self.env = crawler.load(world.xml or None, sensor_noise=sensor_noise,
                             process_noise=world.process_noise if train else None,
-                            time_limit=world.train_time_limit if train else world.time_limit, seed=seed,
-                            gait_phase=world.gait_phase, **task_kwargs)
+                            time_limit=(world.train_time_limit if train else world.time_limit) * scale, seed=seed,
+                            gait_phase=world.gait_phase, goal_distance=goal, **task_kwargs)
     spec = self.env.action_spec()
     self.low, self.high = spec.minimum, spec.maximum
     self.K = int(world.action_repeat)
@@ -187,7 +191,18 @@ class AgentViewEnv(gym.Env):
     return None
 
 
-def summary(trace, episode_return, success, gaits, oracle_s=None):
+def check_goal(goal):
+  """The goal distance as a float; ValueError unless it is a positive finite number."""
+  try:
+    g = float(goal)
+  except (TypeError, ValueError):
+    raise ValueError(f'goal must be a positive number of metres, got {goal!r}') from None
+  if not (np.isfinite(g) and g > 0):
+    raise ValueError(f'goal must be a positive finite number of metres, got {goal!r}')
+  return g
+
+
+def summary(trace, episode_return, success, gaits, oracle_s=None, limit_s=None):
   """The eval.json fields every method reports for one deterministic episode."""
   t_end = float(trace.t[-1])
   g = np.asarray(gaits, dtype=float).reshape(-1, np.shape(gaits)[-1])
@@ -195,19 +210,31 @@ def summary(trace, episode_return, success, gaits, oracle_s=None):
   return dict(reached_goal=bool(success), time_to_goal_s=ttg,
               mean_speed_mps=float((trace.s1[-1] - trace.s1[0]) / t_end), episode_return=float(episode_return),
               episode_time_s=t_end, gait_params_first=g[0].tolist(), gait_params_mean=g.mean(0).tolist(),
-              oracle_time_to_goal_s=oracle_s, oracle_ratio=oracle_ratio(ttg, oracle_s))
+              oracle_time_to_goal_s=oracle_s, oracle_ratio=oracle_ratio(ttg, oracle_s),
+              limit_time_to_goal_s=limit_s, limit_ratio=oracle_ratio(ttg, limit_s))
 
 
 def oracle_ratio(time_s, oracle_s):
-  """Time to goal over the speed oracle's (None where either did not reach the goal)."""
+  """Time to goal over a reference's, the speed oracle's or the schedule limit's (None where either
+  did not reach the goal)."""
   return time_s / oracle_s if time_s is not None and oracle_s else None
 
 
+# Milestones against the schedule limit: name -> the ratio an evaluation must be within.
+LIMIT_MILESTONES = {'first_within_1.5x_limit': 1.5, 'first_near_limit': NEAR_LIMIT}
+MILESTONES = ('first_goal', 'first_near_oracle', *LIMIT_MILESTONES)
+
+
 def note_milestones(progress, at):
-  """Records `at` (an evaluation's counters with its time_to_goal_s and oracle_ratio) as progress's
-  first_goal and first_near_oracle (within NEAR_ORACLE x the speed oracle) where they are still unset."""
-  if at['time_to_goal_s'] is not None and progress.get('first_goal') is None:
-    progress['first_goal'] = at
-  if at['oracle_ratio'] is not None and at['oracle_ratio'] <= NEAR_ORACLE and progress.get('first_near_oracle') is None:
-    progress['first_near_oracle'] = at
+  """Records `at` (an evaluation's counters with its time_to_goal_s, oracle_ratio and, if known,
+  limit_ratio) as progress's first_goal, first_near_oracle (within NEAR_ORACLE x the speed oracle) and
+  first within 1.5x and NEAR_LIMIT x the schedule limit, where they are still unset."""
+  def first(key, hit):
+    if hit and progress.get(key) is None:
+      progress[key] = at
+  first('first_goal', at['time_to_goal_s'] is not None)
+  first('first_near_oracle', at['oracle_ratio'] is not None and at['oracle_ratio'] <= NEAR_ORACLE)
+  r = at.get('limit_ratio')
+  for key, x in LIMIT_MILESTONES.items():
+    first(key, r is not None and r <= x)
   return progress

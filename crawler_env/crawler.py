@@ -333,6 +333,8 @@ class Crawler(base.Task):
     self.time_limit = float(time_limit)
     self.n_harmonics = n_harmonics
     self.goal_distance = float(goal_distance)
+    if not (math.isfinite(self.goal_distance) and self.goal_distance > 0):
+      raise ValueError(f'goal_distance must be a positive finite number of metres, got {goal_distance!r}')
     self._max_steps = (math.inf if math.isinf(self.time_limit)
                        else int(round(self.time_limit / CONTROL_TIMESTEP)))
     self._spec = None

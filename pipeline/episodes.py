@@ -1,5 +1,6 @@
 """The agent in the world: views made from a config, agents and their weights, one episode."""
 
+import contextlib
 import random
 
 import numpy as np
@@ -27,18 +28,19 @@ def make_agent(cfg, view):
                dt=view.dt, device=cfg.run.device, gait_spec=view.gait_spec)
 
 
-def load_weights(agent, logdir):
-  """Loads the agent weights of the run in logdir (RunError if they do not fit this agent)."""
-  ckpt = run_dir.load_checkpoint(logdir)
+def load_weights(agent, logdir, which='last'):
+  """Loads the agent weights of the run in logdir, its 'last' or 'best' checkpoint (RunError if they
+  do not fit this agent); returns the checkpoint's counters."""
+  ckpt = run_dir.load_checkpoint(logdir, which)
   try:
     agent.load_state_dict(ckpt['agent'], optimizers=False)
   except (KeyError, RuntimeError, ValueError, TypeError) as e:
     raise RunError(f'checkpoint in {logdir} does not fit this agent: {type(e).__name__}: '
                    f'{str(e).splitlines()[0] if str(e) else ""}') from None
-  return agent
+  return ckpt['counters']
 
 
-def run_episode(agent, view, mode='mode', max_agent_steps=None, oracle_s=None):
+def run_episode(agent, view, mode='mode', max_agent_steps=None, oracle_s=None, limit_s=None):
   """One episode with the agent; returns the eval summary, the per-agent-step data and the trace."""
   obs, carry, first = view.reset(), agent.initial(), True
   ret, gaits, steps, done, success = 0.0, [], [dict(obs=obs, prev_action=np.zeros(view.act_dim))], False, False
@@ -50,4 +52,21 @@ def run_episode(agent, view, mode='mode', max_agent_steps=None, oracle_s=None):
     steps.append(dict(obs=obs, prev_action=action))
     first = False
   trace = view.trace()
-  return summary(trace, ret, success, gaits, oracle_s), steps, trace
+  return summary(trace, ret, success, gaits, oracle_s, limit_s), steps, trace
+
+
+@contextlib.contextmanager
+def seeded_torch(seed, device):
+  """Torch's generators seeded for a block and restored after it, so an evaluation is reproducible
+  and leaves training's random stream as it found it."""
+  dev = torch.device(device)
+  with torch.random.fork_rng(devices=[dev.index or 0] if dev.type == 'cuda' else []):
+    torch.manual_seed(seed)
+    yield
+
+
+def run_seeded(agent, view, seed, **kwargs):
+  """run_episode with every random source from one seed: the sensor noise and the agent's latent draws."""
+  view.env.task.reseed(seed)
+  with seeded_torch(seed, agent.device):
+    return run_episode(agent, view, **kwargs)

@@ -1,63 +1,127 @@
-"""Evaluate a saved run: deterministic rollouts, eval.json, gait video and the paper's figures."""
+"""Evaluate a saved run: deterministic rollouts over many sensor-noise seeds, eval.json (the median with
+its spread), the median episode's video and the paper's figures, the learned gait against the limit."""
 
+import dataclasses
 import os
 
 import numpy as np
 
 from agent import forecast, plots, run_dir
 from crawler_env import gait
+from baselines import limit
+from crawler_env.agent_view import check_goal, oracle_ratio
 from pipeline.config import load_config
-from pipeline.episodes import load_weights, make_agent, make_view, run_episode
-from pipeline.references import speed_oracle
+from pipeline.episodes import load_weights, make_agent, make_view, run_seeded, seeded_torch
+from pipeline.references import schedule_limit_result, speed_oracle
+from pipeline.stats import episode_stats, median_index
 
 FORECAST_DISTANCE = 1.5   # m of centre-of-mass travel
+# What the commands print of eval.json.
+SHOWN = ('checkpoint', 'episodes', 'reached_goal_fraction', 'time_to_goal_s', 'time_to_goal_p10_s',
+         'time_to_goal_p90_s', 'oracle_ratio', 'limit_ratio', 'mean_speed_mps')
 
 
-def evaluate_run(logdir, agent=None, xml=None, episodes=1, runs=None, seed=123, out_dir=None):
-  """Writes eval.json, gait.mp4 and figures into out_dir (default logdir); returns the eval summary."""
-  cfg = load_config(logdir)
+def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, view=None, curves=None):
+  """Summaries of one deterministic episode per seed (sensor noise and latent draws from the seed);
+  curves, if a list, gets each episode's (t, centre of mass)."""
+  view = view or make_view(cfg, seeds[0] if seeds else 0)
+  out = []
+  for s in seeds:
+    summary, _, trace = run_seeded(agent, view, s, oracle_s=oracle_s, limit_s=limit_s)
+    out.append(summary)
+    if curves is not None:
+      curves.append((trace.t, trace.s1))
+  return out
+
+
+def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=None, checkpoint=None, goal=None,
+                 overrides=None):
+  """Evaluates the run's 'best' (default: the run's `final` setting) or 'last' checkpoint over `episodes`
+  seeds (default: the run's final_episodes) from `seed` on; writes eval.json, gait.mp4 (the median
+  episode) and figures into out_dir (default logdir); returns eval.json's dict. overrides: `field=value`
+  items for the run's config, e.g. act=plan or act_latent=mean (how the deterministic policy acts)."""
+  cfg = load_config(logdir, overrides)
   out_dir = out_dir or logdir
   os.makedirs(out_dir, exist_ok=True)
   if xml:
     cfg.world.xml = os.path.abspath(xml)
+  if goal is not None:
+    cfg.world.goal = check_goal(goal)
+  which = checkpoint or cfg.run.final
   view = make_view(cfg, seed)
-  if agent is None:
-    agent = load_weights(make_agent(cfg, view), logdir)
+  agent = make_agent(cfg, view)
+  try:
+    counters = load_weights(agent, logdir, which)
+  except run_dir.RunError:
+    if which != 'best':
+      raise
+    which, counters = 'last (no best checkpoint)', load_weights(agent, logdir, 'last')
+  n = episodes or cfg.run.final_episodes
+  if n < 1:
+    raise ValueError(f'episodes must be >= 1, got {n}')
   oracle_s = speed_oracle(cfg)
-  results, first = [], None
-  for i in range(episodes):
-    view.render_every = 2 if i == 0 and cfg.run.video else 0
-    summary, steps, trace = run_episode(agent, view, oracle_s=oracle_s)
-    results.append(summary)
-    if i == 0:
-      first, frames = (summary, steps, trace), view.frames
-  summary, steps, trace = first
-  reached = [r['time_to_goal_s'] for r in results if r['reached_goal']]
-  out = dict(summary, method='agent', episodes=episodes, xml=cfg.world.xml or 'default',
-             reached_goal_fraction=float(np.mean([r['reached_goal'] for r in results])),
-             mean_time_to_goal_s=float(np.mean(reached)) if reached else None,
+  limit_result = schedule_limit_result(cfg)
+  limit_s = limit_result['time_to_goal_s'] if limit_result else None
+  seeds = [seed + i for i in range(n)]
+  curves = []
+  results = evaluate_agent(agent, cfg, seeds, oracle_s, limit_s, view, curves)
+  stats = episode_stats(results)
+  mi = median_index(results)
+  # The episode shown (video, figures) is the median one, run again (deterministic) with frames.
+  view.render_every = 2 if cfg.run.video else 0
+  shown, steps, trace = run_seeded(agent, view, seeds[mi], oracle_s=oracle_s, limit_s=limit_s)
+  frames, view.render_every = view.frames, 0
+  med = stats['time_to_goal_s']
+  out = dict(shown, **stats, method='agent', xml=cfg.world.xml or 'default', goal_m=cfg.world.goal,
+             reached_goal=med is not None, mean_speed_mps=stats['median_speed_mps'],
+             oracle_ratio=oracle_ratio(med, oracle_s), limit_ratio=oracle_ratio(med, limit_s),
+             checkpoint=which, checkpoint_iteration=counters.get('iteration'), seeds=seeds,
+             act=cfg.learner.act, act_latent=cfg.learner.act_latent,
+             shown_episode_seed=seeds[mi], shown_episode_time_s=shown['time_to_goal_s'],
              all_episodes=results, gait_param_names=gait.names((view.act_dim - 2) // 2))
   if frames:
     from crawler_env import video
     video.write_mp4(os.path.join(out_dir, 'gait.mp4'), frames, fps=50)
-  plots.locomotion(os.path.join(out_dir, 'locomotion.png'), trace.t, trace.x1, trace.x2 + view.rest_length, trace.s1)
-  plots.observations(os.path.join(out_dir, 'observations.png'), trace.t, trace.imu, trace.tof)
-  run_list = runs or [logdir]
-  plots.returns(os.path.join(out_dir, 'returns.png'), [run_dir.episode_returns(r) for r in run_list],
-                evals=[run_dir.eval_times(r) for r in run_list], oracle_s=oracle_s, time_limit=cfg.world.time_limit)
-  _forecast_figure(agent, cfg, view, seed, out_dir)
+  others = [c for i, c in enumerate(curves) if i != mi]
+  _figures(agent, cfg, view, seed, len(seeds), others, trace, steps, limit_result, oracle_s, limit_s, runs or [logdir],
+           out_dir)
   # Written last: a sweep treats a directory with eval.json as finished.
   run_dir.write_json(out_dir, run_dir.EVAL, out)
   return out
 
 
+def _figures(agent, cfg, view, seed, n_seeds, others, trace, steps, limit_result, oracle_s, limit_s, run_list,
+             out_dir):
+  ref, runs, names = None, [], []
+  dt = view.dt
+  gaits = [view.gait(st['prev_action']) for st in steps[1:]]
+  runs.append((trace.t, trace.s1, trace.u, np.arange(len(gaits)) * dt, gaits))
+  names.append(f'agent (median of {n_seeds} seeds)')
+  if limit_result and limit_result['time_to_goal_s'] is not None:
+    lt, lg, _, _ = limit.replay(limit_result, cfg.world)
+    ref = (lt.t, lt.s1, f"schedule limit {limit_result['time_to_goal_s']:.2f} s")
+    runs.append((lt.t, lt.s1, lt.u, np.arange(len(lg)) * dt, lg))
+    names.append('schedule limit')
+  plots.locomotion(os.path.join(out_dir, 'locomotion.png'), trace.t, trace.x1, trace.x2 + view.rest_length, trace.s1,
+                   goal=cfg.world.goal, title=f'learned gait: median of {n_seeds} seeds', others=others,
+                   reference=ref)
+  plots.schedule_comparison(os.path.join(out_dir, 'gait_vs_limit.png'), runs, names, goal=cfg.world.goal)
+  plots.observations(os.path.join(out_dir, 'observations.png'), trace.t, trace.imu, trace.tof)
+  plots.returns(os.path.join(out_dir, 'returns.png'), [run_dir.episode_returns(r) for r in run_list],
+                evals=[run_dir.eval_times(r) for r in run_list], oracle_s=oracle_s, limit_s=limit_s,
+                time_limit=cfg.world.time_limit)
+  _forecast_figure(agent, cfg, view, seed, out_dir)
+
+
 def _forecast_figure(agent, cfg, view, seed, out_dir):
   """Filter 5 agent steps, then predict up to 3H steps open loop. The goal is moved to 1.5 m so the
   rollout goes on past 0.5 m but ends before the TOF wall (2 m), where the rays would see nothing."""
-  fview = make_view(cfg, seed + 1, goal_distance=FORECAST_DISTANCE)
+  fcfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, goal=FORECAST_DISTANCE))
+  fview = make_view(fcfg, seed + 1)
   n_filter, n_pred = 5, 3 * cfg.learner.horizon
-  _, fsteps, ft = run_episode(agent, fview, max_agent_steps=n_filter + n_pred)
-  preds, s1 = forecast.open_loop_forecast(agent, fsteps, n_filter)
+  _, fsteps, ft = run_seeded(agent, fview, seed + 1, max_agent_steps=n_filter + n_pred)
+  with seeded_torch(seed + 1, agent.device):
+    preds, s1 = forecast.open_loop_forecast(agent, fsteps, n_filter)
   K = view.K
   sensors = np.concatenate([ft.imu, ft.tof], 1)
   actual = sensors[1:1 + K * (len(fsteps) - 1)]

@@ -17,11 +17,12 @@ import crawler_env
 from agent import run_dir
 from agent.replay import Replay
 from agent.run_dir import RunError
-from crawler_env.agent_view import note_milestones, oracle_ratio
+from crawler_env.agent_view import MILESTONES, note_milestones, oracle_ratio
 from pipeline.config import load_config, make_config
-from pipeline.episodes import load_weights, make_agent, make_view, run_episode, seed_all
-from pipeline.evaluation import evaluate_run
-from pipeline.references import speed_oracle
+from pipeline.episodes import load_weights, make_agent, make_view, seed_all
+from pipeline.evaluation import evaluate_agent, evaluate_run
+from pipeline.references import schedule_limit, speed_oracle
+from pipeline.stats import episode_stats
 
 
 def _np_state(state):
@@ -61,10 +62,13 @@ class Trainer:
     self.rng = np.random.default_rng(run.seed)
     self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
     self.episodes = []   # (env_steps, wall_s, return, length_s, success)
-    self.milestones = dict(first_goal=None, first_near_oracle=None)
-    self.last_eval = dict(time_to_goal=None, oracle_ratio=None)
+    self.milestones = dict.fromkeys(MILESTONES)
+    self.last_eval = dict(time_to_goal=None, oracle_ratio=None, limit_ratio=None)
+    self.best = None     # (median time or inf, -fraction arriving, iteration) of the best evaluation
     self.obs = None      # the episode in progress starts in run(), or comes from the checkpoint
     self.oracle_s = speed_oracle(cfg)
+    self.limit_s = schedule_limit(cfg)
+    self.eval_view = make_view(cfg, seed=10_000)
     self.metrics = run_dir.MetricsLog(logdir)
     if resume:
       self._restore(run_dir.load_checkpoint(logdir))
@@ -89,12 +93,12 @@ class Trainer:
                    ep_ret=self.ep_ret)
     state = dict(agent=self.agent.state_dict(), replay=self.replay.state_dict(), counters=self.counters,
                  episodes=[list(e) for e in self.episodes], last_eval=self.last_eval, rng=self._rng_states(),
-                 config=self.cfg.to_dict(), episode=episode, **self.milestones)
+                 config=self.cfg.to_dict(), episode=episode, best=self.best, **self.milestones)
     run_dir.save_checkpoint(self.logdir, state)
     c = self.counters
     run_dir.write_json(self.logdir, run_dir.PROGRESS, dict(
-        counters=c, **self.milestones, oracle_time_to_goal_s=self.oracle_s,
-        grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9)))
+        counters=c, **self.milestones, oracle_time_to_goal_s=self.oracle_s, limit_time_to_goal_s=self.limit_s,
+        best_evaluation=self.best, grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9)))
 
   def _restore(self, ckpt):
     try:
@@ -102,8 +106,9 @@ class Trainer:
       self.replay.load_state_dict(ckpt['replay'])
       self.counters = ckpt['counters']
       self.episodes = [tuple(e) for e in ckpt['episodes']]
-      self.milestones = {k: ckpt[k] for k in self.milestones}
-      self.last_eval = ckpt['last_eval']
+      self.milestones = {k: ckpt.get(k) for k in self.milestones}
+      self.last_eval = dict(self.last_eval, **ckpt['last_eval'])
+      self.best = ckpt.get('best')
       r = ckpt['rng']
       py = r['python']
       random.setstate((py[0], tuple(py[1]), py[2]))
@@ -162,9 +167,9 @@ class Trainer:
         self._start_episode()
 
   def evaluate(self, episodes=None):
-    view = make_view(self.cfg, seed=10_000 + self.counters['iteration'])
-    return [run_episode(self.agent, view, oracle_s=self.oracle_s)[0]
-            for _ in range(episodes or self.cfg.run.eval_episodes)]
+    """Summaries over the same sensor-noise seeds at every evaluation, so evaluations compare checkpoints."""
+    seeds = [10_000 + i for i in range(episodes or self.cfg.run.eval_episodes)]
+    return evaluate_agent(self.agent, self.cfg, seeds, self.oracle_s, self.limit_s, self.eval_view)
 
   def run(self):
     from tqdm import tqdm
@@ -187,7 +192,8 @@ class Trainer:
       recent = self.episodes[-20:]
       row['train_return'] = float(np.mean([e[2] for e in recent])) if recent else float('nan')
       row['train_success'] = float(np.mean([e[4] for e in recent])) if recent else float('nan')
-      row.update(eval_return=None, eval_success=None, eval_time_to_goal=None, eval_oracle_ratio=None)
+      row.update(eval_return=None, eval_success=None, eval_time_to_goal=None, eval_oracle_ratio=None,
+                 eval_time_to_goal_p90=None, eval_limit_ratio=None)
       if c['iteration'] % run.eval_every == 0 or c['iteration'] == run.iterations:
         self._evaluation(row)
       self._log(row)
@@ -195,7 +201,8 @@ class Trainer:
       le = self.last_eval
       bar.set_postfix(ret=f"{row['train_return']:.2f}", eps=c['episodes'], model=f"{row['model_loss']:.2f}",
                       ttg='fail' if le['time_to_goal'] is None else f"{le['time_to_goal']:.2f}",
-                      oracle='-' if le['oracle_ratio'] is None else f"{le['oracle_ratio']:.2f}x", refresh=False)
+                      oracle='-' if le['oracle_ratio'] is None else f"{le['oracle_ratio']:.2f}x",
+                      limit='-' if le['limit_ratio'] is None else f"{le['limit_ratio']:.2f}x", refresh=False)
       if c['iteration'] % run.checkpoint_every == 0 or c['iteration'] == run.iterations:
         self.save()
     bar.close()
@@ -204,16 +211,21 @@ class Trainer:
   def _evaluation(self, row):
     c = self.counters
     ev = self.evaluate()
-    row['eval_return'] = float(np.mean([e['episode_return'] for e in ev]))
-    row['eval_success'] = float(np.mean([e['reached_goal'] for e in ev]))
-    # An evaluation counts as reaching the goal only if every episode does.
-    times = [e['time_to_goal_s'] for e in ev]
-    ttg = float(np.mean(times)) if all(t is not None for t in times) else None
-    ratio = oracle_ratio(ttg, self.oracle_s)
-    row['eval_time_to_goal'], row['eval_oracle_ratio'] = ttg, ratio
-    self.last_eval = dict(time_to_goal=ttg, oracle_ratio=ratio)
+    st = episode_stats(ev)
+    ttg = st['time_to_goal_s']   # the median over seeds, failures ranked last
+    ratio, lratio = oracle_ratio(ttg, self.oracle_s), oracle_ratio(ttg, self.limit_s)
+    row.update(eval_return=float(np.mean([e['episode_return'] for e in ev])), eval_success=st['reached_goal_fraction'],
+               eval_time_to_goal=ttg, eval_oracle_ratio=ratio, eval_time_to_goal_p90=st['time_to_goal_p90_s'],
+               eval_limit_ratio=lratio)
+    self.last_eval = dict(time_to_goal=ttg, oracle_ratio=ratio, limit_ratio=lratio)
     note_milestones(self.milestones, dict(env_steps=c['env_steps'], grad_steps=c['grad_steps'], wall_s=c['wall_s'],
-                                          iteration=c['iteration'], time_to_goal_s=ttg, oracle_ratio=ratio))
+                                          iteration=c['iteration'], time_to_goal_s=ttg, oracle_ratio=ratio,
+                                          limit_ratio=lratio))
+    key = [np.inf if ttg is None else ttg, -st['reached_goal_fraction'], c['iteration']]
+    if self.best is None or key[:2] < self.best[:2]:
+      self.best = key
+      run_dir.save_checkpoint(self.logdir, dict(agent=self.agent.state_dict(), counters=dict(c), evaluation=st),
+                              name=run_dir.BEST)
 
 
 def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, seed=None, device=None,
@@ -235,4 +247,4 @@ def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, se
     raise ValueError('--device cuda requested but torch sees no CUDA device')
   trainer = Trainer(cfg, logdir, resume=bool(resume), init_from=init_from)
   trainer.run()
-  return evaluate_run(logdir, agent=trainer.agent) if final_eval else None
+  return evaluate_run(logdir) if final_eval else None

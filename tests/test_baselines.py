@@ -55,13 +55,24 @@ def test_compare_quick_writes_the_table(tmp_path):
                      text=True, timeout=900)
   assert r.returncode == 0, r.stderr[-2000:]
   text = out_md.read_text()
-  for method in ('oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo'):
+  for method in ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo'):
     assert f'| {method} |' in text, method
+  assert '| / limit |' in text and ROOT not in text
   assert 'failed' not in r.stdout, r.stdout
   rows = json.load(open(tmp_path / 'table.json'))
   assert {(x['method'], x['body']) for x in rows} >= {('agent', 'default'), ('adapt', 'soft_body')}
   oracle_row = next(x for x in rows if x['method'] == 'oracle' and x['body'] == 'default')
   assert oracle_row['oracle_ratio'] == 1.0 and oracle_row['seeds_reaching'] == 1
+  limit_row = next(x for x in rows if x['method'] == 'limit' and x['body'] == 'default')
+  assert limit_row['limit_ratio'] == 1.0 and oracle_row['limit_ratio'] > 1.5   # the schedule beats any fixed gait
   centre = next(x for x in rows if x['method'] == 'centre' and x['body'] == 'default')
   assert centre['time_to_goal_s'] is None or centre['oracle_ratio'] > 1.25   # the calibrated centre is slow
   assert os.path.isfile(tmp_path / 'figures' / 'compare' / 'eval_time_default.png')
+
+
+def test_commands_in_docs_are_relative_to_the_repository():
+  from benchmarks.common import command
+  inside = os.path.join(ROOT, 'runs', 'compare')
+  assert command('benchmarks/compare.py', ['--root', inside, f'--out={ROOT}/docs/x.md', '--seeds', '3']) == \
+      'python benchmarks/compare.py --root runs/compare --out=docs/x.md --seeds 3'
+  assert command('b.py', ['--root', '/elsewhere/runs']) == 'python b.py --root /elsewhere/runs'

@@ -107,6 +107,7 @@ def test_landscape_cli_row_and_bad_xml(tmp_path):
   row = json.load(open(out))[0]
   assert row['centre_s'] is None and 0 <= row['random_reach'] <= 1 and row['random_n'] == 6
   assert '| crawler | 2 | 0.01 | 0.6 | none |' in r.stdout
+  assert row['limit_s'] is not None and row['limit_s'] < 0.6 * row['oracle_s'] and 'schedule limit (s)' in r.stdout
   bad = tmp_path / 'bad.xml'
   bad.write_text('<mujoco><worldbody/></mujoco>')
   for cmd in ([LANDSCAPE, str(bad)], ['-m', 'baselines.oracle', '--xml', str(bad)]):

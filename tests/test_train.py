@@ -24,21 +24,30 @@ def _rows(run):
     return list(csv.DictReader(f))
 
 
-def test_smoke_run_writes_every_artifact(tmp_path):
-  run = str(tmp_path / 'run')
+@pytest.fixture(scope='module')
+def smoke_run(tmp_path_factory):
+  run = str(tmp_path_factory.mktemp('smoke') / 'run')
   t = time.time()
   out = _train('--logdir', run, '--preset', 'smoke', 'seed=3')
   assert out.returncode == 0, out.stderr[-2000:]
   assert time.time() - t < 180
-  for name in ('config.json', 'metrics.csv', 'episodes.csv', 'checkpoint.pt', 'eval.json', 'gait.mp4',
-               'locomotion.png', 'observations.png', 'returns.png', 'forecast.png'):
+  return run
+
+
+def test_smoke_run_writes_every_artifact(smoke_run):
+  run = smoke_run
+  for name in ('config.json', 'metrics.csv', 'episodes.csv', 'checkpoint.pt', 'checkpoint.best.pt', 'eval.json',
+               'gait.mp4', 'locomotion.png', 'observations.png', 'returns.png', 'forecast.png', 'gait_vs_limit.png'):
     assert os.path.getsize(os.path.join(run, name)) > 100, name
   assert any(f.startswith('events.out.tfevents') for f in os.listdir(os.path.join(run, 'tb')))
   cfg = json.load(open(os.path.join(run, 'config.json')))
   assert cfg['run']['seed'] == 3 and cfg['learner']['deter'] == 32 and cfg['world']['action_repeat'] == 10
   ev = json.load(open(os.path.join(run, 'eval.json')))
-  for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return', 'gait_params_first'):
+  for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return', 'gait_params_first',
+            'time_to_goal_p10_s', 'time_to_goal_p90_s', 'reached_goal_fraction', 'limit_time_to_goal_s', 'limit_ratio'):
     assert k in ev
+  assert ev['episodes'] == 20 and len(ev['all_episodes']) == 20 and ev['seeds'] == list(range(123, 143))
+  assert ev['checkpoint'] == 'best' and ev['limit_time_to_goal_s'] < ev['oracle_time_to_goal_s']
   assert len(ev['gait_params_first']) == 6 and 0 <= ev['gait_params_first'][-1] <= 40
   rows = _rows(run)
   assert [int(r['iteration']) for r in rows] == [1, 2, 3, 4]
@@ -46,6 +55,31 @@ def test_smoke_run_writes_every_artifact(tmp_path):
   assert steps == sorted(steps) and len(set(steps)) == 4
   for k in ('kl_dyn', 'kl_rep', 'recon_imu', 'recon_tof', 'ret_005', 'ret_095', 'adv_std', 'ent'):
     assert np.isfinite(float(rows[-1][k])), k
+  assert 'eval_limit_ratio' in rows[0] and 'eval_time_to_goal_p90' in rows[0] and rows[1]['eval_success'] != ''
+  progress = json.load(open(os.path.join(run, 'progress.json')))
+  assert progress['limit_time_to_goal_s'] == ev['limit_time_to_goal_s']
+  best = __import__('torch').load(os.path.join(run, 'checkpoint.best.pt'), weights_only=True)
+  assert best['counters']['iteration'] in (2, 4) and ev['checkpoint_iteration'] == best['counters']['iteration']
+
+
+def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
+  from pipeline.evaluation import evaluate_run
+  a = evaluate_run(smoke_run, episodes=3, seed=7, out_dir=str(tmp_path / 'a'))
+  b = evaluate_run(smoke_run, episodes=3, seed=7, out_dir=str(tmp_path / 'b'))
+  assert a['all_episodes'] == b['all_episodes'] and a['seeds'] == [7, 8, 9]
+  assert a['time_to_goal_s'] == b['time_to_goal_s'] and a['mean_speed_mps'] == b['mean_speed_mps']
+  c = evaluate_run(smoke_run, episodes=3, seed=8, out_dir=str(tmp_path / 'c'))
+  assert c['all_episodes'][:2] == a['all_episodes'][1:]   # an episode's numbers depend on its seed only
+  last = evaluate_run(smoke_run, episodes=2, seed=7, out_dir=str(tmp_path / 'd'), checkpoint='last', goal=1.0)
+  assert last['checkpoint'] == 'last' and last['checkpoint_iteration'] == 4 and last['goal_m'] == 1.0
+  # The smoke world's 3 s limit scales to 6 s at twice the goal; no references at a goal they were not made for.
+  assert all(e['episode_time_s'] <= 6.0 + 1e-9 for e in last['all_episodes'])
+  assert max(e['episode_time_s'] for e in last['all_episodes']) > 3.0 or last['reached_goal_fraction'] > 0
+  assert last['limit_ratio'] is None and last['limit_time_to_goal_s'] is None
+  for bad in ('-1', 'nan', 'far'):
+    r = subprocess.run([sys.executable, os.path.join(ROOT, 'evaluate.py'), smoke_run, '--goal', bad, '--out',
+                        str(tmp_path / 'e')], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and 'goal must be a positive' in r.stderr and 'Traceback' not in r.stderr
 
 
 def test_resume_after_kill_continues_counters_and_metrics(tmp_path):

@@ -1,0 +1,209 @@
+"""The schedule limit: the fastest a body reaches the goal through the agent's own interface.
+
+  python -m baselines.limit [--xml FILE] [--out FILE] [--candidates 96] [--rounds 4] [--lookahead 0.3]
+Receding-horizon search on the true simulator from the true state (clean sensors, no process noise):
+at every agent step (action_repeat control steps) a cross-entropy search over plans of the look-ahead
+(one gait of the body's gait box per agent step) picks the gait to apply for that step; the gait's
+phase runs on as in the world. Candidates are ranked by arrival within the look-ahead (earlier better), then by the
+distance travelled. The search starts from the previous step's plan shifted by one step (a warm start)
+and tries the speed oracle's gait held throughout; a schedule slower than the oracle's fixed gait is replaced by that gait held throughout
+(a fixed gait is a schedule too), so the limit is never slower than the oracle. Evaluation has no
+process noise, so the schedule replayed open loop through `AgentView` from a reset gives the same
+time to the control step. Prints the time to goal and writes the schedule (actions in [-1, 1]^d, one
+per agent step) as JSON.
+"""
+
+import argparse
+import json
+import math
+import os
+import time
+
+import mujoco
+import numpy as np
+
+import crawler_env
+from baselines import cache, oracle
+from crawler_env import crawler, gait, rollout
+from agent import run_dir
+from crawler_env.agent_view import ACTION_REPEAT, TRAIN_TIME_LIMIT, AgentView, WorldConfig, summary
+
+CANDIDATES, ROUNDS, ELITES, LOOKAHEAD_S = 96, 4, 8, 0.3
+
+
+class Sim:
+  """The true physics under a gait oscillator, saved and restored as one state."""
+
+  def __init__(self, physics, gait_phase='continuous', goal=crawler.GOAL_DISTANCE):
+    self.physics, self.goal = physics, goal
+    self.m, self.d = physics.model.ptr, physics.data.ptr
+    self.low, self.high = physics.body.gait_bounds()
+    self.ctrl_lo, self.ctrl_hi = physics.body.ctrl_range
+    self.n_sub = int(round(crawler.CONTROL_TIMESTEP / physics.model.opt.timestep))
+    self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    self.size = mujoco.mj_stateSize(self.m, self.spec)
+    with physics.reset_context():
+      pass
+    self.start = physics.center_of_mass().item(0)
+    self.osc = gait.Gait(crawler.CONTROL_TIMESTEP, mode=gait_phase)
+    self.steps = 0
+
+  def save(self):
+    s = np.empty(self.size)
+    mujoco.mj_getState(self.m, self.d, s, self.spec)
+    return s, self.osc.state_dict(), self.steps
+
+  def restore(self, state):
+    s, osc, steps = state
+    mujoco.mj_setState(self.m, self.d, s, self.spec)
+    self.osc.load_state_dict(osc)
+    self.steps = steps
+
+  def distance(self):
+    return self.physics.center_of_mass().item(0) - self.start
+
+  def run(self, action, n):
+    """Holds the gait of a unit action for up to n control steps; returns (arrived, steps taken)."""
+    p = np.clip(gait.from_unit(np.asarray(action, float), self.low, self.high), self.low, self.high).tolist()
+    ctrl, physics = self.physics.data.ctrl, self.physics
+    for i in range(1, n + 1):
+      ctrl[0] = min(max(self.osc.step(p), self.ctrl_lo), self.ctrl_hi)
+      physics.step(self.n_sub)
+      self.steps += 1
+      d = self.distance()
+      if d >= self.goal:
+        return True, i
+      if not math.isfinite(d):
+        raise FloatingPointError(f'the simulation diverged under gait {p}')
+    return False, n
+
+
+def search(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', candidates=CANDIDATES, rounds=ROUNDS,
+           lookahead=LOOKAHEAD_S, time_limit=TRAIN_TIME_LIMIT, seed=0, oracle_evals=600, numerics=None):
+  """The receding-horizon schedule; returns a JSON-able dict (time_to_goal_s None where no schedule
+  found arrives within time_limit, with the distance travelled)."""
+  t0 = time.time()
+  physics = rollout.physics_for(xml, **(numerics or {}))
+  sim = Sim(physics, gait_phase)
+  dim = len(sim.low)
+  ref = oracle.reference(xml, oracle_evals, numerics=numerics) if oracle_evals else None
+  ref_action = gait.to_unit(ref['gait_params_first'], sim.low, sim.high) if ref else np.zeros(dim)
+  horizon = max(int(round(lookahead / crawler.CONTROL_TIMESTEP)), action_repeat)
+  rng = np.random.default_rng(seed)
+  max_steps = int(round(time_limit / crawler.CONTROL_TIMESTEP))
+  seg = action_repeat   # a plan is one gait per agent step of the look-ahead
+  segments = int(math.ceil(horizon / seg))
+  plan = np.tile(ref_action, (segments, 1))
+  schedule, arrived, sims = [], False, 0
+  while not arrived and sim.steps < max_steps:
+    here = sim.save()
+    mean, std = plan.copy(), np.full(plan.shape, 0.5)
+    best = None
+    for r in range(rounds):
+      xs = np.clip(rng.normal(mean, std, size=(candidates,) + plan.shape), -1, 1)
+      xs[0] = mean
+      if r == 0:
+        xs[1] = ref_action
+      scored = []
+      for x in xs:
+        sim.restore(here)
+        ok, n = False, 0
+        for g in x:
+          ok, k = sim.run(g, min(seg, horizon - n))
+          n += k
+          if ok or n >= horizon:
+            break
+        sims += n
+        # Earlier arrival first, then farther travel.
+        scored.append(((0, n) if ok else (1, -sim.distance()), x))
+      scored.sort(key=lambda s: s[0])
+      if best is None or scored[0][0] < best[0]:
+        best = scored[0]
+      elite = np.array([x for _, x in scored[:ELITES]])
+      mean, std = elite.mean(0), np.maximum(elite.std(0), 0.05)
+    sim.restore(here)
+    plan = best[1]
+    arrived, _ = sim.run(plan[0], action_repeat)
+    schedule.append(plan[0].tolist())
+    plan = np.concatenate([plan[1:], plan[-1:]])   # warm start: the rest of the plan
+  t_goal = sim.steps * crawler.CONTROL_TIMESTEP if arrived else None
+  out = dict(method='limit', xml=xml or 'default', time_to_goal_s=round(t_goal, 6) if arrived else None,
+             distance_m=sim.distance(), schedule=schedule, source='search', action_repeat=action_repeat,
+             gait_phase=gait_phase, candidates=candidates, rounds=rounds, lookahead_s=lookahead,
+             control_steps_simulated=sims, search_wall_s=time.time() - t0,
+             oracle_time_to_goal_s=ref['time_to_goal_s'] if ref else None)
+  o = ref['time_to_goal_s'] if ref else None
+  if o is not None and (t_goal is None or t_goal > o):
+    # A fixed gait is a schedule: the oracle's, held for every agent step.
+    n = int(math.ceil(round(o / crawler.CONTROL_TIMESTEP) / action_repeat))
+    out.update(time_to_goal_s=o, schedule=[ref_action.tolist()] * n, source='oracle', distance_m=sim.goal)
+  return out
+
+
+def reference(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', oracle_evals=600, **kwargs):
+  """The limit's dict for a body and interface, cached on disk by the compiled model and the search."""
+  physics = rollout.physics_for(xml, **(kwargs.get('numerics') or {}))
+  opts = dict(dict(candidates=CANDIDATES, rounds=ROUNDS, lookahead=LOOKAHEAD_S, seed=0), **kwargs)
+  key = (f"{cache.model_hash(physics)}-k{action_repeat}-{gait_phase}-c{opts['candidates']}-r{opts['rounds']}"
+         f"-h{opts['lookahead']}-s{opts['seed']}-o{oracle_evals}")
+  return cache.cached('limit', key, lambda: search(xml, action_repeat, gait_phase, oracle_evals=oracle_evals, **opts))
+
+
+def replay(result, world=None):
+  """The schedule replayed open loop through AgentView from a reset (clean sensors):
+  (trace, gaits, episode return, success)."""
+  view = AgentView(world or WorldConfig(action_repeat=result['action_repeat'], gait_phase=result['gait_phase'],
+                                        xml='' if result['xml'] == 'default' else result['xml']),
+                   seed=0, sensor_noise=False)
+  view.reset()
+  gaits, ret, done, success = [], 0.0, False, False
+  for a in result['schedule']:
+    if done:
+      break
+    _, r, done, success = view.step(np.asarray(a, float))
+    ret += r
+    gaits.append(view.gait(np.asarray(a, float)))
+  return view.trace(), gaits, ret, success
+
+
+def episode(result):
+  """eval.json of the limit: the replayed schedule's summary against itself and the speed oracle."""
+  trace, gaits, ret, success = replay(result)
+  s = summary(trace, ret, success, gaits or [np.zeros(6)], result['oracle_time_to_goal_s'], result['time_to_goal_s'])
+  return dict(s, method='limit', xml=result['xml'], source=result['source'], distance_m=result['distance_m'],
+              schedule=result['schedule'])
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('--xml', help='crawler MJCF (default: the shipped body)')
+  p.add_argument('--action-repeat', type=int, default=ACTION_REPEAT)
+  p.add_argument('--gait-phase', choices=gait.PHASES, default='continuous')
+  p.add_argument('--candidates', type=int, default=CANDIDATES)
+  p.add_argument('--rounds', type=int, default=ROUNDS)
+  p.add_argument('--lookahead', type=float, default=LOOKAHEAD_S, help='s')
+  p.add_argument('--oracle-evals', type=int, default=600)
+  p.add_argument('--out', help='schedule JSON (default: runs/limit/BODY.json)')
+  p.add_argument('--logdir', help='also write eval.json (the fields of every method) here')
+  a = p.parse_args(argv)
+  try:
+    out = reference(a.xml, a.action_repeat, a.gait_phase, a.oracle_evals, candidates=a.candidates, rounds=a.rounds,
+                    lookahead=a.lookahead)
+  except crawler_env.CrawlerModelError as e:
+    raise SystemExit(f'error: {e}') from None
+  body = os.path.basename(a.xml or crawler_env.DEFAULT_XML)[:-4]
+  path = a.out or os.path.join('runs', 'limit', body + '.json')
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+  with open(path, 'w') as f:
+    json.dump(out, f, indent=1)
+  if a.logdir:
+    run_dir.write_json(a.logdir, run_dir.EVAL, episode(out))
+  t = out['time_to_goal_s']
+  print(f"{body}: schedule limit {'none' if t is None else f'{t:.2f} s'} "
+        f"({'distance ' + format(out['distance_m'], '.3f') + ' m, ' if t is None else ''}"
+        f"{len(out['schedule'])} agent steps, from {out['source']}; speed oracle {out['oracle_time_to_goal_s']} s); "
+        f"schedule in {path}")
+
+
+if __name__ == '__main__':
+  main()
