@@ -1,6 +1,7 @@
 """The Dreamer-style crawler agent: world model + actor-critic, acting from IMU and TOF only."""
 
 import math
+import time
 
 import numpy as np
 import torch
@@ -99,6 +100,7 @@ class Agent:
     self.critic_opt = torch.optim.Adam(self.ac.critic.parameters(), lr=cfg.critic_lr, eps=1e-6)
     self.norm = dict(imu=RunningNorm(imu_dim), tof=RunningNorm(tof_dim))
     self.updates = 0
+    self.timing = dict(world_model_s=0.0, actor_critic_s=0.0)   # seconds spent in train(), by part
     self.planner = LatentPlanner(self.wm, self.ac.actor, self.ac.critic, cfg.plan_horizon, cfg.plan_candidates,
                                  cfg.plan_rounds, cfg.plan_elites, gamma=cfg.gamma)
 
@@ -149,6 +151,7 @@ class Agent:
   def train(self, seq):
     """One world-model step then one actor-critic step on a replayed (B, T) batch."""
     cfg = self.cfg
+    t0 = time.perf_counter()
     batch = self.to_batch(seq)
     model_loss, states, metrics, _ = self.wm.loss(batch)
     self.model_opt.zero_grad(set_to_none=True)
@@ -156,6 +159,8 @@ class Agent:
     metrics['model_grad_norm'] = float(torch.nn.utils.clip_grad_norm_(self.wm.parameters(), cfg.grad_clip))
     self.model_opt.step()
     self.updates += 1
+    t1 = time.perf_counter()
+    self.timing['world_model_s'] += t1 - t0
     if self.updates <= cfg.ac_warmup:   # let the model learn before the actor can exploit its errors
       metrics.update({k: float('nan') for k in ActorCritic.METRICS})
       return metrics
@@ -182,6 +187,7 @@ class Agent:
     self.critic_opt.step()
     self.ac.update_target()
     metrics.update(ac_metrics)
+    self.timing['actor_critic_s'] += time.perf_counter() - t1
     return metrics
 
   def _imagination_policy(self, batch, idx):

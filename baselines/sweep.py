@@ -1,48 +1,132 @@
 """Independent trials on Ray (local by default, a cluster given its address), or serially without Ray.
 
-Each trial is a command that fills an ordinary run directory; a trial whose directory already holds
-eval.json is finished and skipped; a failed trial is reported and does not stop the others.
+A trial is a command that fills a run directory. It runs wherever the scheduler puts it, in a
+node-local temporary directory that is removed when it ends; the files it produced come back to the
+driver as the trial's result (through Ray on a cluster), so nodes need no shared filesystem. In a
+command, `{run}` stands for that temporary run directory, `{in:NAME}` for a copy of the input run
+directory NAME sent along with the trial (e.g. the agent an adaptation starts from), and `{python}`
+for the node's Python. A trial whose driver-side directory already holds eval.json is finished and
+skipped; a failed trial is reported and does not stop the others.
 """
 
 import dataclasses
 import os
+import shutil
+import socket
 import subprocess
 import sys
+import tempfile
 import time
+
+# What a trial sends back by default, and what an input run directory carries to another trial.
+OUTPUTS = ('eval.json', 'progress.json', 'config.json', 'metrics.csv', 'episodes.csv', 'profile.json',
+           'checkpoint.pt', 'checkpoint.best.pt', 'locomotion.png', 'gait_vs_limit.png', 'returns.png',
+           'schedule.json', 'trial.log')
+INPUTS = ('config.json', 'checkpoint.pt', 'checkpoint.best.pt', 'metrics.csv', 'episodes.csv', 'eval.json',
+          'progress.json')
+CONNECT_TIMEOUT_S = 10.0
 
 
 @dataclasses.dataclass
 class Trial:
   name: str
-  run_dir: str
-  cmd: list
+  run_dir: str                                   # where the driver keeps the trial's files
+  cmd: list                                      # with {run}, {in:NAME} and {python} placeholders
+  inputs: dict = dataclasses.field(default_factory=dict)   # NAME -> a driver-side run directory
+  outputs: tuple = OUTPUTS
 
   def finished(self):
     return os.path.isfile(os.path.join(self.run_dir, 'eval.json'))
 
 
-def run_trial(trial, cwd, cpus=None):
-  """Runs one trial's command, its output going to run_dir/trial.log; returns (name, status, detail).
+def python(*args):
+  """A command run with the executing node's Python."""
+  return ['{python}', *args]
 
-  cpus caps the trial's math-library threads (OMP_NUM_THREADS), so parallel trials do not oversubscribe.
-  """
+
+def pack(run_dir, names):
+  """{file name: bytes} of the named files that exist in run_dir."""
+  out = {}
+  for n in names:
+    p = os.path.join(run_dir, n)
+    if os.path.isfile(p):
+      with open(p, 'rb') as f:
+        out[n] = f.read()
+  return out
+
+
+def unpack(files, run_dir):
+  os.makedirs(run_dir, exist_ok=True)
+  for n, data in files.items():
+    tmp = os.path.join(run_dir, n + '.part')
+    with open(tmp, 'wb') as f:
+      f.write(data)
+    os.replace(tmp, os.path.join(run_dir, n))
+
+
+def execute(cmd, inputs, outputs, cwd=None, cpus=None):
+  """Runs a trial command in a fresh temporary directory on this node; returns (exit code, seconds,
+  {file: bytes} of the outputs and trial.log). The directory is removed before returning."""
+  tmp = tempfile.mkdtemp(prefix='crawler-trial-')
+  try:
+    run = os.path.join(tmp, 'run')
+    os.makedirs(run)
+    subs = {'{run}': run, '{python}': sys.executable}
+    for name, files in inputs.items():
+      unpack(files, os.path.join(tmp, 'in', name))
+      subs['{in:' + name + '}'] = os.path.join(tmp, 'in', name)
+    args = []
+    for c in cmd:
+      for k, v in subs.items():
+        c = c.replace(k, v)
+      args.append(c)
+    env = dict(os.environ, OMP_NUM_THREADS=str(cpus)) if cpus else None
+    t = time.time()
+    with open(os.path.join(run, 'trial.log'), 'w') as f:
+      rc = subprocess.run(args, cwd=cwd or os.getcwd(), stdout=f, stderr=subprocess.STDOUT, env=env).returncode
+    return rc, time.time() - t, pack(run, tuple(outputs) + ('trial.log',))
+  finally:
+    shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _inputs(trial):
+  return {name: pack(d, INPUTS) for name, d in trial.inputs.items()}
+
+
+def _land(trial, rc, seconds, files):
+  """Writes a trial's returned files into its driver-side directory; (name, status, detail)."""
+  unpack({n: b for n, b in files.items() if n != 'eval.json'}, trial.run_dir)
+  if rc == 0 and 'eval.json' in files:
+    unpack({'eval.json': files['eval.json']}, trial.run_dir)   # last: eval.json marks it finished
+    return trial.name, 'ok', f'{seconds:.0f} s'
+  tail = files.get('trial.log', b'').decode(errors='replace')[-400:]
+  return trial.name, 'failed', f'exit {rc}: {tail.strip()}'
+
+
+def run_trial(trial, cwd=None, cpus=None):
+  """Runs one trial here; returns (name, status, detail)."""
   if trial.finished():
     return trial.name, 'skipped', 'eval.json present'
-  os.makedirs(trial.run_dir, exist_ok=True)
-  log = os.path.join(trial.run_dir, 'trial.log')
-  t = time.time()
-  with open(log, 'w') as f:
-    env = dict(os.environ, OMP_NUM_THREADS=str(cpus)) if cpus else None
-    rc = subprocess.run(trial.cmd, cwd=cwd, stdout=f, stderr=subprocess.STDOUT, env=env).returncode
-  if rc != 0 or not trial.finished():
-    with open(log) as f:
-      tail = f.read()[-400:]
-    return trial.name, 'failed', f'exit {rc}: {tail.strip()}'
-  return trial.name, 'ok', f'{time.time() - t:.0f} s'
+  return _land(trial, *execute(trial.cmd, _inputs(trial), trial.outputs, cwd, cpus))
+
+
+def check_address(address, timeout=CONNECT_TIMEOUT_S):
+  """Raises ConnectionError naming the address unless a Ray head answers there within timeout s."""
+  if not address or address == 'auto' or address.startswith('ray://'):
+    return
+  host, _, port = address.rpartition(':')
+  try:
+    with socket.create_connection((host or 'localhost', int(port)), timeout=timeout):
+      pass
+  except (OSError, ValueError) as e:
+    raise ConnectionError(f'cannot reach the Ray cluster at {address!r} within {timeout:.0f} s: {e}') from None
 
 
 def run_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None):
-  """Runs trials with Ray ('ray'), serially ('serial'), or Ray if it is installed ('auto')."""
+  """Runs trials with Ray ('ray'), serially ('serial'), or Ray if it is installed ('auto').
+
+  On Ray the code travels as the job's working directory (the repository without runs and
+  environments), so a worker needs only the same Python packages installed."""
   cwd = cwd or os.getcwd()
   if engine == 'auto':
     try:
@@ -53,19 +137,21 @@ def run_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None):
   if engine == 'serial':
     return [run_trial(t, cwd, cpus_per_trial) for t in trials]
   import ray
+  check_address(address)
   if not ray.is_initialized():
     ray.init(address=address, include_dashboard=False, log_to_driver=False,
-             runtime_env=dict(env_vars={'PYTHONPATH': cwd}))
-  remote = ray.remote(num_cpus=cpus_per_trial)(run_trial)
-  refs = [remote.remote(t, cwd, cpus_per_trial) for t in trials]
+             runtime_env=dict(working_dir=cwd, excludes=['.git', '.venv*', 'runs', '*.pt', '*.mp4', '__pycache__',
+                                                          '*.egg-info', 'tb']))
+  remote = ray.remote(num_cpus=cpus_per_trial)(execute)
+  todo = [t for t in trials if not t.finished()]
+  refs = {t.name: remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial) for t in todo}
   out = []
-  for t, ref in zip(trials, refs):
+  for t in trials:
+    if t.name not in refs:
+      out.append((t.name, 'skipped', 'eval.json present'))
+      continue
     try:
-      out.append(ray.get(ref))
+      out.append(_land(t, *ray.get(refs[t.name])))
     except Exception as e:  # a crashed worker is one failed trial, not a failed sweep
       out.append((t.name, 'failed', f'ray: {e}'))
   return out
-
-
-def python(*args):
-  return [sys.executable, *args]

@@ -21,7 +21,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import crawler_env  # noqa: E402
 from agent import run_dir  # noqa: E402
 from baselines.sweep import Trial, python, run_trials  # noqa: E402
-from benchmarks.common import ROOT, command, fmt  # noqa: E402
+from benchmarks.common import ROOT, command, fmt, repo_path  # noqa: E402
 from crawler_env.agent_view import NEAR_ORACLE  # noqa: E402
 from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
@@ -63,8 +63,8 @@ def plan(a):
       for s in range(a.seeds):
         d = os.path.join(a.root, body, _slug(row), f'seed{s}')
         trials.append(Trial(f'{body}/{_slug(row)}/{s}', d, python(
-            'train.py', '--logdir', d, '--preset', 'smoke' if a.quick else 'cpu', '--seed', str(s),
-            '--xml', shipped[body], *overrides(row, a.quick))))
+            'train.py', '--logdir', '{run}', '--preset', 'smoke' if a.quick else 'cpu', '--seed', str(s),
+            '--xml', repo_path(shipped[body]), *overrides(row, a.quick))))
   return trials
 
 

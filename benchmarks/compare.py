@@ -1,14 +1,21 @@
 """Side by side, one machine, one run: speed oracle, box centre, random gaits, the agent, SAC and PPO
 per body, and on the hard bodies the default-body agent zero-shot and adapted (`--init-from`).
 
-  python benchmarks/compare.py [--quick] [--root runs/compare] [--seeds 5] [--variant-seeds 5]
+  python benchmarks/compare.py [--quick] [--root runs/compare] [--seeds 5] [--variant-seeds 3]
                                [--iterations 60] [--bodies default,soft_body,...] [--engine auto|ray|serial]
-Runs (or reuses: finished trials are skipped) ordinary run directories under --root, then writes
-docs/results-compare.md (the table), docs/results-compare.json (one object per row) and a figure of
-the median evaluation time to goal against env steps with the seed spread. Prints, does not assert.
+                               [--address HOST:PORT] [--records docs/results/trials]
+Each trial fills a run directory under --root and leaves a small record (its eval summary, milestones
+and evaluation curve) in --records, committed with the project: a rerun, in this clone or a fresh one,
+reuses every record made by the same command on the same compiled body and runs only the missing
+trials (a record from another preset, budget or body is rerun, and said so). Trials run on Ray where
+it is installed (a cluster needs no shared filesystem: a trial's files come back through Ray), else
+serially. Writes docs/results-compare.md (the table, from the records), docs/results-compare.json and
+figures of the median evaluation time to goal against env steps with the seed spread. Prints, does
+not assert.
 """
 
 import argparse
+import json
 import os
 import shutil
 import sys
@@ -18,8 +25,10 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import crawler_env  # noqa: E402
 from agent import plots, run_dir  # noqa: E402
+from baselines import cache  # noqa: E402
 from baselines.sweep import Trial, python, run_trials  # noqa: E402
-from benchmarks.common import ROOT, command, fmt  # noqa: E402
+from benchmarks.common import ROOT, command, fmt, repo_path  # noqa: E402
+from crawler_env import rollout  # noqa: E402
 from crawler_env.agent_view import NEAR_ORACLE  # noqa: E402
 from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
@@ -53,49 +62,105 @@ def plan(a):
   p1, p2 = [], []
   limit_args = ['--candidates', '16', '--rounds', '2'] if a.quick else []
   for body, xml in bodies(a).items():
-    p1.append(Trial(f'limit/{body}', d('limit', body), python('-m', 'baselines.limit', '--xml', xml, '--logdir',
-                                                              d('limit', body), '--oracle-evals', oracle_evals,
-                                                              '--out', d('limit', body, 'schedule.json'), *limit_args)))
+    xml = repo_path(xml)   # relative: a worker node runs in its own copy of the repository
+    p1.append(Trial(f'limit/{body}', d('limit', body), python('-m', 'baselines.limit', '--xml', xml, '--logdir', '{run}',
+                                                              '--oracle-evals', oracle_evals,
+                                                              '--out', '{run}/schedule.json', *limit_args)))
     p1.append(Trial(f'oracle/{body}', d('oracle', body), python('-m', 'baselines.oracle', '--xml', xml,
-                                                                '--logdir', d('oracle', body), '--evals', oracle_evals)))
+                                                                '--logdir', '{run}', '--evals', oracle_evals)))
     p1.append(Trial(f'centre/{body}', d('centre', body), python('-m', 'baselines.oracle', '--xml', xml, '--baseline',
-                                                                'centre', '--logdir', d('centre', body))))
+                                                                'centre', '--logdir', '{run}')))
     for s in range(a.seeds if body == 'default' else a.variant_seeds):
-      run_d = d('random', body, f'seed{s}')
-      p1.append(Trial(f'random/{body}/{s}', run_d, python('-m', 'baselines.oracle', '--xml', xml, '--baseline', 'random',
-                                                          '--env-steps', str(budget), '--seed', str(s), '--logdir', run_d)))
-      run_d = d('agent', body, f'seed{s}')
-      p1.append(Trial(f'agent/{body}/{s}', run_d, python('train.py', '--logdir', run_d, '--seed', str(s), '--xml', xml,
-                                                         *agent_args)))
+      p1.append(Trial(f'random/{body}/{s}', d('random', body, f'seed{s}'), python(
+          '-m', 'baselines.oracle', '--xml', xml, '--baseline', 'random', '--env-steps', str(budget), '--seed', str(s),
+          '--logdir', '{run}')))
+      p1.append(Trial(f'agent/{body}/{s}', d('agent', body, f'seed{s}'), python(
+          'train.py', '--logdir', '{run}', '--seed', str(s), '--xml', xml, *agent_args)))
       if body == 'default' or a.sb3_on_variants:
         for algo in ('sac', 'ppo'):
-          run_d = d(algo, body, f'seed{s}')
-          p1.append(Trial(f'{algo}/{body}/{s}', run_d, python('-m', 'baselines.sb3', '--algo', algo, '--logdir', run_d,
-                                                              '--xml', xml, '--seed', str(s), *sb3_args)))
+          p1.append(Trial(f'{algo}/{body}/{s}', d(algo, body, f'seed{s}'), python(
+              '-m', 'baselines.sb3', '--algo', algo, '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args)))
       if body != 'default':
-        src = d('agent', 'default', f'seed{s}')
-        run_d = d('zeroshot', body, f'seed{s}')
-        p2.append(Trial(f'zeroshot/{body}/{s}', run_d, python('evaluate.py', src, '--xml', xml, '--out', run_d)))
-        run_d = d('adapt', body, f'seed{s}')
+        src = dict(src=d('agent', 'default', f'seed{s}'))
+        p2.append(Trial(f'zeroshot/{body}/{s}', d('zeroshot', body, f'seed{s}'), python(
+            'evaluate.py', '{in:src}', '--xml', xml, '--out', '{run}'), inputs=src))
         # An initialised agent needs only a replay long enough for one batch before it trains.
-        p2.append(Trial(f'adapt/{body}/{s}', run_d, python('train.py', '--logdir', run_d, '--seed', str(s), '--xml', xml,
-                                                           '--init-from', src, *agent_args,
-                                                           f'prefill={cfg.learner.seq_len + 1}')))
+        p2.append(Trial(f'adapt/{body}/{s}', d('adapt', body, f'seed{s}'), python(
+            'train.py', '--logdir', '{run}', '--seed', str(s), '--xml', xml, '--init-from', '{in:src}', *agent_args,
+            f'prefill={cfg.learner.seq_len + 1}'), inputs=src))
   return p1, p2, budget
 
 
-def collect(root, method, body):
-  """Per-seed (eval, progress, run dir) for one row of the table."""
-  base = os.path.join(root, method, body)
-  if not os.path.isdir(base):
-    return []
-  out = []
-  for name in sorted(os.listdir(base)) if method not in ('limit', 'oracle', 'centre') else ['']:
-    run = os.path.join(base, name)
-    ev = run_dir.read_json(run, run_dir.EVAL)
-    if ev is not None:
-      out.append((ev, run_dir.read_json(run, run_dir.PROGRESS) or {}, run))
-  return out
+def trial_key(trial):
+  """What makes a record reusable: the trial's command (preset, budget, seed, body path) and the
+  compiled body it ran on."""
+  xml = trial.cmd[trial.cmd.index('--xml') + 1]
+  xml = xml if os.path.isabs(xml) else os.path.join(ROOT, xml)
+  return dict(cmd=' '.join(trial.cmd[1:]), body_hash=cache.model_hash(rollout.physics_for(xml)))
+
+
+def record_path(records, name):
+  return os.path.join(records, name.replace('/', '__') + '.json')
+
+
+def make_record(trial, method):
+  """The small, committed summary of a finished trial: its eval summary (per-episode times, not
+  traces), milestones and counters, and its evaluation curve."""
+  ev = dict(run_dir.read_json(trial.run_dir, run_dir.EVAL))
+  ev.pop('schedule', None)
+  if 'all_episodes' in ev:
+    ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]
+  progress = dict(run_dir.read_json(trial.run_dir, run_dir.PROGRESS) or {})
+  progress.pop('evaluations', None)
+  x, y = curve(method, trial.run_dir)
+  return dict(name=trial.name, key=trial_key(trial), eval=ev, progress=progress,
+              curve=dict(env_steps=x.tolist(), time_to_goal_s=[None if not np.isfinite(v) else float(v) for v in y]))
+
+
+def read_record(records, trial):
+  """The trial's record if it exists and was made by the same command on the same body, else None
+  (saying why when one is there but cannot be used)."""
+  path = record_path(records, trial.name)
+  if not os.path.isfile(path):
+    return None
+  try:
+    with open(path) as f:
+      rec = json.load(f)
+    rec['eval'], rec['key']
+  except (OSError, ValueError, KeyError, TypeError) as e:
+    print(f'record  {trial.name}: {os.path.relpath(path, ROOT)} is truncated or not a record ({e}); rerunning',
+          flush=True)
+    return None
+  if rec['key'] != trial_key(trial):
+    print(f'record  {trial.name}: made with another preset, budget or body; rerunning', flush=True)
+    return None
+  return rec
+
+
+def run_phase(trials, records, a, names_src=None):
+  """Runs the trials without a usable record, writes a record for each that finishes; returns
+  {name: record}."""
+  have, todo = {}, []
+  for t in trials:
+    rec = read_record(records, t)
+    if rec is not None:
+      have[t.name] = rec
+    else:
+      todo.append(t)
+  for name, status, detail in run_trials(todo, a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
+    print(f'{status:8s} {name}: {detail}', flush=True)
+  for t in todo:
+    if t.finished():
+      rec = make_record(t, t.name.split('/')[0])
+      run_dir.write_json(records, os.path.basename(record_path(records, t.name)), rec)
+      have[t.name] = rec
+  print(f'records {len(have)} of {len(trials)} trials ({len(trials) - len(todo)} reused)', flush=True)
+  return have
+
+
+def collect(recs, method, body):
+  """Per-seed records of one row of the table."""
+  return [r for n, r in sorted(recs.items()) if n.split('/')[:2] == [method, body]]
 
 
 def _median(xs):
@@ -114,19 +179,19 @@ def curve(method, run):
   return np.zeros(0), np.zeros(0)
 
 
-def table(root, names):
+def table(recs, names):
   rows = []
   for body in names:
-    oracle, limit = collect(root, 'oracle', body), collect(root, 'limit', body)
-    o = oracle[0][0]['time_to_goal_s'] if oracle else None
-    lim = limit[0][0]['time_to_goal_s'] if limit else None
+    oracle, limit = collect(recs, 'oracle', body), collect(recs, 'limit', body)
+    o = oracle[0]['eval']['time_to_goal_s'] if oracle else None
+    lim = limit[0]['eval']['time_to_goal_s'] if limit else None
     for m in METHODS:
-      runs = collect(root, m, body)
+      runs = collect(recs, m, body)
       if not runs:
         continue
-      times = [ev['time_to_goal_s'] for ev, _, _ in runs]
+      times = [r['eval']['time_to_goal_s'] for r in runs]
       med = median_time(times)
-      near = [p.get('first_near_oracle') for _, p, _ in runs]
+      near = [r['progress'].get('first_near_oracle') for r in runs]
       if m in ('limit', 'oracle'):
         near = [dict(env_steps=None, wall_s=None)]
       rows.append(dict(method=m, body=body, time_to_goal_s=med, oracle_ratio=(med / o if med and o else None),
@@ -135,11 +200,11 @@ def table(root, names):
                        env_steps_to_near_oracle=_median([n['env_steps'] for n in near if n]),
                        seeds_near_oracle=sum(bool(n) for n in near) if m not in ('limit', 'oracle') else None,
                        wall_s_to_near_oracle=_median([n['wall_s'] for n in near if n]),
-                       grad_steps_per_s=_median([p.get('grad_steps_per_s') for _, p, _ in runs])))
+                       grad_steps_per_s=_median([r['progress'].get('grad_steps_per_s') for r in runs])))
   return rows
 
 
-def write(rows, out_md, figdir, root, budget, argv, names):
+def write(rows, recs, out_md, figdir, root, budget, argv, names):
   lines = ['| method | body | median time to goal (s) | / oracle | / limit | seeds reaching goal | env steps to '
            f'<= {NEAR_ORACLE}x oracle (seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 9]
   for r in rows:
@@ -150,8 +215,9 @@ def write(rows, out_md, figdir, root, budget, argv, names):
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
   with open(out_md, 'w') as f:
-    f.write('# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` on one machine in one '
-            f'run of the script (timings comparable). Env-step budget per learning trial: {budget:,} control steps '
+    f.write('# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` from the trial records '
+            'in `docs/results/trials/` (each made on this 2-core machine; a record is reused while its command and '
+            f'body are unchanged). Env-step budget per learning trial: {budget:,} control steps '
             '(the box centre needs none; random gaits spend the same budget one 20 s episode each). ' + MEDIAN_NOTE +
             ' Time to goal from each trial\'s final '
             'deterministic evaluation (for the agent the median over its 20 sensor-noise seeds; noisy sensors, 200 s); '
@@ -161,20 +227,23 @@ def write(rows, out_md, figdir, root, budget, argv, names):
             'at the first evaluation within that ratio.\n\n'
             + text + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
   run_dir.write_json(os.path.dirname(os.path.abspath(out_md)), os.path.basename(out_md)[:-3] + '.json', rows)
+  as_curve = lambda r: (np.array(r['curve']['env_steps'], float),
+                        np.array([np.nan if v is None else v for v in r['curve']['time_to_goal_s']], float))
   for body in names:
-    curves, oracle, limit = {}, collect(root, 'oracle', body), collect(root, 'limit', body)
+    curves, oracle, limit = {}, collect(recs, 'oracle', body), collect(recs, 'limit', body)
     for m in ('agent', 'adapt', 'sac', 'ppo'):
-      c = [curve(m, run) for _, _, run in collect(root, m, body)]
+      c = [as_curve(r) for r in collect(recs, m, body)]
       if any(len(x) for x, _ in c):
         curves[m] = c
     if curves:
       plots.eval_curves(os.path.join(figdir, f'eval_time_{body}.png'), curves,
-                        oracle[0][0]['time_to_goal_s'] if oracle else None, title=body,
-                        limit_s=limit[0][0]['time_to_goal_s'] if limit else None)
-  agent_runs = sorted((r for r in collect(root, 'agent', 'default') if r[0]['reached_goal']),
-                      key=lambda r: r[0]['time_to_goal_s'])
-  if agent_runs:
-    src = os.path.join(agent_runs[len(agent_runs) // 2][2], 'locomotion.png')
+                        oracle[0]['eval']['time_to_goal_s'] if oracle else None, title=body,
+                        limit_s=limit[0]['eval']['time_to_goal_s'] if limit else None)
+  agents = sorted((r for r in collect(recs, 'agent', 'default') if r['eval']['reached_goal']),
+                  key=lambda r: r['eval']['time_to_goal_s'])
+  if agents:
+    name = agents[(len(agents) - 1) // 2]['name']
+    src = os.path.join(root, *name.split('/')[:2], f"seed{name.split('/')[2]}", 'locomotion.png')
     if os.path.isfile(src):
       shutil.copy(src, os.path.join(figdir, 'locomotion_median_run.png'))
   return text
@@ -185,8 +254,9 @@ def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--quick', action='store_true', help='tiny budgets, one hard body, one seed: minutes')
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'compare'))
+  p.add_argument('--records', help='trial records (default docs/results/trials; with --quick ROOT/records)')
   p.add_argument('--seeds', type=int, default=5)
-  p.add_argument('--variant-seeds', type=int, default=5)
+  p.add_argument('--variant-seeds', type=int, default=3)
   p.add_argument('--iterations', type=int, default=0, help='agent iterations (default: the preset\'s)')
   p.add_argument('--bodies', help='comma-separated body names (default: default and the hard bodies)')
   p.add_argument('--sb3-on-variants', action='store_true')
@@ -197,14 +267,26 @@ def main(argv=None):
   a = p.parse_args(argv)
   if a.quick:
     a.seeds = a.variant_seeds = 1
+  records = a.records or (os.path.join(a.root, 'records') if a.quick else os.path.join(ROOT, 'docs', 'results', 'trials'))
   p1, p2, budget = plan(a)
   figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare')
   os.makedirs(figdir, exist_ok=True)
-  for phase in (p1, p2):
-    for name, status, detail in run_trials(phase, a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
-      print(f'{status:8s} {name}: {detail}', flush=True)
+  # An adaptation or zero-shot trial still to run needs its source agent's checkpoint on this disk.
+  need = {t.inputs['src'] for t in p2 if read_record(records, t) is None
+          and not os.path.isfile(os.path.join(t.inputs['src'], run_dir.CHECKPOINT))}
+  for t in p1:
+    if t.run_dir in need:
+      print(f'rerun   {t.name}: a phase-2 trial needs its checkpoint, which only its record survived', flush=True)
+      path = record_path(records, t.name)
+      if os.path.isfile(path):
+        os.remove(path)
+  try:
+    recs = run_phase(p1, records, a)
+    recs.update(run_phase(p2, records, a))
+  except ConnectionError as e:
+    raise SystemExit(f'error: {e}') from None
   names = list(bodies(a))
-  print(write(table(a.root, names), a.out, figdir, a.root, budget, argv, names))
+  print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names))
 
 
 if __name__ == '__main__':

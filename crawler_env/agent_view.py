@@ -30,6 +30,7 @@ class WorldConfig:
   action_repeat: int = ACTION_REPEAT
   gait_phase: str = 'continuous'   # or 'absolute': sin(k omega t) in episode time, as the paper writes it
   goal: float = crawler.GOAL_DISTANCE   # m of centre-of-mass travel; time limits scale with it
+  train_goal: float = 0.0               # training episodes' goal (0: the same as goal)
 
 
 @dataclasses.dataclass
@@ -56,7 +57,7 @@ class AgentView:
 
   def __init__(self, world, seed, train=False, sensor_noise=True, record=True, own=False, **task_kwargs):
     self.world = world
-    goal = check_goal(world.goal)
+    goal = check_goal(world.train_goal if train and world.train_goal else world.goal)
     scale = goal / crawler.GOAL_DISTANCE
     self.env = crawler.load(world.xml or None, sensor_noise=sensor_noise,
                             process_noise=world.process_noise if train else None,

@@ -3,6 +3,7 @@ its spread), the median episode's video and the paper's figures, the learned gai
 
 import dataclasses
 import os
+import time
 
 import numpy as np
 
@@ -35,11 +36,15 @@ def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, view=None, cu
 
 
 def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=None, checkpoint=None, goal=None,
-                 overrides=None):
+                 overrides=None, profile=None):
   """Evaluates the run's 'best' (default: the run's `final` setting) or 'last' checkpoint over `episodes`
   seeds (default: the run's final_episodes) from `seed` on; writes eval.json, gait.mp4 (the median
   episode) and figures into out_dir (default logdir); returns eval.json's dict. overrides: `field=value`
-  items for the run's config, e.g. act=plan or act_latent=mean (how the deterministic policy acts)."""
+  items for the run's config, e.g. act=plan or act_latent=mean (how the deterministic policy acts).
+  profile: a dict that gets the seconds of each part (episodes, the shown episode with video frames,
+  figures)."""
+  prof = profile if profile is not None else {}
+  t = time.perf_counter()
   cfg = load_config(logdir, overrides)
   out_dir = out_dir or logdir
   os.makedirs(out_dir, exist_ok=True)
@@ -63,11 +68,15 @@ def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=N
   limit_result = schedule_limit_result(cfg)
   limit_s = limit_result['time_to_goal_s'] if limit_result else None
   seeds = [seed + i for i in range(n)]
+  prof['final_references_s'] = time.perf_counter() - t
+  t = time.perf_counter()
   curves = []
   results = evaluate_agent(agent, cfg, seeds, oracle_s, limit_s, view, curves)
+  prof['final_episodes_s'] = time.perf_counter() - t
   stats = episode_stats(results)
   mi = median_index(results)
   # The episode shown (video, figures) is the median one, run again (deterministic) with frames.
+  t = time.perf_counter()
   view.render_every = 2 if cfg.run.video else 0
   shown, steps, trace = run_seeded(agent, view, seeds[mi], oracle_s=oracle_s, limit_s=limit_s)
   frames, view.render_every = view.frames, 0
@@ -82,9 +91,12 @@ def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=N
   if frames:
     from crawler_env import video
     video.write_mp4(os.path.join(out_dir, 'gait.mp4'), frames, fps=50)
+  prof['video_s'] = time.perf_counter() - t
+  t = time.perf_counter()
   others = [c for i, c in enumerate(curves) if i != mi]
   _figures(agent, cfg, view, seed, len(seeds), others, trace, steps, limit_result, oracle_s, limit_s, runs or [logdir],
            out_dir)
+  prof['figures_s'] = time.perf_counter() - t
   # Written last: a sweep treats a directory with eval.json as finished.
   run_dir.write_json(out_dir, run_dir.EVAL, out)
   return out

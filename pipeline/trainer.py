@@ -66,8 +66,13 @@ class Trainer:
     self.last_eval = dict(time_to_goal=None, oracle_ratio=None, limit_ratio=None)
     self.best = None     # (median time or inf, -fraction arriving, iteration) of the best evaluation
     self.obs = None      # the episode in progress starts in run(), or comes from the checkpoint
+    # Where the wall-clock goes (seconds, this process; a resumed run starts from the checkpoint's).
+    self.profile = dict(references_s=0.0, env_s=0.0, policy_s=0.0, replay_s=0.0, evaluation_s=0.0,
+                        checkpoint_s=0.0, logging_s=0.0)
+    t = time.perf_counter()
     self.oracle_s = speed_oracle(cfg)
     self.limit_s = schedule_limit(cfg)
+    self.profile['references_s'] = time.perf_counter() - t
     self.eval_view = make_view(cfg, seed=10_000)
     self.metrics = run_dir.MetricsLog(logdir)
     if resume:
@@ -98,7 +103,12 @@ class Trainer:
     c = self.counters
     run_dir.write_json(self.logdir, run_dir.PROGRESS, dict(
         counters=c, **self.milestones, oracle_time_to_goal_s=self.oracle_s, limit_time_to_goal_s=self.limit_s,
-        best_evaluation=self.best, grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9)))
+        best_evaluation=self.best, grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9),
+        time_profile=self.time_profile()))
+
+  def time_profile(self):
+    """Seconds by part since this process started training (gradient steps split by the agent)."""
+    return dict(self.profile, **self.agent.timing)
 
   def _restore(self, ckpt):
     try:
@@ -153,8 +163,13 @@ class Trainer:
     for _ in range(n):
       # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
       mode = 'random' if len(self.replay) < self.cfg.run.prefill and not self.pretrained else 'sample'
+      t0 = time.perf_counter()
       action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
+      t1 = time.perf_counter()
       self.obs, r, done, success = self.view.step(action)
+      t2 = time.perf_counter()
+      self.profile['policy_s'] += t1 - t0
+      self.profile['env_s'] += t2 - t1
       self.first = False
       self.ep_ret += r
       c['agent_steps'] += 1
@@ -181,8 +196,12 @@ class Trainer:
                file=sys.stderr, mininterval=1.0)
     while c['iteration'] < run.iterations:
       self.collect(max(run.prefill - len(self.replay), 0) + run.env_steps_per_iter)
-      ms = [self.agent.train(self.replay.sample(learner.batch, learner.seq_len, self.rng))
-            for _ in range(run.grad_steps_per_iter)]
+      ms = []
+      for _ in range(run.grad_steps_per_iter):
+        t = time.perf_counter()
+        batch = self.replay.sample(learner.batch, learner.seq_len, self.rng)
+        self.profile['replay_s'] += time.perf_counter() - t
+        ms.append(self.agent.train(batch))
       c['grad_steps'] += run.grad_steps_per_iter
       c['iteration'] += 1
       c['wall_s'] = self._wall()
@@ -195,7 +214,10 @@ class Trainer:
       row.update(eval_return=None, eval_success=None, eval_time_to_goal=None, eval_oracle_ratio=None,
                  eval_time_to_goal_p90=None, eval_limit_ratio=None)
       if c['iteration'] % run.eval_every == 0 or c['iteration'] == run.iterations:
+        t = time.perf_counter()
         self._evaluation(row)
+        self.profile['evaluation_s'] += time.perf_counter() - t
+      t = time.perf_counter()
       self._log(row)
       bar.update(1)
       le = self.last_eval
@@ -203,8 +225,11 @@ class Trainer:
                       ttg='fail' if le['time_to_goal'] is None else f"{le['time_to_goal']:.2f}",
                       oracle='-' if le['oracle_ratio'] is None else f"{le['oracle_ratio']:.2f}x",
                       limit='-' if le['limit_ratio'] is None else f"{le['limit_ratio']:.2f}x", refresh=False)
+      self.profile['logging_s'] += time.perf_counter() - t
       if c['iteration'] % run.checkpoint_every == 0 or c['iteration'] == run.iterations:
+        t = time.perf_counter()
         self.save()
+        self.profile['checkpoint_s'] += time.perf_counter() - t
     bar.close()
     self.tb.close()
 
@@ -245,6 +270,15 @@ def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, se
       run_dir.load_checkpoint(init_from)   # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():
     raise ValueError('--device cuda requested but torch sees no CUDA device')
+  t0 = time.perf_counter()
   trainer = Trainer(cfg, logdir, resume=bool(resume), init_from=init_from)
   trainer.run()
-  return evaluate_run(logdir) if final_eval else None
+  profile = dict(trainer.time_profile(), training_total_s=time.perf_counter() - t0)
+  out = None
+  if final_eval:
+    t = time.perf_counter()
+    out = evaluate_run(logdir, profile=profile)
+    profile['final_evaluation_total_s'] = time.perf_counter() - t
+  profile['total_s'] = time.perf_counter() - t0
+  run_dir.write_json(logdir, 'profile.json', profile)
+  return out

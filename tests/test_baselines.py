@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 
@@ -28,7 +29,8 @@ def test_oracle_episode_matches_the_env_and_search_beats_the_start():
 
 
 def _trials(tmp_path):
-  ok = Trial('ok', str(tmp_path / 'ok'), python('-c', f"import json; json.dump({{'x': 1}}, open({str(tmp_path / 'ok' / 'eval.json')!r}, 'w'))"))
+  ok = Trial('ok', str(tmp_path / 'ok'), python('-c', "import json, sys; json.dump({'x': 1}, open(sys.argv[1], 'w'))",
+                                                '{run}/eval.json'))
   bad = Trial('bad', str(tmp_path / 'bad'), python('-c', 'raise SystemExit("boom")'))
   done_dir = tmp_path / 'done'
   done_dir.mkdir(exist_ok=True)
@@ -68,6 +70,22 @@ def test_compare_quick_writes_the_table(tmp_path):
   centre = next(x for x in rows if x['method'] == 'centre' and x['body'] == 'default')
   assert centre['time_to_goal_s'] is None or centre['oracle_ratio'] > 1.25   # the calibrated centre is slow
   assert os.path.isfile(tmp_path / 'figures' / 'compare' / 'eval_time_default.png')
+  # A fresh clone has the records but no run directories: only trials whose record is unusable run again.
+  records = tmp_path / 'records'
+  shutil.copytree(tmp_path / 'runs' / 'records', records)
+  (records / 'centre__default.json').write_text('{"name": "centre/def')
+  rec = json.loads((records / 'oracle__default.json').read_text())
+  rec['key']['cmd'] = rec['key']['cmd'].replace('--evals 24', '--evals 25')
+  (records / 'oracle__default.json').write_text(json.dumps(rec))
+  r = subprocess.run([sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'serial',
+                      '--root', str(tmp_path / 'fresh'), '--records', str(records), '--out', str(out_md)], cwd=ROOT,
+                     capture_output=True, text=True, timeout=600)
+  assert r.returncode == 0, r.stderr[-2000:]
+  ran = sorted(line.split()[1].rstrip(':') for line in r.stdout.splitlines() if line.startswith('ok '))
+  assert ran == ['centre/default', 'oracle/default'], r.stdout
+  assert 'centre/default: ' in r.stdout and 'truncated or not a record' in r.stdout
+  assert 'oracle/default: made with another preset, budget or body; rerunning' in r.stdout
+  assert json.load(open(tmp_path / 'table.json')) == rows   # the same table from the records
 
 
 def test_commands_in_docs_are_relative_to_the_repository():

@@ -58,6 +58,12 @@ def test_smoke_run_writes_every_artifact(smoke_run):
   assert 'eval_limit_ratio' in rows[0] and 'eval_time_to_goal_p90' in rows[0] and rows[1]['eval_success'] != ''
   progress = json.load(open(os.path.join(run, 'progress.json')))
   assert progress['limit_time_to_goal_s'] == ev['limit_time_to_goal_s']
+  prof = json.load(open(os.path.join(run, 'profile.json')))
+  parts = [k for k in prof if k.endswith('_s') and 'total' not in k and not k.startswith('final_')
+           and k not in ('video_s', 'figures_s')]
+  assert {'env_s', 'policy_s', 'world_model_s', 'actor_critic_s', 'evaluation_s', 'references_s'} <= set(parts)
+  assert 0 < sum(prof[k] for k in parts) <= prof['training_total_s'] <= prof['total_s']
+  assert prof['final_episodes_s'] + prof['video_s'] + prof['figures_s'] <= prof['final_evaluation_total_s']
   best = __import__('torch').load(os.path.join(run, 'checkpoint.best.pt'), weights_only=True)
   assert best['counters']['iteration'] in (2, 4) and ev['checkpoint_iteration'] == best['counters']['iteration']
 
