@@ -2,7 +2,7 @@
 
   python benchmarks/ablation.py [--seeds 3] [--root runs/ablation] [--engine auto|ray|serial]
                                 [--cpus-per-trial 1] [--out docs/results-ablation.md] [--quick]
-Every row trains with the `cpu` preset's networks and budget of gradient steps (60 x 25) and env
+Every row trains with the `cpu60` preset's networks and budget of gradient steps (60 x 25) and env
 steps (26,000 control steps: agent steps per iteration and prefill scale with the action repeat), so
 that only the interface switches differ. Rows: `literal` (action repeat 1, absolute gait phase, GRU
 fed u, latent exactly (s1, w1, s2, w2), the paper's KL direction); one switch each from it towards
@@ -42,7 +42,7 @@ EASY_ROWS = ('literal', 'project (cpu preset)')
 
 def overrides(row, quick=False):
   """The row's field=value list: cpu preset, literal switches, the row's switch, budget in control steps."""
-  cfg = make_config('smoke' if quick else 'cpu')
+  cfg = make_config('smoke' if quick else 'cpu60')
   sw = dict(LITERAL, **ROWS[row])
   k = sw['action_repeat']
   # The cpu preset counts agent steps of 10 control steps; keep its control-step budget at any repeat.
@@ -63,7 +63,7 @@ def plan(a):
       for s in range(a.seeds):
         d = os.path.join(a.root, body, _slug(row), f'seed{s}')
         trials.append(Trial(f'{body}/{_slug(row)}/{s}', d, python(
-            'train.py', '--logdir', '{run}', '--preset', 'smoke' if a.quick else 'cpu', '--seed', str(s),
+            'train.py', '--logdir', '{run}', '--preset', 'smoke' if a.quick else 'cpu60', '--seed', str(s),
             '--xml', repo_path(shipped[body]), *overrides(row, a.quick))))
   return trials
 

@@ -2,11 +2,16 @@
 
   python benchmarks/learning.py [--preset cpu] [--seed 0] [--logdir runs/bench_learning] [field=value ...]
   python benchmarks/learning.py --throughput [--steps 20] [--threads 0]
+  python benchmarks/learning.py --wall [--presets cpu60,cpu] [--seeds 3] [--root runs/bench_wall] [field=value ...]
 The first trains one run and prints when its evaluation first reached the goal and first came within
 1.25x of the speed oracle, the final time to goal and its oracle ratio, and gradient steps per second.
 --throughput times `Agent.train` on synthetic batches at the `cpu` and `paper` sizes, the plain
 per-step loops (fused=False, the reference maths) against the optimised step, and prints gradient
-steps per second and the first step's time (where compilation happens). Prints, does not assert.
+steps per second and the first step's time (where compilation happens). --wall trains N seeds of each
+preset side by side in one run (trials on the sweep runner, one core each; finished ones are reused)
+and prints, per seed and as the median, the wall-clock and env steps until the deterministic
+evaluation (median over its seeds) is first within 1.5x of the schedule limit, the final evaluation's
+ratio to the limit and the gradient steps per second. Prints, does not assert.
 """
 
 import argparse
@@ -97,6 +102,42 @@ def main_run(a):
         f'training wall-clock {c["wall_s"]:.0f} s, total with final evaluation {total:.0f} s')
 
 
+def main_wall(a):
+  import numpy as np
+  from baselines.sweep import Trial, python, run_trials
+  presets = a.presets.split(',')
+  trials = [Trial(f'{p}/{s}', os.path.join(a.root, p, f'seed{s}'),
+                  python('train.py', '--logdir', '{run}', '--preset', p, '--seed', str(s), 'threads=1', *a.overrides))
+            for p in presets for s in range(a.seeds)]
+  for name, status, detail in run_trials(trials, 'auto', cpus_per_trial=1, cwd=ROOT):
+    print(f'{status:8s} {name}: {detail}', flush=True)
+  print('| preset | seed | wall-clock to <= 1.5x limit (s) | env steps to it | final / limit | final p90 / median | '
+        'grad steps / s |')
+  print('|---|---|---|---|---|---|---|')
+  med = {}
+  for p in presets:
+    walls, steps, finals, rates = [], [], [], []
+    for t in (t for t in trials if t.name.startswith(p + '/')):
+      progress, ev = run_dir.read_json(t.run_dir, run_dir.PROGRESS), run_dir.read_json(t.run_dir, run_dir.EVAL)
+      if not (progress and ev):
+        continue
+      f = progress.get('first_within_1.5x_limit')
+      c = progress['counters']
+      rate = c['grad_steps'] / c['wall_s']   # whole training loop: env, evaluations and gradient steps
+      walls.append(f['wall_s'] if f else np.inf)
+      steps.append(f['env_steps'] if f else np.inf)
+      finals.append(ev['limit_ratio'] if ev['limit_ratio'] is not None else np.inf)
+      rates.append(rate)
+      print(f"| {p} | {t.name.split('/')[1]} | {walls[-1]:.0f} | {steps[-1]:.0f} | {finals[-1]:.2f} | "
+            f"{ev['p90_over_median'] or float('inf'):.2f} | {rate:.2f} |")
+    if walls:
+      med[p] = [float(np.median(x)) for x in (walls, steps, finals, rates)]
+      print(f'| {p} | median | {med[p][0]:.0f} | {med[p][1]:.0f} | {med[p][2]:.2f} | | {med[p][3]:.2f} |')
+  if len(med) == 2:
+    (pa, a_), (pb, b_) = med.items()
+    print(f'median wall-clock to 1.5x: {pa} / {pb} = {a_[0] / b_[0]:.2f}; final / limit {a_[2]:.2f} vs {b_[2]:.2f}')
+
+
 def main():
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--preset', default='cpu')
@@ -105,9 +146,13 @@ def main():
   p.add_argument('--throughput', action='store_true')
   p.add_argument('--steps', type=int, default=20)
   p.add_argument('--threads', type=int, default=0, help='torch threads for --throughput (0: torch default)')
+  p.add_argument('--wall', action='store_true')
+  p.add_argument('--presets', default='cpu60,cpu', help='--wall: comma-separated presets, baseline first')
+  p.add_argument('--seeds', type=int, default=3)
+  p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'bench_wall'))
   p.add_argument('overrides', nargs='*')
   a = p.parse_args()
-  main_throughput(a) if a.throughput else main_run(a)
+  main_throughput(a) if a.throughput else main_wall(a) if a.wall else main_run(a)
 
 
 if __name__ == '__main__':

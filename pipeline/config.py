@@ -42,12 +42,18 @@ class Config:
       raise RunError(f'{source}: {e}') from None
 
 
+_CPU = dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60, grad_steps_per_iter=25,
+            env_steps_per_iter=40, prefill=200, model_lr=3e-4, actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300,
+            eval_every=5, checkpoint_every=5)
+
 PRESETS = {
     'paper': {},
-    # Sized for a 2-core CPU (docs/results.md).
-    'cpu': dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60,
-                grad_steps_per_iter=25, env_steps_per_iter=40, prefill=200, model_lr=3e-4,
-                actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300, eval_every=5, checkpoint_every=5),
+    # Sized for a 2-core CPU (docs/results.md): twice cpu60's schedule, and training episodes that go on
+    # to 1.5 m so that the gait keeps its speed past the 0.5 m goal (docs/agent.md).
+    'cpu': dict(_CPU, iterations=120, train_goal=1.5),
+    # The cpu preset of commit d369e6c (60 iterations, training episodes end at the goal): the
+    # baseline of `benchmarks/learning.py --wall`.
+    'cpu60': _CPU,
     # The paper as written (docs/agent.md, "The literal preset"): one reading per 0.01 s step, H = 15 such
     # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
     # paper's KL direction; the paper's sizes and schedule.

@@ -223,3 +223,36 @@ def test_paper_kl_direction_and_stop_gradients():
   assert d_dyn[0].item() != pytest.approx(expected, rel=1e-3)   # the other direction differs
   with pytest.raises(ValueError, match='kl'):
     kl_terms((p_mean, p_std), (q_mean, q_std), 'reverse')
+
+
+def test_latent_planner_scores_by_hand_and_never_picks_worse_than_the_actor():
+  from agent.planner import LatentPlanner
+  torch.manual_seed(0)
+  agent = Agent(small_cfg(act='plan', plan_horizon=3, plan_candidates=16, plan_rounds=2, plan_elites=4), IMU, TOF,
+                ACT, DT)
+  wm, ac = agent.wm, agent.ac
+  state = {k: v + 0.1 for k, v in wm.initial(1).items()}
+  plans = torch.rand(5, 3, ACT) * 2 - 1
+  planner = agent.planner
+  # Hand-rolled: r1 + g c1 r2 + g^2 c1 c2 r3 + g^3 c1 c2 c3 v(s3), the prior's mean at every step.
+  expected = []
+  for p in plans:
+    s, total, alive = state, 0.0, 1.0
+    for t in range(3):
+      s, _ = wm.img_step(s, p[t:t + 1], sample=False)
+      f = wm.feat(s)
+      total += alive * 0.95 ** t * wm.dec_reward(f)[0, 0].item()
+      alive *= torch.sigmoid(wm.dec_cont(f))[0, 0].item()
+    expected.append(total + alive * 0.95 ** 3 * ac.critic(wm.feat(s))[0].item())
+  np.testing.assert_allclose(planner.score(state, plans).detach().numpy(), expected, rtol=1e-5, atol=1e-6)
+  action, plan = planner(state)
+  assert action.shape == (1, ACT) and plan.shape == (3, ACT) and torch.all(plan.abs() <= 1)
+  own = planner.actor_plan(state)
+  assert planner.score(state, plan[None])[0] >= planner.score(state, own[None])[0] - 1e-6
+  obs = dict(imu=np.zeros(IMU), tof=np.zeros(TOF))
+  for k in agent.norm:
+    agent.norm[k].update(np.zeros(IMU))
+  a, carry = agent.policy(obs, agent.initial(), True, 'mode')
+  assert a.shape == (ACT,) and carry['plan'].shape == (3, ACT)
+  with pytest.raises(ValueError, match='act'):
+    Agent(small_cfg(act='plan', model_input='force'), IMU, TOF, ACT, DT, gait_spec=None)

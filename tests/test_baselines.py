@@ -48,6 +48,9 @@ def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engin
   assert out['done'][0] == 'skipped'
   again = {name: status for name, status, _ in run_trials(_trials(tmp_path)[1:2], engine='serial', cwd=ROOT)}
   assert again == {'ok': 'skipped'}
+  if engine == 'ray':
+    import ray
+    ray.shutdown()
 
 
 def test_compare_quick_writes_the_table(tmp_path):

@@ -3,6 +3,7 @@
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -32,24 +33,47 @@ print(json.dumps(run_trials(p2, engine='ray', address=address, cpus_per_trial=1,
 '''
 
 
-def _ray(*args, timeout=120):
-  return subprocess.run([sys.executable, '-m', 'ray.scripts.scripts', *args], capture_output=True, text=True,
-                        timeout=timeout)
+def _start(*args):
+  """A Ray node in the foreground (--block) in its own session, so that it and only it can be stopped."""
+  return subprocess.Popen([sys.executable, '-m', 'ray.scripts.scripts', 'start', '--block', '--num-cpus=1',
+                           '--disable-usage-stats', *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                          start_new_session=True)
+
+
+def _stop(proc):
+  try:
+    os.killpg(proc.pid, signal.SIGTERM)
+    proc.wait(timeout=30)
+  except (ProcessLookupError, subprocess.TimeoutExpired):
+    os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _wait_for_nodes(address, n, timeout=90):
+  code = ('import ray, sys; ray.init(address=sys.argv[1], log_to_driver=False); '
+          'print(sum(x["Alive"] for x in ray.nodes()))')
+  deadline = time.time() + timeout
+  while time.time() < deadline:
+    r = subprocess.run([sys.executable, '-c', code, address], capture_output=True, text=True, timeout=60)
+    if r.returncode == 0 and r.stdout.strip().splitlines()[-1] == str(n):
+      return
+    time.sleep(1)
+  raise AssertionError(f'the {n}-node cluster at {address} did not come up: {r.stderr[-1000:]}')
 
 
 @pytest.fixture()
 def cluster():
   # Short paths: Ray's sockets live under the temp dir and AF_UNIX paths are capped at 107 bytes.
   head, node = tempfile.mkdtemp(prefix='rh'), tempfile.mkdtemp(prefix='rn')
-  env_common = ['--num-cpus=1', '--disable-usage-stats']
-  r = _ray('start', '--head', f'--port={PORT}', f'--temp-dir={head}', '--include-dashboard=false', *env_common)
-  assert r.returncode == 0, r.stderr[-2000:]
+  address = f'127.0.0.1:{PORT}'
+  procs = [_start('--head', f'--port={PORT}', f'--temp-dir={head}', '--include-dashboard=false')]
   try:
-    r = _ray('start', f'--address=127.0.0.1:{PORT}', f'--temp-dir={node}', *env_common)
-    assert r.returncode == 0, r.stderr[-2000:]
-    yield f'127.0.0.1:{PORT}', head, node
+    time.sleep(3)
+    procs.append(_start(f'--address={address}', f'--temp-dir={node}'))
+    _wait_for_nodes(address, 2)
+    yield address, head, node
   finally:
-    _ray('stop', '--force')
+    for p in reversed(procs):
+      _stop(p)
     shutil.rmtree(head, ignore_errors=True)
     shutil.rmtree(node, ignore_errors=True)
 
