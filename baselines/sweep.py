@@ -141,7 +141,7 @@ def run_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None):
   if not ray.is_initialized():
     ray.init(address=address, include_dashboard=False, log_to_driver=False,
              runtime_env=dict(working_dir=cwd, excludes=['.git', '.venv*', 'runs', '*.pt', '*.mp4', '__pycache__',
-                                                          '*.egg-info', 'tb']))
+                                                          '*.egg-info', 'tb', '.pytest_cache']))
   remote = ray.remote(num_cpus=cpus_per_trial)(execute)
   todo = [t for t in trials if not t.finished()]
   refs = {t.name: remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial) for t in todo}
