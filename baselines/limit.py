@@ -19,7 +19,6 @@ import math
 import os
 import time
 
-import mujoco
 import numpy as np
 
 import crawler_env
@@ -36,12 +35,7 @@ class Sim:
 
   def __init__(self, physics, gait_phase='continuous', goal=crawler.GOAL_DISTANCE):
     self.physics, self.goal = physics, goal
-    self.m, self.d = physics.model.ptr, physics.data.ptr
     self.low, self.high = physics.body.gait_bounds()
-    self.ctrl_lo, self.ctrl_hi = physics.body.ctrl_range
-    self.n_sub = int(round(crawler.CONTROL_TIMESTEP / physics.model.opt.timestep))
-    self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    self.size = mujoco.mj_stateSize(self.m, self.spec)
     with physics.reset_context():
       pass
     self.start = physics.center_of_mass().item(0)
@@ -49,13 +43,11 @@ class Sim:
     self.steps = 0
 
   def save(self):
-    s = np.empty(self.size)
-    mujoco.mj_getState(self.m, self.d, s, self.spec)
-    return s, self.osc.state_dict(), self.steps
+    return self.physics.integration_state(), self.osc.state_dict(), self.steps
 
   def restore(self, state):
     s, osc, steps = state
-    mujoco.mj_setState(self.m, self.d, s, self.spec)
+    self.physics.set_integration_state(s)
     self.osc.load_state_dict(osc)
     self.steps = steps
 
@@ -64,18 +56,11 @@ class Sim:
 
   def run(self, action, n):
     """Holds the gait of a unit action for up to n control steps; returns (arrived, steps taken)."""
+    # Clipped again as the task clips its actions, so a replay through AgentView is exact.
     p = np.clip(gait.from_unit(np.asarray(action, float), self.low, self.high), self.low, self.high).tolist()
-    ctrl, physics = self.physics.data.ctrl, self.physics
-    for i in range(1, n + 1):
-      ctrl[0] = min(max(self.osc.step(p), self.ctrl_lo), self.ctrl_hi)
-      physics.step(self.n_sub)
-      self.steps += 1
-      d = self.distance()
-      if d >= self.goal:
-        return True, i
-      if not math.isfinite(d):
-        raise FloatingPointError(f'the simulation diverged under gait {p}')
-    return False, n
+    arrived, k = rollout.hold(self.physics, self.osc, p, n, self.start, self.goal)
+    self.steps += k
+    return arrived, k
 
 
 def search(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', candidates=CANDIDATES, rounds=ROUNDS,

@@ -18,6 +18,8 @@ import sys
 import tempfile
 import time
 
+from agent.run_dir import atomic_write
+
 # What a trial sends back by default, and what an input run directory carries to another trial.
 OUTPUTS = ('eval.json', 'progress.json', 'config.json', 'metrics.csv', 'episodes.csv', 'profile.json',
            'checkpoint.pt', 'checkpoint.best.pt', 'locomotion.png', 'gait_vs_limit.png', 'returns.png',
@@ -58,10 +60,7 @@ def pack(run_dir, names):
 def unpack(files, run_dir):
   os.makedirs(run_dir, exist_ok=True)
   for n, data in files.items():
-    tmp = os.path.join(run_dir, n + '.part')
-    with open(tmp, 'wb') as f:
-      f.write(data)
-    os.replace(tmp, os.path.join(run_dir, n))
+    atomic_write(os.path.join(run_dir, n), data)
 
 
 def execute(cmd, inputs, outputs, cwd=None, cpus=None):

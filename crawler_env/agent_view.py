@@ -57,7 +57,7 @@ class AgentView:
 
   def __init__(self, world, seed, train=False, sensor_noise=True, record=True, own=False, **task_kwargs):
     self.world = world
-    goal = check_goal(world.train_goal if train and world.train_goal else world.goal)
+    goal = crawler.check_goal(world.train_goal if train and world.train_goal else world.goal)
     scale = goal / crawler.GOAL_DISTANCE
     self.env = crawler.load(world.xml or None, sensor_noise=sensor_noise,
                             process_noise=world.process_noise if train else None,
@@ -190,17 +190,6 @@ class AgentViewEnv(gym.Env):
     if self.render_mode == 'rgb_array':
       return self.view.physics.render(360, 480, camera_id='track')
     return None
-
-
-def check_goal(goal):
-  """The goal distance as a float; ValueError unless it is a positive finite number."""
-  try:
-    g = float(goal)
-  except (TypeError, ValueError):
-    raise ValueError(f'goal must be a positive number of metres, got {goal!r}') from None
-  if not (np.isfinite(g) and g > 0):
-    raise ValueError(f'goal must be a positive finite number of metres, got {goal!r}')
-  return g
 
 
 def summary(trace, episode_return, success, gaits, oracle_s=None, limit_s=None):

@@ -35,6 +35,7 @@ GOAL_BONUS, FAILURE_PENALTY = 2.0, -1.0
 
 ACTION_MODES = ('gait', 'force')
 _SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+_INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 class CrawlerModelError(ValueError):
@@ -68,21 +69,24 @@ class Environment(control.Environment):
   checkpoint can continue an episode exactly where it stopped (the task's RNG is saved by the caller)."""
 
   def episode_state(self):
-    physics = self.physics
-    m, d = physics.model.ptr, physics.data.ptr
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    state = np.empty(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, d, state, spec)
-    return dict(physics=state, step_count=self._step_count, reset_next_step=self._reset_next_step,
-                task=self.task.episode_state())
+    return dict(physics=self.physics.integration_state(), step_count=self._step_count,
+                reset_next_step=self._reset_next_step, task=self.task.episode_state())
 
   def load_episode_state(self, state):
-    physics = self.physics
-    m, d = physics.model.ptr, physics.data.ptr
-    mujoco.mj_setState(m, d, np.asarray(state['physics'], dtype=np.float64), mujoco.mjtState.mjSTATE_INTEGRATION)
-    mujoco.mj_forward(m, d)   # sensors and derived quantities of the restored state
+    self.physics.set_integration_state(state['physics'], forward=True)
     self._step_count, self._reset_next_step = int(state['step_count']), bool(state['reset_next_step'])
-    self.task.load_episode_state(state['task'], physics)
+    self.task.load_episode_state(state['task'], self.physics)
+
+
+def check_goal(goal):
+  """The goal distance as a float; ValueError unless it is a positive finite number of metres."""
+  try:
+    g = float(goal)
+  except (TypeError, ValueError):
+    raise ValueError(f'goal must be a positive number of metres, got {goal!r}') from None
+  if not (math.isfinite(g) and g > 0):
+    raise ValueError(f'goal must be a positive finite number of metres, got {goal!r}')
+  return g
 
 
 def _require(condition, path, what):
@@ -263,6 +267,18 @@ class Physics(dm_mujoco.Physics):
       self._apply_ground_forces()
       mujoco.mj_forward(m, d)
 
+  def integration_state(self):
+    """Everything that determines the future of the simulation (mjSTATE_INTEGRATION) as one vector."""
+    state = np.empty(mujoco.mj_stateSize(self._m, _INTEGRATION))
+    mujoco.mj_getState(self._m, self._d, state, _INTEGRATION)
+    return state
+
+  def set_integration_state(self, state, forward=False):
+    """Restores `integration_state()`; forward also recomputes sensors and derived quantities."""
+    mujoco.mj_setState(self._m, self._d, np.asarray(state, dtype=np.float64), _INTEGRATION)
+    if forward:
+      mujoco.mj_forward(self._m, self._d)
+
   def _apply_ground_forces(self):
     b, f, v = self.body, self._d.xfrc_applied, self._d.qvel
     for i, j, a in zip(b.body_ids, b.dof_adr, b.friction_amplitude.tolist()):
@@ -332,9 +348,7 @@ class Crawler(base.Task):
     self.process_noise = float(process_noise)
     self.time_limit = float(time_limit)
     self.n_harmonics = n_harmonics
-    self.goal_distance = float(goal_distance)
-    if not (math.isfinite(self.goal_distance) and self.goal_distance > 0):
-      raise ValueError(f'goal_distance must be a positive finite number of metres, got {goal_distance!r}')
+    self.goal_distance = check_goal(goal_distance)
     self._max_steps = (math.inf if math.isinf(self.time_limit)
                        else int(round(self.time_limit / CONTROL_TIMESTEP)))
     self._spec = None

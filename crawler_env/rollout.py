@@ -34,24 +34,30 @@ def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL
     raise ValueError(f'gait params contain NaN or inf: {p.tolist()}')
   low, high = bounds if bounds is not None else physics.body.gait_bounds((p.size - 2) // 2)
   p = np.clip(p, low, high).tolist()
-  lo, hi = physics.body.ctrl_range
   dt = crawler.CONTROL_TIMESTEP
-  n_sub = int(round(dt / physics.model.opt.timestep))
-  steps = int(round(time_limit / dt))
   with physics.reset_context():
     pass
-  start = physics.center_of_mass()[0]
-  osc = gait.Gait(dt)
+  start = physics.center_of_mass().item(0)
+  arrived, steps = hold(physics, gait.Gait(dt), p, int(round(time_limit / dt)), start, goal)
+  d = float(physics.center_of_mass().item(0) - start)
+  return (steps * dt if arrived else None), d
+
+
+def hold(physics, oscillator, params, n, start, goal=crawler.GOAL_DISTANCE):
+  """Drives the actuator with `oscillator` under gait params (a list, already in the gait box) for up
+  to n control steps, stopping once the centre of mass is `goal` past `start`; (arrived, steps taken)."""
+  lo, hi = physics.body.ctrl_range
+  n_sub = int(round(crawler.CONTROL_TIMESTEP / physics.model.opt.timestep))
   ctrl = physics.data.ctrl
-  for i in range(1, steps + 1):
-    ctrl[0] = min(max(osc.step(p), lo), hi)
+  for i in range(1, n + 1):
+    ctrl[0] = min(max(oscillator.step(params), lo), hi)
     physics.step(n_sub)
     d = physics.center_of_mass().item(0) - start
     if d >= goal:
-      return i * dt, float(d)
+      return True, i
     if not math.isfinite(d):
-      raise FloatingPointError(f'the simulation diverged under gait {p}')
-  return None, float(physics.center_of_mass()[0] - start)
+      raise FloatingPointError(f'the simulation diverged under gait {params}')
+  return False, n
 
 
 def fail_score(time_s, distance, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL_DISTANCE):

@@ -10,7 +10,8 @@ import numpy as np
 from agent import forecast, plots, run_dir
 from crawler_env import gait
 from baselines import limit
-from crawler_env.agent_view import check_goal, oracle_ratio
+from crawler_env.agent_view import oracle_ratio
+from crawler_env.crawler import check_goal
 from pipeline.config import load_config
 from pipeline.episodes import load_weights, make_agent, make_view, run_seeded, seeded_torch
 from pipeline.references import schedule_limit_result, speed_oracle
