@@ -46,7 +46,8 @@ class GaitForces:
   actor's actions into the forces a force-fed world model expects (model_input = 'force').
 
   spec: the interface's gait: low/high bounds of the parameters, phase ('continuous' or 'absolute'),
-  control_dt and repeat (control steps per action).
+  control_dt, repeat (control steps per action) and actuators (a travelling wave: actuator j lags by
+  j dphi, the parameter before omega; 1 if absent).
   """
 
   def __init__(self, spec, device):
@@ -56,12 +57,18 @@ class GaitForces:
     self.dt, self.repeat = float(spec['control_dt']), int(spec['repeat'])
     self.k = torch.arange(self.repeat, dtype=torch.float32, device=device) * self.dt
     self.n = (len(spec['low']) - 2) // 2
+    self.actuators = int(spec.get('actuators', 1))
+    self.lag = torch.arange(self.actuators, dtype=torch.float32, device=device)
+    self.size = self.repeat * self.actuators   # forces per action, time-major as AgentView observes them
 
   def __call__(self, action, clock, phase):
-    """Forces (N, repeat) of actions (N, d) in [-1, 1] from gait clocks and phases (N, 1); the next ones."""
+    """Forces (N, repeat * actuators) of actions (N, d) in [-1, 1] from gait clocks and phases (N, 1);
+    the next clocks and phases."""
     p = self.low + (action.clamp(-1, 1) + 1) / 2 * (self.high - self.low)
     omega = p[:, -1:]
     phi = omega * (clock + self.k) if self.absolute else phase + omega * self.k
+    if self.actuators > 1:
+      phi = (phi[:, :, None] - p[:, -2, None, None] * self.lag).reshape(len(p), -1)
     u = p[:, :1].expand_as(phi)
     for j in range(1, self.n + 1):
       u = u + p[:, j:j + 1] * torch.sin(j * phi) + p[:, self.n + j:self.n + j + 1] * torch.cos(j * phi)
@@ -74,7 +81,7 @@ class Agent:
   gait_spec (the interface's gait, see GaitForces) is needed only when cfg.model_input == 'force'.
   """
 
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu', gait_spec=None):
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu', gait_spec=None, links=1):
     self.cfg = cfg
     self.device = torch.device(device)
     self.act_dim = act_dim
@@ -91,8 +98,8 @@ class Agent:
       if gait_spec is None:
         raise ValueError("model_input='force' needs the interface's gait_spec")
       self.gait = GaitForces(gait_spec, self.device)
-    model_in = self.gait.repeat if self.force_input else act_dim
-    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt).to(self.device)
+    model_in = self.gait.size if self.force_input else act_dim
+    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links).to(self.device)
     feat = self.wm.latent + cfg.deter
     self.ac = ActorCritic(cfg, feat, act_dim).to(self.device)
     self.model_opt = torch.optim.Adam(self.wm.parameters(), lr=cfg.model_lr, eps=1e-6)

@@ -49,9 +49,12 @@ def schedule_comparison(path, runs, names, goal=0.5):
   plt.close(fig)
 
 
-def observations(path, t, imu, tof):
+def observations(path, t, imu, tof, names=('base', 'head')):
+  """The readings of every mass (a column each, named from the tail)."""
   fig, (a, b) = plt.subplots(2, 1, figsize=(6, 4.2), sharex=True)
-  for i, (name, c) in enumerate((('base', 'tab:blue'), ('head', 'tab:orange'))):
+  colors = ['tab:blue', 'tab:orange', 'tab:green', 'tab:red', 'tab:purple', 'tab:brown']
+  for i, name in enumerate(names):
+    c = colors[i % len(colors)]
     a.plot(t, imu[:, i], color=c, lw=0.8, label=name)
     b.plot(t, tof[:, i], color=c, lw=0.8, label=name)
   a.set(ylabel='IMU (m/s$^2$)', title='onboard sensors (noisy)')

@@ -3,7 +3,8 @@
 Latent S = (s1, w1, s2, w2, z): a rigid block (s1, w1), an internal block (s2, w2) and free dims z.
 The prior's mean integrates positions by velocities, s <- s + w dt; learned networks give the velocity
 updates: F1(w1, w2) for the rigid motion (translation invariant), F2(s2, w1, w2, a, z) for the
-internal motion.
+internal motion. A body of N masses has N - 1 links and an internal block per link: S = (s1, w1,
+s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
 """
 
 import torch
@@ -13,15 +14,21 @@ from torch.distributions import kl_divergence
 
 from agent.nets import GaussianHead, gaussian, mlp, sg
 
-PHYS = 4  # (s1, w1, s2, w2)
+PHYS = 4  # (s1, w1, s2, w2) on the two-mass body
+
+
+def phys_size(links):
+  """Physical latent dims: the centre of mass and one (strain, rate) pair per link."""
+  return 2 + 2 * links
 
 
 class WorldModel(nn.Module):
 
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt):
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1):
     super().__init__()
-    self.cfg, self.dt, self.act_dim = cfg, dt, act_dim
-    self.latent = PHYS + cfg.free_latent
+    self.cfg, self.dt, self.act_dim, self.links = cfg, dt, act_dim, int(links)
+    self.phys = phys_size(self.links)
+    self.latent = self.phys + cfg.free_latent
     h, e = cfg.hidden, cfg.embed
     self.enc_imu = mlp(imu_dim, h, 2)
     self.enc_imu_head = GaussianHead(h, e, cfg.min_std)
@@ -30,8 +37,9 @@ class WorldModel(nn.Module):
     self.rnn_in = mlp(self.latent + act_dim, cfg.recurrent_in, 1)
     self.gru = nn.GRUCell(cfg.recurrent_in, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
-    self.f1 = mlp(2, h, 2, 1)
-    self.f2 = mlp(3 + act_dim + cfg.free_latent, h, 2, 1)
+    L = self.links
+    self.f1 = mlp(1 + L, h, 2, 1)
+    self.f2 = mlp(1 + 2 * L + act_dim + cfg.free_latent, h, 2, L)
     self.prior_net = mlp(cfg.deter, h, 2)
     self.prior_head = GaussianHead(h, self.latent, cfg.min_std)
     # Posterior ("state transition (obs)", 1 x 100).
@@ -78,13 +86,15 @@ class WorldModel(nn.Module):
 
   def prior(self, h, s_prev, action):
     """q(S_t | h_t) with the kinematic mean: positions advance by the previous velocities."""
-    s1, w1, s2, w2 = s_prev[..., :PHYS].unbind(-1)
-    free = s_prev[..., PHYS:]
-    dw1 = self.f1(torch.stack([w1, w2], -1))[..., 0]
-    dw2 = self.f2(torch.cat([torch.stack([s2, w1, w2], -1), action, free], -1))[..., 0]
+    L, P = self.links, self.phys
+    s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
+    s2, w2 = s_prev[..., 2:2 + L], s_prev[..., 2 + L:P]
+    free = s_prev[..., P:]
+    dw1 = self.f1(torch.cat([w1, w2], -1))
+    dw2 = self.f2(torch.cat([s2, w1, w2, action, free], -1))
     mean, std = self.prior_head(self.prior_net(h))
-    phys = torch.stack([s1 + w1 * self.dt, w1 + dw1 * self.dt, s2 + w2 * self.dt, w2 + dw2 * self.dt], -1)
-    mean = torch.cat([phys, mean[..., PHYS:]], -1)
+    phys = torch.cat([s1 + w1 * self.dt, w1 + dw1 * self.dt, s2 + w2 * self.dt, w2 + dw2 * self.dt], -1)
+    mean = torch.cat([phys, mean[..., P:]], -1)
     return mean, std
 
   def posterior(self, h, a_emb, z_emb):

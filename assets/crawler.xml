@@ -1,4 +1,5 @@
-<!-- Two-mass soft inchworm crawler (Gzenda & Chhabra, "Learning to Crawl").
+<!-- Two-mass soft inchworm crawler (Gzenda & Chhabra, "Learning to Crawl"), written by
+     `python -m crawler_env.bodies --segments 2`.
      Numbers from the paper: m1 = m2 = 0.2 kg, k = 50 N/m, b = 0.1 N s/m, B_u = 1, F_sigma = 1.
      Choices the paper leaves open (rest length, strain range, N_f, eps_f, timestep) are
      explained in docs/model.md. -->
@@ -12,7 +13,7 @@
   <include file="scene.xml"/>
 
   <custom>
-    <!-- F_sigma1 F_sigma2 (N), N_f, eps_f (m/s), IMU bias (m/s^2); gait box: amplitude bound (N), omega_max
+    <!-- F_sigma per mass (N), N_f, eps_f (m/s), IMU bias (m/s^2); gait box: amplitude bound (N), omega_max
          (rad/s). N_f and the gait box are calibrated by benchmarks/landscape.py --sweep (docs/model.md). -->
     <numeric name="friction_amplitude" data="1 1"/>
     <numeric name="friction_anisotropy" data="2"/>
@@ -30,13 +31,13 @@
   </default>
 
   <worldbody>
-    <!-- Base (tail) at x = 0, head 0.1 m ahead: the spring's rest length. -->
+    <!-- From the tail, at the links' rest lengths, the centre of mass at x = 0.05. Each rangefinder
+         but the head's sits on a mast above the segments ahead of it, so every ray reaches the wall. -->
     <body name="base" pos="0 0 0.02" childclass="segment">
       <joint name="base_x"/>
       <inertial pos="0 0 0" mass="0.2" diaginertia="1e-4 1e-4 1e-4"/>
       <geom name="base_geom" rgba=".15 .35 .8 1"/>
       <site name="base_imu" pos="0 0 0"/>
-      <!-- Raised above the head (top at z = 0.04) so the base's ray reaches the wall. -->
       <site name="base_tof" pos="0.02 0 0.06" zaxis="1 0 0"/>
       <geom name="base_mast" type="cylinder" size="0.003 0.02" pos="0.015 0 0.04" rgba=".15 .35 .8 1"/>
     </body>
@@ -50,13 +51,13 @@
   </worldbody>
 
   <tendon>
-    <!-- Length = x_head - x_base (the strain s2); rest at 0; range keeps a 3 cm gap. -->
+    <!-- Link j: length = x_j - x_(j-1) (its strain), rest at 0; the range keeps a 3 cm gap. -->
     <fixed name="body_spring" stiffness="50" damping="0.1" springlength="0"
            limited="true" range="-0.07 0.15">
       <joint joint="base_x" coef="-1"/>
       <joint joint="head_x" coef="1"/>
     </fixed>
-    <!-- Drawn only: shows the soft body stretching between the two segments. -->
+    <!-- Drawn only: the soft body stretching between the segments. -->
     <spatial name="body_visual" width="0.008" rgba=".3 .75 .35 1">
       <site site="base_imu"/>
       <site site="head_imu"/>
@@ -64,7 +65,7 @@
   </tendon>
 
   <actuator>
-    <!-- gear -B_u: +B_u u on the base, -B_u u on the head. -->
+    <!-- gear -B_u: +B_u u on the rear mass of the link, -B_u u on the front one. -->
     <motor name="drive" tendon="body_spring" gear="-1" ctrlrange="-5 5"/>
   </actuator>
 

@@ -39,7 +39,7 @@ class Sim:
     with physics.reset_context():
       pass
     self.start = physics.center_of_mass().item(0)
-    self.osc = gait.Gait(crawler.CONTROL_TIMESTEP, mode=gait_phase)
+    self.osc = gait.Gait(crawler.CONTROL_TIMESTEP, mode=gait_phase, n_act=physics.body.n_act)
     self.steps = 0
 
   def save(self):

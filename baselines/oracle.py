@@ -59,7 +59,7 @@ def search(xml=None, evals=600, seed=0, objective='time', restarts=3, popsize=12
     raise ValueError(f'objective must be one of {OBJECTIVES}, got {objective!r}')
   physics = rollout.physics_for(xml, **(numerics or {}))
   low, high = physics.body.gait_bounds()
-  names = gait.names((len(low) - 2) // 2)
+  names = gait.names(gait.n_harmonics_of(len(low)), physics.body.n_act)
   fixed = fixed or {}
   unknown = set(fixed) - set(names)
   if unknown:

@@ -57,7 +57,10 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
              oracle_s=best['time_to_goal_s'] if best else None, oracle_gait=best['gait_params_first'] if best else None)
   if with_limit:
     row['limit_s'] = limit.reference(xml, oracle_evals=oracle_evals, numerics=numerics or None)['time_to_goal_s']
-  if reference_gait is not None:
+  if reference_gait is not None and len(reference_gait) != len(bounds[0]):
+    row['zero_shot_s'] = row['zero_shot_ratio'] = None
+    row['zero_shot_na'] = True   # another number of actuators: the default gait does not apply
+  elif reference_gait is not None:
     ref, _ = rollout.time_to_goal(physics, reference_gait, bounds=bounds)
     row['zero_shot_s'] = ref
     row['zero_shot_ratio'] = (ref / row['oracle_s'] if ref is not None and row['oracle_s'] else None)
@@ -74,7 +77,7 @@ def _fmt(x, nd=2, none='none'):
 
 def table(rows, zero_shot=False):
   head = ['body', 'N_f', 'eps_f', 'amplitude', 'centre (s)', 'random reach', 'random median (s)',
-          'random p10 (s)', 'oracle (s)', 'oracle gait (A0 A1 A2 B1 B2 omega)']
+          'random p10 (s)', 'oracle (s)', 'oracle gait (A0 A1 A2 B1 B2 [dphi] omega)']
   with_limit = any('limit_s' in r for r in rows)
   if with_limit:
     head += ['schedule limit (s)', 'oracle / limit']
@@ -91,7 +94,10 @@ def table(rows, zero_shot=False):
       cells += [_fmt(lim), _fmt(o / lim if o and lim else None, none='–')]
     if zero_shot:
       ratio = r.get('zero_shot_ratio')
-      cells += [_fmt(r.get('zero_shot_s')), 'fails' if r.get('zero_shot_s') is None else _fmt(ratio)]
+      if r.get('zero_shot_na'):
+        cells += ['–', 'n/a (other actuators)']
+      else:
+        cells += [_fmt(r.get('zero_shot_s')), 'fails' if r.get('zero_shot_s') is None else _fmt(ratio)]
     lines.append('| ' + ' | '.join(cells) + ' |')
   return '\n'.join(lines)
 

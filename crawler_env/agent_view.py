@@ -35,17 +35,26 @@ class WorldConfig:
 
 @dataclasses.dataclass
 class Trace:
-  """One rollout, a row per control step (the reset state first)."""
+  """One rollout, a row per control step (the reset state first); masses from the tail (base) to the head."""
   t: np.ndarray     # s
-  x1: np.ndarray    # base displacement, m
-  x2: np.ndarray    # head displacement, m
+  x: np.ndarray     # (T, masses) displacements, m
   s1: np.ndarray    # centre of mass, m
-  imu: np.ndarray   # (N, 2) readings as observed (base, head)
-  tof: np.ndarray   # (N, 2)
-  u: np.ndarray     # actuator force, N
+  imu: np.ndarray   # (T, masses) readings as observed
+  tof: np.ndarray   # (T, masses)
+  u: np.ndarray     # (T, actuators) forces, N
 
   def __len__(self):
     return len(self.t)
+
+  @property
+  def x1(self):
+    """Base displacement, m."""
+    return self.x[:, 0]
+
+  @property
+  def x2(self):
+    """Head displacement, m."""
+    return self.x[:, -1]
 
 
 class AgentView:
@@ -68,12 +77,14 @@ class AgentView:
     self.K = int(world.action_repeat)
     self.dt = self.K * self.env.control_timestep()
     self.act_dim = spec.shape[0]
-    self.obs_dims = dict(imu=2 * self.K, tof=2 * self.K)
-    # What the agent knows of its own actuator: the K forces of the last step, the gait clock and phase.
-    self.own_dims = dict(u=self.K, clock=1, phase=1)
+    body = self.env.physics.body
+    self.n_masses, self.n_act, self.segment_names = body.n_masses, body.n_act, list(body.names)
+    self.obs_dims = dict(imu=self.n_masses * self.K, tof=self.n_masses * self.K)
+    # What the agent knows of its own actuators: the K forces of the last step, the gait clock and phase.
+    self.own_dims = dict(u=self.n_act * self.K, clock=1, phase=1)
     self.own = bool(own)
     self.gait_spec = dict(low=self.low.tolist(), high=self.high.tolist(), phase=world.gait_phase,
-                          control_dt=self.env.control_timestep(), repeat=self.K)
+                          control_dt=self.env.control_timestep(), repeat=self.K, actuators=self.n_act)
     self.rest_length = self.env.physics.body.rest_length
     self.record, self.render_every = record, 0
     self.frames, self._rows = [], []
@@ -90,16 +101,17 @@ class AgentView:
     if not self.record:
       return
     ph = self.env.physics
-    x1, x2 = ph.positions().tolist()
-    self._rows.append((ph.data.time, x1, x2, ph.center_of_mass().item(0), *ts.observation['imu'],
-                       *ts.observation['tof'], self.env.task.u))
+    self._rows.append((ph.data.time, *ph.positions().tolist(), ph.center_of_mass().item(0),
+                       *ts.observation['imu'], *ts.observation['tof'], *self.env.task.u))
     if self.render_every and len(self._rows) % self.render_every == 1 and len(self.frames) < 500:
       self.frames.append(ph.render(360, 480, camera_id='track'))
 
   def trace(self):
     """The recorded rollout as named fields."""
-    r = np.array(self._rows, dtype=float).reshape(-1, 9)
-    return Trace(t=r[:, 0], x1=r[:, 1], x2=r[:, 2], s1=r[:, 3], imu=r[:, 4:6], tof=r[:, 6:8], u=r[:, 8])
+    n, m = self.n_masses, self.n_act
+    r = np.array(self._rows, dtype=float).reshape(-1, 2 + 3 * n + m)
+    return Trace(t=r[:, 0], x=r[:, 1:1 + n], s1=r[:, 1 + n], imu=r[:, 2 + n:2 + 2 * n],
+                 tof=r[:, 2 + 2 * n:2 + 3 * n], u=r[:, 2 + 3 * n:])
 
   def _stack(self, readings, forces):
     readings = readings + [readings[-1]] * (self.K - len(readings))
@@ -108,7 +120,7 @@ class AgentView:
     if self.own:
       forces = forces + [forces[-1]] * (self.K - len(forces))
       g = self.env.task.oscillator
-      obs.update(u=np.array(forces), clock=np.array([g.t]), phase=np.array([g.phase]))
+      obs.update(u=np.array(forces).reshape(-1), clock=np.array([g.t]), phase=np.array([g.phase]))
     return obs
 
   def episode_state(self):
@@ -122,7 +134,7 @@ class AgentView:
     self.frames, self._rows = [], []
     ts = self.env.reset()
     self._record(ts)
-    return self._stack([ts] * self.K, [0.0] * self.K)
+    return self._stack([ts] * self.K, [[0.0] * self.n_act] * self.K)
 
   def step(self, action):
     a = np.asarray(action, dtype=float)

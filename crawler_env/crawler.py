@@ -15,10 +15,10 @@ from crawler_env import friction, gait
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 # Installed wheel: crawler_env/assets; source checkout: ../assets beside the package.
-_ASSETS = next(p for p in (os.path.join(_HERE, 'assets'), os.path.join(_HERE, '..', 'assets'))
-               if os.path.isfile(os.path.join(p, 'crawler.xml')))
-DEFAULT_XML = os.path.normpath(os.path.join(_ASSETS, 'crawler.xml'))
-VARIANTS_DIR = os.path.normpath(os.path.join(_ASSETS, 'variants'))
+ASSETS_DIR = os.path.normpath(next(p for p in (os.path.join(_HERE, 'assets'), os.path.join(_HERE, '..', 'assets'))
+                                   if os.path.isfile(os.path.join(p, 'crawler.xml'))))
+DEFAULT_XML = os.path.join(ASSETS_DIR, 'crawler.xml')
+VARIANTS_DIR = os.path.join(ASSETS_DIR, 'variants')
 
 CONTROL_TIMESTEP = 0.01   # s, the paper's control and sensor step
 DEFAULT_TIME_LIMIT = 200.0
@@ -36,6 +36,21 @@ GOAL_BONUS, FAILURE_PENALTY = 2.0, -1.0
 ACTION_MODES = ('gait', 'force')
 _SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 _INTEGRATION = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+def segment_names(n):
+  """Bodies of an n-mass crawler from the tail: base, seg1 .. seg{n-2}, head (crawler_env/bodies.py)."""
+  return ['base'] + [f'seg{j}' for j in range(1, n - 1)] + ['head']
+
+
+def link_names(n):
+  """Its tendons between neighbours, from the tail (the two-mass body's one link is `body_spring`)."""
+  return ['body_spring'] if n == 2 else [f'body_spring{j}' for j in range(1, n)]
+
+
+def motor_names(n):
+  """Its actuators, one per link in link order (`drive` on the two-mass body)."""
+  return ['drive'] if n == 2 else [f'drive{j}' for j in range(1, n)]
 
 
 class CrawlerModelError(ValueError):
@@ -109,55 +124,81 @@ def _numeric(model, name, size, path):
 
 
 class CrawlerBody:
-  """What the simulator needs from an MJCF, read and checked once per model."""
+  """What the simulator needs from an MJCF, read and checked once per model: N >= 2 masses on slide
+  joints (N = the model's degrees of freedom), N - 1 tendon links and motors, a sensor pair per mass."""
 
   def __init__(self, model, path):
     obj = mujoco.mjtObj
     self.path = path
-    self.body_ids = [_named_id(model, obj.mjOBJ_BODY, n, path, 'body') for n in ('base', 'head')]
-    joints = [_named_id(model, obj.mjOBJ_JOINT, n, path, 'slide joint') for n in ('base_x', 'head_x')]
-    for j, b, n in zip(joints, self.body_ids, ('base_x', 'head_x')):
-      _require(model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE, path, f'joint "{n}" must be type="slide"')
-      _require(model.jnt_bodyid[j] == b, path, f'joint "{n}" must belong to its body')
-      _require(np.allclose(model.jnt_axis[j], [1, 0, 0]), path, f'joint "{n}" must slide along x (axis="1 0 0")')
-      _require(model.body_parentid[b] == 0, path, f'body "{model.body(b).name}" must be a child of worldbody')
-    _require(model.nv == 2, path, f'needs exactly the 2 slide joints, has {model.nv} degrees of freedom')
+    n = int(model.nv)
+    if n < 2:   # name what the two-mass body lacks
+      for nm in segment_names(2):
+        _named_id(model, obj.mjOBJ_BODY, nm, path, 'body')
+    _require(n >= 2, path, f'needs at least 2 slide joints (base_x, head_x), has {n} degrees of freedom')
+    self.n_masses, self.n_links = n, n - 1
+    self.names = segment_names(n)
+    self.body_ids = [_named_id(model, obj.mjOBJ_BODY, nm, path, 'body') for nm in self.names]
+    joints = [_named_id(model, obj.mjOBJ_JOINT, f'{nm}_x', path, 'slide joint') for nm in self.names]
+    for j, b, nm in zip(joints, self.body_ids, self.names):
+      jn = f'{nm}_x'
+      _require(model.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE, path, f'joint "{jn}" must be type="slide"')
+      _require(model.jnt_bodyid[j] == b, path, f'joint "{jn}" must belong to its body')
+      _require(np.allclose(model.jnt_axis[j], [1, 0, 0]), path, f'joint "{jn}" must slide along x (axis="1 0 0")')
+      _require(model.body_parentid[b] == 0, path, f'body "{nm}" must be a child of worldbody')
     self.qpos_adr = [int(model.jnt_qposadr[j]) for j in joints]
     self.dof_adr = [int(model.jnt_dofadr[j]) for j in joints]
 
-    t = _named_id(model, obj.mjOBJ_TENDON, 'body_spring', path, 'fixed tendon')
-    _require(model.tendon_num[t] == 2, path, 'tendon "body_spring" must couple base_x and head_x')
-    adr = model.tendon_adr[t]
-    coef = {int(model.wrap_objid[adr + i]): float(model.wrap_prm[adr + i]) for i in range(2)}
-    _require(coef.get(joints[0]) == -1.0 and coef.get(joints[1]) == 1.0, path,
-             'tendon "body_spring" must have coef -1 on base_x and +1 on head_x (length = strain s2)')
-    self.stiffness = float(model.tendon_stiffness[t])
-    self.damping = float(model.tendon_damping[t])
-    _require(self.stiffness > 0, path, 'tendon "body_spring" needs stiffness > 0')
+    tendons, self.stiffnesses, self.dampings = [], [], []
+    for i, tn in enumerate(link_names(n)):
+      t = _named_id(model, obj.mjOBJ_TENDON, tn, path, 'fixed tendon')
+      rear, front = self.names[i], self.names[i + 1]
+      _require(model.tendon_num[t] == 2, path, f'tendon "{tn}" must couple {rear}_x and {front}_x')
+      adr = model.tendon_adr[t]
+      coef = {int(model.wrap_objid[adr + k]): float(model.wrap_prm[adr + k]) for k in range(2)}
+      _require(coef.get(joints[i]) == -1.0 and coef.get(joints[i + 1]) == 1.0, path,
+               f'tendon "{tn}" must have coef -1 on {rear}_x and +1 on {front}_x (length = its strain)')
+      _require(model.tendon_stiffness[t] > 0, path, f'tendon "{tn}" needs stiffness > 0')
+      tendons.append(t)
+      self.stiffnesses.append(float(model.tendon_stiffness[t]))
+      self.dampings.append(float(model.tendon_damping[t]))
+    # The two-mass body's single link, by the names the paper gives it.
+    self.stiffness, self.damping = self.stiffnesses[0], self.dampings[0]
 
-    a = _named_id(model, obj.mjOBJ_ACTUATOR, 'drive', path, 'actuator')
-    _require(model.nu == 1, path, f'needs exactly one actuator ("drive"), has {model.nu}')
-    _require(model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_TENDON and model.actuator_trnid[a, 0] == t,
-             path, 'actuator "drive" must act on tendon "body_spring"')
-    self.ctrl_range = (tuple(model.actuator_ctrlrange[a]) if model.actuator_ctrllimited[a]
-                       else (-np.inf, np.inf))
+    motors = motor_names(n)
+    _require(model.nu == n - 1, path, f'needs exactly {n - 1} actuator(s) ({", ".join(motors)}), has {model.nu}')
+    lo, hi = [], []
+    for mn, tn, t in zip(motors, link_names(n), tendons):
+      a = _named_id(model, obj.mjOBJ_ACTUATOR, mn, path, 'actuator')
+      _require(model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_TENDON and model.actuator_trnid[a, 0] == t,
+               path, f'actuator "{mn}" must act on tendon "{tn}"')
+      _require(a == len(lo), path, f'actuator "{mn}" must come in link order ({", ".join(motors)})')
+      r = model.actuator_ctrlrange[a] if model.actuator_ctrllimited[a] else (-np.inf, np.inf)
+      lo.append(float(r[0]))
+      hi.append(float(r[1]))
+    # One range for every motor keeps the clipping a pair of scalars.
+    _require(len(set(lo)) == 1 and len(set(hi)) == 1, path, 'all actuators need the same ctrlrange')
+    self.ctrl_range = (lo[0], hi[0])
     self.masses = np.array([model.body_mass[b] for b in self.body_ids])
-    # Distance of the head's origin ahead of the base's at rest (positions() are displacements from it).
-    self.rest_length = float(model.body_pos[self.body_ids[1], 0] - model.body_pos[self.body_ids[0], 0])
     self.mass_list = self.masses.tolist()
-    _require(np.all(self.masses > 0), path, 'bodies "base" and "head" need mass > 0')
+    _require(np.all(self.masses > 0), path, f'bodies {self.names} need mass > 0')
+    x0 = np.array([model.body_pos[b, 0] for b in self.body_ids])
+    # Distances between neighbours' origins at rest (positions() are displacements from them).
+    self.rest_lengths = np.diff(x0).tolist()
+    self.rest_length = float(x0[-1] - x0[0])   # head ahead of base
+    _require(all(r > 0 for r in self.rest_lengths), path, f'bodies {self.names} must stand in that order along +x')
 
     self.imu_adr, self.tof_adr = [], []
-    for kind, names, store in ((mujoco.mjtSensor.mjSENS_ACCELEROMETER, ('base_imu', 'head_imu'), self.imu_adr),
-                               (mujoco.mjtSensor.mjSENS_RANGEFINDER, ('base_tof', 'head_tof'), self.tof_adr)):
-      for n, b in zip(names, self.body_ids):
-        s = _named_id(model, obj.mjOBJ_SENSOR, n, path, f'{kind.name[7:].lower()} sensor')
-        _require(model.sensor_type[s] == kind, path, f'sensor "{n}" must be a {kind.name[7:].lower()}')
+    for kind, suffix, store in ((mujoco.mjtSensor.mjSENS_ACCELEROMETER, 'imu', self.imu_adr),
+                                (mujoco.mjtSensor.mjSENS_RANGEFINDER, 'tof', self.tof_adr)):
+      for nm, b in zip(self.names, self.body_ids):
+        sn = f'{nm}_{suffix}'
+        s = _named_id(model, obj.mjOBJ_SENSOR, sn, path, f'{kind.name[7:].lower()} sensor')
+        _require(model.sensor_type[s] == kind, path, f'sensor "{sn}" must be a {kind.name[7:].lower()}')
         _require(model.site_bodyid[model.sensor_objid[s]] == b, path,
-                 f'sensor "{n}" must sit on a site of body "{model.body(b).name}"')
+                 f'sensor "{sn}" must sit on a site of body "{nm}"')
         store.append(int(model.sensor_adr[s]))
 
-    self.friction_amplitude = _numeric(model, 'friction_amplitude', 2, path)
+    self.friction_amplitude = _numeric(model, 'friction_amplitude', n, path)
     self.anisotropy = float(_numeric(model, 'friction_anisotropy', 1, path)[0])
     self.smoothing = float(_numeric(model, 'friction_smoothing', 1, path)[0])
     self.imu_bias = float(_numeric(model, 'imu_bias', 1, path)[0])
@@ -177,10 +218,13 @@ class CrawlerBody:
     _require(abs(n_sub - round(n_sub)) < 1e-6, path,
              f'timestep {model.opt.timestep} must divide the {CONTROL_TIMESTEP} s control step')
 
+  @property
+  def n_act(self):
+    return self.n_links
 
   def gait_bounds(self, n_harmonics=gait.DEFAULT_HARMONICS):
-    """(low, high) of the gait parameters on this body."""
-    return gait.bounds(n_harmonics, self.gait_amplitude, self.gait_omega_max)
+    """(low, high) of the gait parameters on this body (with dphi where it has several actuators)."""
+    return gait.bounds(n_harmonics, self.gait_amplitude, self.gait_omega_max, self.n_act)
 
 
 class Physics(dm_mujoco.Physics):
@@ -220,7 +264,7 @@ class Physics(dm_mujoco.Physics):
     physics.body = body
     physics._bind()
     physics.forward()
-    bad = [n for n, r in zip(('base_tof', 'head_tof'), physics.tof_range()) if r < 0]
+    bad = [f'{n}_tof' for n, r in zip(body.names, physics.tof_range()) if r < 0]
     _require(not bad, path, f'rangefinder(s) {bad} hit nothing: put a wall geom ahead along +x')
     return physics
 
@@ -243,24 +287,30 @@ class Physics(dm_mujoco.Physics):
     """Substeps with ground friction refreshed before each, then sensors synced to the final state."""
     m, d, b = self._m, self._d, self.body
     f, v = d.xfrc_applied, d.qvel
-    (i1, i2), (j1, j2) = b.body_ids, b.dof_adr
-    a1, a2 = float(b.friction_amplitude[0]), float(b.friction_amplitude[1])
+    pairs = list(zip(b.body_ids, b.dof_adr, b.friction_amplitude.tolist()))
     sig, step = b.sigma_v, mujoco.mj_step
     if self._process_noise > 0:
       # Euler-Maruyama: a force held for dt with std q / sqrt(dt) gives velocity noise (q / m) dW.
       noise = self._noise_random.normal(0.0, self._process_noise / math.sqrt(m.opt.timestep),
-                                        size=(nstep, 2)).tolist()
+                                        size=(nstep, len(pairs))).tolist()
     else:
-      noise = ((0.0, 0.0),) * nstep
+      noise = ((0.0,) * len(pairs),) * nstep
     opt = m.opt
     with self.check_invalid_state():
       # Sensors are read once per control step: skip them (ray casts) inside the substeps.
       opt.disableflags |= _SENSOR_OFF
       try:
-        for n1, n2 in noise:
-          f[i1, 0] = a1 * sig(v.item(j1)) + n1
-          f[i2, 0] = a2 * sig(v.item(j2)) + n2
-          step(m, d)
+        if len(pairs) == 2:   # the paper's body, unrolled: a third of the substep's Python time
+          (i1, j1, a1), (i2, j2, a2) = pairs
+          for n1, n2 in noise:
+            f[i1, 0] = a1 * sig(v.item(j1)) + n1
+            f[i2, 0] = a2 * sig(v.item(j2)) + n2
+            step(m, d)
+        else:
+          for row in noise:
+            for (i, j, a), e in zip(pairs, row):
+              f[i, 0] = a * sig(v.item(j)) + e
+            step(m, d)
       finally:
         opt.disableflags &= ~_SENSOR_OFF
       # mj_step leaves sensordata one substep stale; mj_forward brings it to the new state.
@@ -289,49 +339,51 @@ class Physics(dm_mujoco.Physics):
       self._apply_ground_forces()
     super().after_reset()
 
-  # Physical quantities (true state; the agent never sees these).
+  # Physical quantities (true state; the agent never sees these), masses from the tail (base) to the head.
   def positions(self):
-    """(x1, x2): base and head displacement from the rest pose, m."""
-    q, (i, j) = self._d.qpos, self.body.qpos_adr
-    return np.array([q.item(i), q.item(j)])
+    """(x1 .. xN): each mass's displacement from the rest pose, m."""
+    q = self._d.qpos
+    return np.array([q.item(i) for i in self.body.qpos_adr])
 
   def velocities(self):
-    """(v1, v2), m/s."""
-    v, (i, j) = self._d.qvel, self.body.dof_adr
-    return np.array([v.item(i), v.item(j)])
+    """(v1 .. vN), m/s."""
+    v = self._d.qvel
+    return np.array([v.item(i) for i in self.body.dof_adr])
 
   def center_of_mass(self):
     """(s1, w1): centre-of-mass position and velocity."""
-    (m1, m2), (x1, x2), (v1, v2) = self.body.mass_list, self.positions(), self.velocities()
-    return np.array([(m1 * x1 + m2 * x2) / (m1 + m2), (m1 * v1 + m2 * v2) / (m1 + m2)])
+    m, q, v, b = self.body.mass_list, self._d.qpos, self._d.qvel, self.body
+    total = sum(m)
+    return np.array([sum(mi * q.item(i) for mi, i in zip(m, b.qpos_adr)) / total,
+                     sum(mi * v.item(i) for mi, i in zip(m, b.dof_adr)) / total])
 
   def strain(self):
-    """(s2, w2) = (x2 - x1, v2 - v1)."""
-    x, v = self.positions(), self.velocities()
-    return np.array([x[1] - x[0], v[1] - v[0]])
+    """The links' strains then their rates: (s, w) = (x_j+1 - x_j, v_j+1 - v_j) per link from the tail;
+    (s2, w2) on the two-mass body."""
+    return np.concatenate([np.diff(self.positions()), np.diff(self.velocities())])
 
   def body_x(self):
-    """World x of the base and head, m (for rendering and the TOF geometry)."""
+    """World x of each mass, m (for rendering and the TOF geometry)."""
     return self.data.xpos[self.body.body_ids, 0].copy()
 
   def acceleration(self):
-    """True accelerometer readings along the crawl axis (base, head), m/s^2."""
-    s, (i, j) = self._d.sensordata, self.body.imu_adr
-    return np.array([s.item(i), s.item(j)])
+    """True accelerometer readings along the crawl axis, one per mass, m/s^2."""
+    s = self._d.sensordata
+    return np.array([s.item(i) for i in self.body.imu_adr])
 
   def tof_range(self):
-    """True rangefinder distances to the wall (base, head), m."""
-    s, (i, j) = self._d.sensordata, self.body.tof_adr
-    return np.array([s.item(i), s.item(j)])
+    """True rangefinder distances to the wall, one per mass, m."""
+    s = self._d.sensordata
+    return np.array([s.item(i) for i in self.body.tof_adr])
 
   def ground_force(self):
-    """Friction forces F_sigma_i sigma(v_i) on (base, head), N."""
+    """Friction forces F_sigma_i sigma(v_i) on each mass, N."""
     b = self.body
     return b.friction_amplitude * friction.sigma(self.velocities(), b.anisotropy, b.smoothing)
 
 
 class Crawler(base.Task):
-  """Crawl 0.5 m forward; rewards r1 + r2 + r4 + r5 of the paper."""
+  """Crawl 0.5 m forward; rewards r1 + r2 + r4 + r5 of the paper (r2 and r4 summed over actuators and links)."""
 
   def __init__(self, action_mode='gait', sensor_noise=True, process_noise=0.0,
                time_limit=DEFAULT_TIME_LIMIT, n_harmonics=gait.DEFAULT_HARMONICS,
@@ -363,18 +415,20 @@ class Crawler(base.Task):
   def _make_action_spec(self, physics):
     if self.action_mode == 'force':
       lo, hi = physics.body.ctrl_range
-      return specs.BoundedArray((1,), np.float64, [lo], [hi], name='force')
+      n = physics.body.n_act
+      return specs.BoundedArray((n,), np.float64, [lo] * n, [hi] * n, name='force')
     low, high = physics.body.gait_bounds(self.n_harmonics)
     return specs.BoundedArray(low.shape, np.float64, low, high, name='gait')
 
   def initialize_episode(self, physics):
     physics.set_process_noise(self.process_noise, self.random)
-    self.oscillator = gait.Gait(CONTROL_TIMESTEP, mode=self.gait_phase)
+    n_act = physics.body.n_act
+    self.oscillator = gait.Gait(CONTROL_TIMESTEP, mode=self.gait_phase, n_act=n_act)
     self._s1_start = physics.center_of_mass()[0]
     self._s1_prev = self._s1_start
-    self._u_hist = [0.0, 0.0]          # u(t - dt), u(t - 2 dt)
+    self._u_hist = [[0.0] * n_act, [0.0] * n_act]   # u(t - dt), u(t - 2 dt)
     self._steps = 0
-    self.u = 0.0
+    self.u = [0.0] * n_act             # the actuators' forces, from the tail
     self.success = False
     self.reward_terms = dict(r1=0.0, r2=0.0, r4=0.0, r5=0.0)
     super().initialize_episode(physics)
@@ -396,9 +450,11 @@ class Crawler(base.Task):
   def load_episode_state(self, state, physics):
     for k in self._EPISODE_FIELDS:
       setattr(self, k, state[k.lstrip('_')])
-    self._u_hist = [float(x) for x in self._u_hist]
+    # Lists of forces (a checkpoint of the two-mass body written before N-mass bodies holds floats).
+    self.u = np.atleast_1d(np.asarray(self.u, dtype=float)).tolist()
+    self._u_hist = [np.atleast_1d(np.asarray(x, dtype=float)).tolist() for x in self._u_hist]
     self.reward_terms = {k: float(v) for k, v in self.reward_terms.items()}
-    self.oscillator = gait.Gait(CONTROL_TIMESTEP, mode=self.gait_phase)
+    self.oscillator = gait.Gait(CONTROL_TIMESTEP, mode=self.gait_phase, n_act=physics.body.n_act)
     self.oscillator.load_state_dict(state['oscillator'])
     if 'gait_params' in state:
       self.gait_params = np.array(state['gait_params'], dtype=float)
@@ -423,33 +479,35 @@ class Crawler(base.Task):
       self.gait_params = np.array(a)
       u = self.oscillator.step(a)
     else:
-      u = a[0]
+      u = a
     lo, hi = physics.body.ctrl_range
-    self.u = min(max(u, lo), hi)
-    physics.set_control([self.u])
+    self.u = [min(max(x, lo), hi) for x in u]
+    physics.set_control(self.u)
 
   def after_step(self, physics):
     self._steps += 1
     s1, w1 = physics.center_of_mass().tolist()
-    s2 = physics.strain().item(0)
+    strains = physics.strain()[:physics.body.n_links].tolist()
     u, (u1, u2) = self.u, self._u_hist
     self.success = s1 - self._s1_start >= self.goal_distance
     failed = not self.success and self._steps >= self._max_steps
+    # r2 summed over the actuators and r4 over the links (one term each on the two-mass body).
     self.reward_terms = dict(
         r1=locomotion_reward(s1, self._s1_prev, w1),
-        r2=effort_reward(u, u1, u2),
-        r4=self_intersection_reward(s2),
+        r2=sum(effort_reward(*x) for x in zip(u, u1, u2)),
+        r4=sum(self_intersection_reward(x) for x in strains),
         r5=GOAL_BONUS if self.success else (FAILURE_PENALTY if failed else 0.0))
     self._s1_prev = s1
     self._u_hist = [u, u1]
 
   def get_observation(self, physics):
-    """IMU and TOF on (base, head) only; noisy unless sensor_noise=False."""
+    """IMU and TOF on every mass (tail to head) only; noisy unless sensor_noise=False."""
     imu, tof = physics.acceleration(), physics.tof_range()
     if self.sensor_noise:
-      noise = self.random.normal(0.0, 1.0, 4)
-      imu += physics.body.imu_bias + IMU_NOISE_STD * noise[:2]
-      tof += TOF_NOISE_STD * noise[2:]
+      n = len(imu)
+      noise = self.random.normal(0.0, 1.0, 2 * n)
+      imu += physics.body.imu_bias + IMU_NOISE_STD * noise[:n]
+      tof += TOF_NOISE_STD * noise[n:]
     return collections.OrderedDict(imu=imu, tof=tof)
 
   def get_reward(self, physics):

@@ -13,7 +13,8 @@ OBS_KEYS = ('imu', 'tof')
 
 
 class CrawlerEnv(gym.Env):
-  """obs = (imu_base, imu_head, tof_base, tof_head); success terminates, 200 s truncates."""
+  """obs = (IMU of every mass, TOF of every mass), tail first; success terminates, 200 s truncates.
+  info: the true state (strain and strain_velocity per link; floats on the two-mass body)."""
 
   metadata = {'render_modes': ['rgb_array'], 'render_fps': 100}
 
@@ -29,7 +30,7 @@ class CrawlerEnv(gym.Env):
     spec = self._env.action_spec()
     self.action_space = spaces.Box(spec.minimum.astype(np.float32), spec.maximum.astype(np.float32),
                                    dtype=np.float32)
-    self.observation_space = spaces.Box(-np.inf, np.inf, (4,), dtype=np.float32)
+    self.observation_space = spaces.Box(-np.inf, np.inf, (2 * self.physics.body.n_masses,), dtype=np.float32)
     self._render_args = dict(width=width, height=height, camera_id=camera)
     self.metadata = dict(self.metadata, render_fps=int(round(1 / self._env.control_timestep())))
 
@@ -43,10 +44,13 @@ class CrawlerEnv(gym.Env):
   def _info(self):
     p, t = self.physics, self.task
     s1, w1 = p.center_of_mass()
-    s2, w2 = p.strain()
-    info = dict(com_position=s1, com_velocity=w1, strain=s2, strain_velocity=w2,
+    n = p.body.n_links
+    s, w = p.strain()[:n], p.strain()[n:]
+    if n == 1:
+      s, w = s.item(), w.item()
+    info = dict(com_position=s1, com_velocity=w1, strain=s, strain_velocity=w,
                 positions=p.positions(), velocities=p.velocities(), time=p.data.time,
-                u=t.u, is_success=t.success)
+                u=t.u[0] if n == 1 else list(t.u), is_success=t.success)
     info.update(t.reward_terms)
     return info
 

@@ -28,17 +28,20 @@ def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL
   params are clipped to `bounds` (default: the body's gait bounds), as the task clips actions.
   """
   p = np.asarray(params, dtype=float)
-  if p.ndim != 1 or p.size < 4 or p.size % 2:
-    raise ValueError(f'gait params must be (A0, A1..A_N, B1..B_N, omega), got shape {p.shape}')
+  n_act = physics.body.n_act
+  if p.ndim != 1 or p.size < 4 or p.size != gait.action_size(gait.n_harmonics_of(p.size), n_act):
+    dphi = ', dphi' if n_act > 1 else ''
+    raise ValueError(f'gait params must be (A0, A1..A_N, B1..B_N{dphi}, omega) on a body with {n_act} '
+                     f'actuator(s), got shape {p.shape}')
   if not np.all(np.isfinite(p)):
     raise ValueError(f'gait params contain NaN or inf: {p.tolist()}')
-  low, high = bounds if bounds is not None else physics.body.gait_bounds((p.size - 2) // 2)
+  low, high = bounds if bounds is not None else physics.body.gait_bounds(gait.n_harmonics_of(p.size))
   p = np.clip(p, low, high).tolist()
   dt = crawler.CONTROL_TIMESTEP
   with physics.reset_context():
     pass
   start = physics.center_of_mass().item(0)
-  arrived, steps = hold(physics, gait.Gait(dt), p, int(round(time_limit / dt)), start, goal)
+  arrived, steps = hold(physics, gait.Gait(dt, n_act=n_act), p, int(round(time_limit / dt)), start, goal)
   d = float(physics.center_of_mass().item(0) - start)
   return (steps * dt if arrived else None), d
 
@@ -50,7 +53,8 @@ def hold(physics, oscillator, params, n, start, goal=crawler.GOAL_DISTANCE):
   n_sub = int(round(crawler.CONTROL_TIMESTEP / physics.model.opt.timestep))
   ctrl = physics.data.ctrl
   for i in range(1, n + 1):
-    ctrl[0] = min(max(oscillator.step(params), lo), hi)
+    for j, u in enumerate(oscillator.step(params)):
+      ctrl[j] = min(max(u, lo), hi)
     physics.step(n_sub)
     d = physics.center_of_mass().item(0) - start
     if d >= goal:

@@ -39,7 +39,7 @@ def write_mp4(path, frames, fps=50):
 
 def gait_video(path, params, xml_file=None, seconds=3.0, fps=50, **render_kw):
   """Writes an mp4 of a fixed gait on a clean-sensor env; returns the rollout states."""
-  env = crawler_env.load(xml_file, sensor_noise=False, n_harmonics=(len(params) - 2) // 2)
+  env = crawler_env.load(xml_file, sensor_noise=False, n_harmonics=gait.n_harmonics_of(len(params)))
   params = np.asarray(params, dtype=float)
   frames, states = rollout_frames(env, lambda obs: params, seconds, fps=fps, **render_kw)
   write_mp4(path, frames, fps)
@@ -49,14 +49,14 @@ def gait_video(path, params, xml_file=None, seconds=3.0, fps=50, **render_kw):
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--gait', type=float, nargs='+', default=[0.16, 0.6, 0.56, -0.6, -0.58, 19.5],
-                 help=f'gait parameters {" ".join(gait.names())}')
+                 help=f'gait parameters {" ".join(gait.names())} (dphi before omega on an N > 2 body)')
   p.add_argument('--xml', default=None, help='crawler MJCF (default: the shipped body)')
   p.add_argument('--out', default='gait.mp4')
   p.add_argument('--seconds', type=float, default=3.0)
   p.add_argument('--fps', type=int, default=50)
   a = p.parse_args(argv)
-  if len(a.gait) < 4 or len(a.gait) % 2:
-    p.error('--gait needs A0, N sines, N cosines and omega (an even count >= 4)')
+  if len(a.gait) < 4:
+    p.error('--gait needs A0, N sines, N cosines, [dphi on a body with several actuators,] omega')
   states = gait_video(a.out, a.gait, a.xml, a.seconds, a.fps)
   print(f'wrote {a.out}: {len(states) * 0.01:.2f} s, centre of mass moved {states[-1, 3]:.3f} m')
 

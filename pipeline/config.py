@@ -54,6 +54,9 @@ PRESETS = {
     # The cpu preset of commit d369e6c (60 iterations, training episodes end at the goal): the
     # baseline of `benchmarks/learning.py --wall`.
     'cpu60': _CPU,
+    # cpu with half-width networks and half the imagination starts: ~1.8x the gradient steps per second
+    # (benchmarks/learning.py --wall measures whether the gait comes as good, sooner).
+    'fast': dict(_CPU, iterations=120, train_goal=1.5, deter=128, ac_hidden=128, imag_starts=64),
     # The paper as written (docs/agent.md, "The literal preset"): one reading per 0.01 s step, H = 15 such
     # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
     # paper's KL direction; the paper's sizes and schedule.

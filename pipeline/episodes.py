@@ -25,7 +25,7 @@ def make_view(cfg, seed, **kwargs):
 
 def make_agent(cfg, view):
   return Agent(cfg.learner, imu_dim=view.obs_dims['imu'], tof_dim=view.obs_dims['tof'], act_dim=view.act_dim,
-               dt=view.dt, device=cfg.run.device, gait_spec=view.gait_spec)
+               dt=view.dt, device=cfg.run.device, gait_spec=view.gait_spec, links=view.n_act)
 
 
 def load_weights(agent, logdir, which='last'):

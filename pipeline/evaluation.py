@@ -108,18 +108,18 @@ def _figures(agent, cfg, view, seed, n_seeds, others, trace, steps, limit_result
   ref, runs, names = None, [], []
   dt = view.dt
   gaits = [view.gait(st['prev_action']) for st in steps[1:]]
-  runs.append((trace.t, trace.s1, trace.u, np.arange(len(gaits)) * dt, gaits))
+  runs.append((trace.t, trace.s1, trace.u[:, 0], np.arange(len(gaits)) * dt, gaits))
   names.append(f'agent (median of {n_seeds} seeds)')
   if limit_result and limit_result['time_to_goal_s'] is not None:
     lt, lg, _, _ = limit.replay(limit_result, cfg.world)
     ref = (lt.t, lt.s1, f"schedule limit {limit_result['time_to_goal_s']:.2f} s")
-    runs.append((lt.t, lt.s1, lt.u, np.arange(len(lg)) * dt, lg))
+    runs.append((lt.t, lt.s1, lt.u[:, 0], np.arange(len(lg)) * dt, lg))
     names.append('schedule limit')
   plots.locomotion(os.path.join(out_dir, 'locomotion.png'), trace.t, trace.x1, trace.x2 + view.rest_length, trace.s1,
                    goal=cfg.world.goal, title=f'learned gait: median of {n_seeds} seeds', others=others,
                    reference=ref)
   plots.schedule_comparison(os.path.join(out_dir, 'gait_vs_limit.png'), runs, names, goal=cfg.world.goal)
-  plots.observations(os.path.join(out_dir, 'observations.png'), trace.t, trace.imu, trace.tof)
+  plots.observations(os.path.join(out_dir, 'observations.png'), trace.t, trace.imu, trace.tof, view.segment_names)
   plots.returns(os.path.join(out_dir, 'returns.png'), [run_dir.episode_returns(r) for r in run_list],
                 evals=[run_dir.eval_times(r) for r in run_list], oracle_s=oracle_s, limit_s=limit_s,
                 time_limit=cfg.world.time_limit)
@@ -138,10 +138,11 @@ def _forecast_figure(agent, cfg, view, seed, out_dir):
   K = view.K
   sensors = np.concatenate([ft.imu, ft.tof], 1)
   actual = sensors[1:1 + K * (len(fsteps) - 1)]
-  pred = np.concatenate([np.concatenate([p['imu'].reshape(K, 2), p['tof'].reshape(K, 2)], 1)
+  n = view.n_masses
+  pred = np.concatenate([np.concatenate([p['imu'].reshape(K, n), p['tof'].reshape(K, n)], 1)
                          for p in preds[1:]])[:len(actual)]
   tt = ft.t[1:1 + len(actual)]
   com_agent = ft.s1[forecast.step_rows(len(fsteps), K, len(ft))]
   plots.forecast(os.path.join(out_dir, 'forecast.png'), tt, actual, pred, np.repeat(s1, K)[:len(tt)],
                  np.repeat(com_agent, K)[:len(tt)], t0=n_filter * view.dt, horizon_t=cfg.learner.horizon * view.dt,
-                 names=['IMU base', 'IMU head', 'TOF base', 'TOF head'])
+                 names=[f'{k} {m}' for k in ('IMU', 'TOF') for m in view.segment_names])

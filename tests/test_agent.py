@@ -99,19 +99,29 @@ def test_return_normaliser_percentiles_and_ema():
   assert small.divisor() == 1.0                    # max(1, S)
 
 
-def test_prior_positions_integrate_velocities_exactly():
+@pytest.mark.parametrize('links', [1, 2, 3])
+def test_prior_positions_integrate_velocities_exactly(links):
   cfg = small_cfg()
-  wm = WorldModel(cfg, IMU, TOF, ACT, DT)
-  s_prev = torch.randn(7, 4 + cfg.free_latent)
+  wm = WorldModel(cfg, IMU, TOF, ACT, DT, links=links)
+  P = 2 + 2 * links   # (s1, w1, s_2..s_N, w_2..w_N)
+  assert wm.latent == P + cfg.free_latent
+  s_prev = torch.randn(7, P + cfg.free_latent)
   h = torch.randn(7, cfg.deter)
-  mean, std = wm.prior(h, s_prev, torch.rand(7, ACT))
+  a = torch.rand(7, ACT)
+  mean, std = wm.prior(h, s_prev, a)
   torch.testing.assert_close(mean[:, 0], s_prev[:, 0] + DT * s_prev[:, 1])
-  torch.testing.assert_close(mean[:, 2], s_prev[:, 2] + DT * s_prev[:, 3])
+  for j in range(links):   # each link's strain advances by its own rate
+    torch.testing.assert_close(mean[:, 2 + j], s_prev[:, 2 + j] + DT * s_prev[:, 2 + links + j])
   # F1 sees only velocities: shifting the positions leaves the rigid velocity update unchanged.
   shifted = s_prev.clone()
   shifted[:, 0] += 5.0
-  m2, _ = wm.prior(h, shifted, torch.rand(7, ACT))
+  m2, _ = wm.prior(h, shifted, a)
   torch.testing.assert_close(m2[:, 1], mean[:, 1])
+  # The free dims' mean comes from h alone.
+  other = s_prev.clone()
+  other[:, :P] += 1.0
+  m3, _ = wm.prior(h, other, a)
+  torch.testing.assert_close(m3[:, P:], mean[:, P:])
   assert (std > 0).all()
 
 
@@ -191,16 +201,19 @@ def test_fused_step_gives_the_plain_steps_losses():
 
 
 @pytest.mark.parametrize('phase', ['continuous', 'absolute'])
-@pytest.mark.parametrize('repeat', [1, 10])
-def test_torch_gait_gives_the_worlds_forces(phase, repeat):
+@pytest.mark.parametrize('repeat,body', [(1, None), (10, None), (10, 'crawler4')])
+def test_torch_gait_gives_the_worlds_forces(phase, repeat, body):
+  import crawler_env
   from agent.agent import GaitForces
   from crawler_env.agent_view import AgentView, WorldConfig
-  view = AgentView(WorldConfig(action_repeat=repeat, gait_phase=phase), seed=0, sensor_noise=False, own=True)
+  xml = crawler_env.variants()[body] if body else ''
+  view = AgentView(WorldConfig(xml=xml, action_repeat=repeat, gait_phase=phase), seed=0, sensor_noise=False, own=True)
   g = GaitForces(view.gait_spec, 'cpu')
+  assert g.size == repeat * view.n_act
   obs, rng = view.reset(), np.random.default_rng(1)
   clock, ph = torch.zeros(1, 1), torch.zeros(1, 1)
   for _ in range(15):
-    a = rng.uniform(-1, 1, 6)
+    a = rng.uniform(-1, 1, view.act_dim)
     u, clock, ph = g(torch.tensor(a, dtype=torch.float32)[None], clock, ph)
     obs, _, _, _ = view.step(a)
     np.testing.assert_allclose(u[0].numpy(), obs['u'], atol=1e-4)

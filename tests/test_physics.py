@@ -11,17 +11,21 @@ from crawler_env import friction
 
 def ode_params(physics):
   b = physics.body
-  return dict(m=b.masses, k=b.stiffness, c=b.damping, F=b.friction_amplitude,
+  return dict(m=b.masses, k=np.array(b.stiffnesses), c=np.array(b.dampings), F=b.friction_amplitude,
               N=b.anisotropy, eps=b.smoothing)
 
 
 def ode_rhs(state, u, p):
-  """Paper eq. (2): d/dt (x1, x2, m1 v1, m2 v2), with F_u = (+u, -u)."""
-  x1, x2, v1, v2 = state
-  sig = friction.sigma(np.array([v1, v2]), p['N'], p['eps'])
-  f1 = -p['k'] * (x1 - x2) - p['c'] * (v1 - v2) + p['F'][0] * sig[0] + u
-  f2 = p['k'] * (x1 - x2) + p['c'] * (v1 - v2) + p['F'][1] * sig[1] - u
-  return np.array([v1, v2, f1 / p['m'][0], f2 / p['m'][1]])
+  """Paper eq. (2) for N masses in a row: d/dt (x_1..x_N, v_1..v_N); link j (k_j, c_j) joins masses j
+  and j+1 and its actuator adds +u_j to mass j and -u_j to mass j+1 (N = 2: F_u = (+u, -u))."""
+  n = len(p['m'])
+  x, v = state[:n], state[n:]
+  u = np.broadcast_to(np.asarray(u, float), (n - 1,))
+  link = p['k'] * np.diff(x) + p['c'] * np.diff(v) + u   # tension of each link, pulling its ends together
+  f = p['F'] * friction.sigma(v, p['N'], p['eps'])
+  f[:-1] += link
+  f[1:] -= link
+  return np.concatenate([v, f / p['m']])
 
 
 def rk4(state, u, p, h, n):
@@ -34,18 +38,28 @@ def rk4(state, u, p, h, n):
   return state
 
 
-def test_dynamics_match_independent_ode_over_10s():
-  env = crawler_env.load(action_mode='force', sensor_noise=False)
+def forcing(i, n_act):
+  """u_j = 0.6 sin(2 pi 1.5 t - j) at control step i: crawls, and stays inside every link's range."""
+  return [0.6 * math.sin(2 * math.pi * 1.5 * i * 0.01 - j) for j in range(n_act)]
+
+
+@pytest.mark.parametrize('xml', [None, 'crawler3', 'crawler4'])
+def test_dynamics_match_independent_ode_over_10s(xml):
+  env = crawler_env.load(xml and crawler_env.variants()[xml], action_mode='force', sensor_noise=False)
   env.reset()
-  p = ode_params(env.physics)
-  state = np.zeros(4)
-  worst = 0.0
-  for i in range(1000):   # 10 s of u = 0.6 sin(2 pi 1.5 t), held per control step
-    u = 0.6 * math.sin(2 * math.pi * 1.5 * i * 0.01)
-    env.step([u])
+  ph = env.physics
+  p, n = ode_params(ph), ph.body.n_masses
+  state = np.zeros(2 * n)
+  worst, strains = 0.0, []
+  for i in range(1000):   # 10 s, held per control step
+    u = forcing(i, n - 1)
+    env.step(u)
     state = rk4(state, u, p, 1e-4, 100)
-    worst = max(worst, np.abs(env.physics.positions() - state[:2]).max())
-  assert env.physics.center_of_mass()[0] > 0.05   # it did crawl, so friction was exercised
+    worst = max(worst, np.abs(ph.positions() - state[:n]).max())
+    strains.append(ph.strain()[:n - 1])
+  lo = -np.array(ph.body.rest_lengths) + 0.03   # the tendons' range (the ODE has no limit)
+  assert np.min(np.array(strains) - lo) > 0.01 and np.max(strains) < 0.1
+  assert ph.center_of_mass()[0] > 0.05   # it did crawl, so friction was exercised
   assert worst < 1e-3
 
 
@@ -87,7 +101,7 @@ def test_rigid_internal_decomposition():
   assert (m[0] * a[0] + m[1] * a[1]) == pytest.approx(F[0] * sig1 + F[1] * sig2, rel=1e-9)
   # Internal motion, derived from eq. (2): dw2/dt = -k mu s2 - b mu w2 + F2 S2/m2 - F1 S1/m1 - mu u.
   mu = 1 / m[0] + 1 / m[1]
-  k, c, u = ph.body.stiffness, ph.body.damping, env.task.u
+  k, c, u = ph.body.stiffness, ph.body.damping, env.task.u[0]
   expected = -k * mu * s2 - c * mu * w2 + F[1] * sig2 / m[1] - F[0] * sig1 / m[0] - mu * u
   assert a[1] - a[0] == pytest.approx(expected, rel=1e-9)
 

@@ -113,7 +113,7 @@ def test_gait_phase_is_continuous_when_omega_changes():
   for i in range(400):
     params[-1] = 5.0 if i < 230 else 30.0
     assert g.phase == pytest.approx(math.fmod(phase, 2 * math.pi))
-    us.append(g.step(params))
+    us.append(g.step(params)[0])
     phase += params[-1] * 0.01
   # Max slope of u is sum_k k omega (|A_k| + |B_k|): no jump larger than one step of it.
   bound = 30.0 * 0.01 * (0.7 + 0.4 + 2 * (0.3 + 0.1))
@@ -139,7 +139,7 @@ def test_action_bounds_clipping_and_errors():
   env.reset()
   env.step([5.0, 0, 0, 0, 0, 100.0])
   np.testing.assert_array_equal(env.task.gait_params, [0.6, 0, 0, 0, 0, 40.0])
-  assert env.task.u == 0.6
+  assert env.task.u == [0.6]
   with pytest.raises(ValueError, match='NaN or inf'):
     env.step([np.nan, 0, 0, 0, 0, 1])
   with pytest.raises(ValueError, match='shape'):
@@ -149,7 +149,7 @@ def test_action_bounds_clipping_and_errors():
   np.testing.assert_array_equal(force.action_spec().maximum, [5.0])
   force.reset()
   force.step([9.0])
-  assert force.task.u == 5.0
+  assert force.task.u == [5.0]
   with pytest.raises(ValueError, match='NaN or inf'):
     force.step([np.inf])
   with pytest.raises(ValueError, match='action_mode'):
@@ -172,7 +172,7 @@ def test_absolute_gait_phase_is_the_papers_sin_k_omega_t():
     p = a if n < 25 else b
     cont.step(p)
     absl.step(p)
-    us.append((cont.task.u, absl.task.u))
+    us.append((cont.task.u[0], absl.task.u[0]))
   us = np.array(us)
   np.testing.assert_allclose(us[:25, 0], us[:25, 1], atol=1e-12)   # constant omega: the same forces
   t = 30 * 0.01
@@ -181,3 +181,42 @@ def test_absolute_gait_phase_is_the_papers_sin_k_omega_t():
   assert us[30, 0] == pytest.approx(gait.force(b, phi), abs=1e-9)      # continuous: phase carried on
   with pytest.raises(ValueError, match='gait_phase'):
     crawler_env.load(gait_phase='relative')
+
+
+CRAWLER3 = crawler_env.variants()['crawler3']
+
+
+def test_travelling_wave_lags_each_actuator_by_dphi():
+  a = [0.1, 0.5, -0.2, 0.3, 0.4, 1.1, 7.0]   # (A0, A1, A2, B1, B2, dphi, omega)
+  g = gait.Gait(0.01, phase=0.4, n_act=3)
+  u = g.step(a)
+  assert u == pytest.approx([gait.force(a, 0.4 - j * 1.1) for j in range(3)])
+  assert gait.force(a, 0.4) == gait.force(a[:5] + a[6:], 0.4)   # dphi is not a harmonic
+  assert g.phase == pytest.approx(0.4 + 7.0 * 0.01)
+  low, high = gait.bounds(2, 0.6, 40.0, n_act=2)
+  np.testing.assert_allclose(low, [-0.6, 0, -0.6, -0.6, -0.6, 0, 0])
+  np.testing.assert_allclose(high, [0.6, 0.6, 0.6, 0.6, 0.6, 2 * math.pi, 40])
+  assert gait.names(2, n_act=2)[-2:] == ['dphi', 'omega'] and gait.action_size(2, 1) == 6
+
+
+def test_three_mass_task_sizes_rewards_and_forces():
+  env = crawler_env.load(CRAWLER3, sensor_noise=False)
+  assert env.action_spec().shape == (7,)
+  obs = env.reset().observation
+  assert obs['imu'].shape == (3,) and obs['tof'].shape == (3,)
+  force = crawler_env.load(CRAWLER3, action_mode='force', sensor_noise=False)
+  assert force.action_spec().shape == (2,)
+  force.reset()
+  s1_prev, hist, on = force.physics.center_of_mass()[0], [np.zeros(2), np.zeros(2)], np.zeros(2)
+  for i in range(60):
+    u = np.array([1.5 * math.sin(0.2 * i), -1.0 * math.cos(0.3 * i)])
+    ts = force.step(u)
+    ph = force.physics
+    np.testing.assert_allclose(ph.data.qfrc_actuator, [u[0], u[1] - u[0], -u[1]], atol=1e-12)
+    s1, w1 = ph.center_of_mass()
+    s = ph.strain()[:2]
+    effort = sum(-0.01 * x * x - 0.01 * (x - a) ** 2 - 0.01 * (x - b) ** 2 for x, a, b in zip(u, *hist))
+    contact = sum(-0.01 * abs(x) for x in s if x < 0.01)
+    assert ts.reward == pytest.approx(0.25 * (s1 - s1_prev) + 0.5 * max(0, w1) + effort + contact, abs=1e-12)
+    s1_prev, hist, on = s1, [u, hist[0]], on + (s < 0.01)
+  assert np.all((0 < on) & (on < 60))   # each link's r4 term was on for some steps and off for others
