@@ -145,7 +145,7 @@ class Agent:
     elif mode == 'mode' and self.cfg.act == 'plan':
       action, out['plan'] = self.planner(state, None if is_first else carry.get('plan'))
     elif mode == 'mode':
-      action = self.ac.actor.mode(feat)
+      action = self.ac.acting_actor.mode(feat)
     else:
       action = self.ac.actor.sample(feat)[0]
     out['action'] = action

@@ -88,7 +88,8 @@ class Critic(nn.Module):
 
 
 class ActorCritic(nn.Module):
-  """Actor, critic, slow target critic and the return normaliser (updated by the caller)."""
+  """Actor, critic, slow target critic, optionally a slow actor for acting, and the return normaliser
+  (updated by the caller)."""
 
   METRICS = ('actor_loss', 'critic_loss', 'ret_005', 'ret_050', 'ret_095', 'ret_scale', 'adv_std', 'adv_mean',
              'ent', 'action_std', 'imag_reward', 'imag_cont', 'value')
@@ -99,12 +100,22 @@ class ActorCritic(nn.Module):
     self.actor = Actor(feat, act_dim, cfg.ac_hidden)
     self.critic = Critic(feat, cfg.ac_hidden)
     self.target = copy.deepcopy(self.critic).requires_grad_(False)
+    if cfg.actor_ema > 0:   # only then, so checkpoints without it load unchanged
+      self.actor_avg = copy.deepcopy(self.actor).requires_grad_(False)
     self.norm = ReturnNormalizer(cfg.return_norm_decay)
+
+  @property
+  def acting_actor(self):
+    """The actor deterministic acting uses: its Polyak average where cfg.actor_ema > 0."""
+    return self.actor_avg if self.cfg.actor_ema > 0 else self.actor
 
   def update_target(self):
     with torch.no_grad():
       for p, t in zip(self.critic.parameters(), self.target.parameters()):
         t.lerp_(p, self.cfg.critic_ema)
+      if self.cfg.actor_ema > 0:
+        for p, t in zip(self.actor.parameters(), self.actor_avg.parameters()):
+          t.lerp_(p, self.cfg.actor_ema)
 
 
 def imagined_returns(target, traj, gamma, lam):

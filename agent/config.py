@@ -39,6 +39,7 @@ class LearnerConfig:
   entropy: float = 1e-4
   return_norm_decay: float = 0.99
   critic_ema: float = 0.02      # slow target critic for the lambda-return bootstrap
+  actor_ema: float = 0.0        # > 0: deterministic acting uses a Polyak average of the actor (rate per step)
   imag_starts: int = 512        # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0
   ac_warmup: int = 0            # gradient steps of world model alone before the actor-critic starts
@@ -63,6 +64,7 @@ class RunConfig:
   prefill: int = 500            # agent steps of random gaits before training starts
   eval_every: int = 10           # iterations
   eval_episodes: int = 5         # sensor-noise seeds per evaluation during training (the median counts)
+  eval_time_limit: float = 0.0   # s (at the 0.5 m goal); > 0 ends evaluations during training there, as fails
   final_episodes: int = 20       # seeds of the final evaluation
   final: str = 'best'            # checkpoint the final evaluation uses: 'best' (evaluation) or 'last'
   checkpoint_every: int = 10     # iterations

@@ -15,6 +15,7 @@ not assert.
 """
 
 import argparse
+import hashlib
 import json
 import os
 import shutil
@@ -92,11 +93,18 @@ def plan(a):
 
 
 def trial_key(trial):
-  """What makes a record reusable: the trial's command (preset, budget, seed, body path) and the
-  compiled body it ran on."""
+  """What makes a record reusable: the trial's command (preset, budget, seed, body path), the compiled
+  body it ran on and, for a training trial, the config its preset and overrides resolve to (so a
+  preset whose values change is not reused under its old name)."""
   xml = trial.cmd[trial.cmd.index('--xml') + 1]
   xml = xml if os.path.isabs(xml) else os.path.join(ROOT, xml)
-  return dict(cmd=' '.join(trial.cmd[1:]), body_hash=cache.model_hash(rollout.physics_for(xml)))
+  key = dict(cmd=' '.join(trial.cmd[1:]), body_hash=cache.model_hash(rollout.physics_for(xml)))
+  if '--preset' in trial.cmd:
+    preset = trial.cmd[trial.cmd.index('--preset') + 1]
+    overrides = [c for c in trial.cmd if '=' in c and not c.startswith('-') and '{' not in c]
+    text = json.dumps(make_config(preset, overrides).to_dict(), sort_keys=True)
+    key['config_hash'] = hashlib.sha256(text.encode()).hexdigest()[:16]
+  return key
 
 
 def record_path(records, name):

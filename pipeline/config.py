@@ -49,14 +49,12 @@ _CPU = dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60, gra
 PRESETS = {
     'paper': {},
     # Sized for a 2-core CPU (docs/results.md): training episodes that go on to 1.5 m, so that the gait
-    # keeps its speed past the 0.5 m goal, and twice cpu60's schedule for their fewer starts (docs/agent.md).
-    'cpu': dict(_CPU, iterations=120, train_goal=1.5),
+    # keeps its speed past the 0.5 m goal, and twice cpu60's schedule for their fewer starts (docs/agent.md);
+    # evaluations during training stop at 20 s, 5x the speed oracle (a slower gait is no best checkpoint).
+    'cpu': dict(_CPU, iterations=120, train_goal=1.5, eval_time_limit=20.0),
     # The cpu preset of commit d369e6c (60 iterations, training episodes end at the goal): the
     # baseline of `benchmarks/learning.py --wall`.
     'cpu60': _CPU,
-    # cpu with half-width networks and half the imagination starts: ~1.8x the gradient steps per second
-    # (benchmarks/learning.py --wall measures whether the gait comes as good, sooner).
-    'fast': dict(_CPU, iterations=120, train_goal=1.5, deter=128, ac_hidden=128, imag_starts=64),
     # The paper as written (docs/agent.md, "The literal preset"): one reading per 0.01 s step, H = 15 such
     # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
     # paper's KL direction; the paper's sizes and schedule.

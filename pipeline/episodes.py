@@ -35,9 +35,21 @@ def load_weights(agent, logdir, which='last'):
   try:
     agent.load_state_dict(ckpt['agent'], optimizers=False)
   except (KeyError, RuntimeError, ValueError, TypeError) as e:
-    raise RunError(f'checkpoint in {logdir} does not fit this agent: {type(e).__name__}: '
-                   f'{str(e).splitlines()[0] if str(e) else ""}') from None
+    what = _shape_mismatch(agent, ckpt['agent'])
+    detail = (f'{what} (a body with other sensors or actuators, e.g. another number of segments, needs its own '
+              f'run)' if what else f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}')
+    raise RunError(f'checkpoint in {logdir} does not fit this agent: {detail}') from None
   return ckpt['counters']
+
+
+def _shape_mismatch(agent, saved):
+  """The first weight whose shape differs between a saved agent and this one, in words, or None."""
+  for part in ('wm', 'ac'):
+    own = getattr(agent, part).state_dict()
+    for k, v in (saved.get(part) or {}).items() if isinstance(saved, dict) else ():
+      if k in own and hasattr(v, 'shape') and tuple(v.shape) != tuple(own[k].shape):
+        return f'{part}.{k} is {tuple(v.shape)} in the checkpoint and {tuple(own[k].shape)} here'
+  return None
 
 
 def run_episode(agent, view, mode='mode', max_agent_steps=None, oracle_s=None, limit_s=None):

@@ -5,6 +5,7 @@ in progress: physics, task, oscillator, the observation and the agent's carry), 
 writes the same metrics.csv as an uninterrupted one with the same seed (wall-clock columns aside).
 """
 
+import dataclasses
 import os
 import random
 import sys
@@ -73,7 +74,13 @@ class Trainer:
     self.oracle_s = speed_oracle(cfg)
     self.limit_s = schedule_limit(cfg)
     self.profile['references_s'] = time.perf_counter() - t
-    self.eval_view = make_view(cfg, seed=10_000)
+    # A gait slower than eval_time_limit is no candidate for the best checkpoint: its evaluations stop
+    # there (the final evaluation keeps the world's limit).
+    if not (np.isfinite(run.eval_time_limit) and run.eval_time_limit >= 0):
+      raise ValueError(f'eval_time_limit must be a finite number of seconds >= 0, got {run.eval_time_limit}')
+    ecfg = cfg if run.eval_time_limit <= 0 else dataclasses.replace(
+        cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
+    self.eval_view = make_view(ecfg, seed=10_000)
     self.metrics = run_dir.MetricsLog(logdir)
     if resume:
       self._restore(run_dir.load_checkpoint(logdir))

@@ -169,6 +169,29 @@ def test_one_agent_train_step_reduces_nothing_to_nan():
   assert action.shape == (ACT,) and np.abs(action).max() <= 1
 
 
+def test_averaged_actor_is_a_polyak_average_and_acts():
+  cfg = small_cfg(actor_ema=0.25, ac_warmup=0)
+  torch.manual_seed(0)
+  agent = Agent(cfg, IMU, TOF, ACT, DT)
+  before = [p.detach().clone() for p in agent.ac.actor_avg.parameters()]
+  b = {k: v.numpy() for k, v in batch(4, 8).items()}
+  agent.train(b)
+  for old, avg, new in zip(before, agent.ac.actor_avg.parameters(), agent.ac.actor.parameters()):
+    torch.testing.assert_close(avg, old + 0.25 * (new - old))
+  assert any(not torch.equal(a, n) for a, n in zip(agent.ac.actor_avg.parameters(), agent.ac.actor.parameters()))
+  obs = dict(imu=np.zeros(IMU), tof=np.zeros(TOF))
+  torch.manual_seed(1)
+  action, carry = agent.policy(obs, agent.initial(), True, mode='mode')
+  expected = agent.ac.actor_avg.mode(agent.wm.feat(carry['state']))[0].numpy()
+  np.testing.assert_allclose(action, expected, rtol=1e-6)
+  # Saved and loaded with the agent; a config without it builds no averaged actor.
+  other = Agent(cfg, IMU, TOF, ACT, DT)
+  other.load_state_dict(agent.state_dict())
+  for p, q in zip(agent.ac.actor_avg.parameters(), other.ac.actor_avg.parameters()):
+    torch.testing.assert_close(p, q)
+  assert not hasattr(Agent(small_cfg(), IMU, TOF, ACT, DT).ac, 'actor_avg')
+
+
 def test_forecast_rows_survive_an_episode_ending_inside_an_agent_step():
   from agent.forecast import step_rows
   np.testing.assert_array_equal(step_rows(4, 10, 41), [0, 10, 20, 30])

@@ -97,3 +97,16 @@ def test_commands_in_docs_are_relative_to_the_repository():
   assert command('benchmarks/compare.py', ['--root', inside, f'--out={ROOT}/docs/x.md', '--seeds', '3']) == \
       'python benchmarks/compare.py --root runs/compare --out=docs/x.md --seeds 3'
   assert command('b.py', ['--root', '/elsewhere/runs']) == 'python b.py --root /elsewhere/runs'
+
+
+def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
+  from baselines.sweep import Trial, python
+  from benchmarks.compare import trial_key
+  from pipeline import config
+  trial = Trial('agent/default/0', '/tmp/x', python('train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml',
+                                                      '--preset', 'smoke', 'eval_every=1'))
+  before = trial_key(trial)
+  assert len(before['config_hash']) == 16 and before == trial_key(trial)
+  monkeypatch.setitem(config.PRESETS, 'smoke', dict(config.PRESETS['smoke'], iterations=5))
+  after = trial_key(trial)
+  assert after['cmd'] == before['cmd'] and after['config_hash'] != before['config_hash']

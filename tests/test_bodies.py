@@ -135,3 +135,19 @@ def test_view_and_gym_env_take_their_sizes_from_the_body(n):
   gait_env = gym.make('crawler_env/CrawlerGait-v0', xml=xml)
   assert gait_env.observation_space.shape == (20 * n,)
   assert crawler.segment_names(n)[-1] == 'head'
+
+
+def test_an_agent_of_another_body_is_one_clear_error(tmp_path):
+  from agent import run_dir
+  from agent.run_dir import RunError
+  from pipeline.config import make_config
+  from pipeline.episodes import load_weights, make_agent, make_view
+  cfg = make_config('smoke')
+  two = make_agent(cfg, make_view(cfg, 0))
+  run_dir.save_checkpoint(str(tmp_path), dict(agent=two.state_dict(), counters=dict(iteration=0)))
+  cfg.world.xml = crawler_env.variants()['crawler3']
+  three = make_agent(cfg, make_view(cfg, 0))
+  assert three.wm.latent == 2 * 3 + cfg.learner.free_latent   # (s1, w1) and a strain pair per link
+  with pytest.raises(RunError, match=r'wm.enc_imu.0.weight is \(32, 20\) in the checkpoint and \(32, 30\) here'):
+    load_weights(three, str(tmp_path))
+  assert load_weights(two, str(tmp_path)) == dict(iteration=0)

@@ -194,3 +194,17 @@ def test_resume_is_exact_and_episode_stamps_follow_the_metrics_clock(tmp_path):
 def run_dir_rows(run, name):
   with open(os.path.join(run, name)) as f:
     return list(csv.DictReader(f))
+
+
+def test_eval_time_limit_cuts_only_the_evaluations_during_training(tmp_path):
+  from pipeline.config import make_config
+  from pipeline.episodes import make_view
+  from pipeline.trainer import Trainer
+  cfg = make_config('smoke', ['eval_time_limit=0.5'])
+  trainer = Trainer(cfg, str(tmp_path / 'run'))
+  ev = trainer.evaluate(episodes=2)
+  assert [e['episode_time_s'] for e in ev] == pytest.approx([0.5, 0.5]) and not any(e['reached_goal'] for e in ev)
+  final = make_view(cfg, 0)
+  assert final.env.task.time_limit == 3.0   # the smoke world's limit, untouched
+  with pytest.raises(ValueError, match='eval_time_limit'):
+    Trainer(make_config('smoke', ['eval_time_limit=nan']), str(tmp_path / 'bad'))
