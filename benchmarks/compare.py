@@ -270,7 +270,8 @@ def main(argv=None):
   p.add_argument('--sb3-on-variants', action='store_true')
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
   p.add_argument('--address', help='Ray cluster address (default: a local Ray)')
-  p.add_argument('--cpus-per-trial', type=int, default=2)
+  # One thread per trial: two trials side by side on two cores do 1.5x the work of one on both.
+  p.add_argument('--cpus-per-trial', type=int, default=1)
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-compare.md'))
   a = p.parse_args(argv)
   if a.quick:
