@@ -35,6 +35,8 @@ from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
+# Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 240 alone).
+ITERATIONS = 120
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
 COLUMNS = ('method', 'body', 'time_to_goal_s', 'oracle_ratio', 'limit_ratio', 'seeds_reaching', 'seeds',
            'env_steps_to_near_oracle', 'seeds_near_oracle', 'wall_s_to_near_oracle', 'grad_steps_per_s')
@@ -52,7 +54,8 @@ def bodies(a):
 def plan(a):
   """Two phases of trials: phase 2 (zero-shot, adaptation) needs phase 1's default-body agents."""
   preset = 'smoke' if a.quick else 'cpu'
-  cfg = make_config(preset, [f'iterations={a.iterations}'] if a.iterations else [])
+  n = a.iterations or (0 if a.quick else ITERATIONS)
+  cfg = make_config(preset, [f'iterations={n}'] if n else [])
   run = cfg.run
   agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}']
   budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
@@ -265,7 +268,8 @@ def main(argv=None):
   p.add_argument('--records', help='trial records (default docs/results/trials; with --quick ROOT/records)')
   p.add_argument('--seeds', type=int, default=5)
   p.add_argument('--variant-seeds', type=int, default=3)
-  p.add_argument('--iterations', type=int, default=0, help='agent iterations (default: the preset\'s)')
+  p.add_argument('--iterations', type=int, default=0,
+                 help=f'agent iterations, which set every learner\'s env steps (default {ITERATIONS}; --quick: the smoke preset\'s)')
   p.add_argument('--bodies', help='comma-separated body names (default: default and the hard bodies)')
   p.add_argument('--sb3-on-variants', action='store_true')
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
