@@ -3,6 +3,7 @@
   python benchmarks/learning.py [--preset cpu] [--seed 0] [--logdir runs/bench_learning] [field=value ...]
   python benchmarks/learning.py --throughput [--steps 20] [--threads 0]
   python benchmarks/learning.py --wall [--presets cpu60,cpu] [--seeds 3] [--root runs/bench_wall] [field=value ...]
+(--wall keeps each preset's trials in ROOT/PRESET-HASH/, HASH naming the config the preset resolves to.)
 The first trains one run and prints when its evaluation first reached the goal and first came within
 1.25x of the speed oracle, the final time to goal and its oracle ratio, and gradient steps per second.
 --throughput times `Agent.train` on synthetic batches at the `cpu` and `paper` sizes, the plain
@@ -102,11 +103,23 @@ def main_run(a):
         f'training wall-clock {c["wall_s"]:.0f} s, total with final evaluation {total:.0f} s')
 
 
+def config_hash(preset, overrides):
+  """8 hex digits of the config a preset and overrides resolve to."""
+  import hashlib
+  import json
+  from pipeline.config import make_config
+  text = json.dumps(make_config(preset, overrides).to_dict(), sort_keys=True)
+  return hashlib.sha256(text.encode()).hexdigest()[:8]
+
+
 def main_wall(a):
   import numpy as np
   from baselines.sweep import Trial, python, run_trials
   presets = a.presets.split(',')
-  trials = [Trial(f'{p}/{s}', os.path.join(a.root, p, f'seed{s}'),
+  # A finished trial is reused only under the config it was made with: a preset whose values change
+  # gets a new directory.
+  tag = {p: f'{p}-{config_hash(p, a.overrides)}' for p in presets}
+  trials = [Trial(f'{p}/{s}', os.path.join(a.root, tag[p], f'seed{s}'),
                   python('train.py', '--logdir', '{run}', '--preset', p, '--seed', str(s), 'threads=1', *a.overrides))
             for p in presets for s in range(a.seeds)]
   for name, status, detail in run_trials(trials, 'auto', cpus_per_trial=1, cwd=ROOT):

@@ -110,3 +110,12 @@ def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
   monkeypatch.setitem(config.PRESETS, 'smoke', dict(config.PRESETS['smoke'], iterations=5))
   after = trial_key(trial)
   assert after['cmd'] == before['cmd'] and after['config_hash'] != before['config_hash']
+
+
+def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
+  from benchmarks.learning import config_hash
+  from pipeline import config
+  a = config_hash('smoke', [])
+  assert a == config_hash('smoke', []) and a != config_hash('smoke', ['entropy=0.001'])
+  monkeypatch.setitem(config.PRESETS, 'smoke', dict(config.PRESETS['smoke'], iterations=5))
+  assert config_hash('smoke', []) != a
