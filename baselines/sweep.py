@@ -122,7 +122,14 @@ def check_address(address, timeout=CONNECT_TIMEOUT_S):
 
 
 def run_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None):
-  """Runs trials with Ray ('ray'), serially ('serial'), or Ray if it is installed ('auto').
+  """[(name, status, detail)] of `iter_trials`, in the order the trials finished."""
+  return list(iter_trials(trials, engine, address, cpus_per_trial, cwd))
+
+
+def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None):
+  """Runs trials with Ray ('ray'), serially ('serial'), or Ray if it is installed ('auto'), yielding
+  (name, status, detail) as each one ends, its files already landed in its run directory (so a caller
+  can keep its record before the others finish).
 
   On Ray the code travels as the job's working directory (the repository without runs and
   environments), so a worker needs only the same Python packages installed."""
@@ -134,7 +141,9 @@ def run_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None):
     except ImportError:
       engine = 'serial'
   if engine == 'serial':
-    return [run_trial(t, cwd, cpus_per_trial) for t in trials]
+    for t in trials:
+      yield run_trial(t, cwd, cpus_per_trial)
+    return
   import ray
   check_address(address)
   if not ray.is_initialized():
@@ -142,15 +151,16 @@ def run_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None):
              runtime_env=dict(working_dir=cwd, excludes=['.git', '.venv*', 'runs', '*.pt', '*.mp4', '__pycache__',
                                                           '*.egg-info', 'tb', '.pytest_cache']))
   remote = ray.remote(num_cpus=cpus_per_trial)(execute)
-  todo = [t for t in trials if not t.finished()]
-  refs = {t.name: remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial) for t in todo}
-  out = []
+  pending = {}
   for t in trials:
-    if t.name not in refs:
-      out.append((t.name, 'skipped', 'eval.json present'))
-      continue
+    if t.finished():
+      yield t.name, 'skipped', 'eval.json present'
+    else:
+      pending[remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial)] = t
+  while pending:
+    (ref,), _ = ray.wait(list(pending), num_returns=1)
+    t = pending.pop(ref)
     try:
-      out.append(_land(t, *ray.get(refs[t.name])))
+      yield _land(t, *ray.get(ref))
     except Exception as e:  # a crashed worker is one failed trial, not a failed sweep
-      out.append((t.name, 'failed', f'ray: {e}'))
-  return out
+      yield t.name, 'failed', f'ray: {e}'

@@ -27,7 +27,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import crawler_env  # noqa: E402
 from agent import plots, run_dir  # noqa: E402
 from baselines import cache  # noqa: E402
-from baselines.sweep import Trial, python, run_trials  # noqa: E402
+from baselines.sweep import Trial, iter_trials, python  # noqa: E402
 from benchmarks.common import ROOT, command, fmt, repo_path  # noqa: E402
 from crawler_env import rollout  # noqa: E402
 from crawler_env.agent_view import NEAR_ORACLE  # noqa: E402
@@ -158,9 +158,11 @@ def run_phase(trials, records, a, names_src=None):
       have[t.name] = rec
     else:
       todo.append(t)
-  for name, status, detail in run_trials(todo, a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
+  by_name = {t.name: t for t in todo}
+  # Each record is written as its trial ends, so a stop in the middle keeps every finished one.
+  for name, status, detail in iter_trials(todo, a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
     print(f'{status:8s} {name}: {detail}', flush=True)
-  for t in todo:
+    t = by_name[name]
     if t.finished():
       rec = make_record(t, t.name.split('/')[0])
       run_dir.write_json(records, os.path.basename(record_path(records, t.name)), rec)

@@ -39,6 +39,19 @@ def _trials(tmp_path):
   return [bad, ok, done]
 
 
+def test_ray_trials_land_as_they_end(tmp_path):
+  import ray
+  from baselines.sweep import iter_trials
+  write = "import json, sys, time; time.sleep(float(sys.argv[2])); json.dump({}, open(sys.argv[1], 'w'))"
+  slow = Trial('slow', str(tmp_path / 'slow'), python('-c', write, '{run}/eval.json', '6'))
+  fast = Trial('fast', str(tmp_path / 'fast'), python('-c', write, '{run}/eval.json', '0'))
+  it = iter_trials([slow, fast], engine='ray', cpus_per_trial=1, cwd=ROOT)
+  first = next(it)
+  assert first[:2] == ('fast', 'ok') and fast.finished() and not slow.finished()   # landed, the other still runs
+  assert [x[:2] for x in it] == [('slow', 'ok')] and slow.finished()
+  ray.shutdown()
+
+
 @pytest.mark.parametrize('engine', ['serial', 'ray'])
 def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engine):
   out = {name: (status, detail) for name, status, detail in
