@@ -290,11 +290,10 @@ def main(argv=None):
   need = {t.inputs['src'] for t in p2 if read_record(records, t) is None
           and not os.path.isfile(os.path.join(t.inputs['src'], run_dir.CHECKPOINT))}
   for t in p1:
-    if t.run_dir in need:
+    path = record_path(records, t.name)
+    if t.run_dir in need and os.path.isfile(path):
       print(f'rerun   {t.name}: a phase-2 trial needs its checkpoint, which only its record survived', flush=True)
-      path = record_path(records, t.name)
-      if os.path.isfile(path):
-        os.remove(path)
+      os.remove(path)
   try:
     recs = run_phase(p1, records, a)
     recs.update(run_phase(p2, records, a))

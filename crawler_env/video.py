@@ -13,7 +13,8 @@ from crawler_env import gait
 
 
 def rollout_frames(env, policy, seconds, width=480, height=360, camera='track', fps=50):
-  """Steps a dm_control crawler env under policy(observation) -> action; returns frames and states."""
+  """Steps a dm_control crawler env under policy(observation) -> action; returns frames and states
+  (rows: time, every mass's displacement from the tail, centre of mass)."""
   dt = env.control_timestep()
   every = max(1, int(round(1.0 / (fps * dt))))
   ts = env.reset()
@@ -57,8 +58,11 @@ def main(argv=None):
   a = p.parse_args(argv)
   if len(a.gait) < 4:
     p.error('--gait needs A0, N sines, N cosines, [dphi on a body with several actuators,] omega')
-  states = gait_video(a.out, a.gait, a.xml, a.seconds, a.fps)
-  print(f'wrote {a.out}: {len(states) * 0.01:.2f} s, centre of mass moved {states[-1, 3]:.3f} m')
+  try:
+    states = gait_video(a.out, a.gait, a.xml, a.seconds, a.fps)
+  except ValueError as e:   # a gait of the wrong size for the body, or a broken body (CrawlerModelError)
+    p.error(str(e))
+  print(f'wrote {a.out}: {len(states) * 0.01:.2f} s, centre of mass moved {states[-1, -1]:.3f} m')
 
 
 if __name__ == '__main__':
