@@ -119,6 +119,8 @@ def make_record(trial, method):
   traces), milestones and counters, and its evaluation curve."""
   ev = dict(run_dir.read_json(trial.run_dir, run_dir.EVAL))
   ev.pop('schedule', None)
+  if 'xml' in ev:   # the body as the command names it: a worker's own copy of the repository is gone
+    ev['xml'] = trial.cmd[trial.cmd.index('--xml') + 1]
   if 'all_episodes' in ev:
     ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]
   progress = dict(run_dir.read_json(trial.run_dir, run_dir.PROGRESS) or {})

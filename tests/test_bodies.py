@@ -1,14 +1,12 @@
 """The N-segment body generator: the shipped bodies are its output, and bad sizes are one clear error."""
 
-import os
-import shutil
-
 import mujoco
 import numpy as np
 import pytest
 
 import crawler_env
 from crawler_env import CrawlerModelError, agent_view, bodies, crawler
+from tests.test_models import broken_copy
 
 
 def _compiled_fields(model):
@@ -90,16 +88,6 @@ def test_cli_writes_a_body_and_rejects_bad_input(tmp_path, capsys):
   assert not (tmp_path / 'x.xml').exists()
 
 
-def _three(tmp_path, old, new):
-  text = open(crawler_env.variants()['crawler3']).read()
-  assert old in text, old
-  shutil.copy(os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'scene.xml'), tmp_path)
-  (tmp_path / 'variants').mkdir(exist_ok=True)
-  path = tmp_path / 'variants' / 'broken3.xml'
-  path.write_text(text.replace(old, new))
-  return str(path)
-
-
 @pytest.mark.parametrize('old,new,message', [
     ('<motor name="drive2" tendon="body_spring2" gear="-1" ctrlrange="-5 5"/>', '',
      'needs exactly 2 actuator(s) (drive1, drive2), has 1'),
@@ -112,7 +100,7 @@ def _three(tmp_path, old, new):
 ])
 def test_three_mass_body_missing_a_piece_names_it(tmp_path, old, new, message):
   with pytest.raises(CrawlerModelError, match='broken3.xml') as e:
-    crawler_env.load(_three(tmp_path, old, new))
+    crawler_env.load(broken_copy(tmp_path, old, new, 'broken3.xml', crawler_env.variants()['crawler3']))
   assert message in str(e.value)
 
 

@@ -43,11 +43,16 @@ def test_five_variants_shipped():
   assert set(crawler_env.variants()) >= {'easy_grip', 'stiff_body', 'soft_body', 'heavy_body', 'sticky_ground'}
 
 
-def _broken(tmp_path, old, new, name='broken.xml'):
-  text = open(crawler_env.DEFAULT_XML).read()
+def broken_copy(tmp_path, old, new, name='broken.xml', source=None):
+  """source (default: the shipped body) with old replaced by new, beside a copy of the scene; a body
+  from assets/variants/ lands in tmp_path/variants/, where its ../scene.xml include still resolves."""
+  source = source or crawler_env.DEFAULT_XML
+  text = open(source).read()
   assert old in text, old
   shutil.copy(os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'scene.xml'), tmp_path)
-  path = tmp_path / name
+  folder = tmp_path / 'variants' if os.path.dirname(source) == crawler_env.VARIANTS_DIR else tmp_path
+  folder.mkdir(exist_ok=True)
+  path = folder / name
   path.write_text(text.replace(old, new))
   return str(path)
 
@@ -75,7 +80,7 @@ BROKEN = [
 
 @pytest.mark.parametrize('old,new,message', BROKEN, ids=[b[2][:24] for b in BROKEN])
 def test_broken_xml_gives_one_clear_error(tmp_path, old, new, message):
-  path = _broken(tmp_path, old, new)
+  path = broken_copy(tmp_path, old, new)
   with pytest.raises(CrawlerModelError, match='broken.xml') as e:
     crawler_env.load(path)
   assert message in str(e.value)
@@ -89,4 +94,4 @@ def test_missing_file(tmp_path):
 def test_gym_env_reports_the_same_error(tmp_path):
   import gymnasium as gym
   with pytest.raises(CrawlerModelError, match='body named "head"'):
-    gym.make('crawler_env/Crawler-v0', xml_file=_broken(tmp_path, '<body name="head"', '<body name="x"'))
+    gym.make('crawler_env/Crawler-v0', xml_file=broken_copy(tmp_path, '<body name="head"', '<body name="x"'))
