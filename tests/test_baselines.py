@@ -89,6 +89,8 @@ def test_compare_quick_writes_the_table(tmp_path):
   # A fresh clone has the records but no run directories: only trials whose record is unusable run again.
   records = tmp_path / 'records'
   shutil.copytree(tmp_path / 'runs' / 'records', records)
+  bodies_named = {json.loads(f.read_text())['eval'].get('xml') for f in records.glob('*.json')} - {None, 'default'}
+  assert bodies_named and all(x.startswith('assets/') for x in bodies_named), bodies_named   # no worker's paths
   (records / 'centre__default.json').write_text('{"name": "centre/def')
   rec = json.loads((records / 'oracle__default.json').read_text())
   rec['key']['cmd'] = rec['key']['cmd'].replace('--evals 24', '--evals 25')
