@@ -199,6 +199,8 @@ class CrawlerBody:
         store.append(int(model.sensor_adr[s]))
 
     self.friction_amplitude = _numeric(model, 'friction_amplitude', n, path)
+    # (body id, dof address, F_sigma) per mass: what each substep's friction update reads.
+    self.friction_pairs = list(zip(self.body_ids, self.dof_adr, self.friction_amplitude.tolist()))
     self.anisotropy = float(_numeric(model, 'friction_anisotropy', 1, path)[0])
     self.smoothing = float(_numeric(model, 'friction_smoothing', 1, path)[0])
     self.imu_bias = float(_numeric(model, 'imu_bias', 1, path)[0])
@@ -287,7 +289,7 @@ class Physics(dm_mujoco.Physics):
     """Substeps with ground friction refreshed before each, then sensors synced to the final state."""
     m, d, b = self._m, self._d, self.body
     f, v = d.xfrc_applied, d.qvel
-    pairs = list(zip(b.body_ids, b.dof_adr, b.friction_amplitude.tolist()))
+    pairs = b.friction_pairs
     sig, step = b.sigma_v, mujoco.mj_step
     if self._process_noise > 0:
       # Euler-Maruyama: a force held for dt with std q / sqrt(dt) gives velocity noise (q / m) dW.
@@ -331,7 +333,7 @@ class Physics(dm_mujoco.Physics):
 
   def _apply_ground_forces(self):
     b, f, v = self.body, self._d.xfrc_applied, self._d.qvel
-    for i, j, a in zip(b.body_ids, b.dof_adr, b.friction_amplitude.tolist()):
+    for i, j, a in b.friction_pairs:
       f[i, 0] = a * b.sigma_v(v.item(j))
 
   def after_reset(self):

@@ -45,7 +45,8 @@ class CrawlerEnv(gym.Env):
     p, t = self.physics, self.task
     s1, w1 = p.center_of_mass()
     n = p.body.n_links
-    s, w = p.strain()[:n], p.strain()[n:]
+    strain = p.strain()
+    s, w = strain[:n], strain[n:]
     if n == 1:
       s, w = s.item(), w.item()
     info = dict(com_position=s1, com_velocity=w1, strain=s, strain_velocity=w,
