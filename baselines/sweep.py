@@ -10,6 +10,7 @@ skipped; a failed trial is reported and does not stop the others.
 """
 
 import dataclasses
+import json
 import os
 import shutil
 import socket
@@ -27,6 +28,7 @@ OUTPUTS = ('eval.json', 'progress.json', 'config.json', 'metrics.csv', 'episodes
 INPUTS = ('config.json', 'checkpoint.pt', 'checkpoint.best.pt', 'metrics.csv', 'episodes.csv', 'eval.json',
           'progress.json')
 CONNECT_TIMEOUT_S = 10.0
+TRIAL_INFO = 'trial.json'   # written by the driver as a trial lands: its seconds
 
 
 @dataclasses.dataclass
@@ -96,6 +98,7 @@ def _land(trial, rc, seconds, files):
   """Writes a trial's returned files into its driver-side directory; (name, status, detail)."""
   unpack({n: b for n, b in files.items() if n != 'eval.json'}, trial.run_dir)
   if rc == 0 and 'eval.json' in files:
+    unpack({TRIAL_INFO: json.dumps(dict(seconds=seconds)).encode()}, trial.run_dir)
     unpack({'eval.json': files['eval.json']}, trial.run_dir)   # last: eval.json marks it finished
     return trial.name, 'ok', f'{seconds:.0f} s'
   tail = files.get('trial.log', b'').decode(errors='replace')[-400:]

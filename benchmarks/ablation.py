@@ -2,13 +2,16 @@
 
   python benchmarks/ablation.py [--seeds 3] [--root runs/ablation] [--engine auto|ray|serial]
                                 [--cpus-per-trial 1] [--out docs/results-ablation.md] [--quick]
+                                [--records docs/results/ablation] [--only default/literal,...]
 Every row trains with the `cpu60` preset's networks and budget of gradient steps (60 x 25) and env
 steps (26,000 control steps: agent steps per iteration and prefill scale with the action repeat), so
 that only the interface switches differ. Rows: `literal` (action repeat 1, absolute gait phase, GRU
 fed u, latent exactly (s1, w1, s2, w2), the paper's KL direction); one switch each from it towards
 the project's preset; the project's preset. On the default body, and literal against project on
-easy_grip. Trials go through baselines.sweep (finished ones are skipped on a rerun); the table goes
-to --out and its JSON beside it. Prints, does not assert.
+easy_grip. Each finished trial leaves a small record in --records (docs/results/ablation/, committed),
+and a rerun, here or in a fresh clone, runs only the trials without a usable record (as
+benchmarks/compare.py does), so the ablation can be completed over several sittings. The table, from
+the records, goes to --out and its JSON beside it. Prints, does not assert.
 """
 
 import argparse
@@ -20,9 +23,9 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import crawler_env  # noqa: E402
 from agent import run_dir  # noqa: E402
-from baselines.sweep import Trial, python, run_trials  # noqa: E402
+from baselines.sweep import Trial, python  # noqa: E402
 from benchmarks.common import ROOT, command, fmt, repo_path  # noqa: E402
-from crawler_env.agent_view import NEAR_ORACLE  # noqa: E402
+from benchmarks.records import read_record, run_phase, trial_minutes  # noqa: E402
 from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
@@ -40,6 +43,9 @@ ROWS = {
 EASY_ROWS = ('literal', 'project (cpu preset)')
 
 
+WITHIN = 1.5   # the milestone the table counts env steps to: within 1.5x of the schedule limit
+
+
 def overrides(row, quick=False):
   """The row's field=value list: cpu preset, literal switches, the row's switch, budget in control steps."""
   cfg = make_config('smoke' if quick else 'cpu60')
@@ -52,10 +58,9 @@ def overrides(row, quick=False):
                                                  f'eval_every={2 if quick else 30}']
 
 
-def plan(a):
+def plan(a, only=None):
   trials = []
   shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
-  only = set(a.only.split(',')) if a.only else None
   for body, rows in (('default', list(ROWS)), ('easy_grip', list(EASY_ROWS))):
     for row in rows:
       if only and f'{body}/{_slug(row)}' not in only:
@@ -72,49 +77,49 @@ def _slug(row):
   return row.replace(' + ', '+').replace(' ', '_').replace('(', '').replace(')', '')
 
 
-def table(a):
+def table(recs, seeds):
+  """One row per (body, switch) with at least one record, from {trial name: record}."""
   rows = []
   for body, names in (('default', list(ROWS)), ('easy_grip', list(EASY_ROWS))):
     for row in names:
-      base = os.path.join(a.root, body, _slug(row))
-      runs = []
-      for s in range(a.seeds):
-        d = os.path.join(base, f'seed{s}')
-        ev = run_dir.read_json(d, run_dir.EVAL)
-        if ev is not None:
-          runs.append((ev, run_dir.read_json(d, run_dir.PROGRESS) or {}))
+      runs = [recs[n] for n in (f'{body}/{_slug(row)}/{s}' for s in range(seeds)) if n in recs]
       if not runs:
         continue
-      times = [ev['time_to_goal_s'] for ev, _ in runs]
+      times = [r['eval']['time_to_goal_s'] for r in runs]
       med = median_time(times)
-      o = runs[0][1].get('oracle_time_to_goal_s')
-      lim = runs[0][1].get('limit_time_to_goal_s')
-      near = [p.get('first_near_oracle') for _, p in runs]
+      o = runs[0]['progress'].get('oracle_time_to_goal_s')
+      lim = runs[0]['progress'].get('limit_time_to_goal_s')
+      near = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
       rows.append(dict(body=body, row=row, time_to_goal_s=med, oracle_ratio=med / o if med and o else None,
-                       limit_ratio=med / lim if med and lim else None,
+                       limit_ratio=med / lim if med and lim else None, seed_times_s=times,
                        seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
-                       env_steps=float(np.median([p['counters']['env_steps'] for _, p in runs])),
-                       wall_s=float(np.median([p['counters']['wall_s'] for _, p in runs])),
-                       env_steps_to_near_oracle=(float(np.median([n['env_steps'] for n in near if n]))
-                                                 if any(near) else None),
-                       seeds_near_oracle=sum(bool(n) for n in near)))
+                       env_steps=float(np.median([r['progress']['counters']['env_steps'] for r in runs])),
+                       wall_s=float(np.median([r['progress']['counters']['wall_s'] for r in runs])),
+                       env_steps_to_within_limit=(float(np.median([n['env_steps'] for n in near if n]))
+                                                  if any(near) else None),
+                       seeds_within_limit=sum(bool(n) for n in near)))
   return rows
 
 
-def write(rows, out, argv):
-  lines = ['| body | agent | median time to goal (s) | / oracle | / limit | seeds reaching | env steps | wall-clock (s) | '
-           f'env steps to <= {NEAR_ORACLE}x oracle (seeds) |', '|' + '---|' * 9]
+def write(rows, recs, out, argv):
+  lines = ['| body | agent | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching | env steps | '
+           f'wall-clock (s) | env steps to <= {WITHIN}x limit (seeds) |', '|' + '---|' * 10]
   for r in rows:
+    seeds = ', '.join('fails' if t is None else f'{t:.2f}' for t in r['seed_times_s'])
     lines.append(f"| {r['body']} | {r['row']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
-                 f"{fmt(r['env_steps'], 0)} | "
-                 f"{fmt(r['wall_s'], 0)} | {fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}) |")
+                 f"{seeds} | {fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
+                 f"{fmt(r['env_steps'], 0)} | {fmt(r['wall_s'], 0)} | "
+                 f"{fmt(r['env_steps_to_within_limit'], 0)} ({r['seeds_within_limit']}) |")
   text = '\n'.join(lines)
+  total, side_by_side, untimed = trial_minutes(recs)
   with open(out, 'w') as f:
     f.write('# Ablation: the literal agent against the project\'s\n\nMade by `' + command('benchmarks/ablation.py', argv)
-            + '` on one machine in one run. Time to goal of the final deterministic evaluation (noisy sensors, '
+            + '` from the trial records in `docs/results/ablation/` (each made on this 2-core machine, one thread '
+            'per trial, two side by side; a record is reused while its command, config and body are unchanged). '
+            'Time to goal of the final evaluation (the median over its 20 sensor-noise seeds; noisy sensors, '
             '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body, "/ limit" by its schedule '
-            'limit at the row\'s interface (action repeat, phase).\n\n' + text + '\n')
+            'limit at the row\'s interface (action repeat, phase).\n\n' + text +
+            f'\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n')
   run_dir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
   return text
 
@@ -124,6 +129,7 @@ def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--seeds', type=int, default=3)
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'ablation'))
+  p.add_argument('--records', help='trial records (default docs/results/ablation; with --quick ROOT/records)')
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
   p.add_argument('--address')
   p.add_argument('--cpus-per-trial', type=int, default=1)
@@ -131,9 +137,16 @@ def main(argv=None):
   p.add_argument('--only', help='comma-separated body/row names (e.g. default/literal) to run; the table shows all')
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-ablation.md'))
   a = p.parse_args(argv)
-  for name, status, detail in run_trials(plan(a), a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
-    print(f'{status:8s} {name}: {detail}', flush=True)
-  print(write(table(a), a.out, argv))
+  records = a.records or (os.path.join(a.root, 'records') if a.quick else os.path.join(ROOT, 'docs', 'results', 'ablation'))
+  only = set(a.only.split(',')) if a.only else None
+  try:
+    recs = run_phase(plan(a, only), records, a.engine, a.address, a.cpus_per_trial, method='agent')
+  except ConnectionError as e:
+    raise SystemExit(f'error: {e}') from None
+  for t in plan(a):   # the table shows every row with records, also those --only left out
+    if t.name not in recs and (rec := read_record(records, t)) is not None:
+      recs[t.name] = rec
+  print(write(table(recs, a.seeds), recs, a.out, argv))
 
 
 if __name__ == '__main__':

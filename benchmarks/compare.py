@@ -15,8 +15,6 @@ not assert.
 """
 
 import argparse
-import hashlib
-import json
 import os
 import shutil
 import sys
@@ -26,10 +24,9 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import crawler_env  # noqa: E402
 from agent import plots, run_dir  # noqa: E402
-from baselines import cache  # noqa: E402
-from baselines.sweep import Trial, iter_trials, python  # noqa: E402
+from baselines.sweep import Trial, python  # noqa: E402
 from benchmarks.common import ROOT, command, fmt, repo_path  # noqa: E402
-from crawler_env import rollout  # noqa: E402
+from benchmarks.records import read_record, record_path, run_phase, trial_minutes  # noqa: E402
 from crawler_env.agent_view import NEAR_ORACLE  # noqa: E402
 from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
@@ -95,84 +92,6 @@ def plan(a):
   return p1, p2, budget
 
 
-def trial_key(trial):
-  """What makes a record reusable: the trial's command (preset, budget, seed, body path), the compiled
-  body it ran on and, for a training trial, the config its preset and overrides resolve to (so a
-  preset whose values change is not reused under its old name)."""
-  xml = trial.cmd[trial.cmd.index('--xml') + 1]
-  xml = xml if os.path.isabs(xml) else os.path.join(ROOT, xml)
-  key = dict(cmd=' '.join(trial.cmd[1:]), body_hash=cache.model_hash(rollout.physics_for(xml)))
-  if '--preset' in trial.cmd:
-    preset = trial.cmd[trial.cmd.index('--preset') + 1]
-    overrides = [c for c in trial.cmd if '=' in c and not c.startswith('-') and '{' not in c]
-    text = json.dumps(make_config(preset, overrides).to_dict(), sort_keys=True)
-    key['config_hash'] = hashlib.sha256(text.encode()).hexdigest()[:16]
-  return key
-
-
-def record_path(records, name):
-  return os.path.join(records, name.replace('/', '__') + '.json')
-
-
-def make_record(trial, method):
-  """The small, committed summary of a finished trial: its eval summary (per-episode times, not
-  traces), milestones and counters, and its evaluation curve."""
-  ev = dict(run_dir.read_json(trial.run_dir, run_dir.EVAL))
-  ev.pop('schedule', None)
-  if 'xml' in ev:   # the body as the command names it: a worker's own copy of the repository is gone
-    ev['xml'] = trial.cmd[trial.cmd.index('--xml') + 1]
-  if 'all_episodes' in ev:
-    ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]
-  progress = dict(run_dir.read_json(trial.run_dir, run_dir.PROGRESS) or {})
-  progress.pop('evaluations', None)
-  x, y = curve(method, trial.run_dir)
-  return dict(name=trial.name, key=trial_key(trial), eval=ev, progress=progress,
-              curve=dict(env_steps=x.tolist(), time_to_goal_s=[None if not np.isfinite(v) else float(v) for v in y]))
-
-
-def read_record(records, trial):
-  """The trial's record if it exists and was made by the same command on the same body, else None
-  (saying why when one is there but cannot be used)."""
-  path = record_path(records, trial.name)
-  if not os.path.isfile(path):
-    return None
-  try:
-    with open(path) as f:
-      rec = json.load(f)
-    rec['eval'], rec['key']
-  except (OSError, ValueError, KeyError, TypeError) as e:
-    print(f'record  {trial.name}: {os.path.relpath(path, ROOT)} is truncated or not a record ({e}); rerunning',
-          flush=True)
-    return None
-  if rec['key'] != trial_key(trial):
-    print(f'record  {trial.name}: made with another preset, budget or body; rerunning', flush=True)
-    return None
-  return rec
-
-
-def run_phase(trials, records, a, names_src=None):
-  """Runs the trials without a usable record, writes a record for each that finishes; returns
-  {name: record}."""
-  have, todo = {}, []
-  for t in trials:
-    rec = read_record(records, t)
-    if rec is not None:
-      have[t.name] = rec
-    else:
-      todo.append(t)
-  by_name = {t.name: t for t in todo}
-  # Each record is written as its trial ends, so a stop in the middle keeps every finished one.
-  for name, status, detail in iter_trials(todo, a.engine, a.address, a.cpus_per_trial, cwd=ROOT):
-    print(f'{status:8s} {name}: {detail}', flush=True)
-    t = by_name[name]
-    if t.finished():
-      rec = make_record(t, t.name.split('/')[0])
-      run_dir.write_json(records, os.path.basename(record_path(records, t.name)), rec)
-      have[t.name] = rec
-  print(f'records {len(have)} of {len(trials)} trials ({len(trials) - len(todo)} reused)', flush=True)
-  return have
-
-
 def collect(recs, method, body):
   """Per-seed records of one row of the table."""
   return [r for n, r in sorted(recs.items()) if n.split('/')[:2] == [method, body]]
@@ -181,17 +100,6 @@ def collect(recs, method, body):
 def _median(xs):
   xs = [x for x in xs if x is not None]
   return float(np.median(xs)) if xs else None
-
-
-def curve(method, run):
-  """(env steps, time to goal or nan) of a trial's evaluations during training."""
-  if method in ('agent', 'adapt'):
-    return run_dir.eval_times(run)
-  if method in ('sac', 'ppo'):
-    ev = (run_dir.read_json(run, run_dir.PROGRESS) or {}).get('evaluations', [])
-    return (np.array([e['env_steps'] for e in ev], float),
-            np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float))
-  return np.zeros(0), np.zeros(0)
 
 
 def table(recs, names):
@@ -219,6 +127,13 @@ def table(recs, names):
   return rows
 
 
+def cost(recs):
+  """The comparison's price in trial time, from its records."""
+  total, side_by_side, untimed = trial_minutes(recs)
+  return (f'Trial time: {total:.0f} min over {len(recs) - untimed} timed records, {side_by_side:.0f} min two side by side '
+          'on 2 cores (one thread each)' + (f'; {untimed} records carry no time.' if untimed else '.'))
+
+
 def write(rows, recs, out_md, figdir, root, budget, argv, names):
   lines = ['| method | body | median time to goal (s) | / oracle | / limit | seeds reaching goal | env steps to '
            f'<= {NEAR_ORACLE}x oracle (seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 9]
@@ -240,7 +155,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names):
             '(best gait schedule at the agent\'s interface, clean sensors; docs/baselines.md); '
             f'"env steps to <= {NEAR_ORACLE}x oracle" is the median over the seeds that got there of the env steps '
             'at the first evaluation within that ratio.\n\n'
-            + text + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
+            + text + f'\n\n{cost(recs)}\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
   run_dir.write_json(os.path.dirname(os.path.abspath(out_md)), os.path.basename(out_md)[:-3] + '.json', rows)
   as_curve = lambda r: (np.array(r['curve']['env_steps'], float),
                         np.array([np.nan if v is None else v for v in r['curve']['time_to_goal_s']], float))
@@ -297,8 +212,8 @@ def main(argv=None):
       print(f'rerun   {t.name}: a phase-2 trial needs its checkpoint, which only its record survived', flush=True)
       os.remove(path)
   try:
-    recs = run_phase(p1, records, a)
-    recs.update(run_phase(p2, records, a))
+    recs = run_phase(p1, records, a.engine, a.address, a.cpus_per_trial)
+    recs.update(run_phase(p2, records, a.engine, a.address, a.cpus_per_trial))
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   names = list(bodies(a))

@@ -2,6 +2,7 @@
 
 import argparse
 import importlib
+import json
 
 import pytest
 
@@ -36,14 +37,34 @@ def test_literal_row_and_single_switches():
           proj.learner.kl) == (10, 'continuous', 12, 'action', 'dreamer')
 
 
-def test_table_medians_count_failures_as_slow(tmp_path):
-  a = argparse.Namespace(root=str(tmp_path), seeds=3)
-  base = tmp_path / 'default' / 'literal'
+def _record(trial, t, env_steps_to_limit=None):
+  from benchmarks.records import trial_key
+  progress = dict(oracle_time_to_goal_s=4.0, limit_time_to_goal_s=2.0,
+                  counters=dict(env_steps=26_000, wall_s=60.0 + int(trial.name[-1])),
+                  **{'first_within_1.5x_limit': dict(env_steps=env_steps_to_limit) if env_steps_to_limit else None})
+  return dict(name=trial.name, key=trial_key(trial), eval=dict(time_to_goal_s=t), progress=progress, trial_s=100.0)
+
+
+def test_table_from_records_counts_failures_as_slow(tmp_path, capsys):
+  a = argparse.Namespace(root=str(tmp_path / 'runs'), seeds=3, quick=False)
+  records = tmp_path / 'records'
+  trials = {t.name: t for t in ablation.plan(a)}
   for s, t in enumerate([5.0, None, 4.0]):
-    d = str(base / f'seed{s}')
-    run_dir.write_json(d, run_dir.EVAL, dict(time_to_goal_s=t))
-    run_dir.write_json(d, run_dir.PROGRESS, dict(oracle_time_to_goal_s=4.0, counters=dict(env_steps=26_000, wall_s=60.0 + s),
-                                                 first_near_oracle=dict(env_steps=9_000) if t == 4.0 else None))
-  [row] = ablation.table(a)
-  assert row['time_to_goal_s'] == 5.0 and row['oracle_ratio'] == 1.25 and row['seeds_reaching'] == 2
-  assert row['env_steps_to_near_oracle'] == 9_000 and row['seeds_near_oracle'] == 1 and row['wall_s'] == 61.0
+    name = f'default/literal/{s}'
+    run_dir.write_json(str(records), name.replace('/', '__') + '.json',
+                       _record(trials[name], t, 9_000 if t == 4.0 else None))
+  recs = {n: json.load(open(records / (n.replace('/', '__') + '.json'))) for n in trials if n.startswith('default/literal/')}
+  [row] = ablation.table(recs, 3)
+  assert row['time_to_goal_s'] == 5.0 and row['oracle_ratio'] == 1.25 and row['limit_ratio'] == 2.5
+  assert row['seeds_reaching'] == 2 and row['seed_times_s'] == [5.0, None, 4.0] and row['wall_s'] == 61.0
+  assert row['env_steps_to_within_limit'] == 9_000 and row['seeds_within_limit'] == 1
+  # With --only naming the recorded row, a rerun runs nothing and the table comes from the records.
+  out = tmp_path / 'abl.md'
+  ablation.main(['--root', a.root, '--records', str(records), '--engine', 'serial', '--only', 'default/literal',
+                 '--out', str(out)])
+  printed = capsys.readouterr().out
+  assert 'records 3 of 3 trials (3 reused)' in printed and '\nok ' not in printed
+  text = out.read_text()
+  assert '| default | literal | 5.00 | 5.00, fails, 4.00 | 1.25 | 2.50 | 2/3 |' in text
+  assert 'Trial time: 5 min summed, 2 min two side by side.' in text
+  assert json.load(open(tmp_path / 'abl.json'))[0]['seed_times_s'] == [5.0, None, 4.0]

@@ -91,6 +91,8 @@ def test_compare_quick_writes_the_table(tmp_path):
   shutil.copytree(tmp_path / 'runs' / 'records', records)
   bodies_named = {json.loads(f.read_text())['eval'].get('xml') for f in records.glob('*.json')} - {None, 'default'}
   assert bodies_named and all(x.startswith('assets/') for x in bodies_named), bodies_named   # no worker's paths
+  assert all(json.loads(f.read_text())['trial_s'] > 0 for f in records.glob('*.json'))   # the driver timed each
+  assert 'Trial time: ' in text and ' min two side by side' in text
   (records / 'centre__default.json').write_text('{"name": "centre/def')
   rec = json.loads((records / 'oracle__default.json').read_text())
   rec['key']['cmd'] = rec['key']['cmd'].replace('--evals 24', '--evals 25')
@@ -116,7 +118,7 @@ def test_commands_in_docs_are_relative_to_the_repository():
 
 def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
   from baselines.sweep import Trial, python
-  from benchmarks.compare import trial_key
+  from benchmarks.records import trial_key
   from pipeline import config
   trial = Trial('agent/default/0', '/tmp/x', python('train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml',
                                                       '--preset', 'smoke', 'eval_every=1'))

@@ -1,0 +1,114 @@
+"""Committed trial records: the few kB a finished benchmark trial leaves in docs/results/, so that a
+rerun, in this clone or a fresh one, reuses every trial made by the same command on the same compiled
+body and runs only the missing ones (compare.py and ablation.py share them)."""
+
+import hashlib
+import json
+import os
+
+import numpy as np
+
+from agent import run_dir
+from baselines import cache
+from baselines.sweep import TRIAL_INFO, iter_trials
+from benchmarks.common import ROOT
+from crawler_env import rollout
+from pipeline.config import make_config
+
+
+def trial_key(trial):
+  """What makes a record reusable: the trial's command (preset, budget, seed, body path), the compiled
+  body it ran on and, for a training trial, the config its preset and overrides resolve to (so a
+  preset whose values change is not reused under its old name)."""
+  xml = trial.cmd[trial.cmd.index('--xml') + 1]
+  xml = xml if os.path.isabs(xml) else os.path.join(ROOT, xml)
+  key = dict(cmd=' '.join(trial.cmd[1:]), body_hash=cache.model_hash(rollout.physics_for(xml)))
+  if '--preset' in trial.cmd:
+    preset = trial.cmd[trial.cmd.index('--preset') + 1]
+    overrides = [c for c in trial.cmd if '=' in c and not c.startswith('-') and '{' not in c]
+    text = json.dumps(make_config(preset, overrides).to_dict(), sort_keys=True)
+    key['config_hash'] = hashlib.sha256(text.encode()).hexdigest()[:16]
+  return key
+
+
+def record_path(records, name):
+  return os.path.join(records, name.replace('/', '__') + '.json')
+
+
+def curve(method, run):
+  """(env steps, time to goal or nan) of a trial's evaluations during training."""
+  if method in ('agent', 'adapt'):
+    return run_dir.eval_times(run)
+  if method in ('sac', 'ppo'):
+    ev = (run_dir.read_json(run, run_dir.PROGRESS) or {}).get('evaluations', [])
+    return (np.array([e['env_steps'] for e in ev], float),
+            np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float))
+  return np.zeros(0), np.zeros(0)
+
+
+def make_record(trial, method):
+  """The small, committed summary of a finished trial: its eval summary (per-episode times, not
+  traces), milestones and counters, its evaluation curve, and how long the trial ran."""
+  ev = dict(run_dir.read_json(trial.run_dir, run_dir.EVAL))
+  ev.pop('schedule', None)
+  if 'xml' in ev:   # the body as the command names it: a worker's own copy of the repository is gone
+    ev['xml'] = trial.cmd[trial.cmd.index('--xml') + 1]
+  if 'all_episodes' in ev:
+    ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]
+  progress = dict(run_dir.read_json(trial.run_dir, run_dir.PROGRESS) or {})
+  progress.pop('evaluations', None)
+  x, y = curve(method, trial.run_dir)
+  info = run_dir.read_json(trial.run_dir, TRIAL_INFO) or {}
+  return dict(name=trial.name, key=trial_key(trial), eval=ev, progress=progress, trial_s=info.get('seconds'),
+              curve=dict(env_steps=x.tolist(), time_to_goal_s=[None if not np.isfinite(v) else float(v) for v in y]))
+
+
+def read_record(records, trial):
+  """The trial's record if it exists and was made by the same command on the same body, else None
+  (saying why when one is there but cannot be used)."""
+  path = record_path(records, trial.name)
+  if not os.path.isfile(path):
+    return None
+  try:
+    with open(path) as f:
+      rec = json.load(f)
+    rec['eval'], rec['key']
+  except (OSError, ValueError, KeyError, TypeError) as e:
+    print(f'record  {trial.name}: {os.path.relpath(path, ROOT)} is truncated or not a record ({e}); rerunning',
+          flush=True)
+    return None
+  if rec['key'] != trial_key(trial):
+    print(f'record  {trial.name}: made with another preset, budget or body; rerunning', flush=True)
+    return None
+  return rec
+
+
+def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, method=None):
+  """Runs the trials without a usable record and writes a record for each as it finishes; returns
+  {name: record}. A trial's method (for its curve) is the first part of its name unless given."""
+  have, todo = {}, []
+  for t in trials:
+    rec = read_record(records, t)
+    if rec is not None:
+      have[t.name] = rec
+    else:
+      todo.append(t)
+  by_name = {t.name: t for t in todo}
+  # Each record is written as its trial ends, so a stop in the middle keeps every finished one.
+  for name, status, detail in iter_trials(todo, engine, address, cpus_per_trial, cwd=ROOT):
+    print(f'{status:8s} {name}: {detail}', flush=True)
+    t = by_name[name]
+    if t.finished():
+      rec = make_record(t, method or t.name.split('/')[0])
+      run_dir.write_json(records, os.path.basename(record_path(records, t.name)), rec)
+      have[t.name] = rec
+  print(f'records {len(have)} of {len(trials)} trials ({len(trials) - len(todo)} reused)', flush=True)
+  return have
+
+
+def trial_minutes(recs, parallel=2):
+  """(sum of the records' trial times, that sum over `parallel` side-by-side slots) in minutes, and how
+  many records carry no time."""
+  secs = [r.get('trial_s') for r in recs.values()]
+  total = sum(s for s in secs if s is not None) / 60
+  return total, total / parallel, sum(s is None for s in secs)
