@@ -27,7 +27,6 @@ from agent import plots, run_dir  # noqa: E402
 from baselines.sweep import Trial, python  # noqa: E402
 from benchmarks.common import ROOT, command, fmt, repo_path  # noqa: E402
 from benchmarks.records import read_record, record_path, run_phase, trial_minutes  # noqa: E402
-from crawler_env.agent_view import NEAR_ORACLE  # noqa: E402
 from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
@@ -35,9 +34,7 @@ HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
 # Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 240 alone).
 ITERATIONS = 120
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
-COLUMNS = ('method', 'body', 'time_to_goal_s', 'oracle_ratio', 'limit_ratio', 'seeds_reaching', 'seeds',
-           'env_steps_to_near_oracle', 'seeds_near_oracle', 'wall_s_to_near_oracle', 'grad_steps_per_s')
-
+WITHIN = 1.5   # the milestone counted in env steps: the first evaluation within 1.5x of the schedule limit
 
 def bodies(a):
   shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
@@ -115,14 +112,16 @@ def table(recs, names):
       times = [r['eval']['time_to_goal_s'] for r in runs]
       med = median_time(times)
       near = [r['progress'].get('first_near_oracle') for r in runs]
-      if m in ('limit', 'oracle'):
-        near = [dict(env_steps=None, wall_s=None)]
+      within = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
+      learner = m in ('agent', 'adapt', 'sac', 'ppo')   # the trials with evaluations during training
       rows.append(dict(method=m, body=body, time_to_goal_s=med, oracle_ratio=(med / o if med and o else None),
-                       limit_ratio=(med / lim if med and lim else None),
+                       limit_ratio=(med / lim if med and lim else None), seed_times_s=times,
                        seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
                        env_steps_to_near_oracle=_median([n['env_steps'] for n in near if n]),
-                       seeds_near_oracle=sum(bool(n) for n in near) if m not in ('limit', 'oracle') else None,
-                       wall_s_to_near_oracle=_median([n['wall_s'] for n in near if n]),
+                       seeds_near_oracle=sum(bool(n) for n in near) if learner else None,
+                       env_steps_to_within_limit=_median([n['env_steps'] for n in within if n]),
+                       seeds_within_limit=sum(bool(n) for n in within) if learner else None,
+                       wall_s_to_within_limit=_median([n['wall_s'] for n in within if n]),
                        grad_steps_per_s=_median([r['progress'].get('grad_steps_per_s') for r in runs])))
   return rows
 
@@ -135,13 +134,15 @@ def cost(recs):
 
 
 def write(rows, recs, out_md, figdir, root, budget, argv, names):
-  lines = ['| method | body | median time to goal (s) | / oracle | / limit | seeds reaching goal | env steps to '
-           f'<= {NEAR_ORACLE}x oracle (seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 9]
+  lines = ['| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | '
+           f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 10]
   for r in rows:
-    near = '–' if r['seeds_near_oracle'] is None else f"{fmt(r['env_steps_to_near_oracle'], 0)} ({r['seeds_near_oracle']}/{r['seeds']})"
+    within = ('–' if r['seeds_within_limit'] is None
+              else f"{fmt(r['env_steps_to_within_limit'], 0)} ({r['seeds_within_limit']}/{r['seeds']})")
+    seeds = ', '.join('fails' if t is None else f'{t:.2f}' for t in r['seed_times_s']) if r['seeds'] > 1 else ''
     lines.append(f"| {r['method']} | {r['body']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | {near} | "
-                 f"{fmt(r['wall_s_to_near_oracle'], 0)} | {fmt(r['grad_steps_per_s'])} |")
+                 f"{seeds} | {fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
+                 f"{within} | {fmt(r['wall_s_to_within_limit'], 0)} | {fmt(r['grad_steps_per_s'])} |")
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
   with open(out_md, 'w') as f:
@@ -153,8 +154,9 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names):
             'deterministic evaluation (for the agent the median over its 20 sensor-noise seeds; noisy sensors, 200 s); '
             '"/ oracle" divides by the speed oracle (best fixed gait, clean sensors), "/ limit" by the schedule limit '
             '(best gait schedule at the agent\'s interface, clean sensors; docs/baselines.md); '
-            f'"env steps to <= {NEAR_ORACLE}x oracle" is the median over the seeds that got there of the env steps '
-            'at the first evaluation within that ratio.\n\n'
+            f'"env steps to <= {WITHIN}x limit" is the median over the seeds that got there of the env steps '
+            'at the first evaluation within that ratio (the JSON also has it for <= 1.25x the oracle); zero-shot '
+            'trials do not train.\n\n'
             + text + f'\n\n{cost(recs)}\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
   run_dir.write_json(os.path.dirname(os.path.abspath(out_md)), os.path.basename(out_md)[:-3] + '.json', rows)
   as_curve = lambda r: (np.array(r['curve']['env_steps'], float),

@@ -50,6 +50,9 @@ def test_ray_trials_land_as_they_end(tmp_path):
   assert first[:2] == ('fast', 'ok') and fast.finished() and not slow.finished()   # landed, the other still runs
   assert [x[:2] for x in it] == [('slow', 'ok')] and slow.finished()
   ray.shutdown()
+  # The driver timed each trial from start to end on its node.
+  assert json.load(open(tmp_path / 'slow' / 'trial.json'))['seconds'] == pytest.approx(6.0, abs=3.0)
+  assert json.load(open(tmp_path / 'fast' / 'trial.json'))['seconds'] < 3.0
 
 
 @pytest.mark.parametrize('engine', ['serial', 'ray'])
