@@ -3,7 +3,7 @@ per body, and on the hard bodies the default-body agent zero-shot and adapted (`
 
   python benchmarks/compare.py [--quick] [--root runs/compare] [--seeds 5] [--variant-seeds 3]
                                [--iterations 60] [--bodies default,soft_body,...] [--engine auto|ray|serial]
-                               [--address HOST:PORT] [--records docs/results/trials]
+                               [--address HOST:PORT] [--records docs/results/trials] [--table-only]
 Each trial fills a run directory under --root and leaves a small record (its eval summary, milestones
 and evaluation curve) in --records, committed with the project: a rerun, in this clone or a fresh one,
 reuses every record made by the same command on the same compiled body and runs only the missing
@@ -133,7 +133,7 @@ def cost(recs):
           'on 2 cores (one thread each)' + (f'; {untimed} records carry no time.' if untimed else '.'))
 
 
-def write(rows, recs, out_md, figdir, root, budget, argv, names):
+def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
   lines = ['| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | '
            f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 10]
   for r in rows:
@@ -157,7 +157,8 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names):
             f'"env steps to <= {WITHIN}x limit" is the median over the seeds that got there of the env steps '
             'at the first evaluation within that ratio (the JSON also has it for <= 1.25x the oracle); zero-shot '
             'trials do not train.\n\n'
-            + text + f'\n\n{cost(recs)}\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
+            + text + f'\n\n{cost(recs)}' + (f' Trials still to run: {", ".join(missing)}.' if missing else '')
+            + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
   run_dir.write_json(os.path.dirname(os.path.abspath(out_md)), os.path.basename(out_md)[:-3] + '.json', rows)
   as_curve = lambda r: (np.array(r['curve']['env_steps'], float),
                         np.array([np.nan if v is None else v for v in r['curve']['time_to_goal_s']], float))
@@ -198,6 +199,8 @@ def main(argv=None):
   # One thread per trial: two trials side by side on two cores do 1.5x the work of one on both.
   p.add_argument('--cpus-per-trial', type=int, default=1)
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-compare.md'))
+  p.add_argument('--table-only', action='store_true',
+                 help='write the table from the usable records and run nothing (a comparison in progress)')
   a = p.parse_args(argv)
   if a.quick:
     a.seeds = a.variant_seeds = 1
@@ -205,6 +208,13 @@ def main(argv=None):
   p1, p2, budget = plan(a)
   figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare')
   os.makedirs(figdir, exist_ok=True)
+  names = list(bodies(a))
+  if a.table_only:
+    recs = {t.name: r for t in p1 + p2 if (r := read_record(records, t)) is not None}
+    missing = [t.name for t in p1 + p2 if t.name not in recs]
+    print(f'records {len(recs)} of {len(p1) + len(p2)} trials; missing: {", ".join(missing) or "none"}', flush=True)
+    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, missing))
+    return
   # An adaptation or zero-shot trial still to run needs its source agent's checkpoint on this disk.
   need = {t.inputs['src'] for t in p2 if read_record(records, t) is None
           and not os.path.isfile(os.path.join(t.inputs['src'], run_dir.CHECKPOINT))}
@@ -218,7 +228,6 @@ def main(argv=None):
     recs.update(run_phase(p2, records, a.engine, a.address, a.cpus_per_trial))
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
-  names = list(bodies(a))
   print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names))
 
 

@@ -109,6 +109,14 @@ def test_compare_quick_writes_the_table(tmp_path):
   assert 'centre/default: ' in r.stdout and 'truncated or not a record' in r.stdout
   assert 'oracle/default: made with another preset, budget or body; rerunning' in r.stdout
   assert json.load(open(tmp_path / 'table.json')) == rows   # the same table from the records
+  # --table-only runs nothing: the table of a comparison in progress names what is still to run.
+  (records / 'ppo__default__0.json').unlink()
+  r = subprocess.run([sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'serial',
+                      '--root', str(tmp_path / 'fresh'), '--records', str(records), '--out', str(out_md),
+                      '--table-only'], cwd=ROOT, capture_output=True, text=True, timeout=300)
+  assert r.returncode == 0, r.stderr[-2000:]
+  assert 'missing: ppo/default/0' in r.stdout and '\nok ' not in r.stdout
+  assert 'Trials still to run: ppo/default/0.' in out_md.read_text() and '| ppo |' not in out_md.read_text()
 
 
 def test_commands_in_docs_are_relative_to_the_repository():
