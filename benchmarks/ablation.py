@@ -25,7 +25,7 @@ import crawler_env  # noqa: E402
 from agent import run_dir  # noqa: E402
 from baselines.sweep import Trial, python  # noqa: E402
 from benchmarks.common import ROOT, command, fmt, repo_path  # noqa: E402
-from benchmarks.records import read_record, run_phase, trial_minutes  # noqa: E402
+from benchmarks.records import WITHIN, read_records, run_phase, seed_times, trial_minutes  # noqa: E402
 from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
@@ -41,9 +41,6 @@ ROWS = {
     'project (cpu preset)': PROJECT,
 }
 EASY_ROWS = ('literal', 'project (cpu preset)')
-
-
-WITHIN = 1.5   # the milestone the table counts env steps to: within 1.5x of the schedule limit
 
 
 def overrides(row, quick=False):
@@ -105,9 +102,8 @@ def write(rows, recs, out, argv):
   lines = ['| body | agent | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching | env steps | '
            f'wall-clock (s) | env steps to <= {WITHIN}x limit (seeds) |', '|' + '---|' * 10]
   for r in rows:
-    seeds = ', '.join('fails' if t is None else f'{t:.2f}' for t in r['seed_times_s'])
     lines.append(f"| {r['body']} | {r['row']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{seeds} | {fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
+                 f"{seed_times(r['seed_times_s'])} | {fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
                  f"{fmt(r['env_steps'], 0)} | {fmt(r['wall_s'], 0)} | "
                  f"{fmt(r['env_steps_to_within_limit'], 0)} ({r['seeds_within_limit']}) |")
   text = '\n'.join(lines)
@@ -143,9 +139,8 @@ def main(argv=None):
     recs = run_phase(plan(a, only), records, a.engine, a.address, a.cpus_per_trial, method='agent')
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
-  for t in plan(a):   # the table shows every row with records, also those --only left out
-    if t.name not in recs and (rec := read_record(records, t)) is not None:
-      recs[t.name] = rec
+  # The table shows every row with records, also those --only left out.
+  recs = dict(read_records(records, [t for t in plan(a) if t.name not in recs]), **recs)
   print(write(table(recs, a.seeds), recs, a.out, argv))
 
 

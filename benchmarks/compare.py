@@ -26,7 +26,8 @@ import crawler_env  # noqa: E402
 from agent import plots, run_dir  # noqa: E402
 from baselines.sweep import Trial, python  # noqa: E402
 from benchmarks.common import ROOT, command, fmt, repo_path  # noqa: E402
-from benchmarks.records import read_record, record_path, run_phase, trial_minutes  # noqa: E402
+from benchmarks.records import (WITHIN, read_record, read_records, record_path, run_phase, seed_times,  # noqa: E402
+                                trial_minutes)
 from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
@@ -34,7 +35,6 @@ HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
 # Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 240 alone).
 ITERATIONS = 120
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
-WITHIN = 1.5   # the milestone counted in env steps: the first evaluation within 1.5x of the schedule limit
 
 def bodies(a):
   shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
@@ -139,7 +139,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
   for r in rows:
     within = ('–' if r['seeds_within_limit'] is None
               else f"{fmt(r['env_steps_to_within_limit'], 0)} ({r['seeds_within_limit']}/{r['seeds']})")
-    seeds = ', '.join('fails' if t is None else f'{t:.2f}' for t in r['seed_times_s']) if r['seeds'] > 1 else ''
+    seeds = seed_times(r['seed_times_s']) if r['seeds'] > 1 else ''
     lines.append(f"| {r['method']} | {r['body']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
                  f"{seeds} | {fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
                  f"{within} | {fmt(r['wall_s_to_within_limit'], 0)} | {fmt(r['grad_steps_per_s'])} |")
@@ -210,7 +210,7 @@ def main(argv=None):
   os.makedirs(figdir, exist_ok=True)
   names = list(bodies(a))
   if a.table_only:
-    recs = {t.name: r for t in p1 + p2 if (r := read_record(records, t)) is not None}
+    recs = read_records(records, p1 + p2)
     missing = [t.name for t in p1 + p2 if t.name not in recs]
     print(f'records {len(recs)} of {len(p1) + len(p2)} trials; missing: {", ".join(missing) or "none"}', flush=True)
     print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, missing))

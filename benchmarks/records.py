@@ -16,6 +16,14 @@ from crawler_env import rollout
 from pipeline.config import make_config
 
 
+WITHIN = 1.5   # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
+
+
+def seed_times(times):
+  """A table cell of each seed's time to goal."""
+  return ', '.join('fails' if t is None else f'{t:.2f}' for t in times)
+
+
 def trial_key(trial):
   """What makes a record reusable: the trial's command (preset, budget, seed, body path), the compiled
   body it ran on and, for a training trial, the config its preset and overrides resolve to (so a
@@ -81,6 +89,11 @@ def read_record(records, trial):
     print(f'record  {trial.name}: made with another preset, budget or body; rerunning', flush=True)
     return None
   return rec
+
+
+def read_records(records, trials):
+  """{name: record} of the trials with a usable record (runs nothing)."""
+  return {t.name: r for t in trials if (r := read_record(records, t)) is not None}
 
 
 def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, method=None):
