@@ -65,6 +65,8 @@ class RunConfig:
   eval_every: int = 10           # iterations
   eval_episodes: int = 5         # sensor-noise seeds per evaluation during training (the median counts)
   eval_time_limit: float = 0.0   # s (at the 0.5 m goal); > 0 ends evaluations during training there, as fails
+  select_episodes: int = 0       # > 0: an evaluation near the best runs on to this many seeds, and the best
+                                 # checkpoint is chosen on those (0: on the eval_episodes alone)
   final_episodes: int = 20       # seeds of the final evaluation
   final: str = 'best'            # checkpoint the final evaluation uses: 'best' (evaluation) or 'last'
   checkpoint_every: int = 10     # iterations

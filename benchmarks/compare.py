@@ -51,7 +51,9 @@ def plan(a):
   n = a.iterations or (0 if a.quick else ITERATIONS)
   cfg = make_config(preset, [f'iterations={n}'] if n else [])
   run = cfg.run
-  agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}']
+  # The best checkpoint picked on each evaluation's own seeds (select_episodes=0), as when these records were
+  # made: training is the same either way, and at one evaluation per iteration confirming each costs more.
+  agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}', 'select_episodes=0']
   budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
   sb3_args = ['--env-steps', str(budget), '--eval-every', str(budget if a.quick else budget // 20),
               '--eval-time-limit', str(cfg.world.time_limit)]

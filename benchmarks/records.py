@@ -16,6 +16,9 @@ from crawler_env import rollout
 from pipeline.config import make_config
 
 
+# Config fields added after records were made, at the value that reproduces the earlier behaviour: at
+# that value they are left out of a key's command and config, so those records stay valid.
+NEUTRAL = dict(select_episodes=0)
 WITHIN = 1.5   # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
 
 
@@ -30,11 +33,16 @@ def trial_key(trial):
   preset whose values change is not reused under its old name)."""
   xml = trial.cmd[trial.cmd.index('--xml') + 1]
   xml = xml if os.path.isabs(xml) else os.path.join(ROOT, xml)
-  key = dict(cmd=' '.join(trial.cmd[1:]), body_hash=cache.model_hash(rollout.physics_for(xml)))
+  neutral = {f'{k}={v}' for k, v in NEUTRAL.items()}
+  key = dict(cmd=' '.join(c for c in trial.cmd[1:] if c not in neutral),
+             body_hash=cache.model_hash(rollout.physics_for(xml)))
   if '--preset' in trial.cmd:
     preset = trial.cmd[trial.cmd.index('--preset') + 1]
     overrides = [c for c in trial.cmd if '=' in c and not c.startswith('-') and '{' not in c]
-    text = json.dumps(make_config(preset, overrides).to_dict(), sort_keys=True)
+    cfg = make_config(preset, overrides).to_dict()
+    cfg = {part: {k: v for k, v in fields.items() if not (k in NEUTRAL and v == NEUTRAL[k])}
+           for part, fields in cfg.items()}
+    text = json.dumps(cfg, sort_keys=True)
     key['config_hash'] = hashlib.sha256(text.encode()).hexdigest()[:16]
   return key
 

@@ -25,6 +25,9 @@ from pipeline.evaluation import evaluate_agent, evaluate_run
 from pipeline.references import schedule_limit, speed_oracle
 from pipeline.stats import episode_stats
 
+# An evaluation whose median is within this factor of the best's is run on to select_episodes seeds.
+SELECT_MARGIN = 1.15
+
 
 def _np_state(state):
   """numpy's legacy RNG state with its key as a list, so a weights-only checkpoint can hold it."""
@@ -78,6 +81,9 @@ class Trainer:
     # there (the final evaluation keeps the world's limit).
     if not (np.isfinite(run.eval_time_limit) and run.eval_time_limit >= 0):
       raise ValueError(f'eval_time_limit must be a finite number of seconds >= 0, got {run.eval_time_limit}')
+    if run.select_episodes and run.select_episodes <= run.eval_episodes:
+      raise ValueError(f'select_episodes must be 0 or more than eval_episodes ({run.eval_episodes}), '
+                       f'got {run.select_episodes}')
     ecfg = cfg if run.eval_time_limit <= 0 else dataclasses.replace(
         cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
     self.eval_view = make_view(ecfg, seed=10_000)
@@ -188,9 +194,9 @@ class Trainer:
         run_dir.append_episode(self.logdir, self.episodes[-1])
         self._start_episode()
 
-  def evaluate(self, episodes=None):
+  def evaluate(self, episodes=None, seeds=None):
     """Summaries over the same sensor-noise seeds at every evaluation, so evaluations compare checkpoints."""
-    seeds = [10_000 + i for i in range(episodes or self.cfg.run.eval_episodes)]
+    seeds = list(seeds) if seeds is not None else [10_000 + i for i in range(episodes or self.cfg.run.eval_episodes)]
     return evaluate_agent(self.agent, self.cfg, seeds, self.oracle_s, self.limit_s, self.eval_view)
 
   def run(self):
@@ -253,11 +259,26 @@ class Trainer:
     note_milestones(self.milestones, dict(env_steps=c['env_steps'], grad_steps=c['grad_steps'], wall_s=c['wall_s'],
                                           iteration=c['iteration'], time_to_goal_s=ttg, oracle_ratio=ratio,
                                           limit_ratio=lratio))
-    key = [np.inf if ttg is None else ttg, -st['reached_goal_fraction'], c['iteration']]
-    if self.best is None or key[:2] < self.best[:2]:
+    key, st = self._selection(ev, st)
+    if key is not None and (self.best is None or key[:2] < self.best[:2]):
       self.best = key
       run_dir.save_checkpoint(self.logdir, dict(agent=self.agent.state_dict(), counters=dict(c), evaluation=st),
                               name=run_dir.BEST)
+
+  def _selection(self, ev, st):
+    """The evaluation's key for the best checkpoint (median time, -fraction arriving, iteration) and the
+    statistics it rests on, or (None, st) when it is no candidate. With select_episodes, an evaluation
+    whose median is within SELECT_MARGIN of the best's runs on to that many seeds (the first ones are
+    those already run) and competes on those: the best of many 5-seed medians is mostly the luckiest."""
+    n, it = self.cfg.run.select_episodes, self.counters['iteration']
+    ttg = st['time_to_goal_s']
+    if n > len(ev) and ttg is not None:
+      if self.best is not None and np.isfinite(self.best[0]) and ttg > SELECT_MARGIN * self.best[0]:
+        return None, st
+      ev = ev + self.evaluate(seeds=range(10_000 + len(ev), 10_000 + n))
+      st = episode_stats(ev)
+      ttg = st['time_to_goal_s']
+    return [np.inf if ttg is None else ttg, -st['reached_goal_fraction'], it], st
 
 
 def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, seed=None, device=None,

@@ -147,3 +147,27 @@ def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
   assert a == config_hash('smoke', []) and a != config_hash('smoke', ['entropy=0.001'])
   monkeypatch.setitem(config.PRESETS, 'smoke', dict(config.PRESETS['smoke'], iterations=5))
   assert config_hash('smoke', []) != a
+
+
+def test_a_switch_at_its_earlier_behaviour_keeps_a_record_key():
+  from baselines.sweep import Trial, python
+  from benchmarks.records import trial_key
+  cmd = lambda *extra: Trial('agent/default/0', '/tmp/x', python(
+      'train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml', '--preset', 'cpu', 'iterations=120', *extra))
+  old = trial_key(cmd('select_episodes=0'))
+  assert 'select_episodes' not in old['cmd']
+  assert trial_key(cmd()) != old   # the cpu preset selects on 20 seeds
+  assert trial_key(cmd('select_episodes=8'))['config_hash'] != old['config_hash']
+
+
+def test_the_committed_comparison_is_this_codes():
+  """Every trial of `python benchmarks/compare.py` at its defaults has a usable committed record: a change
+  to what a trial runs must come with its rerun (or leave the old behaviour selectable and pinned)."""
+  import argparse
+  from benchmarks import compare
+  from benchmarks.records import read_records
+  a = argparse.Namespace(quick=False, root='runs/compare', seeds=5, variant_seeds=3, iterations=0, bodies=None,
+                         sb3_on_variants=False)
+  p1, p2, _ = compare.plan(a)
+  recs = read_records(os.path.join(ROOT, 'docs', 'results', 'trials'), p1 + p2)
+  assert len(p1) + len(p2) == 83 and sorted(recs) == sorted(t.name for t in p1 + p2)
