@@ -32,7 +32,7 @@ from pipeline.config import make_config  # noqa: E402
 from pipeline.stats import MEDIAN_NOTE, median_time  # noqa: E402
 
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
-# Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 240 alone).
+# Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 480 alone).
 ITERATIONS = 120
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
 

@@ -49,11 +49,11 @@ _CPU = dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60, gra
 PRESETS = {
     'paper': {},
     # Sized for a 2-core CPU (docs/results.md): training episodes that go on to 1.5 m, so that the gait
-    # keeps its speed past the 0.5 m goal, and 4x cpu60's schedule: the gait still improves up to 240
+    # keeps its speed past the 0.5 m goal, and 8x cpu60's schedule: the gait still improves up to 480
     # iterations (docs/agent.md); evaluations during training stop at 20 s, 5x the speed oracle (a slower
     # gait is no best checkpoint); an evaluation near the best runs on to 20 seeds, and the best
     # checkpoint is chosen on those.
-    'cpu': dict(_CPU, iterations=240, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
+    'cpu': dict(_CPU, iterations=480, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
     # The cpu preset of commit d369e6c (60 iterations, training episodes end at the goal): the
     # baseline of `benchmarks/learning.py --wall`.
     'cpu60': _CPU,
