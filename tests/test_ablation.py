@@ -68,3 +68,14 @@ def test_table_from_records_counts_failures_as_slow(tmp_path, capsys):
   assert '| default | literal | 5.00 | 5.00, fails, 4.00 | 1.25 | 2.50 | 2/3 |' in text
   assert 'Trial time: 5 min summed, 2 min two side by side.' in text
   assert json.load(open(tmp_path / 'abl.json'))[0]['seed_times_s'] == [5.0, None, 4.0]
+
+
+def test_every_committed_record_is_this_codes():
+  """A committed ablation record that no longer matches its trial's key would be rerun silently."""
+  import os
+  from benchmarks.records import read_record, record_path
+  a = argparse.Namespace(root='runs/ablation', seeds=3, quick=False)
+  records = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'docs', 'results', 'ablation')
+  trials = [t for t in ablation.plan(a) if os.path.isfile(record_path(records, t.name))]
+  assert len(trials) == len([f for f in os.listdir(records) if f.endswith('.json')]) >= 2
+  assert all(read_record(records, t) is not None for t in trials)
