@@ -27,6 +27,7 @@ from pipeline.stats import episode_stats
 
 # An evaluation whose median is within this factor of the best's is run on to select_episodes seeds.
 SELECT_MARGIN = 1.15
+EVAL_SEED = 10_000   # the first sensor-noise seed of every evaluation during training
 
 
 def _np_state(state):
@@ -86,7 +87,7 @@ class Trainer:
                        f'got {run.select_episodes}')
     ecfg = cfg if run.eval_time_limit <= 0 else dataclasses.replace(
         cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
-    self.eval_view = make_view(ecfg, seed=10_000)
+    self.eval_view = make_view(ecfg, seed=EVAL_SEED)
     self.metrics = run_dir.MetricsLog(logdir)
     if resume:
       self._restore(run_dir.load_checkpoint(logdir))
@@ -196,7 +197,9 @@ class Trainer:
 
   def evaluate(self, episodes=None, seeds=None):
     """Summaries over the same sensor-noise seeds at every evaluation, so evaluations compare checkpoints."""
-    seeds = list(seeds) if seeds is not None else [10_000 + i for i in range(episodes or self.cfg.run.eval_episodes)]
+    if seeds is None:
+      seeds = range(EVAL_SEED, EVAL_SEED + (episodes or self.cfg.run.eval_episodes))
+    seeds = list(seeds)
     return evaluate_agent(self.agent, self.cfg, seeds, self.oracle_s, self.limit_s, self.eval_view)
 
   def run(self):
@@ -275,7 +278,7 @@ class Trainer:
     if n > len(ev) and ttg is not None:
       if self.best is not None and np.isfinite(self.best[0]) and ttg > SELECT_MARGIN * self.best[0]:
         return None, st
-      ev = ev + self.evaluate(seeds=range(10_000 + len(ev), 10_000 + n))
+      ev = ev + self.evaluate(seeds=range(EVAL_SEED + len(ev), EVAL_SEED + n))
       st = episode_stats(ev)
       ttg = st['time_to_goal_s']
     return [np.inf if ttg is None else ttg, -st['reached_goal_fraction'], it], st
