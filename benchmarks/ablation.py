@@ -7,7 +7,7 @@ Every row trains with the `cpu60` preset's networks and budget of gradient steps
 steps (26,000 control steps: agent steps per iteration and prefill scale with the action repeat), so
 that only the interface switches differ. Rows: `literal` (action repeat 1, absolute gait phase, GRU
 fed u, latent exactly (s1, w1, s2, w2), the paper's KL direction); one switch each from it towards
-the project's preset; the project's preset. On the default body, and literal against project on
+the project's preset; the project's preset; one switch each from the project's back to literal. On the default body, and literal against project on
 easy_grip. Each finished trial leaves a small record in --records (docs/results/ablation/, committed),
 and a rerun, here or in a fresh clone, runs only the trials without a usable record (as
 benchmarks/compare.py does), so the ablation can be completed over several sittings. The table, from
@@ -39,6 +39,11 @@ ROWS = {
     'literal + GRU fed a': dict(model_input='action'),
     'literal + DreamerV3 KL': dict(kl='dreamer'),
     'project (cpu preset)': PROJECT,
+    # One switch back from the project's to literal: which of its switches the project's result rests on.
+    'project with absolute phase': dict(PROJECT, gait_phase='absolute'),
+    'project with 0 free latent dims': dict(PROJECT, free_latent=0),
+    'project with GRU fed u': dict(PROJECT, model_input='force'),
+    'project with paper KL': dict(PROJECT, kl='paper'),
 }
 EASY_ROWS = ('literal', 'project (cpu preset)')
 

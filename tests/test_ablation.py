@@ -35,6 +35,9 @@ def test_literal_row_and_single_switches():
   proj = _cfg('project (cpu preset)')
   assert (proj.world.action_repeat, proj.world.gait_phase, proj.learner.free_latent, proj.learner.model_input,
           proj.learner.kl) == (10, 'continuous', 12, 'action', 'dreamer')
+  back = _cfg('project with GRU fed u')
+  assert (back.world.action_repeat, back.world.gait_phase, back.learner.free_latent, back.learner.model_input,
+          back.learner.kl) == (10, 'continuous', 12, 'force', 'dreamer')
 
 
 def _record(trial, t, env_steps_to_limit=None):
