@@ -3,7 +3,8 @@
   python benchmarks/learning.py [--preset cpu] [--seed 0] [--logdir runs/bench_learning] [field=value ...]
   python benchmarks/learning.py --throughput [--steps 20] [--threads 0]
   python benchmarks/learning.py --wall [--presets cpu60,cpu] [--seeds 3] [--root runs/bench_wall] [field=value ...]
-(--wall keeps each preset's trials in ROOT/PRESET-HASH/, HASH naming the config the preset resolves to.)
+(--wall keeps each preset's trials in ROOT/PRESET-HASH/, HASH naming the config the preset resolves to; a
+preset may carry its own overrides after colons: --presets cpu60,cpu60:model_input=force.)
 The first trains one run and prints when its evaluation first reached the goal and first came within
 1.25x of the speed oracle, the final time to goal and its oracle ratio, and gradient steps per second.
 --throughput times `Agent.train` on synthetic batches at the `cpu` and `paper` sizes, the plain
@@ -112,16 +113,26 @@ def config_hash(preset, overrides):
   return hashlib.sha256(text.encode()).hexdigest()[:8]
 
 
-def main_wall(a):
-  import numpy as np
-  from baselines.sweep import Trial, python, run_trials
+def wall_trials(a):
+  """The --wall trials, N seeds of each --presets entry, in a directory named by its resolved config."""
+  from baselines.sweep import Trial, python
   presets = a.presets.split(',')
+  # An entry is a preset with its own overrides after colons (cpu60:model_input=force).
+  args = {p: (p.split(':')[0], a.overrides + p.split(':')[1:]) for p in presets}
   # A finished trial is reused only under the config it was made with: a preset whose values change
   # gets a new directory.
-  tag = {p: f'{p}-{config_hash(p, a.overrides)}' for p in presets}
+  tag = {p: f'{n}-{config_hash(n, o)}' for p, (n, o) in args.items()}
   trials = [Trial(f'{p}/{s}', os.path.join(a.root, tag[p], f'seed{s}'),
-                  python('train.py', '--logdir', '{run}', '--preset', p, '--seed', str(s), 'threads=1', *a.overrides))
+                  python('train.py', '--logdir', '{run}', '--preset', args[p][0], '--seed', str(s), 'threads=1',
+                         *args[p][1]))
             for p in presets for s in range(a.seeds)]
+  return presets, trials
+
+
+def main_wall(a):
+  import numpy as np
+  from baselines.sweep import run_trials
+  presets, trials = wall_trials(a)
   for name, status, detail in run_trials(trials, 'auto', cpus_per_trial=1, cwd=ROOT):
     print(f'{status:8s} {name}: {detail}', flush=True)
   print('| preset | seed | wall-clock to <= 1.5x limit (s) | env steps to it | final / limit | final p90 / median | '
@@ -160,7 +171,8 @@ def main():
   p.add_argument('--steps', type=int, default=20)
   p.add_argument('--threads', type=int, default=0, help='torch threads for --throughput (0: torch default)')
   p.add_argument('--wall', action='store_true')
-  p.add_argument('--presets', default='cpu60,cpu', help='--wall: comma-separated presets, baseline first')
+  p.add_argument('--presets', default='cpu60,cpu', help='--wall: comma-separated presets, baseline first; '
+                 'PRESET:field=value:... gives one its own overrides')
   p.add_argument('--seeds', type=int, default=3)
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'bench_wall'))
   p.add_argument('overrides', nargs='*')

@@ -149,6 +149,18 @@ def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
   assert config_hash('smoke', []) != a
 
 
+def test_a_wall_entry_carries_its_own_overrides():
+  import argparse
+  from benchmarks.learning import config_hash, wall_trials
+  a = argparse.Namespace(presets='smoke,smoke:entropy=0.001:kl=paper', seeds=2, root='/r', overrides=['iterations=3'])
+  presets, trials = wall_trials(a)
+  assert presets == ['smoke', 'smoke:entropy=0.001:kl=paper'] and len(trials) == 4
+  base, own = trials[0], trials[2]
+  assert base.cmd[-2:] == ['threads=1', 'iterations=3'] and own.cmd[-3:] == ['iterations=3', 'entropy=0.001', 'kl=paper']
+  assert own.run_dir == f"/r/smoke-{config_hash('smoke', ['iterations=3', 'entropy=0.001', 'kl=paper'])}/seed0"
+  assert base.run_dir.startswith(f"/r/smoke-{config_hash('smoke', ['iterations=3'])}/") and base.run_dir != own.run_dir
+
+
 def test_a_switch_at_its_earlier_behaviour_keeps_a_record_key():
   from baselines.sweep import Trial, python
   from benchmarks.records import trial_key
