@@ -11,7 +11,7 @@ spread across all. The work is done by `pipeline.evaluation.evaluate_run`.
 import argparse
 import json
 
-from agent.run_dir import RunError
+from rundir import RunError
 from crawler_env import CrawlerModelError
 from pipeline.evaluation import SHOWN, evaluate_run
 

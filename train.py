@@ -12,7 +12,7 @@ import argparse
 import json
 import sys
 
-from agent.run_dir import RunError
+from rundir import RunError
 from crawler_env import CrawlerModelError
 from pipeline.config import PRESETS
 from pipeline.evaluation import SHOWN

@@ -1,7 +1,8 @@
-"""Learner and run configuration: the paper's values as defaults; `field=value` overrides.
+"""The learner's configuration: the paper's values as defaults.
 
-The world's part (body, noise, time limits, action repeat) is `crawler_env.agent_view.WorldConfig`;
-`train.py` puts the three together and holds the presets.
+The world's part (body, noise, time limits, action repeat) is `crawler_env.agent_view.WorldConfig`, the
+run's (seed, schedule, evaluation, references, logging) `pipeline.config.RunConfig`; `pipeline.config`
+puts the three behind one `field=value` namespace and holds the presets.
 """
 
 import dataclasses
@@ -51,61 +52,3 @@ class LearnerConfig:
   batch: int = 32
   seq_len: int = 64
   replay_capacity: int = 200_000
-
-
-@dataclasses.dataclass
-class RunConfig:
-  """Seed, device, schedule and logging (paper: 1000 iterations x 100 gradient steps)."""
-  seed: int = 0
-  device: str = 'cpu'
-  iterations: int = 1000
-  grad_steps_per_iter: int = 100
-  env_steps_per_iter: int = 100  # agent steps (each holds the gait for action_repeat control steps)
-  prefill: int = 500            # agent steps of random gaits before training starts
-  eval_every: int = 10           # iterations
-  eval_episodes: int = 5         # sensor-noise seeds per evaluation during training (the median counts)
-  eval_time_limit: float = 0.0   # s (at the 0.5 m goal); > 0 ends evaluations during training there, as fails
-  select_episodes: int = 0       # > 0: an evaluation near the best runs on to this many seeds, and the best
-                                 # checkpoint is chosen on those (0: on the eval_episodes alone)
-  final_episodes: int = 20       # seeds of the final evaluation
-  final: str = 'best'            # checkpoint the final evaluation uses: 'best' (evaluation) or 'last'
-  checkpoint_every: int = 10     # iterations
-  threads: int = 0               # torch threads; 0 = torch's default
-  video: bool = True
-  oracle_evals: int = 600        # speed-oracle search budget for eval_oracle_ratio (cached); 0 = off
-  limit_candidates: int = 96     # schedule-limit search (baselines/limit.py, cached); 0 = off
-  limit_rounds: int = 4
-
-
-def field_owner(parts):
-  """{field name: part} over several config dataclasses; names must be unique across them."""
-  owner = {}
-  for part in parts:
-    for f in dataclasses.fields(part):
-      if f.name in owner:
-        raise ValueError(f'config field {f.name!r} is defined twice')
-      owner[f.name] = part
-  return owner
-
-
-def apply_overrides(parts, overrides):
-  """Sets `field=value` items (values parsed by the field's type) on whichever part owns the field."""
-  owner = field_owner(parts)
-  for item in overrides or []:
-    if '=' not in item:
-      raise ValueError(f'override {item!r} must look like field=value')
-    key, raw = item.split('=', 1)
-    key = key.lstrip('-').replace('-', '_')
-    if key not in owner:
-      raise ValueError(f'unknown config field {key!r}')
-    part = owner[key]
-    typ = type(getattr(part, key))
-    if typ is bool:
-      value = raw.lower() in ('1', 'true', 'yes', 'on')
-    else:
-      try:
-        value = typ(raw)
-      except ValueError:
-        raise ValueError(f'override {item!r}: {key} needs a {typ.__name__}') from None
-    setattr(part, key, value)
-  return parts

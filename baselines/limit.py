@@ -24,7 +24,7 @@ import numpy as np
 import crawler_env
 from baselines import cache, oracle
 from crawler_env import crawler, gait, rollout
-from agent import run_dir
+import rundir
 from crawler_env.agent_view import ACTION_REPEAT, TRAIN_TIME_LIMIT, AgentView, WorldConfig, summary
 
 CANDIDATES, ROUNDS, ELITES, LOOKAHEAD_S = 96, 4, 8, 0.3
@@ -182,7 +182,7 @@ def main(argv=None):
   with open(path, 'w') as f:
     json.dump(out, f, indent=1)
   if a.logdir:
-    run_dir.write_json(a.logdir, run_dir.EVAL, episode(out))
+    rundir.write_json(a.logdir, rundir.EVAL, episode(out))
   t = out['time_to_goal_s']
   print(f"{body}: schedule limit {'none' if t is None else f'{t:.2f} s'} "
         f"({'distance ' + format(out['distance_m'], '.3f') + ' m, ' if t is None else ''}"

@@ -16,7 +16,7 @@ import cma
 import numpy as np
 
 import crawler_env
-from agent import run_dir
+import rundir
 from baselines import cache
 from crawler_env import gait, rollout
 from crawler_env.agent_view import AgentView, WorldConfig, note_milestones, oracle_ratio, summary
@@ -159,8 +159,8 @@ def main(argv=None):
     raise SystemExit(f'error: {e}') from None
   if a.logdir:
     if progress is not None:
-      run_dir.write_json(a.logdir, run_dir.PROGRESS, progress)
-    run_dir.write_json(a.logdir, run_dir.EVAL, out)
+      rundir.write_json(a.logdir, rundir.PROGRESS, progress)
+    rundir.write_json(a.logdir, rundir.EVAL, out)
   print(json.dumps({k: out.get(k) for k in ('reached_goal', 'time_to_goal_s', 'oracle_ratio', 'mean_speed_mps',
                                             'episode_return', 'gait_params_first', 'evaluations')}, indent=2))
 

@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 
 import crawler_env  # noqa: F401  (registers the gym ids)
-from agent import run_dir
+import rundir
 from baselines import limit, oracle
 from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, flat_obs, note_milestones, summary
 from crawler_env.gym_env import GAIT_ENV_ID
@@ -96,9 +96,9 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
              method=algo.lower(),
              xml=xml or 'default', env_steps=env.unwrapped.control_steps,
              wall_s=wall, grad_steps_per_s=progress['grad_steps_per_s'])
-  run_dir.write_json(logdir, run_dir.PROGRESS, progress)
-  run_dir.write_episodes(logdir, episodes)
-  run_dir.write_json(logdir, run_dir.EVAL, out)   # last: a sweep treats a directory with eval.json as finished
+  rundir.write_json(logdir, rundir.PROGRESS, progress)
+  rundir.write_episodes(logdir, episodes)
+  rundir.write_json(logdir, rundir.EVAL, out)   # last: a sweep treats a directory with eval.json as finished
   return out
 
 

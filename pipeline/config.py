@@ -3,15 +3,74 @@
 import dataclasses
 import os
 
-from agent import run_dir
-from agent.config import LearnerConfig, RunConfig, apply_overrides, field_owner
-from agent.run_dir import RunError
+import rundir
+from agent.config import LearnerConfig
 from crawler_env.agent_view import WorldConfig
+from rundir import RunError
+
+
+@dataclasses.dataclass
+class RunConfig:
+  """Seed, device, schedule, evaluation, references and logging (paper: 1000 iterations x 100 gradient
+  steps): the wiring's part, neither the world's nor the learner's."""
+  seed: int = 0
+  device: str = 'cpu'
+  iterations: int = 1000
+  grad_steps_per_iter: int = 100
+  env_steps_per_iter: int = 100  # agent steps (each holds the gait for action_repeat control steps)
+  prefill: int = 500            # agent steps of random gaits before training starts
+  eval_every: int = 10           # iterations
+  eval_episodes: int = 5         # sensor-noise seeds per evaluation during training (the median counts)
+  eval_time_limit: float = 0.0   # s (at the 0.5 m goal); > 0 ends evaluations during training there, as fails
+  select_episodes: int = 0       # > 0: an evaluation near the best runs on to this many seeds, and the best
+                                 # checkpoint is chosen on those (0: on the eval_episodes alone)
+  final_episodes: int = 20       # seeds of the final evaluation
+  final: str = 'best'            # checkpoint the final evaluation uses: 'best' (evaluation) or 'last'
+  checkpoint_every: int = 10     # iterations
+  threads: int = 0               # torch threads; 0 = torch's default
+  video: bool = True
+  oracle_evals: int = 600        # speed-oracle search budget for eval_oracle_ratio (cached); 0 = off
+  limit_candidates: int = 96     # schedule-limit search (baselines/limit.py, cached); 0 = off
+  limit_rounds: int = 4
+
+
+def field_owner(parts):
+  """{field name: part} over several config dataclasses; names must be unique across them."""
+  owner = {}
+  for part in parts:
+    for f in dataclasses.fields(part):
+      if f.name in owner:
+        raise ValueError(f'config field {f.name!r} is defined twice')
+      owner[f.name] = part
+  return owner
+
+
+def apply_overrides(parts, overrides):
+  """Sets `field=value` items (values parsed by the field's type) on whichever part owns the field."""
+  owner = field_owner(parts)
+  for item in overrides or []:
+    if '=' not in item:
+      raise ValueError(f'override {item!r} must look like field=value')
+    key, raw = item.split('=', 1)
+    key = key.lstrip('-').replace('-', '_')
+    if key not in owner:
+      raise ValueError(f'unknown config field {key!r}')
+    part = owner[key]
+    typ = type(getattr(part, key))
+    if typ is bool:
+      value = raw.lower() in ('1', 'true', 'yes', 'on')
+    else:
+      try:
+        value = typ(raw)
+      except ValueError:
+        raise ValueError(f'override {item!r}: {key} needs a {typ.__name__}') from None
+    setattr(part, key, value)
+  return parts
 
 
 @dataclasses.dataclass
 class Config:
-  """world (crawler_env), learner and run (agent): one `field=value` namespace across the three."""
+  """world (crawler_env), learner (agent) and run (here): one `field=value` namespace across the three."""
   world: WorldConfig = dataclasses.field(default_factory=WorldConfig)
   learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
   run: RunConfig = dataclasses.field(default_factory=RunConfig)
@@ -81,6 +140,6 @@ def make_config(preset='paper', overrides=None):
 
 def load_config(logdir, overrides=None):
   """The config.json of a run, with `field=value` overrides (e.g. more iterations on --resume)."""
-  cfg = Config.from_dict(run_dir.read_config(logdir), os.path.join(logdir, run_dir.CONFIG))
+  cfg = Config.from_dict(rundir.read_config(logdir), os.path.join(logdir, rundir.CONFIG))
   apply_overrides(cfg.parts(), overrides)
   return cfg

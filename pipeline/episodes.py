@@ -7,8 +7,8 @@ import numpy as np
 import torch
 
 from agent.agent import Agent
-from agent import run_dir
-from agent.run_dir import RunError
+import rundir
+from rundir import RunError
 from crawler_env.agent_view import AgentView, summary
 
 
@@ -31,7 +31,7 @@ def make_agent(cfg, view):
 def load_weights(agent, logdir, which='last'):
   """Loads the agent weights of the run in logdir, its 'last' or 'best' checkpoint (RunError if they
   do not fit this agent); returns the checkpoint's counters."""
-  ckpt = run_dir.load_checkpoint(logdir, which)
+  ckpt = rundir.load_checkpoint(logdir, which)
   try:
     agent.load_state_dict(ckpt['agent'], optimizers=False)
   except (KeyError, RuntimeError, ValueError, TypeError) as e:

@@ -7,7 +7,9 @@ import time
 
 import numpy as np
 
-from agent import forecast, plots, run_dir
+from agent import forecast, plots
+
+import rundir
 from crawler_env import gait
 from baselines import limit
 from crawler_env.agent_view import oracle_ratio
@@ -58,7 +60,7 @@ def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=N
   agent = make_agent(cfg, view)
   try:
     counters = load_weights(agent, logdir, which)
-  except run_dir.RunError:
+  except rundir.RunError:
     if which != 'best':
       raise
     which, counters = 'last (no best checkpoint)', load_weights(agent, logdir, 'last')
@@ -99,7 +101,7 @@ def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=N
            out_dir)
   prof['figures_s'] = time.perf_counter() - t
   # Written last: a sweep treats a directory with eval.json as finished.
-  run_dir.write_json(out_dir, run_dir.EVAL, out)
+  rundir.write_json(out_dir, rundir.EVAL, out)
   return out
 
 
@@ -120,8 +122,8 @@ def _figures(agent, cfg, view, seed, n_seeds, others, trace, steps, limit_result
                    reference=ref)
   plots.schedule_comparison(os.path.join(out_dir, 'gait_vs_limit.png'), runs, names, goal=cfg.world.goal)
   plots.observations(os.path.join(out_dir, 'observations.png'), trace.t, trace.imu, trace.tof, view.segment_names)
-  plots.returns(os.path.join(out_dir, 'returns.png'), [run_dir.episode_returns(r) for r in run_list],
-                evals=[run_dir.eval_times(r) for r in run_list], oracle_s=oracle_s, limit_s=limit_s,
+  plots.returns(os.path.join(out_dir, 'returns.png'), [rundir.episode_returns(r) for r in run_list],
+                evals=[rundir.eval_times(r) for r in run_list], oracle_s=oracle_s, limit_s=limit_s,
                 time_limit=cfg.world.time_limit)
   _forecast_figure(agent, cfg, view, seed, out_dir)
 

@@ -15,9 +15,9 @@ import numpy as np
 import torch
 
 import crawler_env
-from agent import run_dir
+import rundir
 from agent.replay import Replay
-from agent.run_dir import RunError
+from rundir import RunError
 from crawler_env.agent_view import MILESTONES, note_milestones, oracle_ratio
 from pipeline.config import load_config, make_config
 from pipeline.episodes import load_weights, make_agent, make_view, seed_all
@@ -88,17 +88,17 @@ class Trainer:
     ecfg = cfg if run.eval_time_limit <= 0 else dataclasses.replace(
         cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
     self.eval_view = make_view(ecfg, seed=EVAL_SEED)
-    self.metrics = run_dir.MetricsLog(logdir)
+    self.metrics = rundir.MetricsLog(logdir)
     if resume:
-      self._restore(run_dir.load_checkpoint(logdir))
+      self._restore(rundir.load_checkpoint(logdir))
     else:
       self.metrics.reset()
       if init_from:
         load_weights(self.agent, init_from)
     self.pretrained = bool(init_from)
     # On --resume, overrides (e.g. more iterations) become the run's config.
-    run_dir.write_config(logdir, cfg.to_dict())
-    run_dir.write_episodes(logdir, self.episodes)
+    rundir.write_config(logdir, cfg.to_dict())
+    rundir.write_episodes(logdir, self.episodes)
     from torch.utils.tensorboard import SummaryWriter
     self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
 
@@ -113,9 +113,9 @@ class Trainer:
     state = dict(agent=self.agent.state_dict(), replay=self.replay.state_dict(), counters=self.counters,
                  episodes=[list(e) for e in self.episodes], last_eval=self.last_eval, rng=self._rng_states(),
                  config=self.cfg.to_dict(), episode=episode, best=self.best, **self.milestones)
-    run_dir.save_checkpoint(self.logdir, state)
+    rundir.save_checkpoint(self.logdir, state)
     c = self.counters
-    run_dir.write_json(self.logdir, run_dir.PROGRESS, dict(
+    rundir.write_json(self.logdir, rundir.PROGRESS, dict(
         counters=c, **self.milestones, oracle_time_to_goal_s=self.oracle_s, limit_time_to_goal_s=self.limit_s,
         best_evaluation=self.best, grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9),
         time_profile=self.time_profile()))
@@ -192,7 +192,7 @@ class Trainer:
       if done:
         c['episodes'] += 1
         self.episodes.append((c['env_steps'], self._wall(), self.ep_ret, self.view.physics.data.time, bool(success)))
-        run_dir.append_episode(self.logdir, self.episodes[-1])
+        rundir.append_episode(self.logdir, self.episodes[-1])
         self._start_episode()
 
   def evaluate(self, episodes=None, seeds=None):
@@ -265,8 +265,8 @@ class Trainer:
     key, st = self._selection(ev, st)
     if key is not None and (self.best is None or key[:2] < self.best[:2]):
       self.best = key
-      run_dir.save_checkpoint(self.logdir, dict(agent=self.agent.state_dict(), counters=dict(c), evaluation=st),
-                              name=run_dir.BEST)
+      rundir.save_checkpoint(self.logdir, dict(agent=self.agent.state_dict(), counters=dict(c), evaluation=st),
+                              name=rundir.BEST)
 
   def _selection(self, ev, st):
     """The evaluation's key for the best checkpoint (median time, -fraction arriving, iteration) and the
@@ -298,7 +298,7 @@ def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, se
       cfg.world.xml = os.path.abspath(cfg.world.xml)
       crawler_env.load(cfg.world.xml)   # fail fast on a broken body, before any work
     if init_from:
-      run_dir.load_checkpoint(init_from)   # fail fast on a broken source run
+      rundir.load_checkpoint(init_from)   # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():
     raise ValueError('--device cuda requested but torch sees no CUDA device')
   t0 = time.perf_counter()
@@ -311,5 +311,5 @@ def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, se
     out = evaluate_run(logdir, profile=profile)
     profile['final_evaluation_total_s'] = time.perf_counter() - t
   profile['total_s'] = time.perf_counter() - t0
-  run_dir.write_json(logdir, 'profile.json', profile)
+  rundir.write_json(logdir, 'profile.json', profile)
   return out

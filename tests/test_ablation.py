@@ -1,15 +1,13 @@
 """benchmarks/ablation.py: equal budgets across the switches, and its table."""
 
 import argparse
-import importlib
 import json
 
 import pytest
 
-from agent import run_dir
+import rundir
+from bench import ablation
 from pipeline.config import make_config
-
-ablation = importlib.import_module('benchmarks.ablation')
 
 
 def _cfg(row):
@@ -41,7 +39,7 @@ def test_literal_row_and_single_switches():
 
 
 def _record(trial, t, env_steps_to_limit=None):
-  from benchmarks.records import trial_key
+  from bench.records import trial_key
   progress = dict(oracle_time_to_goal_s=4.0, limit_time_to_goal_s=2.0,
                   counters=dict(env_steps=26_000, wall_s=60.0 + int(trial.name[-1])),
                   **{'first_within_1.5x_limit': dict(env_steps=env_steps_to_limit) if env_steps_to_limit else None})
@@ -54,7 +52,7 @@ def test_table_from_records_counts_failures_as_slow(tmp_path, capsys):
   trials = {t.name: t for t in ablation.plan(a)}
   for s, t in enumerate([5.0, None, 4.0]):
     name = f'default/literal/{s}'
-    run_dir.write_json(str(records), name.replace('/', '__') + '.json',
+    rundir.write_json(str(records), name.replace('/', '__') + '.json',
                        _record(trials[name], t, 9_000 if t == 4.0 else None))
   recs = {n: json.load(open(records / (n.replace('/', '__') + '.json'))) for n in trials if n.startswith('default/literal/')}
   [row] = ablation.table(recs, 3)
@@ -76,7 +74,7 @@ def test_table_from_records_counts_failures_as_slow(tmp_path, capsys):
 def test_every_committed_record_is_this_codes():
   """A committed ablation record that no longer matches its trial's key would be rerun silently."""
   import os
-  from benchmarks.records import read_record, record_path
+  from bench.records import read_record, record_path
   a = argparse.Namespace(root='runs/ablation', seeds=3, quick=False)
   records = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'docs', 'results', 'ablation')
   trials = [t for t in ablation.plan(a) if os.path.isfile(record_path(records, t.name))]

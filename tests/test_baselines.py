@@ -12,7 +12,7 @@ import pytest
 import crawler_env
 from crawler_env import gait
 from baselines import oracle
-from baselines.sweep import Trial, python, run_trials
+from bench.runner import Trial, python, run_trials
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -41,7 +41,7 @@ def _trials(tmp_path):
 
 def test_ray_trials_land_as_they_end(tmp_path):
   import ray
-  from baselines.sweep import iter_trials
+  from bench.runner import iter_trials
   write = "import json, sys, time; time.sleep(float(sys.argv[2])); json.dump({}, open(sys.argv[1], 'w'))"
   slow = Trial('slow', str(tmp_path / 'slow'), python('-c', write, '{run}/eval.json', '6'))
   fast = Trial('fast', str(tmp_path / 'fast'), python('-c', write, '{run}/eval.json', '0'))
@@ -120,7 +120,7 @@ def test_compare_quick_writes_the_table(tmp_path):
 
 
 def test_commands_in_docs_are_relative_to_the_repository():
-  from benchmarks.common import command
+  from bench.common import command
   inside = os.path.join(ROOT, 'runs', 'compare')
   assert command('benchmarks/compare.py', ['--root', inside, f'--out={ROOT}/docs/x.md', '--seeds', '3']) == \
       'python benchmarks/compare.py --root runs/compare --out=docs/x.md --seeds 3'
@@ -128,8 +128,8 @@ def test_commands_in_docs_are_relative_to_the_repository():
 
 
 def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
-  from baselines.sweep import Trial, python
-  from benchmarks.records import trial_key
+  from bench.runner import Trial, python
+  from bench.records import trial_key
   from pipeline import config
   trial = Trial('agent/default/0', '/tmp/x', python('train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml',
                                                       '--preset', 'smoke', 'eval_every=1'))
@@ -141,7 +141,7 @@ def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
 
 
 def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
-  from benchmarks.learning import config_hash
+  from bench.learning import config_hash
   from pipeline import config
   a = config_hash('smoke', [])
   assert a == config_hash('smoke', []) and a != config_hash('smoke', ['entropy=0.001'])
@@ -151,7 +151,7 @@ def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
 
 def test_a_wall_entry_carries_its_own_overrides():
   import argparse
-  from benchmarks.learning import config_hash, wall_trials
+  from bench.learning import config_hash, wall_trials
   a = argparse.Namespace(presets='smoke,smoke:entropy=0.001:kl=paper', seeds=2, root='/r', overrides=['iterations=3'])
   presets, trials = wall_trials(a)
   assert presets == ['smoke', 'smoke:entropy=0.001:kl=paper'] and len(trials) == 4
@@ -162,8 +162,8 @@ def test_a_wall_entry_carries_its_own_overrides():
 
 
 def test_a_switch_at_its_earlier_behaviour_keeps_a_record_key():
-  from baselines.sweep import Trial, python
-  from benchmarks.records import trial_key
+  from bench.runner import Trial, python
+  from bench.records import trial_key
   cmd = lambda *extra: Trial('agent/default/0', '/tmp/x', python(
       'train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml', '--preset', 'cpu', 'iterations=120', *extra))
   old = trial_key(cmd('select_episodes=0'))
@@ -176,8 +176,8 @@ def test_the_committed_comparison_is_this_codes():
   """Every trial of `python benchmarks/compare.py` at its defaults has a usable committed record: a change
   to what a trial runs must come with its rerun (or leave the old behaviour selectable and pinned)."""
   import argparse
-  from benchmarks import compare
-  from benchmarks.records import read_records
+  from bench import compare
+  from bench.records import read_records
   a = argparse.Namespace(quick=False, root='runs/compare', seeds=5, variant_seeds=3, iterations=0, bodies=None,
                          sb3_on_variants=False)
   p1, p2, _ = compare.plan(a)

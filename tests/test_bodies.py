@@ -126,13 +126,13 @@ def test_view_and_gym_env_take_their_sizes_from_the_body(n):
 
 
 def test_an_agent_of_another_body_is_one_clear_error(tmp_path):
-  from agent import run_dir
-  from agent.run_dir import RunError
+  import rundir
+  from rundir import RunError
   from pipeline.config import make_config
   from pipeline.episodes import load_weights, make_agent, make_view
   cfg = make_config('smoke')
   two = make_agent(cfg, make_view(cfg, 0))
-  run_dir.save_checkpoint(str(tmp_path), dict(agent=two.state_dict(), counters=dict(iteration=0)))
+  rundir.save_checkpoint(str(tmp_path), dict(agent=two.state_dict(), counters=dict(iteration=0)))
   cfg.world.xml = crawler_env.variants()['crawler3']
   three = make_agent(cfg, make_view(cfg, 0))
   assert three.wm.latent == 2 * 3 + cfg.learner.free_latent   # (s1, w1) and a strain pair per link

@@ -16,7 +16,7 @@ PORT = 6391
 
 DRIVER = r'''
 import json, os, sys, time
-from baselines.sweep import Trial, python, run_trials
+from bench.runner import Trial, python, run_trials
 root, address = sys.argv[1], sys.argv[2]
 # Each trial notes where it ran (its working copy of the code lies under its node's temp dir) and the
 # temporary run directory it wrote into, then sleeps so that the two nodes share the work.

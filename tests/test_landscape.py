@@ -11,6 +11,7 @@ import pytest
 
 import crawler_env
 from baselines import oracle
+from bench import landscape
 from crawler_env import rollout
 from crawler_env.agent_view import oracle_ratio
 
@@ -93,7 +94,7 @@ def test_oracle_cache_reuses_by_compiled_body(tmp_path, monkeypatch):
 
 
 def test_landscape_reports_a_body_no_gait_moves():
-  row = __import__('importlib').import_module('benchmarks.landscape').landscape(
+  row = landscape.landscape(
       None, n_random=3, oracle_evals=12, numerics=dict(gait_bounds=(1e-3, 40)))   # a 1 mN drive
   assert row['centre_s'] is None and row['random_reach'] == 0.0 and row['random_median_s'] is None
   assert row['oracle_s'] is None

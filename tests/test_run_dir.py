@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from agent import run_dir
-from agent.run_dir import RunError
+import rundir
+from rundir import RunError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -22,22 +22,22 @@ def _state(i):
 
 
 def test_roundtrip_is_weights_only_and_keeps_numpy_values(tmp_path):
-  run_dir.save_checkpoint(str(tmp_path), _state(1))
-  ckpt = torch.load(tmp_path / run_dir.CHECKPOINT, weights_only=True)   # would raise on pickled objects
-  assert ckpt['layout'] == run_dir.LAYOUT and ckpt['counters'] == dict(iteration=1)
+  rundir.save_checkpoint(str(tmp_path), _state(1))
+  ckpt = torch.load(tmp_path / rundir.CHECKPOINT, weights_only=True)   # would raise on pickled objects
+  assert ckpt['layout'] == rundir.LAYOUT and ckpt['counters'] == dict(iteration=1)
   np.testing.assert_array_equal(np.asarray(ckpt['agent']['mean']), [0, 1, 2])
   assert ckpt['agent']['n'] == 4 and isinstance(ckpt['agent']['n'], int)
 
 
 def test_previous_checkpoint_is_kept_and_used_when_the_latest_is_truncated(tmp_path):
   d = str(tmp_path)
-  run_dir.save_checkpoint(d, _state(1))
-  run_dir.save_checkpoint(d, _state(2))
-  assert run_dir.load_checkpoint(d)['counters']['iteration'] == 2
-  latest = tmp_path / run_dir.CHECKPOINT
+  rundir.save_checkpoint(d, _state(1))
+  rundir.save_checkpoint(d, _state(2))
+  assert rundir.load_checkpoint(d)['counters']['iteration'] == 2
+  latest = tmp_path / rundir.CHECKPOINT
   latest.write_bytes(latest.read_bytes()[:100])
   with pytest.warns(UserWarning, match='using the previous checkpoint'):
-    assert run_dir.load_checkpoint(d)['counters']['iteration'] == 1
+    assert rundir.load_checkpoint(d)['counters']['iteration'] == 1
 
 
 @pytest.mark.parametrize('make,message', [
@@ -47,10 +47,10 @@ def test_previous_checkpoint_is_kept_and_used_when_the_latest_is_truncated(tmp_p
     (lambda p: torch.save(dict(layout=1, agent={}, counters={}), p), 'has layout 1'),
 ])
 def test_every_bad_checkpoint_is_one_run_error(tmp_path, make, message):
-  make(tmp_path / run_dir.CHECKPOINT)
+  make(tmp_path / rundir.CHECKPOINT)
   with pytest.raises(RunError, match=message) as e:
-    run_dir.load_checkpoint(str(tmp_path))
-  assert run_dir.CHECKPOINT in str(e.value)
+    rundir.load_checkpoint(str(tmp_path))
+  assert rundir.CHECKPOINT in str(e.value)
 
 
 class _Evil:
@@ -59,12 +59,12 @@ class _Evil:
 
 
 def test_a_pickled_object_is_refused_not_executed(tmp_path):
-  torch.save(dict(layout=run_dir.LAYOUT, agent=_Evil(), counters={}), tmp_path / run_dir.CHECKPOINT)
+  torch.save(dict(layout=rundir.LAYOUT, agent=_Evil(), counters={}), tmp_path / rundir.CHECKPOINT)
   cwd = os.getcwd()
   os.chdir(tmp_path)
   try:
     with pytest.raises(RunError, match='unreadable'):
-      run_dir.load_checkpoint(str(tmp_path))
+      rundir.load_checkpoint(str(tmp_path))
   finally:
     os.chdir(cwd)
   assert not (tmp_path / 'pwned').exists()
@@ -72,49 +72,59 @@ def test_a_pickled_object_is_refused_not_executed(tmp_path):
 
 def test_missing_and_broken_config_and_json(tmp_path):
   with pytest.raises(RunError, match='not a run directory'):
-    run_dir.read_config(str(tmp_path))
-  (tmp_path / run_dir.CONFIG).write_text('{"world": ')
+    rundir.read_config(str(tmp_path))
+  (tmp_path / rundir.CONFIG).write_text('{"world": ')
   with pytest.raises(RunError, match='config.json is not a valid run config'):
-    run_dir.read_config(str(tmp_path))
-  (tmp_path / run_dir.CONFIG).write_text('[1]')
+    rundir.read_config(str(tmp_path))
+  (tmp_path / rundir.CONFIG).write_text('[1]')
   with pytest.raises(RunError, match='expected an object'):
-    run_dir.read_config(str(tmp_path))
+    rundir.read_config(str(tmp_path))
   with pytest.raises(RunError, match='no checkpoint'):
-    run_dir.load_checkpoint(str(tmp_path))
-  assert run_dir.read_json(str(tmp_path), 'eval.json') is None
+    rundir.load_checkpoint(str(tmp_path))
+  assert rundir.read_json(str(tmp_path), 'eval.json') is None
   (tmp_path / 'eval.json').write_text('{')
   with pytest.raises(RunError, match='eval.json is broken'):
-    run_dir.read_json(str(tmp_path), 'eval.json')
+    rundir.read_json(str(tmp_path), 'eval.json')
 
 
 def test_config_from_another_version_is_a_run_error(tmp_path):
   from pipeline.config import load_config, make_config
   d = make_config('smoke').to_dict()
   d['learner']['not_a_field'] = 1
-  (tmp_path / run_dir.CONFIG).write_text(json.dumps(d))
+  (tmp_path / rundir.CONFIG).write_text(json.dumps(d))
   with pytest.raises(RunError, match='not_a_field'):
     load_config(str(tmp_path))
 
 
 def test_metrics_log_writes_empty_cells_and_truncates(tmp_path):
-  log = run_dir.MetricsLog(str(tmp_path))
+  log = rundir.MetricsLog(str(tmp_path))
   for i in range(1, 4):
     log.append(dict(step=10 * i, iteration=i, eval_time_to_goal=None if i < 3 else 4.5))
   log.truncate(2)
-  rows = run_dir.read_csv(os.path.join(tmp_path, run_dir.METRICS))
+  rows = rundir.read_csv(os.path.join(tmp_path, rundir.METRICS))
   assert [r['iteration'] for r in rows] == ['1', '2'] and rows[0]['eval_time_to_goal'] == ''
 
 
-def test_agent_package_imports_without_the_simulator():
-  code = ('import sys, pkgutil, importlib\n'
-          'for name in ("mujoco", "dm_control", "crawler_env"):\n'
-          '  sys.modules[name] = None\n'
-          'import agent\n'
-          'mods = [m.name for m in pkgutil.iter_modules(agent.__path__)]\n'
-          'for m in mods:\n'
-          '  importlib.import_module("agent." + m)\n'
-          'print(sorted(mods))\n')
-  r = subprocess.run([sys.executable, '-c', code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+def _imports_without(blocked, code):
+  """Runs code in a fresh Python where importing any of `blocked` fails; returns its stdout."""
+  head = 'import sys\nfor name in %r:\n  sys.modules[name] = None\n' % (blocked,)
+  r = subprocess.run([sys.executable, '-c', head + code], cwd=ROOT, capture_output=True, text=True, timeout=120)
   assert r.returncode == 0, r.stderr[-2000:]
-  for m in ('agent', 'behavior', 'config', 'forecast', 'plots', 'replay', 'run_dir', 'world_model'):
-    assert m in r.stdout
+  return r.stdout
+
+
+def test_agent_package_imports_without_the_simulator():
+  out = _imports_without(('mujoco', 'dm_control', 'crawler_env', 'pipeline', 'baselines', 'rundir'),
+                         'import pkgutil, importlib, agent\n'
+                         'mods = [m.name for m in pkgutil.iter_modules(agent.__path__)]\n'
+                         'for m in mods:\n'
+                         '  importlib.import_module("agent." + m)\n'
+                         'print(sorted(mods))\n')
+  for m in ('agent', 'behavior', 'config', 'forecast', 'plots', 'replay', 'world_model'):
+    assert f"'{m}'" in out
+
+
+def test_run_directory_io_knows_neither_world_nor_learner():
+  out = _imports_without(('mujoco', 'dm_control', 'crawler_env', 'agent', 'pipeline', 'baselines'),
+                         'import rundir\nprint(rundir.CHECKPOINT, rundir.LAYOUT)\n')
+  assert out.split() == ['checkpoint.pt', str(rundir.LAYOUT)]

@@ -1,13 +1,25 @@
-"""The tree's shape: no import circle, nothing imports the command scripts, private names stay private."""
+"""The tree's shape: no import circle, nothing imports a command script, each package imports only what its
+layer may (docs/layout.md), private names stay private."""
 
 import ast
 import os
+import re
 
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PACKAGES = ('crawler_env', 'agent', 'pipeline', 'baselines', 'benchmarks', 'scripts')
+PACKAGES = ('crawler_env', 'agent', 'rundir', 'pipeline', 'baselines', 'bench', 'benchmarks', 'scripts')
 SCRIPTS = ('train', 'evaluate')
+# What each package may import of the project's (itself aside); the scripts and doors sit on top.
+MAY_IMPORT = {
+    'crawler_env': set(),
+    'agent': set(),
+    'rundir': set(),
+    'baselines': {'crawler_env', 'rundir'},
+    'pipeline': {'crawler_env', 'agent', 'rundir', 'baselines'},
+    'bench': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
+    'scripts': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
+}
 # Names of other libraries' objects that are public by their own documentation.
 ALLOWED_PRIVATE = {'_replace', '_asdict', '_fields', '_make', '_exit'}
 
@@ -87,12 +99,30 @@ def test_no_import_circle_and_nothing_imports_a_script():
   g = graph()
   assert {'pipeline.trainer', 'pipeline.evaluation', 'crawler_env.agent_view', 'agent.agent'} <= set(g)
   assert find_cycle(g) is None, ' -> '.join(find_cycle(g))
-  importers = {m: sorted(d & set(SCRIPTS)) for m, d in g.items() if d & set(SCRIPTS)}
+  doors = set(SCRIPTS) | {m for m in g if m.startswith('benchmarks.')}
+  importers = {m: sorted(d & doors) for m, d in g.items() if d & doors}
   assert not importers, importers
-  # The learner knows nothing of the world or the wiring.
+
+
+def test_each_package_imports_only_its_layer():
+  g = graph()
   for m, deps in g.items():
-    if m.startswith('agent'):
-      assert not {d for d in deps if d.split('.')[0] in ('crawler_env', 'pipeline', 'baselines')}, (m, deps)
+    pkg = m.split('.')[0]
+    if pkg in MAY_IMPORT:
+      wrong = sorted(d for d in deps if d.split('.')[0] not in MAY_IMPORT[pkg] | {pkg})
+      assert not wrong, f'{m} imports {wrong}; {pkg} may import {sorted(MAY_IMPORT[pkg])}'
+
+
+def test_tests_import_packages_not_doors():
+  """A test reaches benchmark code through `bench`, whose imports the layer rule sees, not a script."""
+  mods = modules()
+  doors = set(SCRIPTS) | {m for m in mods if m.startswith('benchmarks.')}
+  tests = os.path.join(ROOT, 'tests')
+  for f in sorted(os.listdir(tests)):
+    if f.endswith('.py') and f != os.path.basename(__file__):   # this file names the pattern it looks for
+      text = open(os.path.join(tests, f)).read()
+      assert not re.search(r'import_module\([\'"](benchmarks|train|evaluate)\b|spec_from_file_location', text), f
+      assert not imports(os.path.join(tests, f), mods) & doors, f
 
 
 def own_names(tree):

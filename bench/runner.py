@@ -19,7 +19,7 @@ import sys
 import tempfile
 import time
 
-from agent.run_dir import atomic_write
+from rundir import atomic_write
 
 # What a trial sends back by default, and what an input run directory carries to another trial.
 OUTPUTS = ('eval.json', 'progress.json', 'config.json', 'metrics.csv', 'episodes.csv', 'profile.json',

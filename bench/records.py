@@ -8,10 +8,10 @@ import os
 
 import numpy as np
 
-from agent import run_dir
+import rundir
 from baselines import cache
-from baselines.sweep import TRIAL_INFO, iter_trials
-from benchmarks.common import ROOT
+from bench.runner import TRIAL_INFO, iter_trials
+from bench.common import ROOT
 from crawler_env import rollout
 from pipeline.config import make_config
 
@@ -54,9 +54,9 @@ def record_path(records, name):
 def curve(method, run):
   """(env steps, time to goal or nan) of a trial's evaluations during training."""
   if method in ('agent', 'adapt'):
-    return run_dir.eval_times(run)
+    return rundir.eval_times(run)
   if method in ('sac', 'ppo'):
-    ev = (run_dir.read_json(run, run_dir.PROGRESS) or {}).get('evaluations', [])
+    ev = (rundir.read_json(run, rundir.PROGRESS) or {}).get('evaluations', [])
     return (np.array([e['env_steps'] for e in ev], float),
             np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float))
   return np.zeros(0), np.zeros(0)
@@ -65,16 +65,16 @@ def curve(method, run):
 def make_record(trial, method):
   """The small, committed summary of a finished trial: its eval summary (per-episode times, not
   traces), milestones and counters, its evaluation curve, and how long the trial ran."""
-  ev = dict(run_dir.read_json(trial.run_dir, run_dir.EVAL))
+  ev = dict(rundir.read_json(trial.run_dir, rundir.EVAL))
   ev.pop('schedule', None)
   if 'xml' in ev:   # the body as the command names it: a worker's own copy of the repository is gone
     ev['xml'] = trial.cmd[trial.cmd.index('--xml') + 1]
   if 'all_episodes' in ev:
     ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]
-  progress = dict(run_dir.read_json(trial.run_dir, run_dir.PROGRESS) or {})
+  progress = dict(rundir.read_json(trial.run_dir, rundir.PROGRESS) or {})
   progress.pop('evaluations', None)
   x, y = curve(method, trial.run_dir)
-  info = run_dir.read_json(trial.run_dir, TRIAL_INFO) or {}
+  info = rundir.read_json(trial.run_dir, TRIAL_INFO) or {}
   return dict(name=trial.name, key=trial_key(trial), eval=ev, progress=progress, trial_s=info.get('seconds'),
               curve=dict(env_steps=x.tolist(), time_to_goal_s=[None if not np.isfinite(v) else float(v) for v in y]))
 
@@ -121,7 +121,7 @@ def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, me
     t = by_name[name]
     if t.finished():
       rec = make_record(t, method or t.name.split('/')[0])
-      run_dir.write_json(records, os.path.basename(record_path(records, t.name)), rec)
+      rundir.write_json(records, os.path.basename(record_path(records, t.name)), rec)
       have[t.name] = rec
   print(f'records {len(have)} of {len(trials)} trials ({len(trials) - len(todo)} reused)', flush=True)
   return have
