@@ -25,7 +25,7 @@ import crawler_env
 from baselines import cache, oracle
 from crawler_env import crawler, gait, rollout
 import rundir
-from crawler_env.agent_view import ACTION_REPEAT, TRAIN_TIME_LIMIT, AgentView, WorldConfig, summary
+from crawler_env.agent_view import ACTION_REPEAT, TRAIN_TIME_LIMIT, AgentView, WorldConfig, run_episode
 
 CANDIDATES, ROUNDS, ELITES, LOOKAHEAD_S = 96, 4, 8, 0.3
 
@@ -135,26 +135,21 @@ def reference(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', or
 
 
 def replay(result, world=None):
-  """The schedule replayed open loop through AgentView from a reset (clean sensors):
-  (trace, gaits, episode return, success)."""
+  """The schedule replayed open loop through AgentView from a reset (clean sensors): an `Episode`, its
+  summary against the speed oracle and the limit itself."""
   view = AgentView(world or WorldConfig(action_repeat=result['action_repeat'], gait_phase=result['gait_phase'],
                                         xml='' if result['xml'] == 'default' else result['xml']),
                    seed=0, sensor_noise=False)
-  view.reset()
-  gaits, ret, done, success = [], 0.0, False, False
-  for a in result['schedule']:
-    if done:
-      break
-    _, r, done, success = view.step(np.asarray(a, float))
-    ret += r
-    gaits.append(view.gait(np.asarray(a, float)))
-  return view.trace(), gaits, ret, success
+  schedule = [np.asarray(a, float) for a in result['schedule']]
+  steps = iter(schedule)
+  ep = run_episode(view, lambda obs, first: next(steps), max_agent_steps=len(schedule),
+                   oracle_s=result['oracle_time_to_goal_s'], limit_s=result['time_to_goal_s'])
+  return ep
 
 
 def episode(result):
   """eval.json of the limit: the replayed schedule's summary against itself and the speed oracle."""
-  trace, gaits, ret, success = replay(result)
-  s = summary(trace, ret, success, gaits or [np.zeros(6)], result['oracle_time_to_goal_s'], result['time_to_goal_s'])
+  s = replay(result).summary
   return dict(s, method='limit', xml=result['xml'], source=result['source'], distance_m=result['distance_m'],
               schedule=result['schedule'])
 

@@ -19,7 +19,7 @@ import crawler_env
 import rundir
 from baselines import cache
 from crawler_env import gait, rollout
-from crawler_env.agent_view import AgentView, WorldConfig, note_milestones, oracle_ratio, summary
+from crawler_env.agent_view import AgentView, WorldConfig, note_milestones, run_episode, time_ratio
 
 SEARCH_TIME_LIMIT = rollout.TRAIN_TIME_LIMIT
 OBJECTIVES = ('time', 'return')
@@ -31,12 +31,7 @@ def episode(xml, params, numerics=None, time_limit=None):
   world = WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit)
   view = AgentView(world, seed=0, sensor_noise=False, numerics=numerics)
   action = gait.to_unit(params, view.low, view.high)
-  view.reset()
-  ret, done, success = 0.0, False, False
-  while not done:
-    _, r, done, success = view.step(action)
-    ret += r
-  return summary(view.trace(), ret, success, [view.gait(action)])
+  return run_episode(view, lambda obs, first: action).summary
 
 
 def _cma(f, dim, x0, evals, seed, sigma0, popsize):
@@ -89,7 +84,7 @@ def search(xml=None, evals=600, seed=0, objective='time', restarts=3, popsize=12
   out = episode(xml, best, numerics)
   return dict(out, method='oracle' if objective == 'time' else f'oracle_{objective}', xml=xml or 'default',
               objective=objective, evaluations=n, search_wall_s=time.time() - t0, restarts=restarts,
-              oracle_time_to_goal_s=out['time_to_goal_s'], oracle_ratio=oracle_ratio(out['time_to_goal_s'],
+              oracle_time_to_goal_s=out['time_to_goal_s'], oracle_ratio=time_ratio(out['time_to_goal_s'],
                                                                                       out['time_to_goal_s']))
 
 
@@ -115,14 +110,14 @@ def fixed_gait_baselines(xml=None, method='random', env_steps=26_000, seed=0, or
       if t is not None and t < best_t:
         best, best_t = g, t
         note_milestones(progress, dict(env_steps=used, wall_s=time.time() - t0, time_to_goal_s=t,
-                                       oracle_ratio=oracle_ratio(t, oracle_s)))
+                                       oracle_ratio=time_ratio(t, oracle_s)))
     if best is None:
       best = rng_gaits[0]
   else:
     raise ValueError(f'method must be centre or random, got {method!r}')
   out = episode(xml, best)
   out.update(method=method, xml=xml or 'default', env_steps=used, oracle_time_to_goal_s=oracle_s,
-             oracle_ratio=oracle_ratio(out['time_to_goal_s'], oracle_s))
+             oracle_ratio=time_ratio(out['time_to_goal_s'], oracle_s))
   return out, dict(progress, oracle_time_to_goal_s=oracle_s, env_steps=used)
 
 

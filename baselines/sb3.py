@@ -18,7 +18,7 @@ import numpy as np
 import crawler_env  # noqa: F401  (registers the gym ids)
 import rundir
 from baselines import limit, oracle
-from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, flat_obs, note_milestones, summary
+from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, flat_obs, note_milestones, run_episode
 from crawler_env.gym_env import GAIT_ENV_ID
 
 
@@ -32,14 +32,8 @@ def make_env(xml=None, seed=0):
 def evaluate(model, xml=None, seed=123, time_limit=None, oracle_s=None, limit_s=None):
   """Deterministic rollout with noisy sensors, no process noise: the summary every method reports."""
   view = AgentView(WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit), seed=seed)
-  obs, ret, gaits, done, success = view.reset(), 0.0, [], False, False
-  while not done:
-    action, _ = model.predict(flat_obs(obs), deterministic=True)
-    action = np.clip(action, -1, 1)
-    obs, r, done, success = view.step(action)
-    ret += r
-    gaits.append(view.gait(action))
-  return summary(view.trace(), ret, success, gaits, oracle_s, limit_s)
+  act = lambda obs, first: np.clip(model.predict(flat_obs(obs), deterministic=True)[0], -1, 1)
+  return run_episode(view, act, oracle_s=oracle_s, limit_s=limit_s).summary
 
 
 def gradient_steps(model, algo):

@@ -18,13 +18,13 @@ import argparse
 import os
 import sys
 
-import numpy as np
 
 import crawler_env
 import rundir
 from bench.runner import Trial, python
 from bench.common import ROOT, command, fmt, repo_path
 from bench.records import WITHIN, read_records, run_phase, seed_times, trial_minutes
+from crawler_env.agent_view import time_ratio
 from pipeline.config import make_config
 from pipeline.stats import MEDIAN_NOTE, median_time
 
@@ -91,13 +91,12 @@ def table(recs, seeds):
       o = runs[0]['progress'].get('oracle_time_to_goal_s')
       lim = runs[0]['progress'].get('limit_time_to_goal_s')
       near = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
-      rows.append(dict(body=body, row=row, time_to_goal_s=med, oracle_ratio=med / o if med and o else None,
-                       limit_ratio=med / lim if med and lim else None, seed_times_s=times,
+      rows.append(dict(body=body, row=row, time_to_goal_s=med, oracle_ratio=time_ratio(med, o),
+                       limit_ratio=time_ratio(med, lim), seed_times_s=times,
                        seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
-                       env_steps=float(np.median([r['progress']['counters']['env_steps'] for r in runs])),
-                       wall_s=float(np.median([r['progress']['counters']['wall_s'] for r in runs])),
-                       env_steps_to_within_limit=(float(np.median([n['env_steps'] for n in near if n]))
-                                                  if any(near) else None),
+                       env_steps=median_time([r['progress']['counters']['env_steps'] for r in runs]),
+                       wall_s=median_time([r['progress']['counters']['wall_s'] for r in runs]),
+                       env_steps_to_within_limit=median_time([n['env_steps'] if n else None for n in near]),
                        seeds_within_limit=sum(bool(n) for n in near)))
   return rows
 
@@ -118,7 +117,9 @@ def write(rows, recs, out, argv):
             'per trial, two side by side; a record is reused while its command, config and body are unchanged). '
             'Time to goal of the final evaluation (the median over its 20 sensor-noise seeds; noisy sensors, '
             '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body, "/ limit" by its schedule '
-            'limit at the row\'s interface (action repeat, phase).\n\n' + text +
+            'limit at the row\'s interface (action repeat, phase); "env steps to <= 1.5x limit" is the median over '
+            'the seeds of the env steps at the first evaluation within that ratio, a seed that never got there '
+            'ranked last ("–": the median seed never did), with the number of seeds that got there.\n\n' + text +
             f'\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n')
   rundir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
   return text

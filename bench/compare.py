@@ -28,6 +28,7 @@ from bench.runner import Trial, python
 from bench.common import ROOT, command, fmt, repo_path
 from bench.records import (WITHIN, read_record, read_records, record_path, run_phase, seed_times,
                                 trial_minutes)
+from crawler_env.agent_view import time_ratio
 from pipeline.config import make_config
 from pipeline.stats import MEDIAN_NOTE, median_time
 
@@ -96,9 +97,11 @@ def collect(recs, method, body):
   return [r for n, r in sorted(recs.items()) if n.split('/')[:2] == [method, body]]
 
 
-def _median(xs):
-  xs = [x for x in xs if x is not None]
-  return float(np.median(xs)) if xs else None
+
+def _reached(milestones, field):
+  """The median seed's counter at a milestone, a seed that never got there ranked last (None: the median
+  seed never did)."""
+  return median_time([m[field] if m else None for m in milestones])
 
 
 def table(recs, names):
@@ -116,15 +119,15 @@ def table(recs, names):
       near = [r['progress'].get('first_near_oracle') for r in runs]
       within = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
       learner = m in ('agent', 'adapt', 'sac', 'ppo')   # the trials with evaluations during training
-      rows.append(dict(method=m, body=body, time_to_goal_s=med, oracle_ratio=(med / o if med and o else None),
-                       limit_ratio=(med / lim if med and lim else None), seed_times_s=times,
+      rows.append(dict(method=m, body=body, time_to_goal_s=med, oracle_ratio=time_ratio(med, o),
+                       limit_ratio=time_ratio(med, lim), seed_times_s=times,
                        seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
-                       env_steps_to_near_oracle=_median([n['env_steps'] for n in near if n]),
+                       env_steps_to_near_oracle=_reached(near, 'env_steps'),
                        seeds_near_oracle=sum(bool(n) for n in near) if learner else None,
-                       env_steps_to_within_limit=_median([n['env_steps'] for n in within if n]),
+                       env_steps_to_within_limit=_reached(within, 'env_steps'),
                        seeds_within_limit=sum(bool(n) for n in within) if learner else None,
-                       wall_s_to_within_limit=_median([n['wall_s'] for n in within if n]),
-                       grad_steps_per_s=_median([r['progress'].get('grad_steps_per_s') for r in runs])))
+                       wall_s_to_within_limit=_reached(within, 'wall_s'),
+                       grad_steps_per_s=median_time([r['progress'].get('grad_steps_per_s') for r in runs])))
   return rows
 
 
@@ -156,8 +159,9 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
             'deterministic evaluation (for the agent the median over its 20 sensor-noise seeds; noisy sensors, 200 s); '
             '"/ oracle" divides by the speed oracle (best fixed gait, clean sensors), "/ limit" by the schedule limit '
             '(best gait schedule at the agent\'s interface, clean sensors; docs/baselines.md); '
-            f'"env steps to <= {WITHIN}x limit" is the median over the seeds that got there of the env steps '
-            'at the first evaluation within that ratio (the JSON also has it for <= 1.25x the oracle); zero-shot '
+            f'"env steps to <= {WITHIN}x limit" is the median over the seeds of the env steps at the first '
+            'evaluation within that ratio, a seed that never got there ranked last ("–": the median seed never '
+            'did; the JSON also has it for <= 1.25x the oracle); zero-shot '
             'trials do not train.\n\n'
             + text + f'\n\n{cost(recs)}' + (f' Trials still to run: {", ".join(missing)}.' if missing else '')
             + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')

@@ -29,6 +29,7 @@ import rundir
 from baselines import limit, oracle
 from bench.common import ROOT
 from crawler_env import rollout
+from crawler_env.agent_view import time_ratio
 
 SWEEP = dict(friction_anisotropy=(1.5, 2.0, 2.5), friction_smoothing=(0.005, 0.01, 0.02),
              amplitude=(0.5, 0.6, 0.75, 1.0))
@@ -63,7 +64,7 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
   elif reference_gait is not None:
     ref, _ = rollout.time_to_goal(physics, reference_gait, bounds=bounds)
     row['zero_shot_s'] = ref
-    row['zero_shot_ratio'] = (ref / row['oracle_s'] if ref is not None and row['oracle_s'] else None)
+    row['zero_shot_ratio'] = time_ratio(ref, row['oracle_s'])
   return row
 
 
@@ -91,7 +92,7 @@ def table(rows, zero_shot=False):
              _fmt(r['random_p10_s'], none='> 20'), _fmt(r['oracle_s']), gait]
     if with_limit:
       lim, o = r.get('limit_s'), r.get('oracle_s')
-      cells += [_fmt(lim), _fmt(o / lim if o and lim else None, none='–')]
+      cells += [_fmt(lim), _fmt(time_ratio(o, lim), none='–')]
     if zero_shot:
       ratio = r.get('zero_shot_ratio')
       if r.get('zero_shot_na'):

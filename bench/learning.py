@@ -22,6 +22,8 @@ import subprocess
 import sys
 import time
 
+import numpy as np
+
 import rundir
 from bench.common import ROOT
 
@@ -128,9 +130,13 @@ def wall_trials(a):
   return presets, trials
 
 
+def _inf(x):
+  return np.inf if x is None else x
+
+
 def main_wall(a):
-  import numpy as np
   from bench.runner import run_trials
+  from pipeline.stats import median_time
   presets, trials = wall_trials(a)
   for name, status, detail in run_trials(trials, 'auto', cpus_per_trial=1, cwd=ROOT):
     print(f'{status:8s} {name}: {detail}', flush=True)
@@ -154,7 +160,8 @@ def main_wall(a):
       print(f"| {p} | {t.name.split('/')[1]} | {walls[-1]:.0f} | {steps[-1]:.0f} | {finals[-1]:.2f} | "
             f"{ev['p90_over_median'] or float('inf'):.2f} | {rate:.2f} |")
     if walls:
-      med[p] = [float(np.median(x)) for x in (walls, steps, finals, rates)]
+      # A seed that never got there is inf here and ranks last, as in every table's median.
+      med[p] = [_inf(median_time([v if np.isfinite(v) else None for v in x])) for x in (walls, steps, finals, rates)]
       print(f'| {p} | median | {med[p][0]:.0f} | {med[p][1]:.0f} | {med[p][2]:.2f} | | {med[p][3]:.2f} |')
   if len(med) == 2:
     (pa, a_), (pb, b_) = med.items()

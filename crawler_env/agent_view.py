@@ -123,6 +123,17 @@ class AgentView:
       obs.update(u=np.array(forces).reshape(-1), clock=np.array([g.t]), phase=np.array([g.phase]))
     return obs
 
+  def reseed(self, seed):
+    """A fresh sensor- and process-noise generator from seed; it takes effect from the next reset."""
+    self.env.task.reseed(seed)
+
+  def noise_state(self):
+    """The noise generator's state (numpy's legacy RandomState tuple), for a checkpoint."""
+    return self.env.task.random.get_state()
+
+  def set_noise_state(self, state):
+    self.env.task.random.set_state(state)
+
   def episode_state(self):
     """The episode in progress (physics, task, oscillator) as plain numbers; see `load_episode_state`."""
     return self.env.episode_state()
@@ -153,6 +164,37 @@ class AgentView:
       if ts.last():
         break
     return self._stack(readings, forces), reward, ts.last(), self.env.task.success
+
+
+@dataclasses.dataclass
+class Episode:
+  """One deterministic episode through the view: the eval.json summary and what it rests on."""
+  summary: dict
+  trace: Trace
+  steps: list            # per agent step from the reset: dict(obs, prev_action)
+  gaits: list            # the gait parameters applied at each agent step
+  episode_return: float
+  success: bool
+
+
+def run_episode(view, act, max_agent_steps=None, oracle_s=None, limit_s=None):
+  """The episode every method's evaluation runs: from a reset, act(obs, first) -> an action in [-1, 1]^d
+  at each agent step until the episode ends (or after max_agent_steps); summed reward, the gaits, the
+  summary against the references."""
+  obs, first = view.reset(), True
+  ret, gaits, done, success = 0.0, [], False, False
+  steps = [dict(obs=obs, prev_action=np.zeros(view.act_dim))]
+  while not done and (max_agent_steps is None or len(gaits) < max_agent_steps):
+    action = act(obs, first)
+    obs, r, done, success = view.step(action)
+    ret += r
+    gaits.append(view.gait(action))
+    steps.append(dict(obs=obs, prev_action=action))
+    first = False
+  trace = view.trace()
+  # An episode cut before its first step has applied no gait: the box's lower corner stands for it.
+  shown = gaits or [view.gait(-np.ones(view.act_dim))]
+  return Episode(summary(trace, ret, success, shown, oracle_s, limit_s), trace, steps, gaits, ret, bool(success))
 
 
 def flat_obs(obs):
@@ -187,7 +229,7 @@ class AgentViewEnv(gym.Env):
   def reset(self, seed=None, options=None):
     super().reset(seed=seed)
     if seed is not None:
-      self.view.env.task.reseed(seed)
+      self.view.reseed(seed)
     return flat_obs(self.view.reset()), {}
 
   def step(self, action):
@@ -212,14 +254,14 @@ def summary(trace, episode_return, success, gaits, oracle_s=None, limit_s=None):
   return dict(reached_goal=bool(success), time_to_goal_s=ttg,
               mean_speed_mps=float((trace.s1[-1] - trace.s1[0]) / t_end), episode_return=float(episode_return),
               episode_time_s=t_end, gait_params_first=g[0].tolist(), gait_params_mean=g.mean(0).tolist(),
-              oracle_time_to_goal_s=oracle_s, oracle_ratio=oracle_ratio(ttg, oracle_s),
-              limit_time_to_goal_s=limit_s, limit_ratio=oracle_ratio(ttg, limit_s))
+              oracle_time_to_goal_s=oracle_s, oracle_ratio=time_ratio(ttg, oracle_s),
+              limit_time_to_goal_s=limit_s, limit_ratio=time_ratio(ttg, limit_s))
 
 
-def oracle_ratio(time_s, oracle_s):
+def time_ratio(time_s, reference_s):
   """Time to goal over a reference's, the speed oracle's or the schedule limit's (None where either
-  did not reach the goal)."""
-  return time_s / oracle_s if time_s is not None and oracle_s else None
+  did not reach the goal): every table's "/ oracle" and "/ limit"."""
+  return time_s / reference_s if time_s is not None and reference_s else None
 
 
 # Milestones against the schedule limit: name -> the ratio an evaluation must be within.

@@ -47,11 +47,9 @@ def _f(x):
   return f'{float(x):.10g}'
 
 
-def generate(segments=2, mass=0.2, stiffness=50.0, damping=0.1, rest_length=0.1, friction_amplitude=1.0,
-             friction_anisotropy=2.0, friction_smoothing=0.01, imu_bias=0.05, gait_bounds=(0.6, 40.0),
-             scene='scene.xml', model=None):
-  """The MJCF text of an N-segment crawler. mass and friction_amplitude take 1 or N values;
-  stiffness, damping and rest_length 1 or N - 1 (one per link, from the tail). scene: the include path."""
+def _checked(segments, mass, stiffness, damping, rest_length, friction_amplitude, friction_anisotropy,
+             friction_smoothing, gait_bounds):
+  """The generator's arguments as per-mass and per-link lists (ValueError naming the first bad one)."""
   if not (isinstance(segments, (int, np.integer)) and segments >= 2):
     raise ValueError(f'segments must be an integer >= 2, got {segments!r}')
   n = int(segments)
@@ -68,14 +66,28 @@ def generate(segments=2, mass=0.2, stiffness=50.0, damping=0.1, rest_length=0.1,
   for name, v in (('friction_anisotropy', friction_anisotropy), ('friction_smoothing', friction_smoothing)):
     if not (math.isfinite(v) and v > 0):
       raise ValueError(f'{name} must be finite and > 0, got {v}')
-  amp_bound, omega_max = _per('gait_bounds', gait_bounds, 2)
+  return n, masses, amps, ks, bs, rests, _per('gait_bounds', gait_bounds, 2)
 
+
+def generate(segments=2, mass=0.2, stiffness=50.0, damping=0.1, rest_length=0.1, friction_amplitude=1.0,
+             friction_anisotropy=2.0, friction_smoothing=0.01, imu_bias=0.05, gait_bounds=(0.6, 40.0),
+             scene='scene.xml', model=None):
+  """The MJCF text of an N-segment crawler. mass and friction_amplitude take 1 or N values;
+  stiffness, damping and rest_length 1 or N - 1 (one per link, from the tail). scene: the include path."""
+  n, masses, amps, ks, bs, rests, (amp_bound, omega_max) = _checked(
+      segments, mass, stiffness, damping, rest_length, friction_amplitude, friction_anisotropy, friction_smoothing,
+      gait_bounds)
   x = np.concatenate([[0.0], np.cumsum(rests)])
   x = np.round(x - float(np.dot(masses, x)) / sum(masses) + COM_START, 9) + 0.0   # no -0 or 1e-18 in the file
-  names, links, motors = segment_names(n), link_names(n), motor_names(n)
   model = model or ('crawler' if n == 2 else f'crawler{n}')
+  head = _header(n, model, scene, amps, friction_anisotropy, friction_smoothing, imu_bias, amp_bound, omega_max)
+  return '\n'.join([head, *_segments(n, x, masses), *_links(n, ks, bs, rests), *_motors_and_sensors(n)])
+
+
+def _header(n, model, scene, amps, friction_anisotropy, friction_smoothing, imu_bias, amp_bound, omega_max):
+  """From the comment to the opening <worldbody>: options, the scene, the <custom> numbers, defaults."""
   two = n == 2
-  out = [f"""<!-- {'Two' if two else n}-mass soft inchworm crawler (Gzenda & Chhabra, "Learning to Crawl"), written by
+  return f"""<!-- {'Two' if two else n}-mass soft inchworm crawler (Gzenda & Chhabra, "Learning to Crawl"), written by
      `python -m crawler_env.bodies --segments {n}`.
      Numbers from the paper: m1 = m2 = 0.2 kg, k = 50 N/m, b = 0.1 N s/m, B_u = 1, F_sigma = 1.
      Choices the paper leaves open (rest length, strain range, N_f, eps_f, timestep) are
@@ -109,7 +121,12 @@ def generate(segments=2, mass=0.2, stiffness=50.0, damping=0.1, rest_length=0.1,
 
   <worldbody>
     <!-- From the tail, at the links' rest lengths, the centre of mass at x = {_f(COM_START)}. Each rangefinder
-         but the head's sits on a mast above the segments ahead of it, so every ray reaches the wall. -->"""]
+         but the head's sits on a mast above the segments ahead of it, so every ray reaches the wall. -->"""
+
+
+def _segments(n, x, masses):
+  """One body per mass, from the tail: slide joint, inertia, box, IMU and TOF sites, the TOF's mast."""
+  out, names = [], segment_names(n)
   colors = ['.15 .35 .8 1'] + ['.35 .55 .75 1'] * (n - 2) + ['.9 .45 .1 1']
   for i, (name, xi, m, rgba) in enumerate(zip(names, x, masses, colors)):
     h = tof_height(n - 1 - i)
@@ -124,7 +141,13 @@ def generate(segments=2, mass=0.2, stiffness=50.0, damping=0.1, rest_length=0.1,
       out.append(f'      <geom name="{name}_mast" type="cylinder" size="0.003 {_f((h - top) / 2)}" '
                  f'pos="0.015 0 {_f((h + top) / 2)}" rgba="{rgba}"/>')
     out.append('    </body>')
-  out.append('  </worldbody>\n\n  <tendon>')
+  return out
+
+
+def _links(n, ks, bs, rests):
+  """The spring-damper links as fixed tendons (length = strain), and the drawn soft body."""
+  names, links = segment_names(n), link_names(n)
+  out = ['  </worldbody>\n\n  <tendon>']
   out.append('    <!-- Link j: length = x_j - x_(j-1) (its strain), rest at 0; the range keeps a '
              f'{_f(MIN_GAP * 100)} cm gap. -->')
   for j, (link, k, b, r) in enumerate(zip(links, ks, bs, rests)):
@@ -135,14 +158,20 @@ def generate(segments=2, mass=0.2, stiffness=50.0, damping=0.1, rest_length=0.1,
     out.append('    </fixed>')
   out.append('    <!-- Drawn only: the soft body stretching between the segments. -->')
   for j in range(n - 1):
-    vis = 'body_visual' if two else f'body_visual{j + 1}'
+    vis = 'body_visual' if n == 2 else f'body_visual{j + 1}'
     out.append(f'    <spatial name="{vis}" width="0.008" rgba=".3 .75 .35 1">')
     out.append(f'      <site site="{names[j]}_imu"/>')
     out.append(f'      <site site="{names[j + 1]}_imu"/>')
     out.append('    </spatial>')
-  out.append('  </tendon>\n\n  <actuator>')
+  return out
+
+
+def _motors_and_sensors(n):
+  """One motor per link (gear -B_u), then an accelerometer and a rangefinder per mass."""
+  names = segment_names(n)
+  out = ['  </tendon>\n\n  <actuator>']
   out.append('    <!-- gear -B_u: +B_u u on the rear mass of the link, -B_u u on the front one. -->')
-  for motor, link in zip(motors, links):
+  for motor, link in zip(motor_names(n), link_names(n)):
     out.append(f'    <motor name="{motor}" tendon="{link}" gear="-1" ctrlrange="{_f(-CTRL_LIMIT)} {_f(CTRL_LIMIT)}"/>')
   out.append('  </actuator>\n\n  <sensor>')
   for name in names:
@@ -150,7 +179,7 @@ def generate(segments=2, mass=0.2, stiffness=50.0, damping=0.1, rest_length=0.1,
   for name in names:
     out.append(f'    <rangefinder name="{name}_tof" site="{name}_tof"/>')
   out.append('  </sensor>\n</mujoco>\n')
-  return '\n'.join(out)
+  return out
 
 
 def write(path, segments=2, **kw):

@@ -128,15 +128,27 @@ class CrawlerBody:
   joints (N = the model's degrees of freedom), N - 1 tendon links and motors, a sensor pair per mass."""
 
   def __init__(self, model, path):
-    obj = mujoco.mjtObj
     self.path = path
     n = int(model.nv)
     if n < 2:   # name what the two-mass body lacks
       for nm in segment_names(2):
-        _named_id(model, obj.mjOBJ_BODY, nm, path, 'body')
+        _named_id(model, mujoco.mjtObj.mjOBJ_BODY, nm, path, 'body')
     _require(n >= 2, path, f'needs at least 2 slide joints (base_x, head_x), has {n} degrees of freedom')
     self.n_masses, self.n_links = n, n - 1
     self.names = segment_names(n)
+    joints = self._read_joints(model)
+    tendons = self._read_links(model, joints)
+    self._read_motors(model, tendons)
+    self._read_masses(model)
+    self._read_sensors(model)
+    self._read_numerics(model)
+    n_sub = CONTROL_TIMESTEP / model.opt.timestep
+    _require(abs(n_sub - round(n_sub)) < 1e-6, path,
+             f'timestep {model.opt.timestep} must divide the {CONTROL_TIMESTEP} s control step')
+
+  def _read_joints(self, model):
+    """The masses' bodies and slide joints; returns the joint ids, from the tail."""
+    obj, path = mujoco.mjtObj, self.path
     self.body_ids = [_named_id(model, obj.mjOBJ_BODY, nm, path, 'body') for nm in self.names]
     joints = [_named_id(model, obj.mjOBJ_JOINT, f'{nm}_x', path, 'slide joint') for nm in self.names]
     for j, b, nm in zip(joints, self.body_ids, self.names):
@@ -147,9 +159,13 @@ class CrawlerBody:
       _require(model.body_parentid[b] == 0, path, f'body "{nm}" must be a child of worldbody')
     self.qpos_adr = [int(model.jnt_qposadr[j]) for j in joints]
     self.dof_adr = [int(model.jnt_dofadr[j]) for j in joints]
+    return joints
 
+  def _read_links(self, model, joints):
+    """The spring-damper links as fixed tendons, one per neighbouring pair; returns the tendon ids."""
+    obj, path = mujoco.mjtObj, self.path
     tendons, self.stiffnesses, self.dampings = [], [], []
-    for i, tn in enumerate(link_names(n)):
+    for i, tn in enumerate(link_names(self.n_masses)):
       t = _named_id(model, obj.mjOBJ_TENDON, tn, path, 'fixed tendon')
       rear, front = self.names[i], self.names[i + 1]
       _require(model.tendon_num[t] == 2, path, f'tendon "{tn}" must couple {rear}_x and {front}_x')
@@ -163,7 +179,11 @@ class CrawlerBody:
       self.dampings.append(float(model.tendon_damping[t]))
     # The two-mass body's single link, by the names the paper gives it.
     self.stiffness, self.damping = self.stiffnesses[0], self.dampings[0]
+    return tendons
 
+  def _read_motors(self, model, tendons):
+    """One motor per link, on its tendon, in link order, all with the same control range."""
+    obj, path, n = mujoco.mjtObj, self.path, self.n_masses
     motors = motor_names(n)
     _require(model.nu == n - 1, path, f'needs exactly {n - 1} actuator(s) ({", ".join(motors)}), has {model.nu}')
     lo, hi = [], []
@@ -178,6 +198,10 @@ class CrawlerBody:
     # One range for every motor keeps the clipping a pair of scalars.
     _require(len(set(lo)) == 1 and len(set(hi)) == 1, path, 'all actuators need the same ctrlrange')
     self.ctrl_range = (lo[0], hi[0])
+
+  def _read_masses(self, model):
+    """Masses and rest lengths: every mass > 0, the bodies from the tail to the head along +x."""
+    path = self.path
     self.masses = np.array([model.body_mass[b] for b in self.body_ids])
     self.mass_list = self.masses.tolist()
     _require(np.all(self.masses > 0), path, f'bodies {self.names} need mass > 0')
@@ -187,6 +211,9 @@ class CrawlerBody:
     self.rest_length = float(x0[-1] - x0[0])   # head ahead of base
     _require(all(r > 0 for r in self.rest_lengths), path, f'bodies {self.names} must stand in that order along +x')
 
+  def _read_sensors(self, model):
+    """An accelerometer and a rangefinder on each mass."""
+    obj, path = mujoco.mjtObj, self.path
     self.imu_adr, self.tof_adr = [], []
     for kind, suffix, store in ((mujoco.mjtSensor.mjSENS_ACCELEROMETER, 'imu', self.imu_adr),
                                 (mujoco.mjtSensor.mjSENS_RANGEFINDER, 'tof', self.tof_adr)):
@@ -198,6 +225,9 @@ class CrawlerBody:
                  f'sensor "{sn}" must sit on a site of body "{nm}"')
         store.append(int(model.sensor_adr[s]))
 
+  def _read_numerics(self, model):
+    """The <custom> numbers: friction per mass, N_f, eps_f, the IMU bias and, optionally, the gait box."""
+    obj, path, n = mujoco.mjtObj, self.path, self.n_masses
     self.friction_amplitude = _numeric(model, 'friction_amplitude', n, path)
     # (body id, dof address, F_sigma) per mass: what each substep's friction update reads.
     self.friction_pairs = list(zip(self.body_ids, self.dof_adr, self.friction_amplitude.tolist()))
@@ -215,10 +245,6 @@ class CrawlerBody:
       self.sigma_v = friction.scalar_sigma(self.anisotropy, self.smoothing)
     except ValueError as e:
       raise CrawlerModelError(f'{path}: {e}') from None
-
-    n_sub = CONTROL_TIMESTEP / model.opt.timestep
-    _require(abs(n_sub - round(n_sub)) < 1e-6, path,
-             f'timestep {model.opt.timestep} must divide the {CONTROL_TIMESTEP} s control step')
 
   @property
   def n_act(self):

@@ -9,7 +9,8 @@ import torch
 from agent.agent import Agent
 import rundir
 from rundir import RunError
-from crawler_env.agent_view import AgentView, summary
+from crawler_env import agent_view
+from crawler_env.agent_view import AgentView
 
 
 def seed_all(seed):
@@ -52,19 +53,23 @@ def _shape_mismatch(agent, saved):
   return None
 
 
+def acting(agent, mode='mode'):
+  """The agent as an episode's act(obs, first): its recurrent carry starts afresh with each episode."""
+  carry = None
+
+  def act(obs, first):
+    nonlocal carry
+    if first:
+      carry = agent.initial()
+    action, carry = agent.policy(obs, carry, first, mode)
+    return action
+  return act
+
+
 def run_episode(agent, view, mode='mode', max_agent_steps=None, oracle_s=None, limit_s=None):
   """One episode with the agent; returns the eval summary, the per-agent-step data and the trace."""
-  obs, carry, first = view.reset(), agent.initial(), True
-  ret, gaits, steps, done, success = 0.0, [], [dict(obs=obs, prev_action=np.zeros(view.act_dim))], False, False
-  while not done and (max_agent_steps is None or len(gaits) < max_agent_steps):
-    action, carry = agent.policy(obs, carry, first, mode)
-    obs, r, done, success = view.step(action)
-    ret += r
-    gaits.append(view.gait(action))
-    steps.append(dict(obs=obs, prev_action=action))
-    first = False
-  trace = view.trace()
-  return summary(trace, ret, success, gaits, oracle_s, limit_s), steps, trace
+  ep = agent_view.run_episode(view, acting(agent, mode), max_agent_steps, oracle_s, limit_s)
+  return ep.summary, ep.steps, ep.trace
 
 
 @contextlib.contextmanager
@@ -79,6 +84,6 @@ def seeded_torch(seed, device):
 
 def run_seeded(agent, view, seed, **kwargs):
   """run_episode with every random source from one seed: the sensor noise and the agent's latent draws."""
-  view.env.task.reseed(seed)
+  view.reseed(seed)
   with seeded_torch(seed, agent.device):
     return run_episode(agent, view, **kwargs)

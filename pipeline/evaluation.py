@@ -3,20 +3,19 @@ its spread), the median episode's video and the paper's figures, the learned gai
 
 import dataclasses
 import os
-import time
 
 import numpy as np
 
-from agent import forecast, plots
-
 import rundir
-from crawler_env import gait
+from agent import forecast, plots
 from baselines import limit
-from crawler_env.agent_view import oracle_ratio
+from crawler_env import gait
+from crawler_env.agent_view import time_ratio
 from crawler_env.crawler import check_goal
+from pipeline import references
 from pipeline.config import load_config
 from pipeline.episodes import load_weights, make_agent, make_view, run_seeded, seeded_torch
-from pipeline.references import schedule_limit_result, speed_oracle
+from pipeline.profiling import Stopwatch
 from pipeline.stats import episode_stats, median_index
 
 FORECAST_DISTANCE = 1.5   # m of centre-of-mass travel
@@ -38,19 +37,20 @@ def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, view=None, cu
   return out
 
 
-def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=None, checkpoint=None, goal=None,
-                 overrides=None, profile=None):
-  """Evaluates the run's 'best' (default: the run's `final` setting) or 'last' checkpoint over `episodes`
-  seeds (default: the run's final_episodes) from `seed` on; writes eval.json, gait.mp4 (the median
-  episode) and figures into out_dir (default logdir); returns eval.json's dict. overrides: `field=value`
-  items for the run's config, e.g. act=plan or act_latent=mean (how the deterministic policy acts).
-  profile: a dict that gets the seconds of each part (episodes, the shown episode with video frames,
-  figures)."""
-  prof = profile if profile is not None else {}
-  t = time.perf_counter()
+@dataclasses.dataclass
+class Shown:
+  """The median episode, shown in the video and figures, and the other episodes' curves beside it."""
+  seed: int
+  summary: dict
+  steps: list
+  trace: object
+  others: list          # (t, centre of mass) of every other episode
+  n_seeds: int
+
+
+def _load(logdir, xml, goal, overrides, checkpoint, seed):
+  """(config, view, agent with the chosen checkpoint's weights, which checkpoint, its counters)."""
   cfg = load_config(logdir, overrides)
-  out_dir = out_dir or logdir
-  os.makedirs(out_dir, exist_ok=True)
   if xml:
     cfg.world.xml = os.path.abspath(xml)
   if goal is not None:
@@ -64,66 +64,82 @@ def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=N
     if which != 'best':
       raise
     which, counters = 'last (no best checkpoint)', load_weights(agent, logdir, 'last')
-  n = episodes or cfg.run.final_episodes
-  if n < 1:
-    raise ValueError(f'episodes must be >= 1, got {n}')
-  oracle_s = speed_oracle(cfg)
-  limit_result = schedule_limit_result(cfg)
-  limit_s = limit_result['time_to_goal_s'] if limit_result else None
-  seeds = [seed + i for i in range(n)]
-  prof['final_references_s'] = time.perf_counter() - t
-  t = time.perf_counter()
-  curves = []
-  results = evaluate_agent(agent, cfg, seeds, oracle_s, limit_s, view, curves)
-  prof['final_episodes_s'] = time.perf_counter() - t
+  return cfg, view, agent, which, counters
+
+
+def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=None, checkpoint=None, goal=None,
+                 overrides=None, profile=None):
+  """Evaluates the run's 'best' (default: the run's `final` setting) or 'last' checkpoint over `episodes`
+  seeds (default: the run's final_episodes) from `seed` on; writes eval.json, gait.mp4 (the median
+  episode) and figures into out_dir (default logdir); returns eval.json's dict. overrides: `field=value`
+  items for the run's config, e.g. act=plan or act_latent=mean (how the deterministic policy acts).
+  profile: a dict that gets the seconds of each part (episodes, the shown episode with video frames,
+  figures)."""
+  watch = Stopwatch()
+  with watch('final_references_s'):
+    cfg, view, agent, which, counters = _load(logdir, xml, goal, overrides, checkpoint, seed)
+    out_dir = out_dir or logdir
+    os.makedirs(out_dir, exist_ok=True)
+    n = episodes or cfg.run.final_episodes
+    if n < 1:
+      raise ValueError(f'episodes must be >= 1, got {n}')
+    refs = references.for_run(cfg)
+    seeds = [seed + i for i in range(n)]
+  with watch('final_episodes_s'):
+    curves = []
+    results = evaluate_agent(agent, cfg, seeds, refs.oracle_s, refs.limit_s, view, curves)
   stats = episode_stats(results)
   mi = median_index(results)
-  # The episode shown (video, figures) is the median one, run again (deterministic) with frames.
-  t = time.perf_counter()
-  view.render_every = 2 if cfg.run.video else 0
-  shown, steps, trace = run_seeded(agent, view, seeds[mi], oracle_s=oracle_s, limit_s=limit_s)
-  frames, view.render_every = view.frames, 0
+  with watch('video_s'):
+    shown = _show(agent, cfg, view, refs, seeds[mi], out_dir)
+  shown.others, shown.n_seeds = [c for i, c in enumerate(curves) if i != mi], len(seeds)
+  with watch('figures_s'):
+    _figures(agent, cfg, view, shown, refs, runs or [logdir], seed, out_dir)
   med = stats['time_to_goal_s']
-  out = dict(shown, **stats, method='agent', xml=cfg.world.xml or 'default', goal_m=cfg.world.goal,
+  out = dict(shown.summary, **stats, method='agent', xml=cfg.world.xml or 'default', goal_m=cfg.world.goal,
              reached_goal=med is not None, mean_speed_mps=stats['median_speed_mps'],
-             oracle_ratio=oracle_ratio(med, oracle_s), limit_ratio=oracle_ratio(med, limit_s),
+             oracle_ratio=time_ratio(med, refs.oracle_s), limit_ratio=time_ratio(med, refs.limit_s),
              checkpoint=which, checkpoint_iteration=counters.get('iteration'), seeds=seeds,
              act=cfg.learner.act, act_latent=cfg.learner.act_latent,
-             shown_episode_seed=seeds[mi], shown_episode_time_s=shown['time_to_goal_s'],
+             shown_episode_seed=shown.seed, shown_episode_time_s=shown.summary['time_to_goal_s'],
              all_episodes=results, gait_param_names=gait.names((view.act_dim - 2) // 2))
-  if frames:
-    from crawler_env import video
-    video.write_mp4(os.path.join(out_dir, 'gait.mp4'), frames, fps=50)
-  prof['video_s'] = time.perf_counter() - t
-  t = time.perf_counter()
-  others = [c for i, c in enumerate(curves) if i != mi]
-  _figures(agent, cfg, view, seed, len(seeds), others, trace, steps, limit_result, oracle_s, limit_s, runs or [logdir],
-           out_dir)
-  prof['figures_s'] = time.perf_counter() - t
+  if profile is not None:
+    profile.update(watch.seconds)
   # Written last: a sweep treats a directory with eval.json as finished.
   rundir.write_json(out_dir, rundir.EVAL, out)
   return out
 
 
-def _figures(agent, cfg, view, seed, n_seeds, others, trace, steps, limit_result, oracle_s, limit_s, run_list,
-             out_dir):
-  ref, runs, names = None, [], []
-  dt = view.dt
-  gaits = [view.gait(st['prev_action']) for st in steps[1:]]
-  runs.append((trace.t, trace.s1, trace.u[:, 0], np.arange(len(gaits)) * dt, gaits))
-  names.append(f'agent (median of {n_seeds} seeds)')
-  if limit_result and limit_result['time_to_goal_s'] is not None:
-    lt, lg, _, _ = limit.replay(limit_result, cfg.world)
-    ref = (lt.t, lt.s1, f"schedule limit {limit_result['time_to_goal_s']:.2f} s")
+def _show(agent, cfg, view, refs, seed, out_dir):
+  """The median episode run again (deterministic) with frames; its video, if the run makes one."""
+  view.render_every = 2 if cfg.run.video else 0
+  summary, steps, trace = run_seeded(agent, view, seed, oracle_s=refs.oracle_s, limit_s=refs.limit_s)
+  frames, view.render_every = view.frames, 0
+  if frames:
+    from crawler_env import video
+    video.write_mp4(os.path.join(out_dir, 'gait.mp4'), frames, fps=50)
+  return Shown(seed, summary, steps, trace, [], 1)
+
+
+def _figures(agent, cfg, view, shown, refs, run_list, seed, out_dir):
+  """locomotion, gait_vs_limit, observations, returns and forecast figures."""
+  trace, dt, goal = shown.trace, view.dt, cfg.world.goal
+  gaits = [view.gait(st['prev_action']) for st in shown.steps[1:]]
+  runs = [(trace.t, trace.s1, trace.u[:, 0], np.arange(len(gaits)) * dt, gaits)]
+  names, ref = [f'agent (median of {shown.n_seeds} seeds)'], None
+  if refs.limit_s is not None:
+    lim = limit.replay(refs.limit, cfg.world)
+    lt, lg = lim.trace, lim.gaits
+    ref = (lt.t, lt.s1, f'schedule limit {refs.limit_s:.2f} s')
     runs.append((lt.t, lt.s1, lt.u[:, 0], np.arange(len(lg)) * dt, lg))
     names.append('schedule limit')
   plots.locomotion(os.path.join(out_dir, 'locomotion.png'), trace.t, trace.x1, trace.x2 + view.rest_length, trace.s1,
-                   goal=cfg.world.goal, title=f'learned gait: median of {n_seeds} seeds', others=others,
+                   goal=goal, title=f'learned gait: median of {shown.n_seeds} seeds', others=shown.others,
                    reference=ref)
-  plots.schedule_comparison(os.path.join(out_dir, 'gait_vs_limit.png'), runs, names, goal=cfg.world.goal)
+  plots.schedule_comparison(os.path.join(out_dir, 'gait_vs_limit.png'), runs, names, goal=goal)
   plots.observations(os.path.join(out_dir, 'observations.png'), trace.t, trace.imu, trace.tof, view.segment_names)
   plots.returns(os.path.join(out_dir, 'returns.png'), [rundir.episode_returns(r) for r in run_list],
-                evals=[rundir.eval_times(r) for r in run_list], oracle_s=oracle_s, limit_s=limit_s,
+                evals=[rundir.eval_times(r) for r in run_list], oracle_s=refs.oracle_s, limit_s=refs.limit_s,
                 time_limit=cfg.world.time_limit)
   _forecast_figure(agent, cfg, view, seed, out_dir)
 

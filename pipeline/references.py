@@ -1,31 +1,38 @@
 """The yardsticks a learned gait is measured against: the speed oracle (the best fixed gait) and the
 schedule limit (the best gait schedule at the agent's interface). Both are for the body's training
-goal (0.5 m); a run evaluated at another goal has neither (its ratios are None)."""
+goal (0.5 m); a run evaluated at another goal has neither (its ratios are None). Both are cached on
+disk by `baselines`, so asking again costs a file read."""
+
+import dataclasses
 
 from baselines import limit, oracle
 from crawler_env import crawler
+
+
+@dataclasses.dataclass(frozen=True)
+class References:
+  """A run's yardsticks: the speed oracle's time and the schedule limit's result (None where off)."""
+  oracle_s: float = None
+  limit: dict = None
+
+  @property
+  def limit_s(self):
+    """The schedule limit's time to goal, or None (off, or no schedule arrives)."""
+    return self.limit['time_to_goal_s'] if self.limit else None
 
 
 def _at_goal(cfg):
   return abs(cfg.world.goal - crawler.GOAL_DISTANCE) < 1e-12
 
 
-def speed_oracle(cfg):
-  """The body's speed-oracle time to goal (cached), or None when disabled."""
-  if not cfg.run.oracle_evals or not _at_goal(cfg):
-    return None
-  return oracle.reference(cfg.world.xml or None, cfg.run.oracle_evals)['time_to_goal_s']
-
-
-def schedule_limit_result(cfg):
-  """The schedule limit's dict for the run's body and interface (cached), or None when disabled."""
-  if not cfg.run.limit_candidates or not _at_goal(cfg):
-    return None
-  return limit.reference(cfg.world.xml or None, cfg.world.action_repeat, cfg.world.gait_phase, cfg.run.oracle_evals,
-                         candidates=cfg.run.limit_candidates, rounds=cfg.run.limit_rounds)
-
-
-def schedule_limit(cfg):
-  """The schedule limit's time to goal, or None (disabled, or no schedule arrives)."""
-  out = schedule_limit_result(cfg)
-  return out['time_to_goal_s'] if out else None
+def for_run(cfg):
+  """The References of a run's body, interface and budgets (run.oracle_evals, run.limit_candidates)."""
+  if not _at_goal(cfg):
+    return References()
+  run = cfg.run
+  oracle_s = oracle.reference(cfg.world.xml or None, run.oracle_evals)['time_to_goal_s'] if run.oracle_evals else None
+  result = None
+  if run.limit_candidates:
+    result = limit.reference(cfg.world.xml or None, cfg.world.action_repeat, cfg.world.gait_phase, run.oracle_evals,
+                             candidates=run.limit_candidates, rounds=run.limit_rounds)
+  return References(oracle_s, result)

@@ -17,13 +17,14 @@ import torch
 import crawler_env
 import rundir
 from agent.replay import Replay
-from rundir import RunError
-from crawler_env.agent_view import MILESTONES, note_milestones, oracle_ratio
+from crawler_env.agent_view import MILESTONES, note_milestones, time_ratio
+from pipeline import references
 from pipeline.config import load_config, make_config
 from pipeline.episodes import load_weights, make_agent, make_view, seed_all
 from pipeline.evaluation import evaluate_agent, evaluate_run
-from pipeline.references import schedule_limit, speed_oracle
+from pipeline.profiling import Stopwatch
 from pipeline.stats import episode_stats
+from rundir import RunError
 
 # An evaluation whose median is within this factor of the best's is run on to select_episodes seeds.
 SELECT_MARGIN = 1.15
@@ -36,9 +37,10 @@ def _np_state(state):
   return [name, np.asarray(key).tolist(), int(pos), int(has_gauss), float(cached)]
 
 
-def _set_np_state(rs, state):
+def _np_tuple(state):
+  """_np_state's list back to the tuple numpy's set_state takes."""
   name, key, pos, has_gauss, cached = state
-  rs.set_state((name, np.asarray(key, dtype=np.uint32), int(pos), int(has_gauss), float(cached)))
+  return (name, np.asarray(key, dtype=np.uint32), int(pos), int(has_gauss), float(cached))
 
 
 def _numpy(x):
@@ -50,12 +52,33 @@ def _numpy(x):
   return x
 
 
-class Trainer:
-  """Collect with the actor, train the world model and actor-critic, log, evaluate, checkpoint."""
+# The parts of a run's wall-clock, in profile.json's order.
+PROFILE = ('references_s', 'env_s', 'policy_s', 'replay_s', 'evaluation_s', 'checkpoint_s', 'logging_s')
 
-  def __init__(self, cfg, logdir, resume=False, init_from=None):
+
+def validate(run):
+  """Raises ValueError naming the first run setting that cannot work, before any work starts."""
+  if not (np.isfinite(run.eval_time_limit) and run.eval_time_limit >= 0):
+    raise ValueError(f'eval_time_limit must be a finite number of seconds >= 0, got {run.eval_time_limit}')
+  if run.select_episodes and run.select_episodes <= run.eval_episodes:
+    raise ValueError(f'select_episodes must be 0 or more than eval_episodes ({run.eval_episodes}), '
+                     f'got {run.select_episodes}')
+
+
+class Trainer:
+  """Collect with the actor, train the world model and actor-critic, log, evaluate, checkpoint.
+
+  refs: the run's yardsticks (`references.for_run`), asked for before the trainer is built; without
+  them evaluations have no ratios. watch: the Stopwatch the run's profile is kept in."""
+
+  def __init__(self, cfg, logdir, refs=None, resume=False, init_from=None, watch=None):
+    validate(cfg.run)
     self.cfg, self.logdir = cfg, logdir
     run = cfg.run
+    refs = refs or references.References()
+    self.oracle_s, self.limit_s = refs.oracle_s, refs.limit_s
+    # Where the wall-clock goes (seconds, this process; a resumed run starts from the checkpoint's).
+    self.watch = watch or Stopwatch(*PROFILE)
     os.makedirs(logdir, exist_ok=True)
     if run.threads:
       torch.set_num_threads(run.threads)
@@ -70,21 +93,11 @@ class Trainer:
     self.milestones = dict.fromkeys(MILESTONES)
     self.last_eval = dict(time_to_goal=None, oracle_ratio=None, limit_ratio=None)
     self.best = None     # (median time or inf, -fraction arriving, iteration) of the best evaluation
-    self.obs = None      # the episode in progress starts in run(), or comes from the checkpoint
-    # Where the wall-clock goes (seconds, this process; a resumed run starts from the checkpoint's).
-    self.profile = dict(references_s=0.0, env_s=0.0, policy_s=0.0, replay_s=0.0, evaluation_s=0.0,
-                        checkpoint_s=0.0, logging_s=0.0)
-    t = time.perf_counter()
-    self.oracle_s = speed_oracle(cfg)
-    self.limit_s = schedule_limit(cfg)
-    self.profile['references_s'] = time.perf_counter() - t
+    # The episode in progress: from the checkpoint on resume, else started at the end of __init__.
+    self.obs, self.carry, self.first, self.ep_ret = None, None, True, 0.0
+    self.t0, self.wall0 = time.time(), self.counters['wall_s']   # the wall clock this process adds to
     # A gait slower than eval_time_limit is no candidate for the best checkpoint: its evaluations stop
     # there (the final evaluation keeps the world's limit).
-    if not (np.isfinite(run.eval_time_limit) and run.eval_time_limit >= 0):
-      raise ValueError(f'eval_time_limit must be a finite number of seconds >= 0, got {run.eval_time_limit}')
-    if run.select_episodes and run.select_episodes <= run.eval_episodes:
-      raise ValueError(f'select_episodes must be 0 or more than eval_episodes ({run.eval_episodes}), '
-                       f'got {run.select_episodes}')
     ecfg = cfg if run.eval_time_limit <= 0 else dataclasses.replace(
         cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
     self.eval_view = make_view(ecfg, seed=EVAL_SEED)
@@ -101,11 +114,13 @@ class Trainer:
     rundir.write_episodes(logdir, self.episodes)
     from torch.utils.tensorboard import SummaryWriter
     self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
+    if self.obs is None:
+      self._start_episode()
 
   # Checkpoints.
   def _rng_states(self):
     return dict(python=list(random.getstate()), numpy=_np_state(np.random.get_state()), torch=torch.get_rng_state(),
-                replay=self.rng.bit_generator.state, env=_np_state(self.view.env.task.random.get_state()))
+                replay=self.rng.bit_generator.state, env=_np_state(self.view.noise_state()))
 
   def save(self):
     episode = dict(view=self.view.episode_state(), obs=self.obs, carry=self.carry, first=self.first,
@@ -122,7 +137,7 @@ class Trainer:
 
   def time_profile(self):
     """Seconds by part since this process started training (gradient steps split by the agent)."""
-    return dict(self.profile, **self.agent.timing)
+    return dict(self.watch.seconds, **self.agent.timing)
 
   def _restore(self, ckpt):
     try:
@@ -136,10 +151,10 @@ class Trainer:
       r = ckpt['rng']
       py = r['python']
       random.setstate((py[0], tuple(py[1]), py[2]))
-      _set_np_state(np.random, r['numpy'])
+      np.random.set_state(_np_tuple(r['numpy']))
       torch.set_rng_state(r['torch'])
       self.rng.bit_generator.state = r['replay']
-      _set_np_state(self.view.env.task.random, r['env'])
+      self.view.set_noise_state(_np_tuple(r['env']))
       if 'episode' in ckpt:   # checkpoints before exact resume start a fresh episode
         ep = ckpt['episode']
         self.view.load_episode_state(_numpy(ep['view']))
@@ -170,20 +185,17 @@ class Trainer:
     self._add(self.obs, np.zeros(self.view.act_dim), 0.0, True, False)
 
   def _wall(self):
-    return self._wall0 + time.time() - self._t0
+    return self.wall0 + time.time() - self.t0
 
   def collect(self, n):
     c = self.counters
     for _ in range(n):
       # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
       mode = 'random' if len(self.replay) < self.cfg.run.prefill and not self.pretrained else 'sample'
-      t0 = time.perf_counter()
-      action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
-      t1 = time.perf_counter()
-      self.obs, r, done, success = self.view.step(action)
-      t2 = time.perf_counter()
-      self.profile['policy_s'] += t1 - t0
-      self.profile['env_s'] += t2 - t1
+      with self.watch('policy_s'):
+        action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
+      with self.watch('env_s'):
+        self.obs, r, done, success = self.view.step(action)
       self.first = False
       self.ep_ret += r
       c['agent_steps'] += 1
@@ -205,18 +217,15 @@ class Trainer:
   def run(self):
     from tqdm import tqdm
     run, learner, c = self.cfg.run, self.cfg.learner, self.counters
-    self._t0, self._wall0 = time.time(), c['wall_s']
-    if self.obs is None:
-      self._start_episode()
+    self.t0, self.wall0 = time.time(), c['wall_s']
     bar = tqdm(total=run.iterations, initial=c['iteration'], desc='train', dynamic_ncols=True,
                file=sys.stderr, mininterval=1.0)
     while c['iteration'] < run.iterations:
       self.collect(max(run.prefill - len(self.replay), 0) + run.env_steps_per_iter)
       ms = []
       for _ in range(run.grad_steps_per_iter):
-        t = time.perf_counter()
-        batch = self.replay.sample(learner.batch, learner.seq_len, self.rng)
-        self.profile['replay_s'] += time.perf_counter() - t
+        with self.watch('replay_s'):
+          batch = self.replay.sample(learner.batch, learner.seq_len, self.rng)
         ms.append(self.agent.train(batch))
       c['grad_steps'] += run.grad_steps_per_iter
       c['iteration'] += 1
@@ -230,31 +239,31 @@ class Trainer:
       row.update(eval_return=None, eval_success=None, eval_time_to_goal=None, eval_oracle_ratio=None,
                  eval_time_to_goal_p90=None, eval_limit_ratio=None)
       if c['iteration'] % run.eval_every == 0 or c['iteration'] == run.iterations:
-        t = time.perf_counter()
-        self._evaluation(row)
-        self.profile['evaluation_s'] += time.perf_counter() - t
-      t = time.perf_counter()
-      self._log(row)
-      bar.update(1)
-      le = self.last_eval
-      bar.set_postfix(ret=f"{row['train_return']:.2f}", eps=c['episodes'], model=f"{row['model_loss']:.2f}",
-                      ttg='fail' if le['time_to_goal'] is None else f"{le['time_to_goal']:.2f}",
-                      oracle='-' if le['oracle_ratio'] is None else f"{le['oracle_ratio']:.2f}x",
-                      limit='-' if le['limit_ratio'] is None else f"{le['limit_ratio']:.2f}x", refresh=False)
-      self.profile['logging_s'] += time.perf_counter() - t
+        with self.watch('evaluation_s'):
+          self._evaluation(row)
+      with self.watch('logging_s'):
+        self._log(row)
+        self._progress_bar(bar, row)
       if c['iteration'] % run.checkpoint_every == 0 or c['iteration'] == run.iterations:
-        t = time.perf_counter()
-        self.save()
-        self.profile['checkpoint_s'] += time.perf_counter() - t
+        with self.watch('checkpoint_s'):
+          self.save()
     bar.close()
     self.tb.close()
+
+  def _progress_bar(self, bar, row):
+    c, le = self.counters, self.last_eval
+    bar.update(1)
+    bar.set_postfix(ret=f"{row['train_return']:.2f}", eps=c['episodes'], model=f"{row['model_loss']:.2f}",
+                    ttg='fail' if le['time_to_goal'] is None else f"{le['time_to_goal']:.2f}",
+                    oracle='-' if le['oracle_ratio'] is None else f"{le['oracle_ratio']:.2f}x",
+                    limit='-' if le['limit_ratio'] is None else f"{le['limit_ratio']:.2f}x", refresh=False)
 
   def _evaluation(self, row):
     c = self.counters
     ev = self.evaluate()
     st = episode_stats(ev)
     ttg = st['time_to_goal_s']   # the median over seeds, failures ranked last
-    ratio, lratio = oracle_ratio(ttg, self.oracle_s), oracle_ratio(ttg, self.limit_s)
+    ratio, lratio = time_ratio(ttg, self.oracle_s), time_ratio(ttg, self.limit_s)
     row.update(eval_return=float(np.mean([e['episode_return'] for e in ev])), eval_success=st['reached_goal_fraction'],
                eval_time_to_goal=ttg, eval_oracle_ratio=ratio, eval_time_to_goal_p90=st['time_to_goal_p90_s'],
                eval_limit_ratio=lratio)
@@ -301,8 +310,12 @@ def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, se
       rundir.load_checkpoint(init_from)   # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():
     raise ValueError('--device cuda requested but torch sees no CUDA device')
+  validate(cfg.run)
   t0 = time.perf_counter()
-  trainer = Trainer(cfg, logdir, resume=bool(resume), init_from=init_from)
+  watch = Stopwatch(*PROFILE)
+  with watch('references_s'):
+    refs = references.for_run(cfg)
+  trainer = Trainer(cfg, logdir, refs, resume=bool(resume), init_from=init_from, watch=watch)
   trainer.run()
   profile = dict(trainer.time_profile(), training_total_s=time.perf_counter() - t0)
   out = None

@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import crawler_env
-from crawler_env.gym_env import ENV_ID
+from crawler_env.gym_env import ENV_ID, GAIT_ENV_ID
 
 FAST_GAIT = [0.16, 0.6, 0.56, -0.6, -0.58, 19.5]   # 3.68 s to the goal on the default body
 
@@ -61,6 +61,24 @@ def test_make_vec(mode):
   assert obs.shape == (2, 4) and not np.allclose(obs[0], obs[1])
   obs, r, term, trunc, info = envs.step(np.tile(np.array(FAST_GAIT, np.float32), (2, 1)))
   assert obs.shape == (2, 4) and r.shape == (2,)
+  envs.close()
+
+
+def test_make_vec_of_the_agents_interface_matches_single_envs():
+  """Four sync copies of the agent's gym id: sub-env i is the env reset with seed i, step for step."""
+  envs = gym.make_vec(GAIT_ENV_ID, num_envs=4, vectorization_mode='sync')
+  obs, _ = envs.reset(seed=0)
+  assert obs.shape == (4, 40) and envs.action_space.shape == (4, 6)
+  actions = np.linspace(-0.8, 0.8, 24, dtype=np.float32).reshape(4, 6)
+  vobs, vr, _, _, _ = envs.step(actions)
+  for i in range(4):
+    env = gym.make(GAIT_ENV_ID)
+    o, _ = env.reset(seed=i)
+    np.testing.assert_array_equal(obs[i], o)
+    o, r, _, _, _ = env.step(actions[i])
+    np.testing.assert_array_equal(vobs[i], o)
+    assert vr[i] == r
+  assert len({round(float(x), 9) for x in vr}) == 4   # four different gaits, four different rewards
   envs.close()
 
 

@@ -13,7 +13,7 @@ import crawler_env
 from baselines import oracle
 from bench import landscape
 from crawler_env import rollout
-from crawler_env.agent_view import oracle_ratio
+from crawler_env.agent_view import time_ratio
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LANDSCAPE = os.path.join(ROOT, 'benchmarks', 'landscape.py')
@@ -90,7 +90,7 @@ def test_oracle_cache_reuses_by_compiled_body(tmp_path, monkeypatch):
   assert oracle.reference(evals=10)['time_to_goal_s'] == 4.0
   assert oracle.reference(evals=10)['time_to_goal_s'] == 4.0 and len(calls) == 1
   assert oracle.reference(crawler_env.variants()['soft_body'], evals=10)['time_to_goal_s'] == 5.0
-  assert oracle_ratio(4.6, 4.0) == pytest.approx(1.15) and oracle_ratio(None, 4.0) is None
+  assert time_ratio(4.6, 4.0) == pytest.approx(1.15) and time_ratio(None, 4.0) is None
 
 
 def test_landscape_reports_a_body_no_gait_moves():

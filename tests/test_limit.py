@@ -36,8 +36,9 @@ def test_schedule_replays_to_the_control_step_and_beats_the_fixed_gait(repeat, p
   assert len(out['schedule']) == int(np.ceil(round(t / 0.01) / repeat))
   o = oracle.reference(None, 24)['time_to_goal_s']
   assert t <= o and t < 0.6 * o   # re-picking every agent step is worth much more than any fixed gait
-  trace, gaits, ret, success = limit.replay(out)
-  assert success and trace.t[-1] == pytest.approx(t) and len(gaits) == len(out['schedule'])
+  ep = limit.replay(out)
+  assert ep.success and ep.trace.t[-1] == pytest.approx(t) and len(ep.gaits) == len(out['schedule'])
+  assert ep.summary['time_to_goal_s'] == pytest.approx(t) and ep.summary['limit_ratio'] == pytest.approx(1.0)
 
 
 def test_never_slower_than_the_oracle_on_a_hard_body():
