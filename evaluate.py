@@ -11,9 +11,9 @@ spread across all. The work is done by `pipeline.evaluation.evaluate_run`.
 import argparse
 import json
 
-from rundir import RunError
 from crawler_env import CrawlerModelError
 from pipeline.evaluation import SHOWN, evaluate_run
+from rundir import RunError
 
 
 def main(argv=None):
@@ -22,16 +22,27 @@ def main(argv=None):
   p.add_argument('--xml', help='evaluate on another body')
   p.add_argument('--episodes', type=int, help="sensor-noise seeds (default: the run's final_episodes, 20)")
   p.add_argument('--seed', type=int, default=123, help='first seed (default 123)')
-  p.add_argument('--goal', help='goal distance in m (default: the run\'s, 0.5); the time limit scales with it')
+  p.add_argument('--goal', help="goal distance in m (default: the run's, 0.5); the time limit scales with it")
   p.add_argument('--final', choices=['best', 'last'], help="checkpoint to evaluate (default: the run's, best)")
-  p.add_argument('--act', choices=['actor', 'plan'], help="deterministic policy: the actor's mode or the latent planner")
+  p.add_argument(
+    '--act', choices=['actor', 'plan'], help="deterministic policy: the actor's mode or the latent planner"
+  )
   p.add_argument('--act-latent', choices=['sample', 'mean'], help='filter with a posterior sample or its mean')
   p.add_argument('--out', help='write the results here instead of into the run directory')
   a = p.parse_args(argv)
   overrides = [f'{k}={v}' for k, v in (('act', a.act), ('act_latent', a.act_latent)) if v]
   try:
-    out = evaluate_run(a.run_dirs[0], xml=a.xml, episodes=a.episodes, runs=a.run_dirs, seed=a.seed, out_dir=a.out,
-                       checkpoint=a.final, goal=a.goal, overrides=overrides)
+    out = evaluate_run(
+      a.run_dirs[0],
+      xml=a.xml,
+      episodes=a.episodes,
+      runs=a.run_dirs,
+      seed=a.seed,
+      out_dir=a.out,
+      checkpoint=a.final,
+      goal=a.goal,
+      overrides=overrides,
+    )
   except (RunError, CrawlerModelError, ValueError) as e:
     raise SystemExit(f'error: {e}') from None
   print(json.dumps({k: out[k] for k in SHOWN}, indent=2))

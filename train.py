@@ -12,11 +12,11 @@ import argparse
 import json
 import sys
 
-from rundir import RunError
 from crawler_env import CrawlerModelError
 from pipeline.config import PRESETS
 from pipeline.evaluation import SHOWN
 from pipeline.trainer import train
+from rundir import RunError
 
 
 def main(argv=None):
@@ -30,12 +30,13 @@ def main(argv=None):
   p.add_argument('--init-from', metavar='RUN_DIR', help='start from the agent weights of another run')
   p.add_argument('--no-eval', action='store_true', help='skip the final evaluation and figures')
   p.add_argument('overrides', nargs='*', help='config overrides, field=value')
-  a = p.parse_intermixed_args(argv)   # overrides may come before or after the flags
+  a = p.parse_intermixed_args(argv)  # overrides may come before or after the flags
   if not (a.logdir or a.resume):
     p.error('--logdir or --resume is required')
   try:
-    out = train(a.logdir, a.resume, a.preset, a.overrides, a.xml, a.seed, a.device, a.init_from,
-                final_eval=not a.no_eval)
+    out = train(
+      a.logdir, a.resume, a.preset, a.overrides, a.xml, a.seed, a.device, a.init_from, final_eval=not a.no_eval
+    )
   except (RunError, CrawlerModelError, ValueError) as e:
     sys.exit(f'error: {e}')
   if out is not None:

@@ -59,7 +59,7 @@ class GaitForces:
     self.n = (len(spec['low']) - 2) // 2
     self.actuators = int(spec.get('actuators', 1))
     self.lag = torch.arange(self.actuators, dtype=torch.float32, device=device)
-    self.size = self.repeat * self.actuators   # forces per action, time-major as AgentView observes them
+    self.size = self.repeat * self.actuators  # forces per action, time-major as AgentView observes them
 
   def __call__(self, action, clock, phase):
     """Forces (N, repeat * actuators) of actions (N, d) in [-1, 1] from gait clocks and phases (N, 1);
@@ -71,7 +71,7 @@ class GaitForces:
       phi = (phi[:, :, None] - p[:, -2, None, None] * self.lag).reshape(len(p), -1)
     u = p[:, :1].expand_as(phi)
     for j in range(1, self.n + 1):
-      u = u + p[:, j:j + 1] * torch.sin(j * phi) + p[:, self.n + j:self.n + j + 1] * torch.cos(j * phi)
+      u = u + p[:, j : j + 1] * torch.sin(j * phi) + p[:, self.n + j : self.n + j + 1] * torch.cos(j * phi)
     return u, clock + self.repeat * self.dt, torch.remainder(phase + omega * self.repeat * self.dt, 2 * math.pi)
 
 
@@ -107,9 +107,17 @@ class Agent:
     self.critic_opt = torch.optim.Adam(self.ac.critic.parameters(), lr=cfg.critic_lr, eps=1e-6)
     self.norm = dict(imu=RunningNorm(imu_dim), tof=RunningNorm(tof_dim))
     self.updates = 0
-    self.timing = dict(world_model_s=0.0, actor_critic_s=0.0)   # seconds spent in train(), by part
-    self.planner = LatentPlanner(self.wm, self.ac.actor, self.ac.critic, cfg.plan_horizon, cfg.plan_candidates,
-                                 cfg.plan_rounds, cfg.plan_elites, gamma=cfg.gamma)
+    self.timing = dict(world_model_s=0.0, actor_critic_s=0.0)  # seconds spent in train(), by part
+    self.planner = LatentPlanner(
+      self.wm,
+      self.ac.actor,
+      self.ac.critic,
+      cfg.plan_horizon,
+      cfg.plan_candidates,
+      cfg.plan_rounds,
+      cfg.plan_elites,
+      gamma=cfg.gamma,
+    )
 
   # Acting.
   def initial(self):
@@ -131,8 +139,10 @@ class Agent:
     """
     imu = self._tensor(self.norm['imu'](obs['imu']))[None]
     tof = self._tensor(self.norm['tof'](obs['tof']))[None]
-    assert imu.shape == (1, self.norm['imu'].mean.size) and tof.shape == (1, self.norm['tof'].mean.size), \
-        (imu.shape, tof.shape)
+    assert imu.shape == (1, self.norm['imu'].mean.size) and tof.shape == (1, self.norm['tof'].mean.size), (
+      imu.shape,
+      tof.shape,
+    )
     first = torch.tensor([float(is_first)], device=self.device)
     # The model's input for the step that led here: the forces it applied (in the observation) or the action.
     model_in = self._tensor(obs['u'])[None] if self.force_input else carry['action']
@@ -168,14 +178,14 @@ class Agent:
     self.updates += 1
     t1 = time.perf_counter()
     self.timing['world_model_s'] += t1 - t0
-    if self.updates <= cfg.ac_warmup:   # let the model learn before the actor can exploit its errors
+    if self.updates <= cfg.ac_warmup:  # let the model learn before the actor can exploit its errors
       metrics.update({k: float('nan') for k in ActorCritic.METRICS})
       return metrics
 
     start = {k: v.detach().reshape(-1, v.shape[-1]) for k, v in states.items()}
     n, idx = start['h'].shape[0], None
     if n > cfg.imag_starts:
-      idx = torch.randperm(n, device=self.device)[:cfg.imag_starts]
+      idx = torch.randperm(n, device=self.device)[: cfg.imag_starts]
       start = {k: v[idx] for k, v in start.items()}
     self.wm.requires_grad_(False)
     imagine = self.wm.imagine_fused if cfg.fused else self.wm.imagine
@@ -210,13 +220,20 @@ class Agent:
       action, pre = sample(feat)
       u, gait['clock'], gait['phase'] = self.gait(action, gait['clock'], gait['phase'])
       return u, pre
+
     return policy
 
   def state_dict(self):
-    return dict(wm=self.wm.state_dict(), ac=self.ac.state_dict(), ret_norm=self.ac.norm.state_dict(),
-                model_opt=self.model_opt.state_dict(), actor_opt=self.actor_opt.state_dict(),
-                critic_opt=self.critic_opt.state_dict(),
-                obs_norm={k: v.state_dict() for k, v in self.norm.items()}, updates=self.updates)
+    return dict(
+      wm=self.wm.state_dict(),
+      ac=self.ac.state_dict(),
+      ret_norm=self.ac.norm.state_dict(),
+      model_opt=self.model_opt.state_dict(),
+      actor_opt=self.actor_opt.state_dict(),
+      critic_opt=self.critic_opt.state_dict(),
+      obs_norm={k: v.state_dict() for k, v in self.norm.items()},
+      updates=self.updates,
+    )
 
   def load_state_dict(self, d, optimizers=True):
     self.wm.load_state_dict(d['wm'])

@@ -91,8 +91,21 @@ class ActorCritic(nn.Module):
   """Actor, critic, slow target critic, optionally a slow actor for acting, and the return normaliser
   (updated by the caller)."""
 
-  METRICS = ('actor_loss', 'critic_loss', 'ret_005', 'ret_050', 'ret_095', 'ret_scale', 'adv_std', 'adv_mean',
-             'ent', 'action_std', 'imag_reward', 'imag_cont', 'value')
+  METRICS = (
+    'actor_loss',
+    'critic_loss',
+    'ret_005',
+    'ret_050',
+    'ret_095',
+    'ret_scale',
+    'adv_std',
+    'adv_mean',
+    'ent',
+    'action_std',
+    'imag_reward',
+    'imag_cont',
+    'value',
+  )
 
   def __init__(self, cfg, feat, act_dim):
     super().__init__()
@@ -100,7 +113,7 @@ class ActorCritic(nn.Module):
     self.actor = Actor(feat, act_dim, cfg.ac_hidden)
     self.critic = Critic(feat, cfg.ac_hidden)
     self.target = copy.deepcopy(self.critic).requires_grad_(False)
-    if cfg.actor_ema > 0:   # only then, so checkpoints without it load unchanged
+    if cfg.actor_ema > 0:  # only then, so checkpoints without it load unchanged
       self.actor_avg = copy.deepcopy(self.actor).requires_grad_(False)
     self.norm = ReturnNormalizer(cfg.return_norm_decay)
 
@@ -133,8 +146,11 @@ def actor_critic_loss(ac, traj, ret, weight, divisor, entropy):
   """REINFORCE actor with entropy bonus and a regression critic; returns (losses, metrics)."""
   feats, pres = traj['feat'], traj['pre']
   H, N = ret.shape
-  assert feats.shape[:2] == (H + 1, N) and pres.shape[:2] == (H, N) and weight.shape == (H, N), \
-      (feats.shape, pres.shape, weight.shape)
+  assert feats.shape[:2] == (H + 1, N) and pres.shape[:2] == (H, N) and weight.shape == (H, N), (
+    feats.shape,
+    pres.shape,
+    weight.shape,
+  )
   value = ac.critic(feats[:-1])
   adv = sg((ret - value) / divisor)
   dist = ac.actor.dist(feats[:-1])
@@ -143,8 +159,21 @@ def actor_critic_loss(ac, traj, ret, weight, divisor, entropy):
   actor_loss = -(weight * (adv * logp + entropy * ent)).mean()
   critic_loss = (weight * 0.5 * (value - ret).pow(2)).mean()
   q = torch.quantile(ret.flatten(), torch.tensor([0.05, 0.5, 0.95], device=ret.device))
-  metrics = dict(actor_loss=actor_loss, critic_loss=critic_loss, ret_005=q[0], ret_050=q[1], ret_095=q[2],
-                 adv_std=adv.std(), adv_mean=adv.mean(), ent=ent.mean(), action_std=dist.stddev.mean(),
-                 imag_reward=traj['reward'].mean(), imag_cont=traj['cont'].mean(), value=value.mean())
-  return (dict(actor=actor_loss, critic=critic_loss),
-          {k: float(torch.as_tensor(v).detach()) for k, v in metrics.items()})
+  metrics = dict(
+    actor_loss=actor_loss,
+    critic_loss=critic_loss,
+    ret_005=q[0],
+    ret_050=q[1],
+    ret_095=q[2],
+    adv_std=adv.std(),
+    adv_mean=adv.mean(),
+    ent=ent.mean(),
+    action_std=dist.stddev.mean(),
+    imag_reward=traj['reward'].mean(),
+    imag_cont=traj['cont'].mean(),
+    value=value.mean(),
+  )
+  return (
+    dict(actor=actor_loss, critic=critic_loss),
+    {k: float(torch.as_tensor(v).detach()) for k, v in metrics.items()},
+  )

@@ -11,22 +11,23 @@ import dataclasses
 @dataclasses.dataclass
 class LearnerConfig:
   """The paper's table, and what it leaves open."""
+
   # World model.
-  deter: int = 512              # GRU output (recurrent state h)
-  hidden: int = 100             # state transition, encoder, decoder layers
-  recurrent_in: int = 100       # input projection of the GRU (1 layer)
+  deter: int = 512  # GRU output (recurrent state h)
+  hidden: int = 100  # state transition, encoder, decoder layers
+  recurrent_in: int = 100  # input projection of the GRU (1 layer)
   reward_hidden: int = 200
-  embed: int = 16               # size of each of A_t (IMU) and Z_t (TOF)
-  free_latent: int = 12         # latent dims beside (s1, w1, s2, w2): gait phase and what physics misses
-  free_bits: float = 2.0        # I, nats
-  beta_dyn: float = 0.5         # beta1 on the dynamics term (trains the prior)
-  beta_rep: float = 0.5         # beta1 on the representation term too, as in the paper
-  beta_pred: float = 1.0        # beta2 on reconstruction + reward + continuation NLL
+  embed: int = 16  # size of each of A_t (IMU) and Z_t (TOF)
+  free_latent: int = 12  # latent dims beside (s1, w1, s2, w2): gait phase and what physics misses
+  free_bits: float = 2.0  # I, nats
+  beta_dyn: float = 0.5  # beta1 on the dynamics term (trains the prior)
+  beta_rep: float = 0.5  # beta1 on the representation term too, as in the paper
+  beta_pred: float = 1.0  # beta2 on reconstruction + reward + continuation NLL
   model_lr: float = 1e-4
   min_std: float = 0.05
-  act_latent: str = 'sample'    # deterministic acting filters with a posterior 'sample' or its 'mean'
-  act: str = 'actor'            # deterministic acting: the actor's mode, or 'plan' (latent CEM, agent/planner.py)
-  plan_horizon: int = 5         # agent steps the planner looks ahead
+  act_latent: str = 'sample'  # deterministic acting filters with a posterior 'sample' or its 'mean'
+  act: str = 'actor'  # deterministic acting: the actor's mode, or 'plan' (latent CEM, agent/planner.py)
+  plan_horizon: int = 5  # agent steps the planner looks ahead
   plan_candidates: int = 64
   plan_rounds: int = 3
   plan_elites: int = 8
@@ -35,19 +36,19 @@ class LearnerConfig:
   actor_lr: float = 5e-5
   critic_lr: float = 8e-5
   horizon: int = 15
-  gamma: float = 0.95           # per agent step (0.1 s): ~2 s of look-ahead, the paper's goal time scale
+  gamma: float = 0.95  # per agent step (0.1 s): ~2 s of look-ahead, the paper's goal time scale
   lam: float = 0.95
   entropy: float = 1e-4
   return_norm_decay: float = 0.99
-  critic_ema: float = 0.02      # slow target critic for the lambda-return bootstrap
-  actor_ema: float = 0.0        # > 0: deterministic acting uses a Polyak average of the actor (rate per step)
-  imag_starts: int = 512        # posterior states the imagination starts from (subsampled)
+  critic_ema: float = 0.02  # slow target critic for the lambda-return bootstrap
+  actor_ema: float = 0.0  # > 0: deterministic acting uses a Polyak average of the actor (rate per step)
+  imag_starts: int = 512  # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0
-  ac_warmup: int = 0            # gradient steps of world model alone before the actor-critic starts
-  model_input: str = 'action'   # what the GRU and F2 get: 'action' (gait parameters) or 'force' (u, the paper)
-  kl: str = 'dreamer'           # KL direction: 'dreamer' (DreamerV3) or 'paper' (KL[prior || post])
-  fused: bool = True            # batched encoders, priors and decoders (same maths as the per-step loop)
-  compile: bool = False         # torch.compile the fused loops' step cells (needs a C++ compiler)
+  ac_warmup: int = 0  # gradient steps of world model alone before the actor-critic starts
+  model_input: str = 'action'  # what the GRU and F2 get: 'action' (gait parameters) or 'force' (u, the paper)
+  kl: str = 'dreamer'  # KL direction: 'dreamer' (DreamerV3) or 'paper' (KL[prior || post])
+  fused: bool = True  # batched encoders, priors and decoders (same maths as the per-step loop)
+  compile: bool = False  # torch.compile the fused loops' step cells (needs a C++ compiler)
   # Replay (paper: batch 32 x 64).
   batch: int = 32
   seq_len: int = 64

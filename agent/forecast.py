@@ -24,7 +24,8 @@ def open_loop_forecast(agent, steps, n_filter):
     else:
       state, _ = wm.img_step(state, action, sample=False)
     f = wm.feat(state)
-    preds.append({k: agent.norm[k].denormalize(dec(f)[0].cpu().numpy())
-                  for k, dec in (('imu', wm.dec_imu), ('tof', wm.dec_tof))})
+    preds.append(
+      {k: agent.norm[k].denormalize(dec(f)[0].cpu().numpy()) for k, dec in (('imu', wm.dec_imu), ('tof', wm.dec_tof))}
+    )
     latents.append(state['s'][0, 0].item())
   return preds, np.array(latents)

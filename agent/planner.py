@@ -11,9 +11,7 @@ import torch
 
 
 class LatentPlanner:
-
-  def __init__(self, wm, actor, critic, horizon=5, candidates=64, rounds=3, elites=8, init_std=0.3,
-               gamma=0.95):
+  def __init__(self, wm, actor, critic, horizon=5, candidates=64, rounds=3, elites=8, init_std=0.3, gamma=0.95):
     self.wm, self.actor, self.critic = wm, actor, critic
     self.horizon, self.candidates, self.rounds, self.elites = horizon, candidates, rounds, elites
     self.init_std, self.gamma = init_std, gamma
@@ -38,9 +36,9 @@ class LatentPlanner:
     for t in range(self.horizon):
       s, _ = self.wm.img_step(s, plans[:, t], sample=False)
       f = self.wm.feat(s)
-      total = total + alive * self.gamma ** t * self.wm.dec_reward(f)[..., 0]
+      total = total + alive * self.gamma**t * self.wm.dec_reward(f)[..., 0]
       alive = alive * torch.sigmoid(self.wm.dec_cont(f)[..., 0])
-    return total + alive * self.gamma ** self.horizon * self.critic(self.wm.feat(s))
+    return total + alive * self.gamma**self.horizon * self.critic(self.wm.feat(s))
 
   @torch.no_grad()
   def __call__(self, state, prev_plan=None):

@@ -36,8 +36,15 @@ def schedule_comparison(path, runs, names, goal=0.5):
     axes[1].plot(t, u, color=c, ls=ls, lw=0.8, label=names[i])
     g = np.asarray(g, float).reshape(len(st), -1)
     axes[2].step(st, g[:, -1], where='post', color=c, ls=ls, label=f'omega ({names[i]})')
-    axes[2].step(st, 40 * np.hypot(g[:, 1], g[:, (g.shape[1] - 2) // 2 + 1]), where='post', color=c, ls=ls,
-                 alpha=0.45, label=f'40 x |A1, B1| ({names[i]})')
+    axes[2].step(
+      st,
+      40 * np.hypot(g[:, 1], g[:, (g.shape[1] - 2) // 2 + 1]),
+      where='post',
+      color=c,
+      ls=ls,
+      alpha=0.45,
+      label=f'40 x |A1, B1| ({names[i]})',
+    )
   axes[0].axhline(goal, color='k', ls=':', lw=1)
   axes[0].set(ylabel='centre of mass (m)', title='start-up, cruise, arrival')
   axes[1].set(ylabel='force u (N)')
@@ -82,8 +89,9 @@ def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, 
   panel, evaluation time to goal against env steps with the speed oracle's and the schedule limit's
   times as dashed lines.
   """
-  fig, axes = plt.subplots(1, 2 if evals is not None else 1, figsize=(11 if evals is not None else 6, 3.4),
-                           squeeze=False)
+  fig, axes = plt.subplots(
+    1, 2 if evals is not None else 1, figsize=(11 if evals is not None else 6, 3.4), squeeze=False
+  )
   ax = axes[0, 0]
   n = min(len(r[1]) for r in runs)
   if n == 0:
@@ -94,8 +102,12 @@ def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, 
     if len(runs) == 1:
       ax.plot(x, runs[0][1][:n], color='tab:blue', alpha=0.25, lw=0.8, label='episode return')
     mean, std = ma.mean(0), ma.std(0)
-    ax.plot(x, mean, color='tab:blue', label=f'{window}-episode moving average'
-            + (f' (mean of {len(runs)} runs)' if len(runs) > 1 else ''))
+    ax.plot(
+      x,
+      mean,
+      color='tab:blue',
+      label=f'{window}-episode moving average' + (f' (mean of {len(runs)} runs)' if len(runs) > 1 else ''),
+    )
     if len(runs) > 1:
       ax.fill_between(x, mean - std, mean + std, color='tab:blue', alpha=0.2, label='± 1 std across runs')
   ax.set(xlabel=xlabel, ylabel='return', title='training return')
@@ -106,14 +118,27 @@ def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, 
     for i, (steps, ttg) in enumerate(evals):
       steps, ttg = np.asarray(steps, float), np.asarray(ttg, float)
       failed = ~np.isfinite(ttg)
-      ax.plot(steps, np.where(failed, np.nan, ttg), 'o-', ms=3, lw=1, color=f'C{i % 10}',
-              label='evaluation' if i == 0 else None)
-      ax.plot(steps[failed], np.full(failed.sum(), top), 'x', color=f'C{i % 10}',
-              label='failed (drawn at the time limit)' if i == 0 and failed.any() else None)
+      ax.plot(
+        steps,
+        np.where(failed, np.nan, ttg),
+        'o-',
+        ms=3,
+        lw=1,
+        color=f'C{i % 10}',
+        label='evaluation' if i == 0 else None,
+      )
+      ax.plot(
+        steps[failed],
+        np.full(failed.sum(), top),
+        'x',
+        color=f'C{i % 10}',
+        label='failed (drawn at the time limit)' if i == 0 and failed.any() else None,
+      )
     reference_lines(ax, oracle_s, limit_s)
     ax.set_yscale('log')
-    ax.set(xlabel='env steps', ylabel='median time to goal (s, log)', title='deterministic evaluation',
-           ylim=(0.4, top * 1.3))
+    ax.set(
+      xlabel='env steps', ylabel='median time to goal (s, log)', title='deterministic evaluation', ylim=(0.4, top * 1.3)
+    )
     ax.legend(fontsize=8)
   fig.tight_layout()
   fig.savefig(path, dpi=120)
@@ -169,8 +194,12 @@ def eval_curves(path, curves, oracle_s=None, title='', cap=200.0, limit_s=None):
       ax.fill_between(x, y.min(0), y.max(0), color=f'C{i}', alpha=0.15)
   reference_lines(ax, oracle_s, limit_s)
   ax.set_yscale('log')
-  ax.set(xlabel='env steps', ylabel='time to goal (s, log; failed = 200)', ylim=(0.4, cap * 1.3),
-         title=f'deterministic evaluation during training{": " + title if title else ""}')
+  ax.set(
+    xlabel='env steps',
+    ylabel='time to goal (s, log; failed = 200)',
+    ylim=(0.4, cap * 1.3),
+    title=f'deterministic evaluation during training{": " + title if title else ""}',
+  )
   ax.legend(fontsize=7)
   fig.tight_layout()
   fig.savefig(path, dpi=120)

@@ -14,8 +14,7 @@ class Replay:
   def __init__(self, capacity, dims):
     self.capacity = int(capacity)
     self.keys = tuple(dims) + FLAGS
-    self.data = {k: np.zeros((self.capacity,) + tuple(np.atleast_1d(dims.get(k, ()))), np.float32)
-                 for k in self.keys}
+    self.data = {k: np.zeros((self.capacity,) + tuple(np.atleast_1d(dims.get(k, ()))), np.float32) for k in self.keys}
     self.size = 0
     self.pos = 0
 
@@ -43,9 +42,9 @@ class Replay:
     return out
 
   def state_dict(self):
-    return dict(size=self.size, pos=self.pos, **{k: v[:self.size].copy() for k, v in self.data.items()})
+    return dict(size=self.size, pos=self.pos, **{k: v[: self.size].copy() for k, v in self.data.items()})
 
   def load_state_dict(self, d):
     self.size, self.pos = int(d['size']), int(d['pos'])
     for k in self.keys:
-      self.data[k][:self.size] = np.asarray(d[k])
+      self.data[k][: self.size] = np.asarray(d[k])

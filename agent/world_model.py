@@ -23,7 +23,6 @@ def phys_size(links):
 
 
 class WorldModel(nn.Module):
-
   def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1):
     super().__init__()
     self.cfg, self.dt, self.act_dim, self.links = cfg, dt, act_dim, int(links)
@@ -88,7 +87,7 @@ class WorldModel(nn.Module):
     """q(S_t | h_t) with the kinematic mean: positions advance by the previous velocities."""
     L, P = self.links, self.phys
     s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
-    s2, w2 = s_prev[..., 2:2 + L], s_prev[..., 2 + L:P]
+    s2, w2 = s_prev[..., 2 : 2 + L], s_prev[..., 2 + L : P]
     free = s_prev[..., P:]
     dw1 = self.f1(torch.cat([w1, w2], -1))
     dw2 = self.f2(torch.cat([s2, w1, w2, action, free], -1))
@@ -124,8 +123,11 @@ class WorldModel(nn.Module):
     """Posterior states over a (B, T) sequence; returns stacked states, priors, posteriors."""
     B, T = actions.shape[:2]
     assert actions.shape == (B, T, self.act_dim), actions.shape
-    assert imu.shape[:2] == (B, T) and tof.shape[:2] == (B, T) and is_first.shape == (B, T), \
-        (imu.shape, tof.shape, is_first.shape)
+    assert imu.shape[:2] == (B, T) and tof.shape[:2] == (B, T) and is_first.shape == (B, T), (
+      imu.shape,
+      tof.shape,
+      is_first.shape,
+    )
     assert state['h'].shape == (B, self.cfg.deter) and state['s'].shape == (B, self.latent)
     states, priors, posts = [], [], []
     for t in range(actions.shape[1]):
@@ -143,8 +145,10 @@ class WorldModel(nn.Module):
     Returns feat (H + 1, N, F) of states 0..H, pre (H, N, A) the actions' pre-squash samples, and the
     decoded reward and continuation probability (H, N) of states 1..H. No gradients reach the model.
     """
-    assert start['h'].ndim == 2 and start['s'].shape == (start['h'].shape[0], self.latent), \
-        (start['h'].shape, start['s'].shape)
+    assert start['h'].ndim == 2 and start['s'].shape == (start['h'].shape[0], self.latent), (
+      start['h'].shape,
+      start['s'].shape,
+    )
     feats, pres, rewards, conts = [self.feat(start)], [], [], []
     state = start
     with torch.no_grad():
@@ -157,8 +161,7 @@ class WorldModel(nn.Module):
         pres.append(pre)
         rewards.append(self.dec_reward(f)[..., 0])
         conts.append(torch.sigmoid(self.dec_cont(f)[..., 0]))
-    return dict(feat=torch.stack(feats), pre=torch.stack(pres), reward=torch.stack(rewards),
-                cont=torch.stack(conts))
+    return dict(feat=torch.stack(feats), pre=torch.stack(pres), reward=torch.stack(rewards), cont=torch.stack(conts))
 
   def observe_fused(self, state, actions, imu, tof, is_first):
     """`observe` with the same maths and random draws, fewer kernels: the encoders run on the whole
@@ -169,12 +172,16 @@ class WorldModel(nn.Module):
     e, L = self.cfg.embed, self.latent
     # Noise in observe's order (per step: A_t, Z_t, then the posterior sample).
     dev = actions.device
-    noise = torch.stack([torch.cat([torch.randn(B, e, device=dev), torch.randn(B, e, device=dev),
-                                    torch.randn(B, L, device=dev)], -1) for _ in range(T)])
+    noise = torch.stack(
+      [
+        torch.cat([torch.randn(B, e, device=dev), torch.randn(B, e, device=dev), torch.randn(B, L, device=dev)], -1)
+        for _ in range(T)
+      ]
+    )
     a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
     z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
     a_emb = a_mean + a_std * noise[..., :e].transpose(0, 1)
-    z_emb = z_mean + z_std * noise[..., e:2 * e].transpose(0, 1)
+    z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
     keep = 1.0 - is_first.float()
     h, s = state['h'], state['s']
     hs, ss, s_prev, acts, post_m, post_s = [], [], [], [], [], []
@@ -183,7 +190,7 @@ class WorldModel(nn.Module):
       h, s, a = h * k, s * k, actions[:, t] * k
       s_prev.append(s)
       acts.append(a)
-      h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e:])
+      h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e :])
       hs.append(h)
       ss.append(s)
       post_m.append(mean)
@@ -204,8 +211,12 @@ class WorldModel(nn.Module):
         feats.append(torch.cat([s, h], -1))
         pres.append(pre)
       feat = torch.stack(feats)
-      return dict(feat=feat, pre=torch.stack(pres), reward=self.dec_reward(feat[1:])[..., 0],
-                  cont=torch.sigmoid(self.dec_cont(feat[1:])[..., 0]))
+      return dict(
+        feat=feat,
+        pre=torch.stack(pres),
+        reward=self.dec_reward(feat[1:])[..., 0],
+        cont=torch.sigmoid(self.dec_cont(feat[1:])[..., 0]),
+      )
 
   def loss(self, batch, state=None):
     """beta1 max(I, KL_dyn) + beta1 max(I, KL_rep) + beta2 (recon + reward + cont NLL)."""
@@ -225,9 +236,19 @@ class WorldModel(nn.Module):
     cont = F.binary_cross_entropy_with_logits(self.dec_cont(feat)[..., 0], 1.0 - batch['is_terminal'])
     pred = rec_imu + rec_tof + rew + cont
     total = cfg.beta_dyn * loss_dyn + cfg.beta_rep * loss_rep + cfg.beta_pred * pred
-    metrics = dict(kl_dyn=kl_dyn.mean(), kl_rep=kl_rep.mean(), loss_dyn=loss_dyn, loss_rep=loss_rep,
-                   recon_imu=rec_imu, recon_tof=rec_tof, reward_nll=rew, cont_nll=cont,
-                   prior_std=prior[1].mean(), post_std=post[1].mean(), model_loss=total)
+    metrics = dict(
+      kl_dyn=kl_dyn.mean(),
+      kl_rep=kl_rep.mean(),
+      loss_dyn=loss_dyn,
+      loss_rep=loss_rep,
+      recon_imu=rec_imu,
+      recon_tof=rec_tof,
+      reward_nll=rew,
+      cont_nll=cont,
+      prior_std=prior[1].mean(),
+      post_std=post[1].mean(),
+      model_loss=total,
+    )
     return total, states, {k: float(v.detach()) for k, v in metrics.items()}, last
 
 

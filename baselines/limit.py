@@ -4,13 +4,13 @@
 Receding-horizon search on the true simulator from the true state (clean sensors, no process noise):
 at every agent step (action_repeat control steps) a cross-entropy search over plans of the look-ahead
 (one gait of the body's gait box per agent step) picks the gait to apply for that step; the gait's
-phase runs on as in the world. Candidates are ranked by arrival within the look-ahead (earlier better), then by the
-distance travelled. The search starts from the previous step's plan shifted by one step (a warm start)
-and tries the speed oracle's gait held throughout; a schedule slower than the oracle's fixed gait is replaced by that gait held throughout
-(a fixed gait is a schedule too), so the limit is never slower than the oracle. Evaluation has no
-process noise, so the schedule replayed open loop through `AgentView` from a reset gives the same
-time to the control step. Prints the time to goal and writes the schedule (actions in [-1, 1]^d, one
-per agent step) as JSON.
+phase runs on as in the world. Candidates are ranked by arrival within the look-ahead (earlier better),
+then by the distance travelled. The search starts from the previous step's plan shifted by one step (a
+warm start) and tries the speed oracle's gait held throughout; a schedule slower than the oracle's fixed
+gait is replaced by that gait held throughout (a fixed gait is a schedule too), so the limit is never
+slower than the oracle. Evaluation has no process noise, so the schedule replayed open loop through
+`AgentView` from a reset gives the same time to the control step. Prints the time to goal and writes
+the schedule (actions in [-1, 1]^d, one per agent step) as JSON.
 """
 
 import argparse
@@ -22,9 +22,9 @@ import time
 import numpy as np
 
 import crawler_env
+import rundir
 from baselines import cache, oracle
 from crawler_env import crawler, gait, rollout
-import rundir
 from crawler_env.agent_view import ACTION_REPEAT, TRAIN_TIME_LIMIT, AgentView, WorldConfig, run_episode
 
 CANDIDATES, ROUNDS, ELITES, LOOKAHEAD_S = 96, 4, 8, 0.3
@@ -63,8 +63,18 @@ class Sim:
     return arrived, k
 
 
-def search(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', candidates=CANDIDATES, rounds=ROUNDS,
-           lookahead=LOOKAHEAD_S, time_limit=TRAIN_TIME_LIMIT, seed=0, oracle_evals=600, numerics=None):
+def search(
+  xml=None,
+  action_repeat=ACTION_REPEAT,
+  gait_phase='continuous',
+  candidates=CANDIDATES,
+  rounds=ROUNDS,
+  lookahead=LOOKAHEAD_S,
+  time_limit=TRAIN_TIME_LIMIT,
+  seed=0,
+  oracle_evals=600,
+  numerics=None,
+):
   """The receding-horizon schedule; returns a JSON-able dict (time_to_goal_s None where no schedule
   found arrives within time_limit, with the distance travelled)."""
   t0 = time.time()
@@ -76,7 +86,7 @@ def search(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', candi
   horizon = max(int(round(lookahead / crawler.CONTROL_TIMESTEP)), action_repeat)
   rng = np.random.default_rng(seed)
   max_steps = int(round(time_limit / crawler.CONTROL_TIMESTEP))
-  seg = action_repeat   # a plan is one gait per agent step of the look-ahead
+  seg = action_repeat  # a plan is one gait per agent step of the look-ahead
   segments = int(math.ceil(horizon / seg))
   plan = np.tile(ref_action, (segments, 1))
   schedule, arrived, sims = [], False, 0
@@ -110,13 +120,24 @@ def search(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', candi
     plan = best[1]
     arrived, _ = sim.run(plan[0], action_repeat)
     schedule.append(plan[0].tolist())
-    plan = np.concatenate([plan[1:], plan[-1:]])   # warm start: the rest of the plan
+    plan = np.concatenate([plan[1:], plan[-1:]])  # warm start: the rest of the plan
   t_goal = sim.steps * crawler.CONTROL_TIMESTEP if arrived else None
-  out = dict(method='limit', xml=xml or 'default', time_to_goal_s=round(t_goal, 6) if arrived else None,
-             distance_m=sim.distance(), schedule=schedule, source='search', action_repeat=action_repeat,
-             gait_phase=gait_phase, candidates=candidates, rounds=rounds, lookahead_s=lookahead,
-             control_steps_simulated=sims, search_wall_s=time.time() - t0,
-             oracle_time_to_goal_s=ref['time_to_goal_s'] if ref else None)
+  out = dict(
+    method='limit',
+    xml=xml or 'default',
+    time_to_goal_s=round(t_goal, 6) if arrived else None,
+    distance_m=sim.distance(),
+    schedule=schedule,
+    source='search',
+    action_repeat=action_repeat,
+    gait_phase=gait_phase,
+    candidates=candidates,
+    rounds=rounds,
+    lookahead_s=lookahead,
+    control_steps_simulated=sims,
+    search_wall_s=time.time() - t0,
+    oracle_time_to_goal_s=ref['time_to_goal_s'] if ref else None,
+  )
   o = ref['time_to_goal_s'] if ref else None
   if o is not None and (t_goal is None or t_goal > o):
     # A fixed gait is a schedule: the oracle's, held for every agent step.
@@ -129,29 +150,49 @@ def reference(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', or
   """The limit's dict for a body and interface, cached on disk by the compiled model and the search."""
   physics = rollout.physics_for(xml, **(kwargs.get('numerics') or {}))
   opts = dict(dict(candidates=CANDIDATES, rounds=ROUNDS, lookahead=LOOKAHEAD_S, seed=0), **kwargs)
-  key = (f"{cache.model_hash(physics)}-k{action_repeat}-{gait_phase}-c{opts['candidates']}-r{opts['rounds']}"
-         f"-h{opts['lookahead']}-s{opts['seed']}-o{oracle_evals}")
+  key = (
+    f'{cache.model_hash(physics)}-k{action_repeat}-{gait_phase}-c{opts["candidates"]}-r{opts["rounds"]}'
+    f'-h{opts["lookahead"]}-s{opts["seed"]}-o{oracle_evals}'
+  )
   return cache.cached('limit', key, lambda: search(xml, action_repeat, gait_phase, oracle_evals=oracle_evals, **opts))
 
 
 def replay(result, world=None):
   """The schedule replayed open loop through AgentView from a reset (clean sensors): an `Episode`, its
   summary against the speed oracle and the limit itself."""
-  view = AgentView(world or WorldConfig(action_repeat=result['action_repeat'], gait_phase=result['gait_phase'],
-                                        xml='' if result['xml'] == 'default' else result['xml']),
-                   seed=0, sensor_noise=False)
+  view = AgentView(
+    world
+    or WorldConfig(
+      action_repeat=result['action_repeat'],
+      gait_phase=result['gait_phase'],
+      xml='' if result['xml'] == 'default' else result['xml'],
+    ),
+    seed=0,
+    sensor_noise=False,
+  )
   schedule = [np.asarray(a, float) for a in result['schedule']]
   steps = iter(schedule)
-  ep = run_episode(view, lambda obs, first: next(steps), max_agent_steps=len(schedule),
-                   oracle_s=result['oracle_time_to_goal_s'], limit_s=result['time_to_goal_s'])
+  ep = run_episode(
+    view,
+    lambda obs, first: next(steps),
+    max_agent_steps=len(schedule),
+    oracle_s=result['oracle_time_to_goal_s'],
+    limit_s=result['time_to_goal_s'],
+  )
   return ep
 
 
 def episode(result):
   """eval.json of the limit: the replayed schedule's summary against itself and the speed oracle."""
   s = replay(result).summary
-  return dict(s, method='limit', xml=result['xml'], source=result['source'], distance_m=result['distance_m'],
-              schedule=result['schedule'])
+  return dict(
+    s,
+    method='limit',
+    xml=result['xml'],
+    source=result['source'],
+    distance_m=result['distance_m'],
+    schedule=result['schedule'],
+  )
 
 
 def main(argv=None):
@@ -167,8 +208,15 @@ def main(argv=None):
   p.add_argument('--logdir', help='also write eval.json (the fields of every method) here')
   a = p.parse_args(argv)
   try:
-    out = reference(a.xml, a.action_repeat, a.gait_phase, a.oracle_evals, candidates=a.candidates, rounds=a.rounds,
-                    lookahead=a.lookahead)
+    out = reference(
+      a.xml,
+      a.action_repeat,
+      a.gait_phase,
+      a.oracle_evals,
+      candidates=a.candidates,
+      rounds=a.rounds,
+      lookahead=a.lookahead,
+    )
   except crawler_env.CrawlerModelError as e:
     raise SystemExit(f'error: {e}') from None
   body = os.path.basename(a.xml or crawler_env.DEFAULT_XML)[:-4]
@@ -179,10 +227,12 @@ def main(argv=None):
   if a.logdir:
     rundir.write_json(a.logdir, rundir.EVAL, episode(out))
   t = out['time_to_goal_s']
-  print(f"{body}: schedule limit {'none' if t is None else f'{t:.2f} s'} "
-        f"({'distance ' + format(out['distance_m'], '.3f') + ' m, ' if t is None else ''}"
-        f"{len(out['schedule'])} agent steps, from {out['source']}; speed oracle {out['oracle_time_to_goal_s']} s); "
-        f"schedule in {path}")
+  print(
+    f'{body}: schedule limit {"none" if t is None else f"{t:.2f} s"} '
+    f'({"distance " + format(out["distance_m"], ".3f") + " m, " if t is None else ""}'
+    f'{len(out["schedule"])} agent steps, from {out["source"]}; speed oracle {out["oracle_time_to_goal_s"]} s); '
+    f'schedule in {path}'
+  )
 
 
 if __name__ == '__main__':

@@ -35,16 +35,18 @@ def episode(xml, params, numerics=None, time_limit=None):
 
 
 def _cma(f, dim, x0, evals, seed, sigma0, popsize):
-  es = cma.CMAEvolutionStrategy(x0, sigma0, dict(bounds=[-1, 1], popsize=popsize, seed=seed, verbose=-9,
-                                                 maxfevals=evals, tolfun=1e-4))
+  es = cma.CMAEvolutionStrategy(
+    x0, sigma0, dict(bounds=[-1, 1], popsize=popsize, seed=seed, verbose=-9, maxfevals=evals, tolfun=1e-4)
+  )
   while not es.stop():
     xs = es.ask()
     es.tell(xs, [f(x) for x in xs])
   return es.result.xbest, es.result.fbest, es.result.evaluations
 
 
-def search(xml=None, evals=600, seed=0, objective='time', restarts=3, popsize=12, sigma0=0.5, numerics=None,
-           fixed=None):
+def search(
+  xml=None, evals=600, seed=0, objective='time', restarts=3, popsize=12, sigma0=0.5, numerics=None, fixed=None
+):
   """CMA-ES over the gait box in [-1, 1] coordinates, `restarts` runs from random starts (the first from
   the box centre) sharing the budget; returns the eval.json dict of the best gait.
 
@@ -82,10 +84,17 @@ def search(xml=None, evals=600, seed=0, objective='time', restarts=3, popsize=12
       best_x, best_f = x, fx
   best = full(best_x)
   out = episode(xml, best, numerics)
-  return dict(out, method='oracle' if objective == 'time' else f'oracle_{objective}', xml=xml or 'default',
-              objective=objective, evaluations=n, search_wall_s=time.time() - t0, restarts=restarts,
-              oracle_time_to_goal_s=out['time_to_goal_s'], oracle_ratio=time_ratio(out['time_to_goal_s'],
-                                                                                      out['time_to_goal_s']))
+  return dict(
+    out,
+    method='oracle' if objective == 'time' else f'oracle_{objective}',
+    xml=xml or 'default',
+    objective=objective,
+    evaluations=n,
+    search_wall_s=time.time() - t0,
+    restarts=restarts,
+    oracle_time_to_goal_s=out['time_to_goal_s'],
+    oracle_ratio=time_ratio(out['time_to_goal_s'], out['time_to_goal_s']),
+  )
 
 
 def fixed_gait_baselines(xml=None, method='random', env_steps=26_000, seed=0, oracle_s=None):
@@ -109,15 +118,22 @@ def fixed_gait_baselines(xml=None, method='random', env_steps=26_000, seed=0, or
       used += int(round((t if t is not None else SEARCH_TIME_LIMIT) / 0.01))
       if t is not None and t < best_t:
         best, best_t = g, t
-        note_milestones(progress, dict(env_steps=used, wall_s=time.time() - t0, time_to_goal_s=t,
-                                       oracle_ratio=time_ratio(t, oracle_s)))
+        note_milestones(
+          progress,
+          dict(env_steps=used, wall_s=time.time() - t0, time_to_goal_s=t, oracle_ratio=time_ratio(t, oracle_s)),
+        )
     if best is None:
       best = rng_gaits[0]
   else:
     raise ValueError(f'method must be centre or random, got {method!r}')
   out = episode(xml, best)
-  out.update(method=method, xml=xml or 'default', env_steps=used, oracle_time_to_goal_s=oracle_s,
-             oracle_ratio=time_ratio(out['time_to_goal_s'], oracle_s))
+  out.update(
+    method=method,
+    xml=xml or 'default',
+    env_steps=used,
+    oracle_time_to_goal_s=oracle_s,
+    oracle_ratio=time_ratio(out['time_to_goal_s'], oracle_s),
+  )
   return out, dict(progress, oracle_time_to_goal_s=oracle_s, env_steps=used)
 
 
@@ -140,8 +156,11 @@ def main(argv=None):
   p.add_argument('--evals', type=int, default=600)
   p.add_argument('--restarts', type=int, default=3)
   p.add_argument('--seed', type=int, default=0)
-  p.add_argument('--baseline', choices=['centre', 'random'],
-                 help='instead of the search: the box centre, or the best random gait within --env-steps')
+  p.add_argument(
+    '--baseline',
+    choices=['centre', 'random'],
+    help='instead of the search: the box centre, or the best random gait within --env-steps',
+  )
   p.add_argument('--env-steps', type=int, default=26_000)
   a = p.parse_args(argv)
   progress = None
@@ -156,8 +175,23 @@ def main(argv=None):
     if progress is not None:
       rundir.write_json(a.logdir, rundir.PROGRESS, progress)
     rundir.write_json(a.logdir, rundir.EVAL, out)
-  print(json.dumps({k: out.get(k) for k in ('reached_goal', 'time_to_goal_s', 'oracle_ratio', 'mean_speed_mps',
-                                            'episode_return', 'gait_params_first', 'evaluations')}, indent=2))
+  print(
+    json.dumps(
+      {
+        k: out.get(k)
+        for k in (
+          'reached_goal',
+          'time_to_goal_s',
+          'oracle_ratio',
+          'mean_speed_mps',
+          'episode_return',
+          'gait_params_first',
+          'evaluations',
+        )
+      },
+      indent=2,
+    )
+  )
 
 
 if __name__ == '__main__':

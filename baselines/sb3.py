@@ -58,8 +58,9 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
   kw = dict(learning_starts=200, batch_size=64) if algo == 'SAC' else dict(n_steps=256, batch_size=64)
   model = getattr(sb3, algo)('MlpPolicy', env, seed=seed, device='cpu', verbose=0, **kw)
   t0 = time.time()
-  progress = dict(dict.fromkeys(MILESTONES), oracle_time_to_goal_s=oracle_s, limit_time_to_goal_s=limit_s,
-                  evaluations=[])
+  progress = dict(
+    dict.fromkeys(MILESTONES), oracle_time_to_goal_s=oracle_s, limit_time_to_goal_s=limit_s, evaluations=[]
+  )
   episodes = []
 
   class Track(BaseCallback):
@@ -71,28 +72,42 @@ def train(algo, logdir, xml=None, seed=0, env_steps=12_000, eval_every=2_000, ev
       info = self.locals['infos'][0]
       self.ret += float(self.locals['rewards'][0])
       if self.locals['dones'][0]:
-        episodes.append((env.unwrapped.control_steps, time.time() - t0, self.ret, info['time'], bool(info['is_success'])))
+        episodes.append(
+          (env.unwrapped.control_steps, time.time() - t0, self.ret, info['time'], bool(info['is_success']))
+        )
         self.ret = 0.0
       steps = env.unwrapped.control_steps
       if steps >= self.next_eval:
         self.next_eval += eval_every
         ev = evaluate(self.model, xml, time_limit=eval_time_limit, oracle_s=oracle_s, limit_s=limit_s)
         progress['evaluations'].append(dict(env_steps=steps, wall_s=time.time() - t0, **ev))
-        note_milestones(progress, dict(env_steps=steps, wall_s=time.time() - t0, time_to_goal_s=ev['time_to_goal_s'],
-                                       oracle_ratio=ev['oracle_ratio'], limit_ratio=ev['limit_ratio']))
+        note_milestones(
+          progress,
+          dict(
+            env_steps=steps,
+            wall_s=time.time() - t0,
+            time_to_goal_s=ev['time_to_goal_s'],
+            oracle_ratio=ev['oracle_ratio'],
+            limit_ratio=ev['limit_ratio'],
+          ),
+        )
       return True
 
   model.learn(total_timesteps=env_steps // k, callback=Track())
   wall = time.time() - t0
   grad_steps = gradient_steps(model, algo)
   progress['grad_steps_per_s'] = grad_steps / wall
-  out = dict(evaluate(model, xml, time_limit=eval_time_limit, oracle_s=oracle_s, limit_s=limit_s),
-             method=algo.lower(),
-             xml=xml or 'default', env_steps=env.unwrapped.control_steps,
-             wall_s=wall, grad_steps_per_s=progress['grad_steps_per_s'])
+  out = dict(
+    evaluate(model, xml, time_limit=eval_time_limit, oracle_s=oracle_s, limit_s=limit_s),
+    method=algo.lower(),
+    xml=xml or 'default',
+    env_steps=env.unwrapped.control_steps,
+    wall_s=wall,
+    grad_steps_per_s=progress['grad_steps_per_s'],
+  )
   rundir.write_json(logdir, rundir.PROGRESS, progress)
   rundir.write_episodes(logdir, episodes)
-  rundir.write_json(logdir, rundir.EVAL, out)   # last: a sweep treats a directory with eval.json as finished
+  rundir.write_json(logdir, rundir.EVAL, out)  # last: a sweep treats a directory with eval.json as finished
   return out
 
 
@@ -107,8 +122,9 @@ def main(argv=None):
   p.add_argument('--eval-time-limit', type=float, default=200.0)
   a = p.parse_args(argv)
   out = train(a.algo.upper(), a.logdir, a.xml, a.seed, a.env_steps, a.eval_every, a.eval_time_limit)
-  print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return')},
-                   indent=2))
+  print(
+    json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return')}, indent=2)
+  )
 
 
 if __name__ == '__main__':

@@ -7,10 +7,11 @@ Every row trains with the `cpu60` preset's networks and budget of gradient steps
 steps (26,000 control steps: agent steps per iteration and prefill scale with the action repeat), so
 that only the interface switches differ. Rows: `literal` (action repeat 1, absolute gait phase, GRU
 fed u, latent exactly (s1, w1, s2, w2), the paper's KL direction); one switch each from it towards
-the project's preset; the project's preset; one switch each from the project's back to literal. On the default body, and literal against project on
-easy_grip. Each finished trial leaves a small record in --records (docs/results/ablation/, committed),
-and a rerun, here or in a fresh clone, runs only the trials without a usable record (as
-benchmarks/compare.py does), so the ablation can be completed over several sittings. The table, from
+the project's preset; the project's preset; one switch each from the project's back to literal. On the
+default body, and literal against project on easy_grip. Each finished trial leaves a small record in
+--records (docs/results/ablation/, committed), and a rerun, here or in a fresh clone, runs only the
+trials without a usable record (as benchmarks/compare.py does), so the ablation can be completed over
+several sittings. The table, from
 the records, goes to --out and its JSON beside it. Prints, does not assert.
 """
 
@@ -18,12 +19,11 @@ import argparse
 import os
 import sys
 
-
 import crawler_env
 import rundir
-from bench.runner import Trial, python
 from bench.common import ROOT, command, fmt, repo_path
 from bench.records import WITHIN, read_records, run_phase, seed_times, trial_minutes
+from bench.runner import Trial, python
 from crawler_env.agent_view import time_ratio
 from pipeline.config import make_config
 from pipeline.stats import MEDIAN_NOTE, median_time
@@ -31,18 +31,18 @@ from pipeline.stats import MEDIAN_NOTE, median_time
 LITERAL = dict(action_repeat=1, gait_phase='absolute', free_latent=0, model_input='force', kl='paper')
 PROJECT = dict(action_repeat=10, gait_phase='continuous', free_latent=12, model_input='action', kl='dreamer')
 ROWS = {
-    'literal': {},
-    'literal + action repeat 10': dict(action_repeat=10),
-    'literal + continuous phase': dict(gait_phase='continuous'),
-    'literal + 12 free latent dims': dict(free_latent=12),
-    'literal + GRU fed a': dict(model_input='action'),
-    'literal + DreamerV3 KL': dict(kl='dreamer'),
-    'project (cpu preset)': PROJECT,
-    # One switch back from the project's to literal: which of its switches the project's result rests on.
-    'project with absolute phase': dict(PROJECT, gait_phase='absolute'),
-    'project with 0 free latent dims': dict(PROJECT, free_latent=0),
-    'project with GRU fed u': dict(PROJECT, model_input='force'),
-    'project with paper KL': dict(PROJECT, kl='paper'),
+  'literal': {},
+  'literal + action repeat 10': dict(action_repeat=10),
+  'literal + continuous phase': dict(gait_phase='continuous'),
+  'literal + 12 free latent dims': dict(free_latent=12),
+  'literal + GRU fed a': dict(model_input='action'),
+  'literal + DreamerV3 KL': dict(kl='dreamer'),
+  'project (cpu preset)': PROJECT,
+  # One switch back from the project's to literal: which of its switches the project's result rests on.
+  'project with absolute phase': dict(PROJECT, gait_phase='absolute'),
+  'project with 0 free latent dims': dict(PROJECT, free_latent=0),
+  'project with GRU fed u': dict(PROJECT, model_input='force'),
+  'project with paper KL': dict(PROJECT, kl='paper'),
 }
 EASY_ROWS = ('literal', 'project (cpu preset)')
 
@@ -55,8 +55,11 @@ def overrides(row, quick=False):
   # The cpu preset counts agent steps of 10 control steps; keep its control-step budget at any repeat.
   per_iter = cfg.run.env_steps_per_iter * cfg.world.action_repeat // k
   prefill = max(cfg.run.prefill * cfg.world.action_repeat // k, cfg.learner.seq_len + 1)
-  return [f'{f}={v}' for f, v in sw.items()] + [f'env_steps_per_iter={per_iter}', f'prefill={prefill}',
-                                                 f'eval_every={2 if quick else 30}']
+  return [f'{f}={v}' for f, v in sw.items()] + [
+    f'env_steps_per_iter={per_iter}',
+    f'prefill={prefill}',
+    f'eval_every={2 if quick else 30}',
+  ]
 
 
 def plan(a, only=None):
@@ -68,9 +71,24 @@ def plan(a, only=None):
         continue
       for s in range(a.seeds):
         d = os.path.join(a.root, body, _slug(row), f'seed{s}')
-        trials.append(Trial(f'{body}/{_slug(row)}/{s}', d, python(
-            'train.py', '--logdir', '{run}', '--preset', 'smoke' if a.quick else 'cpu60', '--seed', str(s),
-            '--xml', repo_path(shipped[body]), *overrides(row, a.quick))))
+        trials.append(
+          Trial(
+            f'{body}/{_slug(row)}/{s}',
+            d,
+            python(
+              'train.py',
+              '--logdir',
+              '{run}',
+              '--preset',
+              'smoke' if a.quick else 'cpu60',
+              '--seed',
+              str(s),
+              '--xml',
+              repo_path(shipped[body]),
+              *overrides(row, a.quick),
+            ),
+          )
+        )
   return trials
 
 
@@ -91,36 +109,55 @@ def table(recs, seeds):
       o = runs[0]['progress'].get('oracle_time_to_goal_s')
       lim = runs[0]['progress'].get('limit_time_to_goal_s')
       near = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
-      rows.append(dict(body=body, row=row, time_to_goal_s=med, oracle_ratio=time_ratio(med, o),
-                       limit_ratio=time_ratio(med, lim), seed_times_s=times,
-                       seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
-                       env_steps=median_time([r['progress']['counters']['env_steps'] for r in runs]),
-                       wall_s=median_time([r['progress']['counters']['wall_s'] for r in runs]),
-                       env_steps_to_within_limit=median_time([n['env_steps'] if n else None for n in near]),
-                       seeds_within_limit=sum(bool(n) for n in near)))
+      rows.append(
+        dict(
+          body=body,
+          row=row,
+          time_to_goal_s=med,
+          oracle_ratio=time_ratio(med, o),
+          limit_ratio=time_ratio(med, lim),
+          seed_times_s=times,
+          seeds_reaching=sum(t is not None for t in times),
+          seeds=len(runs),
+          env_steps=median_time([r['progress']['counters']['env_steps'] for r in runs]),
+          wall_s=median_time([r['progress']['counters']['wall_s'] for r in runs]),
+          env_steps_to_within_limit=median_time([n['env_steps'] if n else None for n in near]),
+          seeds_within_limit=sum(bool(n) for n in near),
+        )
+      )
   return rows
 
 
 def write(rows, recs, out, argv):
-  lines = ['| body | agent | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching | env steps | '
-           f'wall-clock (s) | env steps to <= {WITHIN}x limit (seeds) |', '|' + '---|' * 10]
+  lines = [
+    '| body | agent | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching | env steps | '
+    f'wall-clock (s) | env steps to <= {WITHIN}x limit (seeds) |',
+    '|' + '---|' * 10,
+  ]
   for r in rows:
-    lines.append(f"| {r['body']} | {r['row']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{seed_times(r['seed_times_s'])} | {fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
-                 f"{fmt(r['env_steps'], 0)} | {fmt(r['wall_s'], 0)} | "
-                 f"{fmt(r['env_steps_to_within_limit'], 0)} ({r['seeds_within_limit']}) |")
+    lines.append(
+      f'| {r["body"]} | {r["row"]} | {fmt(r["time_to_goal_s"]) if r["time_to_goal_s"] else "fails"} | '
+      f'{seed_times(r["seed_times_s"])} | {fmt(r["oracle_ratio"])} | {fmt(r["limit_ratio"])} | '
+      f'{r["seeds_reaching"]}/{r["seeds"]} | '
+      f'{fmt(r["env_steps"], 0)} | {fmt(r["wall_s"], 0)} | '
+      f'{fmt(r["env_steps_to_within_limit"], 0)} ({r["seeds_within_limit"]}) |'
+    )
   text = '\n'.join(lines)
   total, side_by_side, untimed = trial_minutes(recs)
   with open(out, 'w') as f:
-    f.write('# Ablation: the literal agent against the project\'s\n\nMade by `' + command('benchmarks/ablation.py', argv)
-            + '` from the trial records in `docs/results/ablation/` (each made on this 2-core machine, one thread '
-            'per trial, two side by side; a record is reused while its command, config and body are unchanged). '
-            'Time to goal of the final evaluation (the median over its 20 sensor-noise seeds; noisy sensors, '
-            '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body, "/ limit" by its schedule '
-            'limit at the row\'s interface (action repeat, phase); "env steps to <= 1.5x limit" is the median over '
-            'the seeds of the env steps at the first evaluation within that ratio, a seed that never got there '
-            'ranked last ("–": the median seed never did), with the number of seeds that got there.\n\n' + text +
-            f'\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n')
+    f.write(
+      "# Ablation: the literal agent against the project's\n\nMade by `"
+      + command('benchmarks/ablation.py', argv)
+      + '` from the trial records in `docs/results/ablation/` (each made on this 2-core machine, one thread '
+      'per trial, two side by side; a record is reused while its command, config and body are unchanged). '
+      'Time to goal of the final evaluation (the median over its 20 sensor-noise seeds; noisy sensors, '
+      '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body, "/ limit" by its schedule '
+      'limit at the row\'s interface (action repeat, phase); "env steps to <= 1.5x limit" is the median over '
+      'the seeds of the env steps at the first evaluation within that ratio, a seed that never got there '
+      'ranked last ("–": the median seed never did), with the number of seeds that got there.\n\n'
+      + text
+      + f'\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n'
+    )
   rundir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
   return text
 
@@ -138,7 +175,9 @@ def main(argv=None):
   p.add_argument('--only', help='comma-separated body/row names (e.g. default/literal) to run; the table shows all')
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-ablation.md'))
   a = p.parse_args(argv)
-  records = a.records or (os.path.join(a.root, 'records') if a.quick else os.path.join(ROOT, 'docs', 'results', 'ablation'))
+  records = a.records or (
+    os.path.join(a.root, 'records') if a.quick else os.path.join(ROOT, 'docs', 'results', 'ablation')
+  )
   only = set(a.only.split(',')) if a.only else None
   try:
     recs = run_phase(plan(a, only), records, a.engine, a.address, a.cpus_per_trial, method='agent')

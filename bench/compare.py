@@ -22,12 +22,11 @@ import sys
 import numpy as np
 
 import crawler_env
-from agent import plots
 import rundir
-from bench.runner import Trial, python
+from agent import plots
 from bench.common import ROOT, command, fmt, repo_path
-from bench.records import (WITHIN, read_record, read_records, record_path, run_phase, seed_times,
-                                trial_minutes)
+from bench.records import WITHIN, read_record, read_records, record_path, run_phase, seed_times, trial_minutes
+from bench.runner import Trial, python
 from crawler_env.agent_view import time_ratio
 from pipeline.config import make_config
 from pipeline.stats import MEDIAN_NOTE, median_time
@@ -36,6 +35,7 @@ HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
 # Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 480 alone).
 ITERATIONS = 120
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
+
 
 def bodies(a):
   shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
@@ -56,46 +56,129 @@ def plan(a):
   # made: training is the same either way, and at one evaluation per iteration confirming each costs more.
   agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}', 'select_episodes=0']
   budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
-  sb3_args = ['--env-steps', str(budget), '--eval-every', str(budget if a.quick else budget // 20),
-              '--eval-time-limit', str(cfg.world.time_limit)]
+  sb3_args = [
+    '--env-steps',
+    str(budget),
+    '--eval-every',
+    str(budget if a.quick else budget // 20),
+    '--eval-time-limit',
+    str(cfg.world.time_limit),
+  ]
   oracle_evals = '24' if a.quick else '600'
   d = lambda *p: os.path.join(a.root, *p)
   p1, p2 = [], []
   limit_args = ['--candidates', '16', '--rounds', '2'] if a.quick else []
   for body, xml in bodies(a).items():
-    xml = repo_path(xml)   # relative: a worker node runs in its own copy of the repository
-    p1.append(Trial(f'limit/{body}', d('limit', body), python('-m', 'baselines.limit', '--xml', xml, '--logdir', '{run}',
-                                                              '--oracle-evals', oracle_evals,
-                                                              '--out', '{run}/schedule.json', *limit_args)))
-    p1.append(Trial(f'oracle/{body}', d('oracle', body), python('-m', 'baselines.oracle', '--xml', xml,
-                                                                '--logdir', '{run}', '--evals', oracle_evals)))
-    p1.append(Trial(f'centre/{body}', d('centre', body), python('-m', 'baselines.oracle', '--xml', xml, '--baseline',
-                                                                'centre', '--logdir', '{run}')))
+    xml = repo_path(xml)  # relative: a worker node runs in its own copy of the repository
+    p1.append(
+      Trial(
+        f'limit/{body}',
+        d('limit', body),
+        python(
+          '-m',
+          'baselines.limit',
+          '--xml',
+          xml,
+          '--logdir',
+          '{run}',
+          '--oracle-evals',
+          oracle_evals,
+          '--out',
+          '{run}/schedule.json',
+          *limit_args,
+        ),
+      )
+    )
+    p1.append(
+      Trial(
+        f'oracle/{body}',
+        d('oracle', body),
+        python('-m', 'baselines.oracle', '--xml', xml, '--logdir', '{run}', '--evals', oracle_evals),
+      )
+    )
+    p1.append(
+      Trial(
+        f'centre/{body}',
+        d('centre', body),
+        python('-m', 'baselines.oracle', '--xml', xml, '--baseline', 'centre', '--logdir', '{run}'),
+      )
+    )
     for s in range(a.seeds if body == 'default' else a.variant_seeds):
-      p1.append(Trial(f'random/{body}/{s}', d('random', body, f'seed{s}'), python(
-          '-m', 'baselines.oracle', '--xml', xml, '--baseline', 'random', '--env-steps', str(budget), '--seed', str(s),
-          '--logdir', '{run}')))
-      p1.append(Trial(f'agent/{body}/{s}', d('agent', body, f'seed{s}'), python(
-          'train.py', '--logdir', '{run}', '--seed', str(s), '--xml', xml, *agent_args)))
+      p1.append(
+        Trial(
+          f'random/{body}/{s}',
+          d('random', body, f'seed{s}'),
+          python(
+            '-m',
+            'baselines.oracle',
+            '--xml',
+            xml,
+            '--baseline',
+            'random',
+            '--env-steps',
+            str(budget),
+            '--seed',
+            str(s),
+            '--logdir',
+            '{run}',
+          ),
+        )
+      )
+      p1.append(
+        Trial(
+          f'agent/{body}/{s}',
+          d('agent', body, f'seed{s}'),
+          python('train.py', '--logdir', '{run}', '--seed', str(s), '--xml', xml, *agent_args),
+        )
+      )
       if body == 'default' or a.sb3_on_variants:
         for algo in ('sac', 'ppo'):
-          p1.append(Trial(f'{algo}/{body}/{s}', d(algo, body, f'seed{s}'), python(
-              '-m', 'baselines.sb3', '--algo', algo, '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args)))
+          p1.append(
+            Trial(
+              f'{algo}/{body}/{s}',
+              d(algo, body, f'seed{s}'),
+              python(
+                '-m', 'baselines.sb3', '--algo', algo, '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args
+              ),
+            )
+          )
       if body != 'default':
         src = dict(src=d('agent', 'default', f'seed{s}'))
-        p2.append(Trial(f'zeroshot/{body}/{s}', d('zeroshot', body, f'seed{s}'), python(
-            'evaluate.py', '{in:src}', '--xml', xml, '--out', '{run}'), inputs=src))
+        p2.append(
+          Trial(
+            f'zeroshot/{body}/{s}',
+            d('zeroshot', body, f'seed{s}'),
+            python('evaluate.py', '{in:src}', '--xml', xml, '--out', '{run}'),
+            inputs=src,
+          )
+        )
         # An initialised agent needs only a replay long enough for one batch before it trains.
-        p2.append(Trial(f'adapt/{body}/{s}', d('adapt', body, f'seed{s}'), python(
-            'train.py', '--logdir', '{run}', '--seed', str(s), '--xml', xml, '--init-from', '{in:src}', *agent_args,
-            f'prefill={cfg.learner.seq_len + 1}'), inputs=src))
+        p2.append(
+          Trial(
+            f'adapt/{body}/{s}',
+            d('adapt', body, f'seed{s}'),
+            python(
+              'train.py',
+              '--logdir',
+              '{run}',
+              '--seed',
+              str(s),
+              '--xml',
+              xml,
+              '--init-from',
+              '{in:src}',
+              *agent_args,
+              f'prefill={cfg.learner.seq_len + 1}',
+            ),
+            inputs=src,
+          )
+        )
   return p1, p2, budget
 
 
 def collect(recs, method, body):
   """Per-seed records of one row of the table."""
   return [r for n, r in sorted(recs.items()) if n.split('/')[:2] == [method, body]]
-
 
 
 def _reached(milestones, field):
@@ -118,56 +201,82 @@ def table(recs, names):
       med = median_time(times)
       near = [r['progress'].get('first_near_oracle') for r in runs]
       within = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
-      learner = m in ('agent', 'adapt', 'sac', 'ppo')   # the trials with evaluations during training
-      rows.append(dict(method=m, body=body, time_to_goal_s=med, oracle_ratio=time_ratio(med, o),
-                       limit_ratio=time_ratio(med, lim), seed_times_s=times,
-                       seeds_reaching=sum(t is not None for t in times), seeds=len(runs),
-                       env_steps_to_near_oracle=_reached(near, 'env_steps'),
-                       seeds_near_oracle=sum(bool(n) for n in near) if learner else None,
-                       env_steps_to_within_limit=_reached(within, 'env_steps'),
-                       seeds_within_limit=sum(bool(n) for n in within) if learner else None,
-                       wall_s_to_within_limit=_reached(within, 'wall_s'),
-                       grad_steps_per_s=median_time([r['progress'].get('grad_steps_per_s') for r in runs])))
+      learner = m in ('agent', 'adapt', 'sac', 'ppo')  # the trials with evaluations during training
+      rows.append(
+        dict(
+          method=m,
+          body=body,
+          time_to_goal_s=med,
+          oracle_ratio=time_ratio(med, o),
+          limit_ratio=time_ratio(med, lim),
+          seed_times_s=times,
+          seeds_reaching=sum(t is not None for t in times),
+          seeds=len(runs),
+          env_steps_to_near_oracle=_reached(near, 'env_steps'),
+          seeds_near_oracle=sum(bool(n) for n in near) if learner else None,
+          env_steps_to_within_limit=_reached(within, 'env_steps'),
+          seeds_within_limit=sum(bool(n) for n in within) if learner else None,
+          wall_s_to_within_limit=_reached(within, 'wall_s'),
+          grad_steps_per_s=median_time([r['progress'].get('grad_steps_per_s') for r in runs]),
+        )
+      )
   return rows
 
 
 def cost(recs):
   """The comparison's price in trial time, from its records."""
   total, side_by_side, untimed = trial_minutes(recs)
-  return (f'Trial time: {total:.0f} min over {len(recs) - untimed} timed records, {side_by_side:.0f} min two side by side '
-          'on 2 cores (one thread each)' + (f'; {untimed} records carry no time.' if untimed else '.'))
+  return (
+    f'Trial time: {total:.0f} min over {len(recs) - untimed} timed records, {side_by_side:.0f} min two side by side '
+    'on 2 cores (one thread each)' + (f'; {untimed} records carry no time.' if untimed else '.')
+  )
 
 
 def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
-  lines = ['| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | '
-           f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | grad steps / s |', '|' + '---|' * 10]
+  lines = [
+    '| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | '
+    f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | grad steps / s |',
+    '|' + '---|' * 10,
+  ]
   for r in rows:
-    within = ('–' if r['seeds_within_limit'] is None
-              else f"{fmt(r['env_steps_to_within_limit'], 0)} ({r['seeds_within_limit']}/{r['seeds']})")
+    within = (
+      '–'
+      if r['seeds_within_limit'] is None
+      else f'{fmt(r["env_steps_to_within_limit"], 0)} ({r["seeds_within_limit"]}/{r["seeds"]})'
+    )
     seeds = seed_times(r['seed_times_s']) if r['seeds'] > 1 else ''
-    lines.append(f"| {r['method']} | {r['body']} | {fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'} | "
-                 f"{seeds} | {fmt(r['oracle_ratio'])} | {fmt(r['limit_ratio'])} | {r['seeds_reaching']}/{r['seeds']} | "
-                 f"{within} | {fmt(r['wall_s_to_within_limit'], 0)} | {fmt(r['grad_steps_per_s'])} |")
+    lines.append(
+      f'| {r["method"]} | {r["body"]} | {fmt(r["time_to_goal_s"]) if r["time_to_goal_s"] else "fails"} | '
+      f'{seeds} | {fmt(r["oracle_ratio"])} | {fmt(r["limit_ratio"])} | {r["seeds_reaching"]}/{r["seeds"]} | '
+      f'{within} | {fmt(r["wall_s_to_within_limit"], 0)} | {fmt(r["grad_steps_per_s"])} |'
+    )
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
   with open(out_md, 'w') as f:
-    f.write('# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` from the trial records '
-            'in `docs/results/trials/` (each made on this 2-core machine; a record is reused while its command and '
-            f'body are unchanged). Env-step budget per learning trial: {budget:,} control steps '
-            '(the box centre needs none; random gaits spend the same budget one 20 s episode each). ' + MEDIAN_NOTE +
-            ' Time to goal from each trial\'s final '
-            'deterministic evaluation (for the agent the median over its 20 sensor-noise seeds; noisy sensors, 200 s); '
-            '"/ oracle" divides by the speed oracle (best fixed gait, clean sensors), "/ limit" by the schedule limit '
-            '(best gait schedule at the agent\'s interface, clean sensors; docs/baselines.md); '
-            f'"env steps to <= {WITHIN}x limit" is the median over the seeds of the env steps at the first '
-            'evaluation within that ratio, a seed that never got there ranked last ("–": the median seed never '
-            'did; the JSON also has it for <= 1.25x the oracle); zero-shot '
-            'trials do not train.\n\n'
-            + text + f'\n\n{cost(recs)}' + (f' Trials still to run: {", ".join(missing)}.' if missing else '')
-            + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n')
+    f.write(
+      '# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` from the trial records '
+      'in `docs/results/trials/` (each made on this 2-core machine; a record is reused while its command and '
+      f'body are unchanged). Env-step budget per learning trial: {budget:,} control steps '
+      '(the box centre needs none; random gaits spend the same budget one 20 s episode each). '
+      + MEDIAN_NOTE
+      + " Time to goal from each trial's final "
+      'deterministic evaluation (for the agent the median over its 20 sensor-noise seeds; noisy sensors, 200 s); '
+      '"/ oracle" divides by the speed oracle (best fixed gait, clean sensors), "/ limit" by the schedule limit '
+      "(best gait schedule at the agent's interface, clean sensors; docs/baselines.md); "
+      f'"env steps to <= {WITHIN}x limit" is the median over the seeds of the env steps at the first '
+      'evaluation within that ratio, a seed that never got there ranked last ("–": the median seed never '
+      'did; the JSON also has it for <= 1.25x the oracle); zero-shot '
+      'trials do not train.\n\n'
+      + text
+      + f'\n\n{cost(recs)}'
+      + (f' Trials still to run: {", ".join(missing)}.' if missing else '')
+      + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n'
+    )
   rundir.write_json(os.path.dirname(os.path.abspath(out_md)), os.path.basename(out_md)[:-3] + '.json', rows)
-  as_curve = lambda r: (np.array(r['curve']['env_steps'], float),
-                        np.array([np.nan if v is None else v for v in r['curve']['time_to_goal_s']], float))
+  as_curve = lambda r: (
+    np.array(r['curve']['env_steps'], float),
+    np.array([np.nan if v is None else v for v in r['curve']['time_to_goal_s']], float),
+  )
   for body in names:
     curves, oracle, limit = {}, collect(recs, 'oracle', body), collect(recs, 'limit', body)
     for m in ('agent', 'adapt', 'sac', 'ppo'):
@@ -175,14 +284,20 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
       if any(len(x) for x, _ in c):
         curves[m] = c
     if curves:
-      plots.eval_curves(os.path.join(figdir, f'eval_time_{body}.png'), curves,
-                        oracle[0]['eval']['time_to_goal_s'] if oracle else None, title=body,
-                        limit_s=limit[0]['eval']['time_to_goal_s'] if limit else None)
-  agents = sorted((r for r in collect(recs, 'agent', 'default') if r['eval']['reached_goal']),
-                  key=lambda r: r['eval']['time_to_goal_s'])
+      plots.eval_curves(
+        os.path.join(figdir, f'eval_time_{body}.png'),
+        curves,
+        oracle[0]['eval']['time_to_goal_s'] if oracle else None,
+        title=body,
+        limit_s=limit[0]['eval']['time_to_goal_s'] if limit else None,
+      )
+  agents = sorted(
+    (r for r in collect(recs, 'agent', 'default') if r['eval']['reached_goal']),
+    key=lambda r: r['eval']['time_to_goal_s'],
+  )
   if agents:
     name = agents[(len(agents) - 1) // 2]['name']
-    src = os.path.join(root, *name.split('/')[:2], f"seed{name.split('/')[2]}", 'locomotion.png')
+    src = os.path.join(root, *name.split('/')[:2], f'seed{name.split("/")[2]}', 'locomotion.png')
     if os.path.isfile(src):
       shutil.copy(src, os.path.join(figdir, 'locomotion_median_run.png'))
   return text
@@ -196,8 +311,12 @@ def main(argv=None):
   p.add_argument('--records', help='trial records (default docs/results/trials; with --quick ROOT/records)')
   p.add_argument('--seeds', type=int, default=5)
   p.add_argument('--variant-seeds', type=int, default=3)
-  p.add_argument('--iterations', type=int, default=0,
-                 help=f'agent iterations, which set every learner\'s env steps (default {ITERATIONS}; --quick: the smoke preset\'s)')
+  p.add_argument(
+    '--iterations',
+    type=int,
+    default=0,
+    help=f"agent iterations, which set every learner's env steps (default {ITERATIONS}; --quick: the smoke preset's)",
+  )
   p.add_argument('--bodies', help='comma-separated body names (default: default and the hard bodies)')
   p.add_argument('--sb3-on-variants', action='store_true')
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
@@ -205,12 +324,17 @@ def main(argv=None):
   # One thread per trial: two trials side by side on two cores do 1.5x the work of one on both.
   p.add_argument('--cpus-per-trial', type=int, default=1)
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-compare.md'))
-  p.add_argument('--table-only', action='store_true',
-                 help='write the table from the usable records and run nothing (a comparison in progress)')
+  p.add_argument(
+    '--table-only',
+    action='store_true',
+    help='write the table from the usable records and run nothing (a comparison in progress)',
+  )
   a = p.parse_args(argv)
   if a.quick:
     a.seeds = a.variant_seeds = 1
-  records = a.records or (os.path.join(a.root, 'records') if a.quick else os.path.join(ROOT, 'docs', 'results', 'trials'))
+  records = a.records or (
+    os.path.join(a.root, 'records') if a.quick else os.path.join(ROOT, 'docs', 'results', 'trials')
+  )
   p1, p2, budget = plan(a)
   figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare')
   os.makedirs(figdir, exist_ok=True)
@@ -222,8 +346,11 @@ def main(argv=None):
     print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, missing))
     return
   # An adaptation or zero-shot trial still to run needs its source agent's checkpoint on this disk.
-  need = {t.inputs['src'] for t in p2 if read_record(records, t) is None
-          and not os.path.isfile(os.path.join(t.inputs['src'], rundir.CHECKPOINT))}
+  need = {
+    t.inputs['src']
+    for t in p2
+    if read_record(records, t) is None and not os.path.isfile(os.path.join(t.inputs['src'], rundir.CHECKPOINT))
+  }
   for t in p1:
     path = record_path(records, t.name)
     if t.run_dir in need and os.path.isfile(path):

@@ -31,12 +31,15 @@ from bench.common import ROOT
 from crawler_env import rollout
 from crawler_env.agent_view import time_ratio
 
-SWEEP = dict(friction_anisotropy=(1.5, 2.0, 2.5), friction_smoothing=(0.005, 0.01, 0.02),
-             amplitude=(0.5, 0.6, 0.75, 1.0))
+SWEEP = dict(
+  friction_anisotropy=(1.5, 2.0, 2.5), friction_smoothing=(0.005, 0.01, 0.02), amplitude=(0.5, 0.6, 0.75, 1.0)
+)
 
 
-SWEEP_NOTE = ('Default body, every other number as in `assets/crawler.xml`. Criteria: centre "none", random reach '
-              '<= 33%, oracle <= 5 s; the chosen cell is N_f = 2, eps_f = 0.01, amplitude 0.6.\n\n')
+SWEEP_NOTE = (
+  'Default body, every other number as in `assets/crawler.xml`. Criteria: centre "none", random reach '
+  '<= 33%, oracle <= 5 s; the chosen cell is N_f = 2, eps_f = 0.01, amplitude 0.6.\n\n'
+)
 
 
 def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, reference_gait=None, with_limit=False):
@@ -46,21 +49,29 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
   physics = rollout.physics_for(xml, **numerics)
   bounds = physics.body.gait_bounds()
   centre, _ = rollout.time_to_goal(physics, rollout.box_centre(bounds), bounds=bounds)
-  times = [rollout.time_to_goal(physics, g, bounds=bounds)[0]
-           for g in rollout.random_gaits(n_random, bounds, seed)]
+  times = [rollout.time_to_goal(physics, g, bounds=bounds)[0] for g in rollout.random_gaits(n_random, bounds, seed)]
   t = np.array([math.inf if x is None else x for x in times]) if times else np.full(1, np.nan)
   best = oracle.search(xml, evals=oracle_evals, seed=seed, numerics=numerics) if oracle_evals else None
   b = physics.body
-  row = dict(body=os.path.basename(xml or crawler_env.DEFAULT_XML)[:-4], friction_anisotropy=b.anisotropy,
-             friction_smoothing=b.smoothing, amplitude_bound=float(bounds[1][0]), omega_max=float(bounds[1][-1]), centre_s=centre,
-             random_n=n_random, random_reach=float(np.mean(np.isfinite(t))) if times else None, random_median_s=_finite(np.quantile(t, 0.5, method='inverted_cdf')),
-             random_p10_s=_finite(np.quantile(t, 0.1, method='inverted_cdf')),
-             oracle_s=best['time_to_goal_s'] if best else None, oracle_gait=best['gait_params_first'] if best else None)
+  row = dict(
+    body=os.path.basename(xml or crawler_env.DEFAULT_XML)[:-4],
+    friction_anisotropy=b.anisotropy,
+    friction_smoothing=b.smoothing,
+    amplitude_bound=float(bounds[1][0]),
+    omega_max=float(bounds[1][-1]),
+    centre_s=centre,
+    random_n=n_random,
+    random_reach=float(np.mean(np.isfinite(t))) if times else None,
+    random_median_s=_finite(np.quantile(t, 0.5, method='inverted_cdf')),
+    random_p10_s=_finite(np.quantile(t, 0.1, method='inverted_cdf')),
+    oracle_s=best['time_to_goal_s'] if best else None,
+    oracle_gait=best['gait_params_first'] if best else None,
+  )
   if with_limit:
     row['limit_s'] = limit.reference(xml, oracle_evals=oracle_evals, numerics=numerics or None)['time_to_goal_s']
   if reference_gait is not None and len(reference_gait) != len(bounds[0]):
     row['zero_shot_s'] = row['zero_shot_ratio'] = None
-    row['zero_shot_na'] = True   # another number of actuators: the default gait does not apply
+    row['zero_shot_na'] = True  # another number of actuators: the default gait does not apply
   elif reference_gait is not None:
     ref, _ = rollout.time_to_goal(physics, reference_gait, bounds=bounds)
     row['zero_shot_s'] = ref
@@ -69,7 +80,7 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
 
 
 def _finite(x):
-  return float(x) if np.isfinite(x) else None   # inf: slower than the episode; nan: no gaits drawn
+  return float(x) if np.isfinite(x) else None  # inf: slower than the episode; nan: no gaits drawn
 
 
 def _fmt(x, nd=2, none='none'):
@@ -77,8 +88,18 @@ def _fmt(x, nd=2, none='none'):
 
 
 def table(rows, zero_shot=False):
-  head = ['body', 'N_f', 'eps_f', 'amplitude', 'centre (s)', 'random reach', 'random median (s)',
-          'random p10 (s)', 'oracle (s)', 'oracle gait (A0 A1 A2 B1 B2 [dphi] omega)']
+  head = [
+    'body',
+    'N_f',
+    'eps_f',
+    'amplitude',
+    'centre (s)',
+    'random reach',
+    'random median (s)',
+    'random p10 (s)',
+    'oracle (s)',
+    'oracle gait (A0 A1 A2 B1 B2 [dphi] omega)',
+  ]
   with_limit = any('limit_s' in r for r in rows)
   if with_limit:
     head += ['schedule limit (s)', 'oracle / limit']
@@ -87,9 +108,18 @@ def table(rows, zero_shot=False):
   lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
   for r in rows:
     gait = ' '.join(f'{x:.2f}' for x in r['oracle_gait']) if r.get('oracle_gait') else '–'
-    cells = [r['body'], f"{r['friction_anisotropy']:g}", f"{r['friction_smoothing']:g}", f"{r['amplitude_bound']:g}",
-             _fmt(r['centre_s']), f"{r['random_reach']:.0%} of {r['random_n']}", _fmt(r['random_median_s'], none='> 20'),
-             _fmt(r['random_p10_s'], none='> 20'), _fmt(r['oracle_s']), gait]
+    cells = [
+      r['body'],
+      f'{r["friction_anisotropy"]:g}',
+      f'{r["friction_smoothing"]:g}',
+      f'{r["amplitude_bound"]:g}',
+      _fmt(r['centre_s']),
+      f'{r["random_reach"]:.0%} of {r["random_n"]}',
+      _fmt(r['random_median_s'], none='> 20'),
+      _fmt(r['random_p10_s'], none='> 20'),
+      _fmt(r['oracle_s']),
+      gait,
+    ]
     if with_limit:
       lim, o = r.get('limit_s'), r.get('oracle_s')
       cells += [_fmt(lim), _fmt(time_ratio(o, lim), none='–')]
@@ -124,8 +154,9 @@ def sweep(root, n, seed, evals, jobs):
   cells = []
   for nf, eps, amp in itertools.product(*SWEEP.values()):
     name = f'nf{nf:g}_eps{eps:g}_amp{amp:g}.json'
-    cells.append((os.path.join(root, name), dict(friction_anisotropy=nf, friction_smoothing=eps, amplitude=amp),
-                  n, seed, evals))
+    cells.append(
+      (os.path.join(root, name), dict(friction_anisotropy=nf, friction_smoothing=eps, amplitude=amp), n, seed, evals)
+    )
   rows = []
   with Pool(jobs) as pool:
     for row in pool.imap(_sweep_job, cells):
@@ -140,7 +171,7 @@ def write_block(text, out, marker):
   block = f'{begin}\n{text}\n{end}'
   old = open(out).read() if os.path.isfile(out) else ''
   if begin in old and end in old:
-    new = old[:old.index(begin)] + block + old[old.index(end) + len(end):]
+    new = old[: old.index(begin)] + block + old[old.index(end) + len(end) :]
   else:
     new = old.rstrip('\n') + '\n\n' + block + '\n'
   with open(out, 'w') as f:
@@ -173,7 +204,7 @@ def main(argv=None):
       return
     xmls = a.xml or [crawler_env.DEFAULT_XML] + list(crawler_env.variants().values())
     for x in xmls:
-      rollout.physics_for(x)   # one clear error on a broken body, before any work
+      rollout.physics_for(x)  # one clear error on a broken body, before any work
     ref = None
     if not a.xml or len(xmls) > 1:
       ref = landscape(xmls[0], 0, a.seed, a.oracle_evals)['oracle_gait']

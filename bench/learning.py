@@ -31,19 +31,27 @@ from bench.common import ROOT
 def synthetic_batch(cfg, obs_dim=20, act_dim=6, seed=0):
   """A replay-shaped (batch, seq_len) batch of random readings, actions and rewards."""
   import numpy as np
+
   r = np.random.default_rng(seed)
   B, T = cfg.batch, cfg.seq_len
   f = lambda *s: r.normal(size=s).astype(np.float32)
-  return dict(imu=f(B, T, obs_dim), tof=f(B, T, obs_dim), prev_action=r.uniform(-1, 1, (B, T, act_dim)).astype(np.float32),
-              reward=f(B, T), is_first=(r.uniform(size=(B, T)) < 0.02).astype(np.float32),
-              is_terminal=np.zeros((B, T), np.float32))
+  return dict(
+    imu=f(B, T, obs_dim),
+    tof=f(B, T, obs_dim),
+    prev_action=r.uniform(-1, 1, (B, T, act_dim)).astype(np.float32),
+    reward=f(B, T),
+    is_first=(r.uniform(size=(B, T)) < 0.02).astype(np.float32),
+    is_terminal=np.zeros((B, T), np.float32),
+  )
 
 
 def make_agent(preset, overrides, seed=0):
   import numpy as np
   import torch
+
   from agent.agent import Agent
   from pipeline.config import make_config
+
   cfg = make_config(preset, ['ac_warmup=0', *overrides])
   torch.manual_seed(seed)
   agent = Agent(cfg.learner, 20, 20, 6, 0.1, device=cfg.run.device)
@@ -69,6 +77,7 @@ def throughput(preset, overrides, steps):
 
 def main_throughput(a):
   import torch
+
   if a.threads:
     torch.set_num_threads(a.threads)
   print(f'torch {torch.__version__}, {torch.get_num_threads()} threads')
@@ -85,31 +94,58 @@ def main_throughput(a):
 
 def main_run(a):
   t = time.time()
-  subprocess.run([sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', a.logdir, '--preset', a.preset,
-                  '--seed', str(a.seed), *a.overrides], check=True)
+  subprocess.run(
+    [
+      sys.executable,
+      os.path.join(ROOT, 'train.py'),
+      '--logdir',
+      a.logdir,
+      '--preset',
+      a.preset,
+      '--seed',
+      str(a.seed),
+      *a.overrides,
+    ],
+    check=True,
+  )
   total = time.time() - t
   progress = rundir.read_json(a.logdir, rundir.PROGRESS)
   c, ev = progress['counters'], rundir.read_json(a.logdir, rundir.EVAL)
-  print(f'preset {a.preset}, seed {a.seed}: {c["iteration"]} iterations, {c["env_steps"]} env steps, '
-        f'{c["grad_steps"]} gradient steps, {c["episodes"]} episodes; speed oracle '
-        f'{progress["oracle_time_to_goal_s"]} s')
+  print(
+    f'preset {a.preset}, seed {a.seed}: {c["iteration"]} iterations, {c["env_steps"]} env steps, '
+    f'{c["grad_steps"]} gradient steps, {c["episodes"]} episodes; speed oracle '
+    f'{progress["oracle_time_to_goal_s"]} s'
+  )
   for key, label in (('first_goal', 'first goal-reaching evaluation'), ('first_near_oracle', 'first within 1.25x')):
     f = progress.get(key)
-    print(f'{label}: ' + (f'{f["env_steps"]} env steps, {f["grad_steps"]} gradient steps, {f["wall_s"]:.0f} s '
-                          f'(time to goal {f["time_to_goal_s"]:.2f} s)' if f else 'never'))
+    print(
+      f'{label}: '
+      + (
+        f'{f["env_steps"]} env steps, {f["grad_steps"]} gradient steps, {f["wall_s"]:.0f} s '
+        f'(time to goal {f["time_to_goal_s"]:.2f} s)'
+        if f
+        else 'never'
+      )
+    )
   ttg, ratio = ev['time_to_goal_s'], ev['oracle_ratio']
-  print(f'final evaluation: reached_goal={ev["reached_goal"]}, time_to_goal={ttg if ttg is None else round(ttg, 2)} s, '
-        f'oracle ratio={ratio if ratio is None else round(ratio, 2)}, mean_speed={ev["mean_speed_mps"]:.3f} m/s, '
-        f'return={ev["episode_return"]:.2f}, gait={[round(x, 2) for x in ev["gait_params_first"]]}')
-  print(f'gradient steps per second (whole run, incl. env and eval): {c["grad_steps"] / c["wall_s"]:.2f}; '
-        f'training wall-clock {c["wall_s"]:.0f} s, total with final evaluation {total:.0f} s')
+  print(
+    f'final evaluation: reached_goal={ev["reached_goal"]}, time_to_goal={ttg if ttg is None else round(ttg, 2)} s, '
+    f'oracle ratio={ratio if ratio is None else round(ratio, 2)}, mean_speed={ev["mean_speed_mps"]:.3f} m/s, '
+    f'return={ev["episode_return"]:.2f}, gait={[round(x, 2) for x in ev["gait_params_first"]]}'
+  )
+  print(
+    f'gradient steps per second (whole run, incl. env and eval): {c["grad_steps"] / c["wall_s"]:.2f}; '
+    f'training wall-clock {c["wall_s"]:.0f} s, total with final evaluation {total:.0f} s'
+  )
 
 
 def config_hash(preset, overrides):
   """8 hex digits of the config a preset and overrides resolve to."""
   import hashlib
   import json
+
   from pipeline.config import make_config
+
   text = json.dumps(make_config(preset, overrides).to_dict(), sort_keys=True)
   return hashlib.sha256(text.encode()).hexdigest()[:8]
 
@@ -117,16 +153,22 @@ def config_hash(preset, overrides):
 def wall_trials(a):
   """The --wall trials, N seeds of each --presets entry, in a directory named by its resolved config."""
   from bench.runner import Trial, python
+
   presets = a.presets.split(',')
   # An entry is a preset with its own overrides after colons (cpu60:model_input=force).
   args = {p: (p.split(':')[0], a.overrides + p.split(':')[1:]) for p in presets}
   # A finished trial is reused only under the config it was made with: a preset whose values change
   # gets a new directory.
   tag = {p: f'{n}-{config_hash(n, o)}' for p, (n, o) in args.items()}
-  trials = [Trial(f'{p}/{s}', os.path.join(a.root, tag[p], f'seed{s}'),
-                  python('train.py', '--logdir', '{run}', '--preset', args[p][0], '--seed', str(s), 'threads=1',
-                         *args[p][1]))
-            for p in presets for s in range(a.seeds)]
+  trials = [
+    Trial(
+      f'{p}/{s}',
+      os.path.join(a.root, tag[p], f'seed{s}'),
+      python('train.py', '--logdir', '{run}', '--preset', args[p][0], '--seed', str(s), 'threads=1', *args[p][1]),
+    )
+    for p in presets
+    for s in range(a.seeds)
+  ]
   return presets, trials
 
 
@@ -137,11 +179,14 @@ def _inf(x):
 def main_wall(a):
   from bench.runner import run_trials
   from pipeline.stats import median_time
+
   presets, trials = wall_trials(a)
   for name, status, detail in run_trials(trials, 'auto', cpus_per_trial=1, cwd=ROOT):
     print(f'{status:8s} {name}: {detail}', flush=True)
-  print('| preset | seed | wall-clock to <= 1.5x limit (s) | env steps to it | final / limit | final p90 / median | '
-        'grad steps / s |')
+  print(
+    '| preset | seed | wall-clock to <= 1.5x limit (s) | env steps to it | final / limit | final p90 / median | '
+    'grad steps / s |'
+  )
   print('|---|---|---|---|---|---|---|')
   med = {}
   for p in presets:
@@ -152,13 +197,15 @@ def main_wall(a):
         continue
       f = progress.get('first_within_1.5x_limit')
       c = progress['counters']
-      rate = c['grad_steps'] / c['wall_s']   # whole training loop: env, evaluations and gradient steps
+      rate = c['grad_steps'] / c['wall_s']  # whole training loop: env, evaluations and gradient steps
       walls.append(f['wall_s'] if f else np.inf)
       steps.append(f['env_steps'] if f else np.inf)
       finals.append(ev['limit_ratio'] if ev['limit_ratio'] is not None else np.inf)
       rates.append(rate)
-      print(f"| {p} | {t.name.split('/')[1]} | {walls[-1]:.0f} | {steps[-1]:.0f} | {finals[-1]:.2f} | "
-            f"{ev['p90_over_median'] or float('inf'):.2f} | {rate:.2f} |")
+      print(
+        f'| {p} | {t.name.split("/")[1]} | {walls[-1]:.0f} | {steps[-1]:.0f} | {finals[-1]:.2f} | '
+        f'{ev["p90_over_median"] or float("inf"):.2f} | {rate:.2f} |'
+      )
     if walls:
       # A seed that never got there is inf here and ranks last, as in every table's median.
       med[p] = [_inf(median_time([v if np.isfinite(v) else None for v in x])) for x in (walls, steps, finals, rates)]
@@ -177,8 +224,11 @@ def main():
   p.add_argument('--steps', type=int, default=20)
   p.add_argument('--threads', type=int, default=0, help='torch threads for --throughput (0: torch default)')
   p.add_argument('--wall', action='store_true')
-  p.add_argument('--presets', default='cpu60,cpu', help='--wall: comma-separated presets, baseline first; '
-                 'PRESET:field=value:... gives one its own overrides')
+  p.add_argument(
+    '--presets',
+    default='cpu60,cpu',
+    help='--wall: comma-separated presets, baseline first; PRESET:field=value:... gives one its own overrides',
+  )
   p.add_argument('--seeds', type=int, default=3)
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'bench_wall'))
   p.add_argument('overrides', nargs='*')

@@ -10,16 +10,15 @@ import numpy as np
 
 import rundir
 from baselines import cache
-from bench.runner import TRIAL_INFO, iter_trials
 from bench.common import ROOT
+from bench.runner import TRIAL_INFO, iter_trials
 from crawler_env import rollout
 from pipeline.config import make_config
-
 
 # Config fields added after records were made, at the value that reproduces the earlier behaviour: at
 # that value they are left out of a key's command and config, so those records stay valid.
 NEUTRAL = dict(select_episodes=0)
-WITHIN = 1.5   # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
+WITHIN = 1.5  # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
 
 
 def seed_times(times):
@@ -34,14 +33,16 @@ def trial_key(trial):
   xml = trial.cmd[trial.cmd.index('--xml') + 1]
   xml = xml if os.path.isabs(xml) else os.path.join(ROOT, xml)
   neutral = {f'{k}={v}' for k, v in NEUTRAL.items()}
-  key = dict(cmd=' '.join(c for c in trial.cmd[1:] if c not in neutral),
-             body_hash=cache.model_hash(rollout.physics_for(xml)))
+  key = dict(
+    cmd=' '.join(c for c in trial.cmd[1:] if c not in neutral), body_hash=cache.model_hash(rollout.physics_for(xml))
+  )
   if '--preset' in trial.cmd:
     preset = trial.cmd[trial.cmd.index('--preset') + 1]
     overrides = [c for c in trial.cmd if '=' in c and not c.startswith('-') and '{' not in c]
     cfg = make_config(preset, overrides).to_dict()
-    cfg = {part: {k: v for k, v in fields.items() if not (k in NEUTRAL and v == NEUTRAL[k])}
-           for part, fields in cfg.items()}
+    cfg = {
+      part: {k: v for k, v in fields.items() if not (k in NEUTRAL and v == NEUTRAL[k])} for part, fields in cfg.items()
+    }
     text = json.dumps(cfg, sort_keys=True)
     key['config_hash'] = hashlib.sha256(text.encode()).hexdigest()[:16]
   return key
@@ -57,8 +58,10 @@ def curve(method, run):
     return rundir.eval_times(run)
   if method in ('sac', 'ppo'):
     ev = (rundir.read_json(run, rundir.PROGRESS) or {}).get('evaluations', [])
-    return (np.array([e['env_steps'] for e in ev], float),
-            np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float))
+    return (
+      np.array([e['env_steps'] for e in ev], float),
+      np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float),
+    )
   return np.zeros(0), np.zeros(0)
 
 
@@ -67,7 +70,7 @@ def make_record(trial, method):
   traces), milestones and counters, its evaluation curve, and how long the trial ran."""
   ev = dict(rundir.read_json(trial.run_dir, rundir.EVAL))
   ev.pop('schedule', None)
-  if 'xml' in ev:   # the body as the command names it: a worker's own copy of the repository is gone
+  if 'xml' in ev:  # the body as the command names it: a worker's own copy of the repository is gone
     ev['xml'] = trial.cmd[trial.cmd.index('--xml') + 1]
   if 'all_episodes' in ev:
     ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]
@@ -75,8 +78,14 @@ def make_record(trial, method):
   progress.pop('evaluations', None)
   x, y = curve(method, trial.run_dir)
   info = rundir.read_json(trial.run_dir, TRIAL_INFO) or {}
-  return dict(name=trial.name, key=trial_key(trial), eval=ev, progress=progress, trial_s=info.get('seconds'),
-              curve=dict(env_steps=x.tolist(), time_to_goal_s=[None if not np.isfinite(v) else float(v) for v in y]))
+  return dict(
+    name=trial.name,
+    key=trial_key(trial),
+    eval=ev,
+    progress=progress,
+    trial_s=info.get('seconds'),
+    curve=dict(env_steps=x.tolist(), time_to_goal_s=[None if not np.isfinite(v) else float(v) for v in y]),
+  )
 
 
 def read_record(records, trial):
@@ -90,8 +99,9 @@ def read_record(records, trial):
       rec = json.load(f)
     rec['eval'], rec['key']
   except (OSError, ValueError, KeyError, TypeError) as e:
-    print(f'record  {trial.name}: {os.path.relpath(path, ROOT)} is truncated or not a record ({e}); rerunning',
-          flush=True)
+    print(
+      f'record  {trial.name}: {os.path.relpath(path, ROOT)} is truncated or not a record ({e}); rerunning', flush=True
+    )
     return None
   if rec['key'] != trial_key(trial):
     print(f'record  {trial.name}: made with another preset, budget or body; rerunning', flush=True)

@@ -22,21 +22,40 @@ import time
 from rundir import atomic_write
 
 # What a trial sends back by default, and what an input run directory carries to another trial.
-OUTPUTS = ('eval.json', 'progress.json', 'config.json', 'metrics.csv', 'episodes.csv', 'profile.json',
-           'checkpoint.pt', 'checkpoint.best.pt', 'locomotion.png', 'gait_vs_limit.png', 'returns.png',
-           'schedule.json', 'trial.log')
-INPUTS = ('config.json', 'checkpoint.pt', 'checkpoint.best.pt', 'metrics.csv', 'episodes.csv', 'eval.json',
-          'progress.json')
+OUTPUTS = (
+  'eval.json',
+  'progress.json',
+  'config.json',
+  'metrics.csv',
+  'episodes.csv',
+  'profile.json',
+  'checkpoint.pt',
+  'checkpoint.best.pt',
+  'locomotion.png',
+  'gait_vs_limit.png',
+  'returns.png',
+  'schedule.json',
+  'trial.log',
+)
+INPUTS = (
+  'config.json',
+  'checkpoint.pt',
+  'checkpoint.best.pt',
+  'metrics.csv',
+  'episodes.csv',
+  'eval.json',
+  'progress.json',
+)
 CONNECT_TIMEOUT_S = 10.0
-TRIAL_INFO = 'trial.json'   # written by the driver as a trial lands: its seconds
+TRIAL_INFO = 'trial.json'  # written by the driver as a trial lands: its seconds
 
 
 @dataclasses.dataclass
 class Trial:
   name: str
-  run_dir: str                                   # where the driver keeps the trial's files
-  cmd: list                                      # with {run}, {in:NAME} and {python} placeholders
-  inputs: dict = dataclasses.field(default_factory=dict)   # NAME -> a driver-side run directory
+  run_dir: str  # where the driver keeps the trial's files
+  cmd: list  # with {run}, {in:NAME} and {python} placeholders
+  inputs: dict = dataclasses.field(default_factory=dict)  # NAME -> a driver-side run directory
   outputs: tuple = OUTPUTS
 
   def finished(self):
@@ -99,7 +118,7 @@ def _land(trial, rc, seconds, files):
   unpack({n: b for n, b in files.items() if n != 'eval.json'}, trial.run_dir)
   if rc == 0 and 'eval.json' in files:
     unpack({TRIAL_INFO: json.dumps(dict(seconds=seconds)).encode()}, trial.run_dir)
-    unpack({'eval.json': files['eval.json']}, trial.run_dir)   # last: eval.json marks it finished
+    unpack({'eval.json': files['eval.json']}, trial.run_dir)  # last: eval.json marks it finished
     return trial.name, 'ok', f'{seconds:.0f} s'
   tail = files.get('trial.log', b'').decode(errors='replace')[-400:]
   return trial.name, 'failed', f'exit {rc}: {tail.strip()}'
@@ -140,6 +159,7 @@ def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None)
   if engine == 'auto':
     try:
       import ray  # noqa: F401
+
       engine = 'ray'
     except ImportError:
       engine = 'serial'
@@ -148,11 +168,18 @@ def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None)
       yield run_trial(t, cwd, cpus_per_trial)
     return
   import ray
+
   check_address(address)
   if not ray.is_initialized():
-    ray.init(address=address, include_dashboard=False, log_to_driver=False,
-             runtime_env=dict(working_dir=cwd, excludes=['.git', '.venv*', 'runs', '*.pt', '*.mp4', '__pycache__',
-                                                          '*.egg-info', 'tb', '.pytest_cache']))
+    ray.init(
+      address=address,
+      include_dashboard=False,
+      log_to_driver=False,
+      runtime_env=dict(
+        working_dir=cwd,
+        excludes=['.git', '.venv*', 'runs', '*.pt', '*.mp4', '__pycache__', '*.egg-info', 'tb', '.pytest_cache'],
+      ),
+    )
   remote = ray.remote(num_cpus=cpus_per_trial)(execute)
   pending = {}
   for t in trials:

@@ -15,7 +15,7 @@ import crawler_env
 
 
 def rate(fn, n):
-  fn(min(n, 500))   # warm up
+  fn(min(n, 500))  # warm up
   t = time.perf_counter()
   fn(n)
   return n / (time.perf_counter() - t)
@@ -33,6 +33,7 @@ def main():
     for _ in range(k):
       for _ in range(n_sub):
         mujoco.mj_step(m, d)
+
   raw_rate = rate(raw, n)
   print(f'raw mj_step x{n_sub} (one control step of physics): {raw_rate:10.0f} /s')
 
@@ -45,6 +46,7 @@ def main():
     def dm_steps(k, dm=dm, a=a):
       for _ in range(k):
         dm.step(a)
+
     g = gym.make('crawler_env/Crawler-v0', action_mode=mode, time_limit=1e9).unwrapped
     g.reset(seed=0)
     af = a.astype(np.float32)
@@ -52,6 +54,7 @@ def main():
     def gym_steps(k, g=g, af=af):
       for _ in range(k):
         g.step(af)
+
     for name, fn in (('dm_control', dm_steps), ('gymnasium', gym_steps)):
       r = rate(fn, n)
       print(f'{name:10s} {mode:5s} env step: {r:10.0f} /s   cost / raw substeps = {raw_rate / r:5.2f}x')

@@ -13,35 +13,37 @@ from gymnasium import spaces
 
 from crawler_env import crawler, gait
 
-ACTION_REPEAT = 10          # the gait may change every 10 control steps (0.1 s)
-TRAIN_TIME_LIMIT = 20.0     # s: training episodes; a gait that needs longer is already bad
+ACTION_REPEAT = 10  # the gait may change every 10 control steps (0.1 s)
+TRAIN_TIME_LIMIT = 20.0  # s: training episodes; a gait that needs longer is already bad
 EVAL_TIME_LIMIT = crawler.DEFAULT_TIME_LIMIT
-NEAR_ORACLE = 1.25          # an evaluation this close to the speed oracle's time counts as learned
-NEAR_LIMIT = 1.25           # the learner's target against the schedule limit
+NEAR_ORACLE = 1.25  # an evaluation this close to the speed oracle's time counts as learned
+NEAR_LIMIT = 1.25  # the learner's target against the schedule limit
 
 
 @dataclasses.dataclass
 class WorldConfig:
   """What the learner's world is: body, noise, time limits, action repeat."""
+
   xml: str = ''
   process_noise: float = crawler.TRAINING_PROCESS_NOISE
   time_limit: float = EVAL_TIME_LIMIT
   train_time_limit: float = TRAIN_TIME_LIMIT
   action_repeat: int = ACTION_REPEAT
-  gait_phase: str = 'continuous'   # or 'absolute': sin(k omega t) in episode time, as the paper writes it
-  goal: float = crawler.GOAL_DISTANCE   # m of centre-of-mass travel; time limits scale with it
-  train_goal: float = 0.0               # training episodes' goal (0: the same as goal)
+  gait_phase: str = 'continuous'  # or 'absolute': sin(k omega t) in episode time, as the paper writes it
+  goal: float = crawler.GOAL_DISTANCE  # m of centre-of-mass travel; time limits scale with it
+  train_goal: float = 0.0  # training episodes' goal (0: the same as goal)
 
 
 @dataclasses.dataclass
 class Trace:
   """One rollout, a row per control step (the reset state first); masses from the tail (base) to the head."""
-  t: np.ndarray     # s
-  x: np.ndarray     # (T, masses) displacements, m
-  s1: np.ndarray    # centre of mass, m
-  imu: np.ndarray   # (T, masses) readings as observed
-  tof: np.ndarray   # (T, masses)
-  u: np.ndarray     # (T, actuators) forces, N
+
+  t: np.ndarray  # s
+  x: np.ndarray  # (T, masses) displacements, m
+  s1: np.ndarray  # centre of mass, m
+  imu: np.ndarray  # (T, masses) readings as observed
+  tof: np.ndarray  # (T, masses)
+  u: np.ndarray  # (T, actuators) forces, N
 
   def __len__(self):
     return len(self.t)
@@ -68,10 +70,16 @@ class AgentView:
     self.world = world
     goal = crawler.check_goal(world.train_goal if train and world.train_goal else world.goal)
     scale = goal / crawler.GOAL_DISTANCE
-    self.env = crawler.load(world.xml or None, sensor_noise=sensor_noise,
-                            process_noise=world.process_noise if train else None,
-                            time_limit=(world.train_time_limit if train else world.time_limit) * scale, seed=seed,
-                            gait_phase=world.gait_phase, goal_distance=goal, **task_kwargs)
+    self.env = crawler.load(
+      world.xml or None,
+      sensor_noise=sensor_noise,
+      process_noise=world.process_noise if train else None,
+      time_limit=(world.train_time_limit if train else world.time_limit) * scale,
+      seed=seed,
+      gait_phase=world.gait_phase,
+      goal_distance=goal,
+      **task_kwargs,
+    )
     spec = self.env.action_spec()
     self.low, self.high = spec.minimum, spec.maximum
     self.K = int(world.action_repeat)
@@ -83,8 +91,14 @@ class AgentView:
     # What the agent knows of its own actuators: the K forces of the last step, the gait clock and phase.
     self.own_dims = dict(u=self.n_act * self.K, clock=1, phase=1)
     self.own = bool(own)
-    self.gait_spec = dict(low=self.low.tolist(), high=self.high.tolist(), phase=world.gait_phase,
-                          control_dt=self.env.control_timestep(), repeat=self.K, actuators=self.n_act)
+    self.gait_spec = dict(
+      low=self.low.tolist(),
+      high=self.high.tolist(),
+      phase=world.gait_phase,
+      control_dt=self.env.control_timestep(),
+      repeat=self.K,
+      actuators=self.n_act,
+    )
     self.rest_length = self.env.physics.body.rest_length
     self.record, self.render_every = record, 0
     self.frames, self._rows = [], []
@@ -101,8 +115,16 @@ class AgentView:
     if not self.record:
       return
     ph = self.env.physics
-    self._rows.append((ph.data.time, *ph.positions().tolist(), ph.center_of_mass().item(0),
-                       *ts.observation['imu'], *ts.observation['tof'], *self.env.task.u))
+    self._rows.append(
+      (
+        ph.data.time,
+        *ph.positions().tolist(),
+        ph.center_of_mass().item(0),
+        *ts.observation['imu'],
+        *ts.observation['tof'],
+        *self.env.task.u,
+      )
+    )
     if self.render_every and len(self._rows) % self.render_every == 1 and len(self.frames) < 500:
       self.frames.append(ph.render(360, 480, camera_id='track'))
 
@@ -110,13 +132,21 @@ class AgentView:
     """The recorded rollout as named fields."""
     n, m = self.n_masses, self.n_act
     r = np.array(self._rows, dtype=float).reshape(-1, 2 + 3 * n + m)
-    return Trace(t=r[:, 0], x=r[:, 1:1 + n], s1=r[:, 1 + n], imu=r[:, 2 + n:2 + 2 * n],
-                 tof=r[:, 2 + 2 * n:2 + 3 * n], u=r[:, 2 + 3 * n:])
+    return Trace(
+      t=r[:, 0],
+      x=r[:, 1 : 1 + n],
+      s1=r[:, 1 + n],
+      imu=r[:, 2 + n : 2 + 2 * n],
+      tof=r[:, 2 + 2 * n : 2 + 3 * n],
+      u=r[:, 2 + 3 * n :],
+    )
 
   def _stack(self, readings, forces):
     readings = readings + [readings[-1]] * (self.K - len(readings))
-    obs = dict(imu=np.concatenate([r.observation['imu'] for r in readings]),
-               tof=np.concatenate([r.observation['tof'] for r in readings]))
+    obs = dict(
+      imu=np.concatenate([r.observation['imu'] for r in readings]),
+      tof=np.concatenate([r.observation['tof'] for r in readings]),
+    )
     if self.own:
       forces = forces + [forces[-1]] * (self.K - len(forces))
       g = self.env.task.oscillator
@@ -169,10 +199,11 @@ class AgentView:
 @dataclasses.dataclass
 class Episode:
   """One deterministic episode through the view: the eval.json summary and what it rests on."""
+
   summary: dict
   trace: Trace
-  steps: list            # per agent step from the reset: dict(obs, prev_action)
-  gaits: list            # the gait parameters applied at each agent step
+  steps: list  # per agent step from the reset: dict(obs, prev_action)
+  gaits: list  # the gait parameters applied at each agent step
   episode_return: float
   success: bool
 
@@ -216,8 +247,11 @@ class AgentViewEnv(gym.Env):
       raise ValueError(f'render_mode must be None or "rgb_array", got {render_mode!r}')
     world = world or WorldConfig()
     if xml is not None or action_repeat is not None:
-      world = dataclasses.replace(world, xml=world.xml if xml is None else str(xml),
-                                  action_repeat=world.action_repeat if action_repeat is None else int(action_repeat))
+      world = dataclasses.replace(
+        world,
+        xml=world.xml if xml is None else str(xml),
+        action_repeat=world.action_repeat if action_repeat is None else int(action_repeat),
+      )
     self.render_mode = render_mode
     self.view = AgentView(world, seed=seed, train=train, record=False)
     n = sum(self.view.obs_dims.values())
@@ -251,11 +285,19 @@ def summary(trace, episode_return, success, gaits, oracle_s=None, limit_s=None):
   t_end = float(trace.t[-1])
   g = np.asarray(gaits, dtype=float).reshape(-1, np.shape(gaits)[-1])
   ttg = round(t_end, 6) if success else None
-  return dict(reached_goal=bool(success), time_to_goal_s=ttg,
-              mean_speed_mps=float((trace.s1[-1] - trace.s1[0]) / t_end), episode_return=float(episode_return),
-              episode_time_s=t_end, gait_params_first=g[0].tolist(), gait_params_mean=g.mean(0).tolist(),
-              oracle_time_to_goal_s=oracle_s, oracle_ratio=time_ratio(ttg, oracle_s),
-              limit_time_to_goal_s=limit_s, limit_ratio=time_ratio(ttg, limit_s))
+  return dict(
+    reached_goal=bool(success),
+    time_to_goal_s=ttg,
+    mean_speed_mps=float((trace.s1[-1] - trace.s1[0]) / t_end),
+    episode_return=float(episode_return),
+    episode_time_s=t_end,
+    gait_params_first=g[0].tolist(),
+    gait_params_mean=g.mean(0).tolist(),
+    oracle_time_to_goal_s=oracle_s,
+    oracle_ratio=time_ratio(ttg, oracle_s),
+    limit_time_to_goal_s=limit_s,
+    limit_ratio=time_ratio(ttg, limit_s),
+  )
 
 
 def time_ratio(time_s, reference_s):
@@ -273,9 +315,11 @@ def note_milestones(progress, at):
   """Records `at` (an evaluation's counters with its time_to_goal_s, oracle_ratio and, if known,
   limit_ratio) as progress's first_goal, first_near_oracle (within NEAR_ORACLE x the speed oracle) and
   first within 1.5x and NEAR_LIMIT x the schedule limit, where they are still unset."""
+
   def first(key, hit):
     if hit and progress.get(key) is None:
       progress[key] = at
+
   first('first_goal', at['time_to_goal_s'] is not None)
   first('first_near_oracle', at['oracle_ratio'] is not None and at['oracle_ratio'] <= NEAR_ORACLE)
   r = at.get('limit_ratio')

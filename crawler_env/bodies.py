@@ -16,12 +16,12 @@ import numpy as np
 
 from crawler_env.crawler import ASSETS_DIR, link_names, motor_names, segment_names
 
-HALF_LENGTH = 0.02      # m, half the length of a segment's box (x)
-MIN_GAP = 0.03          # m, closest the centres of neighbouring segments may come (the tendon's range)
-STRETCH = 1.5           # the tendon's range stops a link at 1.5x its rest length past rest
-MAST_STEP = 0.04        # m, each rangefinder sits this much above the one of the segment ahead
-COM_START = 0.05        # m, world x of the centre of mass at rest (the scene's goal line is 0.5 m past it)
-CTRL_LIMIT = 5.0        # N, the motors' control range
+HALF_LENGTH = 0.02  # m, half the length of a segment's box (x)
+MIN_GAP = 0.03  # m, closest the centres of neighbouring segments may come (the tendon's range)
+STRETCH = 1.5  # the tendon's range stops a link at 1.5x its rest length past rest
+MAST_STEP = 0.04  # m, each rangefinder sits this much above the one of the segment ahead
+COM_START = 0.05  # m, world x of the centre of mass at rest (the scene's goal line is 0.5 m past it)
+CTRL_LIMIT = 5.0  # N, the motors' control range
 
 
 def tof_height(rank):
@@ -47,8 +47,17 @@ def _f(x):
   return f'{float(x):.10g}'
 
 
-def _checked(segments, mass, stiffness, damping, rest_length, friction_amplitude, friction_anisotropy,
-             friction_smoothing, gait_bounds):
+def _checked(
+  segments,
+  mass,
+  stiffness,
+  damping,
+  rest_length,
+  friction_amplitude,
+  friction_anisotropy,
+  friction_smoothing,
+  gait_bounds,
+):
   """The generator's arguments as per-mass and per-link lists (ValueError naming the first bad one)."""
   if not (isinstance(segments, (int, np.integer)) and segments >= 2):
     raise ValueError(f'segments must be an integer >= 2, got {segments!r}')
@@ -61,24 +70,45 @@ def _checked(segments, mass, stiffness, damping, rest_length, friction_amplitude
     raise ValueError(f'damping needs 1 or {n - 1} finite values >= 0, got {damping!r}')
   for j, r in enumerate(rests, 1):
     if r <= 2 * HALF_LENGTH:
-      raise ValueError(f'rest_length of link {j} is {r} m: the segments ({2 * HALF_LENGTH} m long) would '
-                       f'overlap; it must be > {2 * HALF_LENGTH} m')
+      raise ValueError(
+        f'rest_length of link {j} is {r} m: the segments ({2 * HALF_LENGTH} m long) would '
+        f'overlap; it must be > {2 * HALF_LENGTH} m'
+      )
   for name, v in (('friction_anisotropy', friction_anisotropy), ('friction_smoothing', friction_smoothing)):
     if not (math.isfinite(v) and v > 0):
       raise ValueError(f'{name} must be finite and > 0, got {v}')
   return n, masses, amps, ks, bs, rests, _per('gait_bounds', gait_bounds, 2)
 
 
-def generate(segments=2, mass=0.2, stiffness=50.0, damping=0.1, rest_length=0.1, friction_amplitude=1.0,
-             friction_anisotropy=2.0, friction_smoothing=0.01, imu_bias=0.05, gait_bounds=(0.6, 40.0),
-             scene='scene.xml', model=None):
+def generate(
+  segments=2,
+  mass=0.2,
+  stiffness=50.0,
+  damping=0.1,
+  rest_length=0.1,
+  friction_amplitude=1.0,
+  friction_anisotropy=2.0,
+  friction_smoothing=0.01,
+  imu_bias=0.05,
+  gait_bounds=(0.6, 40.0),
+  scene='scene.xml',
+  model=None,
+):
   """The MJCF text of an N-segment crawler. mass and friction_amplitude take 1 or N values;
   stiffness, damping and rest_length 1 or N - 1 (one per link, from the tail). scene: the include path."""
   n, masses, amps, ks, bs, rests, (amp_bound, omega_max) = _checked(
-      segments, mass, stiffness, damping, rest_length, friction_amplitude, friction_anisotropy, friction_smoothing,
-      gait_bounds)
+    segments,
+    mass,
+    stiffness,
+    damping,
+    rest_length,
+    friction_amplitude,
+    friction_anisotropy,
+    friction_smoothing,
+    gait_bounds,
+  )
   x = np.concatenate([[0.0], np.cumsum(rests)])
-  x = np.round(x - float(np.dot(masses, x)) / sum(masses) + COM_START, 9) + 0.0   # no -0 or 1e-18 in the file
+  x = np.round(x - float(np.dot(masses, x)) / sum(masses) + COM_START, 9) + 0.0  # no -0 or 1e-18 in the file
   model = model or ('crawler' if n == 2 else f'crawler{n}')
   head = _header(n, model, scene, amps, friction_anisotropy, friction_smoothing, imu_bias, amp_bound, omega_max)
   return '\n'.join([head, *_segments(n, x, masses), *_links(n, ks, bs, rests), *_motors_and_sensors(n)])
@@ -138,8 +168,10 @@ def _segments(n, x, masses):
     out.append(f'      <site name="{name}_tof" pos="{_f(HALF_LENGTH)} 0 {_f(h)}" zaxis="1 0 0"/>')
     if h > 0:
       top = 0.02
-      out.append(f'      <geom name="{name}_mast" type="cylinder" size="0.003 {_f((h - top) / 2)}" '
-                 f'pos="0.015 0 {_f((h + top) / 2)}" rgba="{rgba}"/>')
+      out.append(
+        f'      <geom name="{name}_mast" type="cylinder" size="0.003 {_f((h - top) / 2)}" '
+        f'pos="0.015 0 {_f((h + top) / 2)}" rgba="{rgba}"/>'
+      )
     out.append('    </body>')
   return out
 
@@ -148,11 +180,15 @@ def _links(n, ks, bs, rests):
   """The spring-damper links as fixed tendons (length = strain), and the drawn soft body."""
   names, links = segment_names(n), link_names(n)
   out = ['  </worldbody>\n\n  <tendon>']
-  out.append('    <!-- Link j: length = x_j - x_(j-1) (its strain), rest at 0; the range keeps a '
-             f'{_f(MIN_GAP * 100)} cm gap. -->')
+  out.append(
+    '    <!-- Link j: length = x_j - x_(j-1) (its strain), rest at 0; the range keeps a '
+    f'{_f(MIN_GAP * 100)} cm gap. -->'
+  )
   for j, (link, k, b, r) in enumerate(zip(links, ks, bs, rests)):
-    out.append(f'    <fixed name="{link}" stiffness="{_f(k)}" damping="{_f(b)}" springlength="0"\n'
-               f'           limited="true" range="{_f(-(r - MIN_GAP))} {_f(STRETCH * r)}">')
+    out.append(
+      f'    <fixed name="{link}" stiffness="{_f(k)}" damping="{_f(b)}" springlength="0"\n'
+      f'           limited="true" range="{_f(-(r - MIN_GAP))} {_f(STRETCH * r)}">'
+    )
     out.append(f'      <joint joint="{names[j]}_x" coef="-1"/>')
     out.append(f'      <joint joint="{names[j + 1]}_x" coef="1"/>')
     out.append('    </fixed>')
@@ -188,7 +224,7 @@ def write(path, segments=2, **kw):
   folder = os.path.dirname(os.path.abspath(path))
   try:
     rel = os.path.relpath(scene, folder)
-  except ValueError:   # another drive
+  except ValueError:  # another drive
     rel = scene
   text = generate(segments, scene=rel.replace(os.sep, '/'), **kw)
   os.makedirs(folder, exist_ok=True)
@@ -208,8 +244,15 @@ def main(argv=None):
   p.add_argument('--friction-amplitude', type=float, nargs='+', default=[1.0], help='N, 1 or N values')
   a = p.parse_args(argv)
   try:
-    write(a.out, a.segments, mass=a.mass, stiffness=a.stiffness, damping=a.damping, rest_length=a.rest_length,
-          friction_amplitude=a.friction_amplitude)
+    write(
+      a.out,
+      a.segments,
+      mass=a.mass,
+      stiffness=a.stiffness,
+      damping=a.damping,
+      rest_length=a.rest_length,
+      friction_amplitude=a.friction_amplitude,
+    )
   except ValueError as e:
     p.error(str(e))
   print(f'wrote {a.out}: {a.segments} segments')

@@ -15,14 +15,19 @@ from crawler_env import friction, gait
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 # Installed wheel: crawler_env/assets; source checkout: ../assets beside the package.
-ASSETS_DIR = os.path.normpath(next(p for p in (os.path.join(_HERE, 'assets'), os.path.join(_HERE, '..', 'assets'))
-                                   if os.path.isfile(os.path.join(p, 'crawler.xml'))))
+ASSETS_DIR = os.path.normpath(
+  next(
+    p
+    for p in (os.path.join(_HERE, 'assets'), os.path.join(_HERE, '..', 'assets'))
+    if os.path.isfile(os.path.join(p, 'crawler.xml'))
+  )
+)
 DEFAULT_XML = os.path.join(ASSETS_DIR, 'crawler.xml')
 VARIANTS_DIR = os.path.join(ASSETS_DIR, 'variants')
 
-CONTROL_TIMESTEP = 0.01   # s, the paper's control and sensor step
+CONTROL_TIMESTEP = 0.01  # s, the paper's control and sensor step
 DEFAULT_TIME_LIMIT = 200.0
-GOAL_DISTANCE = 0.5       # m of centre-of-mass travel
+GOAL_DISTANCE = 0.5  # m of centre-of-mass travel
 IMU_NOISE_STD = 0.2
 TOF_NOISE_STD = 0.2
 # Training default for the SDE's G dW, as a force noise intensity in N s^0.5 (docs/model.md).
@@ -65,17 +70,32 @@ def get_model_and_assets(xml_file=None):
   return path
 
 
-def load(xml_file=None, *, action_mode='gait', sensor_noise=True, process_noise=None,
-         time_limit=DEFAULT_TIME_LIMIT, seed=None, n_harmonics=gait.DEFAULT_HARMONICS,
-         numerics=None, **task_kwargs):
+def load(
+  xml_file=None,
+  *,
+  action_mode='gait',
+  sensor_noise=True,
+  process_noise=None,
+  time_limit=DEFAULT_TIME_LIMIT,
+  seed=None,
+  n_harmonics=gait.DEFAULT_HARMONICS,
+  numerics=None,
+  **task_kwargs,
+):
   """The crawler as a `control.Environment` with a 0.01 s control step.
 
   numerics: `<custom><numeric>` values to replace, e.g. dict(friction_anisotropy=2.0).
   """
   physics = Physics.from_crawler_xml(get_model_and_assets(xml_file), numerics)
-  task = Crawler(action_mode=action_mode, sensor_noise=sensor_noise,
-                 process_noise=process_noise or 0.0, time_limit=time_limit,
-                 n_harmonics=n_harmonics, random=seed, **task_kwargs)
+  task = Crawler(
+    action_mode=action_mode,
+    sensor_noise=sensor_noise,
+    process_noise=process_noise or 0.0,
+    time_limit=time_limit,
+    n_harmonics=n_harmonics,
+    random=seed,
+    **task_kwargs,
+  )
   return Environment(physics, task, time_limit=time_limit, control_timestep=CONTROL_TIMESTEP)
 
 
@@ -84,8 +104,12 @@ class Environment(control.Environment):
   checkpoint can continue an episode exactly where it stopped (the task's RNG is saved by the caller)."""
 
   def episode_state(self):
-    return dict(physics=self.physics.integration_state(), step_count=self._step_count,
-                reset_next_step=self._reset_next_step, task=self.task.episode_state())
+    return dict(
+      physics=self.physics.integration_state(),
+      step_count=self._step_count,
+      reset_next_step=self._reset_next_step,
+      task=self.task.episode_state(),
+    )
 
   def load_episode_state(self, state):
     self.physics.set_integration_state(state['physics'], forward=True)
@@ -120,7 +144,7 @@ def _numeric(model, name, size, path):
   _require(i >= 0, path, f'missing <custom><numeric name="{name}"> ({size} value(s))')
   adr, n = model.numeric_adr[i], model.numeric_size[i]
   _require(n == size, path, f'numeric "{name}" has {n} value(s), needs {size}')
-  return np.array(model.numeric_data[adr:adr + n], dtype=float)
+  return np.array(model.numeric_data[adr : adr + n], dtype=float)
 
 
 class CrawlerBody:
@@ -130,7 +154,7 @@ class CrawlerBody:
   def __init__(self, model, path):
     self.path = path
     n = int(model.nv)
-    if n < 2:   # name what the two-mass body lacks
+    if n < 2:  # name what the two-mass body lacks
       for nm in segment_names(2):
         _named_id(model, mujoco.mjtObj.mjOBJ_BODY, nm, path, 'body')
     _require(n >= 2, path, f'needs at least 2 slide joints (base_x, head_x), has {n} degrees of freedom')
@@ -143,8 +167,11 @@ class CrawlerBody:
     self._read_sensors(model)
     self._read_numerics(model)
     n_sub = CONTROL_TIMESTEP / model.opt.timestep
-    _require(abs(n_sub - round(n_sub)) < 1e-6, path,
-             f'timestep {model.opt.timestep} must divide the {CONTROL_TIMESTEP} s control step')
+    _require(
+      abs(n_sub - round(n_sub)) < 1e-6,
+      path,
+      f'timestep {model.opt.timestep} must divide the {CONTROL_TIMESTEP} s control step',
+    )
 
   def _read_joints(self, model):
     """The masses' bodies and slide joints; returns the joint ids, from the tail."""
@@ -171,8 +198,11 @@ class CrawlerBody:
       _require(model.tendon_num[t] == 2, path, f'tendon "{tn}" must couple {rear}_x and {front}_x')
       adr = model.tendon_adr[t]
       coef = {int(model.wrap_objid[adr + k]): float(model.wrap_prm[adr + k]) for k in range(2)}
-      _require(coef.get(joints[i]) == -1.0 and coef.get(joints[i + 1]) == 1.0, path,
-               f'tendon "{tn}" must have coef -1 on {rear}_x and +1 on {front}_x (length = its strain)')
+      _require(
+        coef.get(joints[i]) == -1.0 and coef.get(joints[i + 1]) == 1.0,
+        path,
+        f'tendon "{tn}" must have coef -1 on {rear}_x and +1 on {front}_x (length = its strain)',
+      )
       _require(model.tendon_stiffness[t] > 0, path, f'tendon "{tn}" needs stiffness > 0')
       tendons.append(t)
       self.stiffnesses.append(float(model.tendon_stiffness[t]))
@@ -189,8 +219,11 @@ class CrawlerBody:
     lo, hi = [], []
     for mn, tn, t in zip(motors, link_names(n), tendons):
       a = _named_id(model, obj.mjOBJ_ACTUATOR, mn, path, 'actuator')
-      _require(model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_TENDON and model.actuator_trnid[a, 0] == t,
-               path, f'actuator "{mn}" must act on tendon "{tn}"')
+      _require(
+        model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_TENDON and model.actuator_trnid[a, 0] == t,
+        path,
+        f'actuator "{mn}" must act on tendon "{tn}"',
+      )
       _require(a == len(lo), path, f'actuator "{mn}" must come in link order ({", ".join(motors)})')
       r = model.actuator_ctrlrange[a] if model.actuator_ctrllimited[a] else (-np.inf, np.inf)
       lo.append(float(r[0]))
@@ -208,21 +241,24 @@ class CrawlerBody:
     x0 = np.array([model.body_pos[b, 0] for b in self.body_ids])
     # Distances between neighbours' origins at rest (positions() are displacements from them).
     self.rest_lengths = np.diff(x0).tolist()
-    self.rest_length = float(x0[-1] - x0[0])   # head ahead of base
+    self.rest_length = float(x0[-1] - x0[0])  # head ahead of base
     _require(all(r > 0 for r in self.rest_lengths), path, f'bodies {self.names} must stand in that order along +x')
 
   def _read_sensors(self, model):
     """An accelerometer and a rangefinder on each mass."""
     obj, path = mujoco.mjtObj, self.path
     self.imu_adr, self.tof_adr = [], []
-    for kind, suffix, store in ((mujoco.mjtSensor.mjSENS_ACCELEROMETER, 'imu', self.imu_adr),
-                                (mujoco.mjtSensor.mjSENS_RANGEFINDER, 'tof', self.tof_adr)):
+    for kind, suffix, store in (
+      (mujoco.mjtSensor.mjSENS_ACCELEROMETER, 'imu', self.imu_adr),
+      (mujoco.mjtSensor.mjSENS_RANGEFINDER, 'tof', self.tof_adr),
+    ):
       for nm, b in zip(self.names, self.body_ids):
         sn = f'{nm}_{suffix}'
         s = _named_id(model, obj.mjOBJ_SENSOR, sn, path, f'{kind.name[7:].lower()} sensor')
         _require(model.sensor_type[s] == kind, path, f'sensor "{sn}" must be a {kind.name[7:].lower()}')
-        _require(model.site_bodyid[model.sensor_objid[s]] == b, path,
-                 f'sensor "{sn}" must sit on a site of body "{nm}"')
+        _require(
+          model.site_bodyid[model.sensor_objid[s]] == b, path, f'sensor "{sn}" must sit on a site of body "{nm}"'
+        )
         store.append(int(model.sensor_adr[s]))
 
   def _read_numerics(self, model):
@@ -301,7 +337,7 @@ class Physics(dm_mujoco.Physics):
 
   def _reload_from_data(self, data):
     super()._reload_from_data(data)
-    if hasattr(self, 'body'):   # copy() and unpickling rebuild the data arrays
+    if hasattr(self, 'body'):  # copy() and unpickling rebuild the data arrays
       self._bind()
 
   def set_process_noise(self, intensity, random):
@@ -319,8 +355,9 @@ class Physics(dm_mujoco.Physics):
     sig, step = b.sigma_v, mujoco.mj_step
     if self._process_noise > 0:
       # Euler-Maruyama: a force held for dt with std q / sqrt(dt) gives velocity noise (q / m) dW.
-      noise = self._noise_random.normal(0.0, self._process_noise / math.sqrt(m.opt.timestep),
-                                        size=(nstep, len(pairs))).tolist()
+      noise = self._noise_random.normal(
+        0.0, self._process_noise / math.sqrt(m.opt.timestep), size=(nstep, len(pairs))
+      ).tolist()
     else:
       noise = ((0.0,) * len(pairs),) * nstep
     opt = m.opt
@@ -328,7 +365,7 @@ class Physics(dm_mujoco.Physics):
       # Sensors are read once per control step: skip them (ray casts) inside the substeps.
       opt.disableflags |= _SENSOR_OFF
       try:
-        if len(pairs) == 2:   # the paper's body, unrolled: a third of the substep's Python time
+        if len(pairs) == 2:  # the paper's body, unrolled: a third of the substep's Python time
           (i1, j1, a1), (i2, j2, a2) = pairs
           for n1, n2 in noise:
             f[i1, 0] = a1 * sig(v.item(j1)) + n1
@@ -382,8 +419,12 @@ class Physics(dm_mujoco.Physics):
     """(s1, w1): centre-of-mass position and velocity."""
     m, q, v, b = self.body.mass_list, self._d.qpos, self._d.qvel, self.body
     total = sum(m)
-    return np.array([sum(mi * q.item(i) for mi, i in zip(m, b.qpos_adr)) / total,
-                     sum(mi * v.item(i) for mi, i in zip(m, b.dof_adr)) / total])
+    return np.array(
+      [
+        sum(mi * q.item(i) for mi, i in zip(m, b.qpos_adr)) / total,
+        sum(mi * v.item(i) for mi, i in zip(m, b.dof_adr)) / total,
+      ]
+    )
 
   def strain(self):
     """The links' strains then their rates: (s, w) = (x_j+1 - x_j, v_j+1 - v_j) per link from the tail;
@@ -413,9 +454,17 @@ class Physics(dm_mujoco.Physics):
 class Crawler(base.Task):
   """Crawl 0.5 m forward; rewards r1 + r2 + r4 + r5 of the paper (r2 and r4 summed over actuators and links)."""
 
-  def __init__(self, action_mode='gait', sensor_noise=True, process_noise=0.0,
-               time_limit=DEFAULT_TIME_LIMIT, n_harmonics=gait.DEFAULT_HARMONICS,
-               goal_distance=GOAL_DISTANCE, gait_phase='continuous', random=None):
+  def __init__(
+    self,
+    action_mode='gait',
+    sensor_noise=True,
+    process_noise=0.0,
+    time_limit=DEFAULT_TIME_LIMIT,
+    n_harmonics=gait.DEFAULT_HARMONICS,
+    goal_distance=GOAL_DISTANCE,
+    gait_phase='continuous',
+    random=None,
+  ):
     if action_mode not in ACTION_MODES:
       raise ValueError(f'action_mode must be one of {ACTION_MODES}, got {action_mode!r}')
     if gait_phase not in gait.PHASES:
@@ -429,8 +478,7 @@ class Crawler(base.Task):
     self.time_limit = float(time_limit)
     self.n_harmonics = n_harmonics
     self.goal_distance = check_goal(goal_distance)
-    self._max_steps = (math.inf if math.isinf(self.time_limit)
-                       else int(round(self.time_limit / CONTROL_TIMESTEP)))
+    self._max_steps = math.inf if math.isinf(self.time_limit) else int(round(self.time_limit / CONTROL_TIMESTEP))
     self._spec = None
     super().__init__(random=random)
 
@@ -454,9 +502,9 @@ class Crawler(base.Task):
     self.oscillator = gait.Gait(CONTROL_TIMESTEP, mode=self.gait_phase, n_act=n_act)
     self._s1_start = physics.center_of_mass()[0]
     self._s1_prev = self._s1_start
-    self._u_hist = [[0.0] * n_act, [0.0] * n_act]   # u(t - dt), u(t - 2 dt)
+    self._u_hist = [[0.0] * n_act, [0.0] * n_act]  # u(t - dt), u(t - 2 dt)
     self._steps = 0
-    self.u = [0.0] * n_act             # the actuators' forces, from the tail
+    self.u = [0.0] * n_act  # the actuators' forces, from the tail
     self.success = False
     self.reward_terms = dict(r1=0.0, r2=0.0, r4=0.0, r5=0.0)
     super().initialize_episode(physics)
@@ -493,7 +541,7 @@ class Crawler(base.Task):
     spec = self.action_spec(physics)
     a = np.asarray(action, dtype=np.float64)
     if a.shape != spec.shape and a.size == spec.shape[0]:
-      a = a.reshape(spec.shape)   # accept (1, n) from batched callers
+      a = a.reshape(spec.shape)  # accept (1, n) from batched callers
     if a.shape != spec.shape:
       raise ValueError(f'{self.action_mode} action must have shape {spec.shape}, got {np.shape(action)}')
     a = a.tolist()
@@ -515,16 +563,17 @@ class Crawler(base.Task):
   def after_step(self, physics):
     self._steps += 1
     s1, w1 = physics.center_of_mass().tolist()
-    strains = physics.strain()[:physics.body.n_links].tolist()
+    strains = physics.strain()[: physics.body.n_links].tolist()
     u, (u1, u2) = self.u, self._u_hist
     self.success = s1 - self._s1_start >= self.goal_distance
     failed = not self.success and self._steps >= self._max_steps
     # r2 summed over the actuators and r4 over the links (one term each on the two-mass body).
     self.reward_terms = dict(
-        r1=locomotion_reward(s1, self._s1_prev, w1),
-        r2=sum(effort_reward(*x) for x in zip(u, u1, u2)),
-        r4=sum(self_intersection_reward(x) for x in strains),
-        r5=GOAL_BONUS if self.success else (FAILURE_PENALTY if failed else 0.0))
+      r1=locomotion_reward(s1, self._s1_prev, w1),
+      r2=sum(effort_reward(*x) for x in zip(u, u1, u2)),
+      r4=sum(self_intersection_reward(x) for x in strains),
+      r5=GOAL_BONUS if self.success else (FAILURE_PENALTY if failed else 0.0),
+    )
     self._s1_prev = s1
     self._u_hist = [u, u1]
 

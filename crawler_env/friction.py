@@ -31,4 +31,5 @@ def scalar_sigma(anisotropy, smoothing):
   def sigma_v(v):
     z = (v + off) * inv_eps
     return c1 / (1.0 + exp(lim if z > lim else (-lim if z < -lim else z))) + c0
+
   return sigma_v

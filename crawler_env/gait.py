@@ -11,9 +11,9 @@ import numpy as np
 
 # Fallback gait box for a body without <numeric name="gait_bounds">; the shipped bodies set it
 # (calibrated by benchmarks/landscape.py --sweep, docs/model.md).
-AMPLITUDE_BOUND = 0.6   # |A0|, |A_k|, |B_k| <= 0.6 N
-OMEGA_MIN = 0.0         # rad/s; a negative omega is a sign flip of the B_k, so it adds nothing.
-OMEGA_MAX = 40.0        # rad/s; ~1.8x the 22.4 rad/s body resonance, 2nd harmonic far below Nyquist.
+AMPLITUDE_BOUND = 0.6  # |A0|, |A_k|, |B_k| <= 0.6 N
+OMEGA_MIN = 0.0  # rad/s; a negative omega is a sign flip of the B_k, so it adds nothing.
+OMEGA_MAX = 40.0  # rad/s; ~1.8x the 22.4 rad/s body resonance, 2nd harmonic far below Nyquist.
 DEFAULT_HARMONICS = 2
 
 
@@ -54,8 +54,13 @@ def to_unit(params, low, high):
 
 
 def names(n_harmonics=DEFAULT_HARMONICS, n_act=1):
-  return (['A0'] + [f'A{k}' for k in range(1, n_harmonics + 1)]
-          + [f'B{k}' for k in range(1, n_harmonics + 1)] + (['dphi'] if n_act > 1 else []) + ['omega'])
+  return (
+    ['A0']
+    + [f'A{k}' for k in range(1, n_harmonics + 1)]
+    + [f'B{k}' for k in range(1, n_harmonics + 1)]
+    + (['dphi'] if n_act > 1 else [])
+    + ['omega']
+  )
 
 
 def force(params, phase):

@@ -18,18 +18,33 @@ class CrawlerEnv(gym.Env):
 
   metadata = {'render_modes': ['rgb_array'], 'render_fps': 100}
 
-  def __init__(self, xml_file=None, action_mode='gait', sensor_noise=True, process_noise=None,
-               render_mode=None, time_limit=crawler.DEFAULT_TIME_LIMIT, width=480, height=360,
-               camera='track', **task_kwargs):
+  def __init__(
+    self,
+    xml_file=None,
+    action_mode='gait',
+    sensor_noise=True,
+    process_noise=None,
+    render_mode=None,
+    time_limit=crawler.DEFAULT_TIME_LIMIT,
+    width=480,
+    height=360,
+    camera='track',
+    **task_kwargs,
+  ):
     if render_mode not in (None, 'rgb_array'):
       raise ValueError(f'render_mode must be None or "rgb_array", got {render_mode!r}')
     self.render_mode = render_mode
-    self._env = crawler.load(xml_file, action_mode=action_mode, sensor_noise=sensor_noise,
-                             process_noise=process_noise, time_limit=time_limit, **task_kwargs)
+    self._env = crawler.load(
+      xml_file,
+      action_mode=action_mode,
+      sensor_noise=sensor_noise,
+      process_noise=process_noise,
+      time_limit=time_limit,
+      **task_kwargs,
+    )
     self.physics, self.task = self._env.physics, self._env.task
     spec = self._env.action_spec()
-    self.action_space = spaces.Box(spec.minimum.astype(np.float32), spec.maximum.astype(np.float32),
-                                   dtype=np.float32)
+    self.action_space = spaces.Box(spec.minimum.astype(np.float32), spec.maximum.astype(np.float32), dtype=np.float32)
     self.observation_space = spaces.Box(-np.inf, np.inf, (2 * self.physics.body.n_masses,), dtype=np.float32)
     self._render_args = dict(width=width, height=height, camera_id=camera)
     self.metadata = dict(self.metadata, render_fps=int(round(1 / self._env.control_timestep())))
@@ -49,9 +64,17 @@ class CrawlerEnv(gym.Env):
     s, w = strain[:n], strain[n:]
     if n == 1:
       s, w = s.item(), w.item()
-    info = dict(com_position=s1, com_velocity=w1, strain=s, strain_velocity=w,
-                positions=p.positions(), velocities=p.velocities(), time=p.data.time,
-                u=t.u[0] if n == 1 else list(t.u), is_success=t.success)
+    info = dict(
+      com_position=s1,
+      com_velocity=w1,
+      strain=s,
+      strain_velocity=w,
+      positions=p.positions(),
+      velocities=p.velocities(),
+      time=p.data.time,
+      u=t.u[0] if n == 1 else list(t.u),
+      is_success=t.success,
+    )
     info.update(t.reward_terms)
     return info
 

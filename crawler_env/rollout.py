@@ -21,8 +21,7 @@ def physics_for(xml_file=None, **numerics):
   return crawler.Physics.from_crawler_xml(crawler.get_model_and_assets(xml_file), numerics)
 
 
-def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL_DISTANCE,
-                 bounds=None):
+def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL_DISTANCE, bounds=None):
   """(time to goal in s or None, distance travelled in m) for one gait held from rest.
 
   params are clipped to `bounds` (default: the body's gait bounds), as the task clips actions.
@@ -31,8 +30,9 @@ def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL
   n_act = physics.body.n_act
   if p.ndim != 1 or p.size < 4 or p.size != gait.action_size(gait.n_harmonics_of(p.size), n_act):
     dphi = ', dphi' if n_act > 1 else ''
-    raise ValueError(f'gait params must be (A0, A1..A_N, B1..B_N{dphi}, omega) on a body with {n_act} '
-                     f'actuator(s), got shape {p.shape}')
+    raise ValueError(
+      f'gait params must be (A0, A1..A_N, B1..B_N{dphi}, omega) on a body with {n_act} actuator(s), got shape {p.shape}'
+    )
   if not np.all(np.isfinite(p)):
     raise ValueError(f'gait params contain NaN or inf: {p.tolist()}')
   low, high = bounds if bounds is not None else physics.body.gait_bounds(gait.n_harmonics_of(p.size))

@@ -1,6 +1,6 @@
 """Offscreen gait videos: roll out a gait (or any policy) and write an mp4 with imageio.
 
-  python -m crawler_env.video --gait 0 1 0 0 0 20 --out gait.mp4 [--xml FILE] [--seconds 3]
+python -m crawler_env.video --gait 0 1 0 0 0 20 --out gait.mp4 [--xml FILE] [--seconds 3]
 """
 
 import argparse
@@ -23,8 +23,7 @@ def rollout_frames(env, policy, seconds, width=480, height=360, camera='track', 
     if i % every == 0:
       frames.append(env.physics.render(height, width, camera_id=camera))
     ts = env.step(policy(ts.observation))
-    states.append(np.concatenate([[env.physics.data.time], env.physics.positions(),
-                                  env.physics.center_of_mass()[:1]]))
+    states.append(np.concatenate([[env.physics.data.time], env.physics.positions(), env.physics.center_of_mass()[:1]]))
     if ts.last():
       frames.append(env.physics.render(height, width, camera_id=camera))
       break
@@ -49,8 +48,13 @@ def gait_video(path, params, xml_file=None, seconds=3.0, fps=50, **render_kw):
 
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--gait', type=float, nargs='+', default=[0.16, 0.6, 0.56, -0.6, -0.58, 19.5],
-                 help=f'gait parameters {" ".join(gait.names())} (dphi before omega on an N > 2 body)')
+  p.add_argument(
+    '--gait',
+    type=float,
+    nargs='+',
+    default=[0.16, 0.6, 0.56, -0.6, -0.58, 19.5],
+    help=f'gait parameters {" ".join(gait.names())} (dphi before omega on an N > 2 body)',
+  )
   p.add_argument('--xml', default=None, help='crawler MJCF (default: the shipped body)')
   p.add_argument('--out', default='gait.mp4')
   p.add_argument('--seconds', type=float, default=3.0)
@@ -60,7 +64,7 @@ def main(argv=None):
     p.error('--gait needs A0, N sines, N cosines, [dphi on a body with several actuators,] omega')
   try:
     states = gait_video(a.out, a.gait, a.xml, a.seconds, a.fps)
-  except ValueError as e:   # a gait of the wrong size for the body, or a broken body (CrawlerModelError)
+  except ValueError as e:  # a gait of the wrong size for the body, or a broken body (CrawlerModelError)
     p.error(str(e))
   print(f'wrote {a.out}: {len(states) * 0.01:.2f} s, centre of mass moved {states[-1, -1]:.3f} m')
 

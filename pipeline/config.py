@@ -13,24 +13,25 @@ from rundir import RunError
 class RunConfig:
   """Seed, device, schedule, evaluation, references and logging (paper: 1000 iterations x 100 gradient
   steps): the wiring's part, neither the world's nor the learner's."""
+
   seed: int = 0
   device: str = 'cpu'
   iterations: int = 1000
   grad_steps_per_iter: int = 100
   env_steps_per_iter: int = 100  # agent steps (each holds the gait for action_repeat control steps)
-  prefill: int = 500            # agent steps of random gaits before training starts
-  eval_every: int = 10           # iterations
-  eval_episodes: int = 5         # sensor-noise seeds per evaluation during training (the median counts)
-  eval_time_limit: float = 0.0   # s (at the 0.5 m goal); > 0 ends evaluations during training there, as fails
-  select_episodes: int = 0       # > 0: an evaluation near the best runs on to this many seeds, and the best
-                                 # checkpoint is chosen on those (0: on the eval_episodes alone)
-  final_episodes: int = 20       # seeds of the final evaluation
-  final: str = 'best'            # checkpoint the final evaluation uses: 'best' (evaluation) or 'last'
-  checkpoint_every: int = 10     # iterations
-  threads: int = 0               # torch threads; 0 = torch's default
+  prefill: int = 500  # agent steps of random gaits before training starts
+  eval_every: int = 10  # iterations
+  eval_episodes: int = 5  # sensor-noise seeds per evaluation during training (the median counts)
+  eval_time_limit: float = 0.0  # s (at the 0.5 m goal); > 0 ends evaluations during training there, as fails
+  select_episodes: int = 0  # > 0: an evaluation near the best runs on to this many seeds, and the best
+  # checkpoint is chosen on those (0: on the eval_episodes alone)
+  final_episodes: int = 20  # seeds of the final evaluation
+  final: str = 'best'  # checkpoint the final evaluation uses: 'best' (evaluation) or 'last'
+  checkpoint_every: int = 10  # iterations
+  threads: int = 0  # torch threads; 0 = torch's default
   video: bool = True
-  oracle_evals: int = 600        # speed-oracle search budget for eval_oracle_ratio (cached); 0 = off
-  limit_candidates: int = 96     # schedule-limit search (baselines/limit.py, cached); 0 = off
+  oracle_evals: int = 600  # speed-oracle search budget for eval_oracle_ratio (cached); 0 = off
+  limit_candidates: int = 96  # schedule-limit search (baselines/limit.py, cached); 0 = off
   limit_rounds: int = 4
 
 
@@ -71,6 +72,7 @@ def apply_overrides(parts, overrides):
 @dataclasses.dataclass
 class Config:
   """world (crawler_env), learner (agent) and run (here): one `field=value` namespace across the three."""
+
   world: WorldConfig = dataclasses.field(default_factory=WorldConfig)
   learner: LearnerConfig = dataclasses.field(default_factory=LearnerConfig)
   run: RunConfig = dataclasses.field(default_factory=RunConfig)
@@ -101,30 +103,61 @@ class Config:
       raise RunError(f'{source}: {e}') from None
 
 
-_CPU = dict(deter=256, batch=16, seq_len=32, imag_starts=128, iterations=60, grad_steps_per_iter=25,
-            env_steps_per_iter=40, prefill=200, model_lr=3e-4, actor_lr=1e-4, critic_lr=2e-4, ac_warmup=300,
-            eval_every=5, checkpoint_every=5)
+_CPU = dict(
+  deter=256,
+  batch=16,
+  seq_len=32,
+  imag_starts=128,
+  iterations=60,
+  grad_steps_per_iter=25,
+  env_steps_per_iter=40,
+  prefill=200,
+  model_lr=3e-4,
+  actor_lr=1e-4,
+  critic_lr=2e-4,
+  ac_warmup=300,
+  eval_every=5,
+  checkpoint_every=5,
+)
 
 PRESETS = {
-    'paper': {},
-    # Sized for a 2-core CPU (docs/results.md): training episodes that go on to 1.5 m, so that the gait
-    # keeps its speed past the 0.5 m goal, and 8x cpu60's schedule: the gait still improves up to 480
-    # iterations (docs/agent.md); evaluations during training stop at 20 s, 5x the speed oracle (a slower
-    # gait is no best checkpoint); an evaluation near the best runs on to 20 seeds, and the best
-    # checkpoint is chosen on those.
-    'cpu': dict(_CPU, iterations=480, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
-    # The cpu preset of commit d369e6c (60 iterations, training episodes end at the goal): the
-    # baseline of `benchmarks/learning.py --wall`.
-    'cpu60': _CPU,
-    # The paper as written (docs/agent.md, "The literal preset"): one reading per 0.01 s step, H = 15 such
-    # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
-    # paper's KL direction; the paper's sizes and schedule.
-    'literal': dict(action_repeat=1, gait_phase='absolute', model_input='force', free_latent=0, kl='paper'),
-    # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
-    'smoke': dict(deter=32, hidden=32, recurrent_in=32, reward_hidden=32, ac_hidden=32, embed=4,
-                  free_latent=4, batch=4, seq_len=8, imag_starts=16, horizon=5, iterations=4,
-                  grad_steps_per_iter=2, env_steps_per_iter=10, prefill=20, eval_every=2,
-                  checkpoint_every=1, train_time_limit=2.0, time_limit=3.0, oracle_evals=24),
+  'paper': {},
+  # Sized for a 2-core CPU (docs/results.md): training episodes that go on to 1.5 m, so that the gait
+  # keeps its speed past the 0.5 m goal, and 8x cpu60's schedule: the gait still improves up to 480
+  # iterations (docs/agent.md); evaluations during training stop at 20 s, 5x the speed oracle (a slower
+  # gait is no best checkpoint); an evaluation near the best runs on to 20 seeds, and the best
+  # checkpoint is chosen on those.
+  'cpu': dict(_CPU, iterations=480, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
+  # The cpu preset of commit d369e6c (60 iterations, training episodes end at the goal): the
+  # baseline of `benchmarks/learning.py --wall`.
+  'cpu60': _CPU,
+  # The paper as written (docs/agent.md, "The literal preset"): one reading per 0.01 s step, H = 15 such
+  # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
+  # paper's KL direction; the paper's sizes and schedule.
+  'literal': dict(action_repeat=1, gait_phase='absolute', model_input='force', free_latent=0, kl='paper'),
+  # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
+  'smoke': dict(
+    deter=32,
+    hidden=32,
+    recurrent_in=32,
+    reward_hidden=32,
+    ac_hidden=32,
+    embed=4,
+    free_latent=4,
+    batch=4,
+    seq_len=8,
+    imag_starts=16,
+    horizon=5,
+    iterations=4,
+    grad_steps_per_iter=2,
+    env_steps_per_iter=10,
+    prefill=20,
+    eval_every=2,
+    checkpoint_every=1,
+    train_time_limit=2.0,
+    time_limit=3.0,
+    oracle_evals=24,
+  ),
 }
 
 

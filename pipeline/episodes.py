@@ -6,11 +6,11 @@ import random
 import numpy as np
 import torch
 
-from agent.agent import Agent
 import rundir
-from rundir import RunError
+from agent.agent import Agent
 from crawler_env import agent_view
 from crawler_env.agent_view import AgentView
+from rundir import RunError
 
 
 def seed_all(seed):
@@ -25,8 +25,16 @@ def make_view(cfg, seed, **kwargs):
 
 
 def make_agent(cfg, view):
-  return Agent(cfg.learner, imu_dim=view.obs_dims['imu'], tof_dim=view.obs_dims['tof'], act_dim=view.act_dim,
-               dt=view.dt, device=cfg.run.device, gait_spec=view.gait_spec, links=view.n_act)
+  return Agent(
+    cfg.learner,
+    imu_dim=view.obs_dims['imu'],
+    tof_dim=view.obs_dims['tof'],
+    act_dim=view.act_dim,
+    dt=view.dt,
+    device=cfg.run.device,
+    gait_spec=view.gait_spec,
+    links=view.n_act,
+  )
 
 
 def load_weights(agent, logdir, which='last'):
@@ -37,8 +45,11 @@ def load_weights(agent, logdir, which='last'):
     agent.load_state_dict(ckpt['agent'], optimizers=False)
   except (KeyError, RuntimeError, ValueError, TypeError) as e:
     what = _shape_mismatch(agent, ckpt['agent'])
-    detail = (f'{what} (a body with other sensors or actuators, e.g. another number of segments, needs its own '
-              f'run)' if what else f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}')
+    detail = (
+      f'{what} (a body with other sensors or actuators, e.g. another number of segments, needs its own run)'
+      if what
+      else f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}'
+    )
     raise RunError(f'checkpoint in {logdir} does not fit this agent: {detail}') from None
   return ckpt['counters']
 
@@ -63,6 +74,7 @@ def acting(agent, mode='mode'):
       carry = agent.initial()
     action, carry = agent.policy(obs, carry, first, mode)
     return action
+
   return act
 
 

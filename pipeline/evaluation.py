@@ -18,10 +18,19 @@ from pipeline.episodes import load_weights, make_agent, make_view, run_seeded, s
 from pipeline.profiling import Stopwatch
 from pipeline.stats import episode_stats, median_index
 
-FORECAST_DISTANCE = 1.5   # m of centre-of-mass travel
+FORECAST_DISTANCE = 1.5  # m of centre-of-mass travel
 # What the commands print of eval.json.
-SHOWN = ('checkpoint', 'episodes', 'reached_goal_fraction', 'time_to_goal_s', 'time_to_goal_p10_s',
-         'time_to_goal_p90_s', 'oracle_ratio', 'limit_ratio', 'mean_speed_mps')
+SHOWN = (
+  'checkpoint',
+  'episodes',
+  'reached_goal_fraction',
+  'time_to_goal_s',
+  'time_to_goal_p10_s',
+  'time_to_goal_p90_s',
+  'oracle_ratio',
+  'limit_ratio',
+  'mean_speed_mps',
+)
 
 
 def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, view=None, curves=None):
@@ -40,11 +49,12 @@ def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, view=None, cu
 @dataclasses.dataclass
 class Shown:
   """The median episode, shown in the video and figures, and the other episodes' curves beside it."""
+
   seed: int
   summary: dict
   steps: list
   trace: object
-  others: list          # (t, centre of mass) of every other episode
+  others: list  # (t, centre of mass) of every other episode
   n_seeds: int
 
 
@@ -67,8 +77,18 @@ def _load(logdir, xml, goal, overrides, checkpoint, seed):
   return cfg, view, agent, which, counters
 
 
-def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=None, checkpoint=None, goal=None,
-                 overrides=None, profile=None):
+def evaluate_run(
+  logdir,
+  xml=None,
+  episodes=None,
+  runs=None,
+  seed=123,
+  out_dir=None,
+  checkpoint=None,
+  goal=None,
+  overrides=None,
+  profile=None,
+):
   """Evaluates the run's 'best' (default: the run's `final` setting) or 'last' checkpoint over `episodes`
   seeds (default: the run's final_episodes) from `seed` on; writes eval.json, gait.mp4 (the median
   episode) and figures into out_dir (default logdir); returns eval.json's dict. overrides: `field=value`
@@ -96,13 +116,26 @@ def evaluate_run(logdir, xml=None, episodes=None, runs=None, seed=123, out_dir=N
   with watch('figures_s'):
     _figures(agent, cfg, view, shown, refs, runs or [logdir], seed, out_dir)
   med = stats['time_to_goal_s']
-  out = dict(shown.summary, **stats, method='agent', xml=cfg.world.xml or 'default', goal_m=cfg.world.goal,
-             reached_goal=med is not None, mean_speed_mps=stats['median_speed_mps'],
-             oracle_ratio=time_ratio(med, refs.oracle_s), limit_ratio=time_ratio(med, refs.limit_s),
-             checkpoint=which, checkpoint_iteration=counters.get('iteration'), seeds=seeds,
-             act=cfg.learner.act, act_latent=cfg.learner.act_latent,
-             shown_episode_seed=shown.seed, shown_episode_time_s=shown.summary['time_to_goal_s'],
-             all_episodes=results, gait_param_names=gait.names((view.act_dim - 2) // 2))
+  out = dict(
+    shown.summary,
+    **stats,
+    method='agent',
+    xml=cfg.world.xml or 'default',
+    goal_m=cfg.world.goal,
+    reached_goal=med is not None,
+    mean_speed_mps=stats['median_speed_mps'],
+    oracle_ratio=time_ratio(med, refs.oracle_s),
+    limit_ratio=time_ratio(med, refs.limit_s),
+    checkpoint=which,
+    checkpoint_iteration=counters.get('iteration'),
+    seeds=seeds,
+    act=cfg.learner.act,
+    act_latent=cfg.learner.act_latent,
+    shown_episode_seed=shown.seed,
+    shown_episode_time_s=shown.summary['time_to_goal_s'],
+    all_episodes=results,
+    gait_param_names=gait.names((view.act_dim - 2) // 2),
+  )
   if profile is not None:
     profile.update(watch.seconds)
   # Written last: a sweep treats a directory with eval.json as finished.
@@ -117,6 +150,7 @@ def _show(agent, cfg, view, refs, seed, out_dir):
   frames, view.render_every = view.frames, 0
   if frames:
     from crawler_env import video
+
     video.write_mp4(os.path.join(out_dir, 'gait.mp4'), frames, fps=50)
   return Shown(seed, summary, steps, trace, [], 1)
 
@@ -133,14 +167,27 @@ def _figures(agent, cfg, view, shown, refs, run_list, seed, out_dir):
     ref = (lt.t, lt.s1, f'schedule limit {refs.limit_s:.2f} s')
     runs.append((lt.t, lt.s1, lt.u[:, 0], np.arange(len(lg)) * dt, lg))
     names.append('schedule limit')
-  plots.locomotion(os.path.join(out_dir, 'locomotion.png'), trace.t, trace.x1, trace.x2 + view.rest_length, trace.s1,
-                   goal=goal, title=f'learned gait: median of {shown.n_seeds} seeds', others=shown.others,
-                   reference=ref)
+  plots.locomotion(
+    os.path.join(out_dir, 'locomotion.png'),
+    trace.t,
+    trace.x1,
+    trace.x2 + view.rest_length,
+    trace.s1,
+    goal=goal,
+    title=f'learned gait: median of {shown.n_seeds} seeds',
+    others=shown.others,
+    reference=ref,
+  )
   plots.schedule_comparison(os.path.join(out_dir, 'gait_vs_limit.png'), runs, names, goal=goal)
   plots.observations(os.path.join(out_dir, 'observations.png'), trace.t, trace.imu, trace.tof, view.segment_names)
-  plots.returns(os.path.join(out_dir, 'returns.png'), [rundir.episode_returns(r) for r in run_list],
-                evals=[rundir.eval_times(r) for r in run_list], oracle_s=refs.oracle_s, limit_s=refs.limit_s,
-                time_limit=cfg.world.time_limit)
+  plots.returns(
+    os.path.join(out_dir, 'returns.png'),
+    [rundir.episode_returns(r) for r in run_list],
+    evals=[rundir.eval_times(r) for r in run_list],
+    oracle_s=refs.oracle_s,
+    limit_s=refs.limit_s,
+    time_limit=cfg.world.time_limit,
+  )
   _forecast_figure(agent, cfg, view, seed, out_dir)
 
 
@@ -155,12 +202,21 @@ def _forecast_figure(agent, cfg, view, seed, out_dir):
     preds, s1 = forecast.open_loop_forecast(agent, fsteps, n_filter)
   K = view.K
   sensors = np.concatenate([ft.imu, ft.tof], 1)
-  actual = sensors[1:1 + K * (len(fsteps) - 1)]
+  actual = sensors[1 : 1 + K * (len(fsteps) - 1)]
   n = view.n_masses
-  pred = np.concatenate([np.concatenate([p['imu'].reshape(K, n), p['tof'].reshape(K, n)], 1)
-                         for p in preds[1:]])[:len(actual)]
-  tt = ft.t[1:1 + len(actual)]
+  pred = np.concatenate([np.concatenate([p['imu'].reshape(K, n), p['tof'].reshape(K, n)], 1) for p in preds[1:]])[
+    : len(actual)
+  ]
+  tt = ft.t[1 : 1 + len(actual)]
   com_agent = ft.s1[forecast.step_rows(len(fsteps), K, len(ft))]
-  plots.forecast(os.path.join(out_dir, 'forecast.png'), tt, actual, pred, np.repeat(s1, K)[:len(tt)],
-                 np.repeat(com_agent, K)[:len(tt)], t0=n_filter * view.dt, horizon_t=cfg.learner.horizon * view.dt,
-                 names=[f'{k} {m}' for k in ('IMU', 'TOF') for m in view.segment_names])
+  plots.forecast(
+    os.path.join(out_dir, 'forecast.png'),
+    tt,
+    actual,
+    pred,
+    np.repeat(s1, K)[: len(tt)],
+    np.repeat(com_agent, K)[: len(tt)],
+    t0=n_filter * view.dt,
+    horizon_t=cfg.learner.horizon * view.dt,
+    names=[f'{k} {m}' for k in ('IMU', 'TOF') for m in view.segment_names],
+  )

@@ -12,6 +12,7 @@ from crawler_env import crawler
 @dataclasses.dataclass(frozen=True)
 class References:
   """A run's yardsticks: the speed oracle's time and the schedule limit's result (None where off)."""
+
   oracle_s: float = None
   limit: dict = None
 
@@ -33,6 +34,12 @@ def for_run(cfg):
   oracle_s = oracle.reference(cfg.world.xml or None, run.oracle_evals)['time_to_goal_s'] if run.oracle_evals else None
   result = None
   if run.limit_candidates:
-    result = limit.reference(cfg.world.xml or None, cfg.world.action_repeat, cfg.world.gait_phase, run.oracle_evals,
-                             candidates=run.limit_candidates, rounds=run.limit_rounds)
+    result = limit.reference(
+      cfg.world.xml or None,
+      cfg.world.action_repeat,
+      cfg.world.gait_phase,
+      run.oracle_evals,
+      candidates=run.limit_candidates,
+      rounds=run.limit_rounds,
+    )
   return References(oracle_s, result)

@@ -28,7 +28,7 @@ from rundir import RunError
 
 # An evaluation whose median is within this factor of the best's is run on to select_episodes seeds.
 SELECT_MARGIN = 1.15
-EVAL_SEED = 10_000   # the first sensor-noise seed of every evaluation during training
+EVAL_SEED = 10_000  # the first sensor-noise seed of every evaluation during training
 
 
 def _np_state(state):
@@ -61,8 +61,9 @@ def validate(run):
   if not (np.isfinite(run.eval_time_limit) and run.eval_time_limit >= 0):
     raise ValueError(f'eval_time_limit must be a finite number of seconds >= 0, got {run.eval_time_limit}')
   if run.select_episodes and run.select_episodes <= run.eval_episodes:
-    raise ValueError(f'select_episodes must be 0 or more than eval_episodes ({run.eval_episodes}), '
-                     f'got {run.select_episodes}')
+    raise ValueError(
+      f'select_episodes must be 0 or more than eval_episodes ({run.eval_episodes}), got {run.select_episodes}'
+    )
 
 
 class Trainer:
@@ -89,17 +90,20 @@ class Trainer:
     self.replay = Replay(cfg.learner.replay_capacity, dict(self.view.obs_dims, prev_action=self.view.act_dim, **own))
     self.rng = np.random.default_rng(run.seed)
     self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
-    self.episodes = []   # (env_steps, wall_s, return, length_s, success)
+    self.episodes = []  # (env_steps, wall_s, return, length_s, success)
     self.milestones = dict.fromkeys(MILESTONES)
     self.last_eval = dict(time_to_goal=None, oracle_ratio=None, limit_ratio=None)
-    self.best = None     # (median time or inf, -fraction arriving, iteration) of the best evaluation
+    self.best = None  # (median time or inf, -fraction arriving, iteration) of the best evaluation
     # The episode in progress: from the checkpoint on resume, else started at the end of __init__.
     self.obs, self.carry, self.first, self.ep_ret = None, None, True, 0.0
-    self.t0, self.wall0 = time.time(), self.counters['wall_s']   # the wall clock this process adds to
+    self.t0, self.wall0 = time.time(), self.counters['wall_s']  # the wall clock this process adds to
     # A gait slower than eval_time_limit is no candidate for the best checkpoint: its evaluations stop
     # there (the final evaluation keeps the world's limit).
-    ecfg = cfg if run.eval_time_limit <= 0 else dataclasses.replace(
-        cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
+    ecfg = (
+      cfg
+      if run.eval_time_limit <= 0
+      else dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
+    )
     self.eval_view = make_view(ecfg, seed=EVAL_SEED)
     self.metrics = rundir.MetricsLog(logdir)
     if resume:
@@ -113,27 +117,50 @@ class Trainer:
     rundir.write_config(logdir, cfg.to_dict())
     rundir.write_episodes(logdir, self.episodes)
     from torch.utils.tensorboard import SummaryWriter
+
     self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
     if self.obs is None:
       self._start_episode()
 
   # Checkpoints.
   def _rng_states(self):
-    return dict(python=list(random.getstate()), numpy=_np_state(np.random.get_state()), torch=torch.get_rng_state(),
-                replay=self.rng.bit_generator.state, env=_np_state(self.view.noise_state()))
+    return dict(
+      python=list(random.getstate()),
+      numpy=_np_state(np.random.get_state()),
+      torch=torch.get_rng_state(),
+      replay=self.rng.bit_generator.state,
+      env=_np_state(self.view.noise_state()),
+    )
 
   def save(self):
-    episode = dict(view=self.view.episode_state(), obs=self.obs, carry=self.carry, first=self.first,
-                   ep_ret=self.ep_ret)
-    state = dict(agent=self.agent.state_dict(), replay=self.replay.state_dict(), counters=self.counters,
-                 episodes=[list(e) for e in self.episodes], last_eval=self.last_eval, rng=self._rng_states(),
-                 config=self.cfg.to_dict(), episode=episode, best=self.best, **self.milestones)
+    episode = dict(view=self.view.episode_state(), obs=self.obs, carry=self.carry, first=self.first, ep_ret=self.ep_ret)
+    state = dict(
+      agent=self.agent.state_dict(),
+      replay=self.replay.state_dict(),
+      counters=self.counters,
+      episodes=[list(e) for e in self.episodes],
+      last_eval=self.last_eval,
+      rng=self._rng_states(),
+      config=self.cfg.to_dict(),
+      episode=episode,
+      best=self.best,
+      **self.milestones,
+    )
     rundir.save_checkpoint(self.logdir, state)
     c = self.counters
-    rundir.write_json(self.logdir, rundir.PROGRESS, dict(
-        counters=c, **self.milestones, oracle_time_to_goal_s=self.oracle_s, limit_time_to_goal_s=self.limit_s,
-        best_evaluation=self.best, grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9),
-        time_profile=self.time_profile()))
+    rundir.write_json(
+      self.logdir,
+      rundir.PROGRESS,
+      dict(
+        counters=c,
+        **self.milestones,
+        oracle_time_to_goal_s=self.oracle_s,
+        limit_time_to_goal_s=self.limit_s,
+        best_evaluation=self.best,
+        grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9),
+        time_profile=self.time_profile(),
+      ),
+    )
 
   def time_profile(self):
     """Seconds by part since this process started training (gradient steps split by the agent)."""
@@ -155,30 +182,34 @@ class Trainer:
       torch.set_rng_state(r['torch'])
       self.rng.bit_generator.state = r['replay']
       self.view.set_noise_state(_np_tuple(r['env']))
-      if 'episode' in ckpt:   # checkpoints before exact resume start a fresh episode
+      if 'episode' in ckpt:  # checkpoints before exact resume start a fresh episode
         ep = ckpt['episode']
         self.view.load_episode_state(_numpy(ep['view']))
         dev = self.agent.device
         self.obs = _numpy(ep['obs'])
-        self.carry = dict(state={k: v.to(dev) for k, v in ep['carry']['state'].items()},
-                          action=ep['carry']['action'].to(dev))
+        self.carry = dict(
+          state={k: v.to(dev) for k, v in ep['carry']['state'].items()}, action=ep['carry']['action'].to(dev)
+        )
         self.first, self.ep_ret = bool(ep['first']), float(ep['ep_ret'])
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
-      raise RunError(f'checkpoint in {self.logdir} does not fit this version or config: '
-                     f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}') from None
+      raise RunError(
+        f'checkpoint in {self.logdir} does not fit this version or config: '
+        f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}'
+      ) from None
     self.metrics.truncate(self.counters['iteration'])
 
   def _log(self, row):
     self.metrics.append(row)
     for k, v in row.items():
-      if k not in ('step', 'iteration') and v is not None and np.isfinite(v):   # None: empty cell
+      if k not in ('step', 'iteration') and v is not None and np.isfinite(v):  # None: empty cell
         self.tb.add_scalar(k, v, row['step'])
 
   # Data collection.
   def _add(self, obs, prev_action, reward, first, terminal):
     self.agent.observe_stats(obs)
-    self.replay.add(dict(obs, prev_action=prev_action, reward=reward, is_first=float(first),
-                         is_terminal=float(terminal)))
+    self.replay.add(
+      dict(obs, prev_action=prev_action, reward=reward, is_first=float(first), is_terminal=float(terminal))
+    )
 
   def _start_episode(self):
     self.obs, self.carry, self.first, self.ep_ret = self.view.reset(), self.agent.initial(), True, 0.0
@@ -216,10 +247,12 @@ class Trainer:
 
   def run(self):
     from tqdm import tqdm
+
     run, learner, c = self.cfg.run, self.cfg.learner, self.counters
     self.t0, self.wall0 = time.time(), c['wall_s']
-    bar = tqdm(total=run.iterations, initial=c['iteration'], desc='train', dynamic_ncols=True,
-               file=sys.stderr, mininterval=1.0)
+    bar = tqdm(
+      total=run.iterations, initial=c['iteration'], desc='train', dynamic_ncols=True, file=sys.stderr, mininterval=1.0
+    )
     while c['iteration'] < run.iterations:
       self.collect(max(run.prefill - len(self.replay), 0) + run.env_steps_per_iter)
       ms = []
@@ -230,14 +263,25 @@ class Trainer:
       c['grad_steps'] += run.grad_steps_per_iter
       c['iteration'] += 1
       c['wall_s'] = self._wall()
-      row = dict(step=c['env_steps'], iteration=c['iteration'], grad_steps=c['grad_steps'],
-                 episodes=c['episodes'], wall_s=c['wall_s'])
+      row = dict(
+        step=c['env_steps'],
+        iteration=c['iteration'],
+        grad_steps=c['grad_steps'],
+        episodes=c['episodes'],
+        wall_s=c['wall_s'],
+      )
       row.update({k: float(np.mean([m[k] for m in ms])) for k in ms[0]})
       recent = self.episodes[-20:]
       row['train_return'] = float(np.mean([e[2] for e in recent])) if recent else float('nan')
       row['train_success'] = float(np.mean([e[4] for e in recent])) if recent else float('nan')
-      row.update(eval_return=None, eval_success=None, eval_time_to_goal=None, eval_oracle_ratio=None,
-                 eval_time_to_goal_p90=None, eval_limit_ratio=None)
+      row.update(
+        eval_return=None,
+        eval_success=None,
+        eval_time_to_goal=None,
+        eval_oracle_ratio=None,
+        eval_time_to_goal_p90=None,
+        eval_limit_ratio=None,
+      )
       if c['iteration'] % run.eval_every == 0 or c['iteration'] == run.iterations:
         with self.watch('evaluation_s'):
           self._evaluation(row)
@@ -253,29 +297,49 @@ class Trainer:
   def _progress_bar(self, bar, row):
     c, le = self.counters, self.last_eval
     bar.update(1)
-    bar.set_postfix(ret=f"{row['train_return']:.2f}", eps=c['episodes'], model=f"{row['model_loss']:.2f}",
-                    ttg='fail' if le['time_to_goal'] is None else f"{le['time_to_goal']:.2f}",
-                    oracle='-' if le['oracle_ratio'] is None else f"{le['oracle_ratio']:.2f}x",
-                    limit='-' if le['limit_ratio'] is None else f"{le['limit_ratio']:.2f}x", refresh=False)
+    bar.set_postfix(
+      ret=f'{row["train_return"]:.2f}',
+      eps=c['episodes'],
+      model=f'{row["model_loss"]:.2f}',
+      ttg='fail' if le['time_to_goal'] is None else f'{le["time_to_goal"]:.2f}',
+      oracle='-' if le['oracle_ratio'] is None else f'{le["oracle_ratio"]:.2f}x',
+      limit='-' if le['limit_ratio'] is None else f'{le["limit_ratio"]:.2f}x',
+      refresh=False,
+    )
 
   def _evaluation(self, row):
     c = self.counters
     ev = self.evaluate()
     st = episode_stats(ev)
-    ttg = st['time_to_goal_s']   # the median over seeds, failures ranked last
+    ttg = st['time_to_goal_s']  # the median over seeds, failures ranked last
     ratio, lratio = time_ratio(ttg, self.oracle_s), time_ratio(ttg, self.limit_s)
-    row.update(eval_return=float(np.mean([e['episode_return'] for e in ev])), eval_success=st['reached_goal_fraction'],
-               eval_time_to_goal=ttg, eval_oracle_ratio=ratio, eval_time_to_goal_p90=st['time_to_goal_p90_s'],
-               eval_limit_ratio=lratio)
+    row.update(
+      eval_return=float(np.mean([e['episode_return'] for e in ev])),
+      eval_success=st['reached_goal_fraction'],
+      eval_time_to_goal=ttg,
+      eval_oracle_ratio=ratio,
+      eval_time_to_goal_p90=st['time_to_goal_p90_s'],
+      eval_limit_ratio=lratio,
+    )
     self.last_eval = dict(time_to_goal=ttg, oracle_ratio=ratio, limit_ratio=lratio)
-    note_milestones(self.milestones, dict(env_steps=c['env_steps'], grad_steps=c['grad_steps'], wall_s=c['wall_s'],
-                                          iteration=c['iteration'], time_to_goal_s=ttg, oracle_ratio=ratio,
-                                          limit_ratio=lratio))
+    note_milestones(
+      self.milestones,
+      dict(
+        env_steps=c['env_steps'],
+        grad_steps=c['grad_steps'],
+        wall_s=c['wall_s'],
+        iteration=c['iteration'],
+        time_to_goal_s=ttg,
+        oracle_ratio=ratio,
+        limit_ratio=lratio,
+      ),
+    )
     key, st = self._selection(ev, st)
     if key is not None and (self.best is None or key[:2] < self.best[:2]):
       self.best = key
-      rundir.save_checkpoint(self.logdir, dict(agent=self.agent.state_dict(), counters=dict(c), evaluation=st),
-                              name=rundir.BEST)
+      rundir.save_checkpoint(
+        self.logdir, dict(agent=self.agent.state_dict(), counters=dict(c), evaluation=st), name=rundir.BEST
+      )
 
   def _selection(self, ev, st):
     """The evaluation's key for the best checkpoint (median time, -fraction arriving, iteration) and the
@@ -293,8 +357,17 @@ class Trainer:
     return [np.inf if ttg is None else ttg, -st['reached_goal_fraction'], it], st
 
 
-def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, seed=None, device=None,
-          init_from=None, final_eval=True):
+def train(
+  logdir=None,
+  resume=None,
+  preset='paper',
+  overrides=None,
+  xml=None,
+  seed=None,
+  device=None,
+  init_from=None,
+  final_eval=True,
+):
   """Trains a new run in logdir (or continues the run in resume) and, unless final_eval is off,
   evaluates it (eval.json, figures, video). Returns the eval summary or None."""
   if resume:
@@ -305,9 +378,9 @@ def train(logdir=None, resume=None, preset='paper', overrides=None, xml=None, se
     cfg = make_config(preset, overrides).set(xml=xml, seed=seed, device=device)
     if cfg.world.xml:
       cfg.world.xml = os.path.abspath(cfg.world.xml)
-      crawler_env.load(cfg.world.xml)   # fail fast on a broken body, before any work
+      crawler_env.load(cfg.world.xml)  # fail fast on a broken body, before any work
     if init_from:
-      rundir.load_checkpoint(init_from)   # fail fast on a broken source run
+      rundir.load_checkpoint(init_from)  # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():
     raise ValueError('--device cuda requested but torch sees no CUDA device')
   validate(cfg.run)

@@ -19,7 +19,7 @@ import torch
 CONFIG, CHECKPOINT, PREVIOUS, BEST = 'config.json', 'checkpoint.pt', 'checkpoint.prev.pt', 'checkpoint.best.pt'
 METRICS, EPISODES, EVAL, PROGRESS = 'metrics.csv', 'episodes.csv', 'eval.json', 'progress.json'
 EPISODE_FIELDS = ['env_steps', 'wall_s', 'return', 'length_s', 'success']
-LAYOUT = 2   # checkpoint layout version; bumped when the saved structure changes
+LAYOUT = 2  # checkpoint layout version; bumped when the saved structure changes
 _REQUIRED = ('layout', 'agent', 'counters')
 
 
@@ -85,8 +85,16 @@ def save_checkpoint(run_dir, state, name=CHECKPOINT):
 def _read_checkpoint(path):
   try:
     ckpt = torch.load(path, map_location='cpu', weights_only=True)
-  except (pickle.UnpicklingError, EOFError, RuntimeError, ValueError, OSError, zipfile.BadZipFile,
-          AttributeError, TypeError) as e:
+  except (
+    pickle.UnpicklingError,
+    EOFError,
+    RuntimeError,
+    ValueError,
+    OSError,
+    zipfile.BadZipFile,
+    AttributeError,
+    TypeError,
+  ) as e:
     msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
     raise RunError(f'checkpoint {path} is unreadable (truncated, corrupt or not a checkpoint): {msg}') from None
   if not isinstance(ckpt, dict) or not set(_REQUIRED) <= set(ckpt):
@@ -192,9 +200,10 @@ def episode_returns(run_dir):
 def eval_times(run_dir):
   """(env_steps, time to goal, nan where it failed) of the evaluations in metrics.csv."""
   rows = [r for r in read_csv(os.path.join(run_dir, METRICS)) if r.get('eval_success') not in (None, '', 'nan')]
-  return (np.array([float(r['step']) for r in rows]),
-          np.array([float(r['eval_time_to_goal']) if r.get('eval_time_to_goal') not in (None, '') else np.nan
-                    for r in rows]))
+  return (
+    np.array([float(r['step']) for r in rows]),
+    np.array([float(r['eval_time_to_goal']) if r.get('eval_time_to_goal') not in (None, '') else np.nan for r in rows]),
+  )
 
 
 # JSON results.

@@ -1,6 +1,6 @@
 """Rollout picture for docs/model.md: head, base and centre of mass under a fixed gait.
 
-  python scripts/rollout_figure.py [--gait 0.16 0.6 0.56 -0.6 -0.58 19.5] [--out docs/rollout.png]
+python scripts/rollout_figure.py [--gait 0.16 0.6 0.56 -0.6 -0.58 19.5] [--out docs/rollout.png]
 """
 
 import argparse
@@ -25,8 +25,9 @@ def main():
     rows.append([env.physics.data.time, *env.physics.positions(), env.physics.center_of_mass()[0]])
   r = np.array(rows)
   # Head drawn at its rest offset ahead of the base so the body's extent is visible.
-  plots.locomotion(a.out, r[:, 0], r[:, 1], r[:, 2] + env.physics.body.rest_length, r[:, 3],
-                   title=f'fixed gait a = {a.gait}, clean')
+  plots.locomotion(
+    a.out, r[:, 0], r[:, 1], r[:, 2] + env.physics.body.rest_length, r[:, 3], title=f'fixed gait a = {a.gait}, clean'
+  )
   print(f'wrote {a.out}; centre of mass at {a.seconds} s: {r[-1, 3]:.3f} m')
 
 

@@ -1,6 +1,6 @@
 """A few frames of a gait video as one PNG strip, for docs/figures/.
 
-  python scripts/video_frames.py RUN/gait.mp4 --out docs/figures/crawler3_gait.png [--frames 5]
+python scripts/video_frames.py RUN/gait.mp4 --out docs/figures/crawler3_gait.png [--frames 5]
 """
 
 import argparse
@@ -29,8 +29,10 @@ def main():
   p.add_argument('--title', default='')
   a = p.parse_args()
   import matplotlib
+
   matplotlib.use('Agg')
   import matplotlib.pyplot as plt
+
   frames, times = strip(a.video, a.frames)
   fig, axes = plt.subplots(1, len(frames), figsize=(2.6 * len(frames), 2.4))
   for ax, f, t in zip(np.atleast_1d(axes), frames, times):

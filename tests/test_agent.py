@@ -6,9 +6,9 @@ import torch
 
 from agent.agent import Agent
 from agent.behavior import Actor, ReturnNormalizer, lambda_return
-from pipeline.config import make_config
 from agent.replay import Replay
 from agent.world_model import WorldModel, kl_terms
+from pipeline.config import make_config
 
 IMU, TOF, ACT, DT = 20, 20, 6, 0.1
 
@@ -21,9 +21,14 @@ def batch(B=3, T=5, seed=0):
   g = torch.Generator().manual_seed(seed)
   first = torch.zeros(B, T)
   first[:, 0] = 1
-  return dict(imu=torch.randn(B, T, IMU, generator=g), tof=torch.randn(B, T, TOF, generator=g),
-              prev_action=torch.rand(B, T, ACT, generator=g) * 2 - 1, reward=torch.randn(B, T, generator=g),
-              is_first=first, is_terminal=torch.zeros(B, T))
+  return dict(
+    imu=torch.randn(B, T, IMU, generator=g),
+    tof=torch.randn(B, T, TOF, generator=g),
+    prev_action=torch.rand(B, T, ACT, generator=g) * 2 - 1,
+    reward=torch.randn(B, T, generator=g),
+    is_first=first,
+    is_terminal=torch.zeros(B, T),
+  )
 
 
 def test_shapes_and_gradient_flow():
@@ -32,8 +37,19 @@ def test_shapes_and_gradient_flow():
   loss, states, metrics, _ = wm.loss(batch())
   assert states['h'].shape == (3, 5, cfg.deter) and states['s'].shape == (3, 5, 4 + cfg.free_latent)
   loss.backward()
-  for name in ('enc_imu', 'enc_tof', 'gru', 'f1', 'f2', 'prior_net', 'post_net', 'dec_imu', 'dec_tof',
-               'dec_reward', 'dec_cont'):
+  for name in (
+    'enc_imu',
+    'enc_tof',
+    'gru',
+    'f1',
+    'f2',
+    'prior_net',
+    'post_net',
+    'dec_imu',
+    'dec_tof',
+    'dec_reward',
+    'dec_cont',
+  ):
     grads = [p.grad for p in getattr(wm, name).parameters()]
     assert all(g is not None for g in grads) and sum(g.abs().sum() for g in grads) > 0, name
   for k in ('kl_dyn', 'kl_rep', 'recon_imu', 'recon_tof', 'reward_nll'):
@@ -48,15 +64,15 @@ def _gauss(n, seed):
 def test_kl_terms_send_gradients_where_they_should():
   prior, post = _gauss(4, 1), _gauss(4, 2)
   kl_dyn, kl_rep = kl_terms(prior, post)
-  torch.testing.assert_close(kl_dyn, kl_rep)   # same value, different gradient paths
+  torch.testing.assert_close(kl_dyn, kl_rep)  # same value, different gradient paths
   g = torch.autograd.grad(kl_dyn.sum(), [*prior, *post], allow_unused=True)
-  assert g[0] is not None and g[1] is not None and g[2] is None and g[3] is None   # dyn trains the prior
+  assert g[0] is not None and g[1] is not None and g[2] is None and g[3] is None  # dyn trains the prior
   kl_dyn, kl_rep = kl_terms(prior, post)
   g = torch.autograd.grad(kl_rep.sum(), [*prior, *post], allow_unused=True)
-  assert g[0] is None and g[1] is None and g[2] is not None and g[3] is not None   # rep trains the posterior
+  assert g[0] is None and g[1] is None and g[2] is not None and g[3] is not None  # rep trains the posterior
   # Closed form for one dimension: KL[N(m1, s1) || N(m2, s2)].
   m1, s1, m2, s2 = 0.3, 0.5, -0.2, 1.5
-  expected = np.log(s2 / s1) + (s1 ** 2 + (m1 - m2) ** 2) / (2 * s2 ** 2) - 0.5
+  expected = np.log(s2 / s1) + (s1**2 + (m1 - m2) ** 2) / (2 * s2**2) - 0.5
   kd, _ = kl_terms((torch.tensor([[m2]]), torch.tensor([[s2]])), (torch.tensor([[m1]]), torch.tensor([[s1]])))
   assert kd.item() == pytest.approx(expected, rel=1e-6)
 
@@ -79,38 +95,39 @@ def test_lambda_return_hand_computed():
   v = torch.tensor([[0.5], [1.0], [3.0]])
   c = torch.tensor([[1.0], [0.5]])
   g, lam = 0.9, 0.8
-  R1 = 2.0 + g * 0.5 * 3.0                          # last step bootstraps from v_H
+  R1 = 2.0 + g * 0.5 * 3.0  # last step bootstraps from v_H
   R0 = 1.0 + g * 1.0 * ((1 - lam) * 1.0 + lam * R1)
   torch.testing.assert_close(lambda_return(r, v, c, g, lam), torch.tensor([[R0], [R1]]))
   # lam = 0 is the one-step TD target, lam = 1 the discounted Monte-Carlo return bootstrapped at H.
   torch.testing.assert_close(lambda_return(r, v, c, g, 0.0)[:, 0], torch.tensor([1 + g * 1.0, 2 + g * 0.5 * 3.0]))
-  torch.testing.assert_close(lambda_return(r, v, torch.ones_like(c), g, 1.0)[0, 0],
-                             torch.tensor(1 + g * 2 + g * g * 3.0))
+  torch.testing.assert_close(
+    lambda_return(r, v, torch.ones_like(c), g, 1.0)[0, 0], torch.tensor(1 + g * 2 + g * g * 3.0)
+  )
 
 
 def test_return_normaliser_percentiles_and_ema():
   n = ReturnNormalizer(decay=0.99)
-  x = torch.arange(101, dtype=torch.float32)      # P5 = 5, P95 = 95
+  x = torch.arange(101, dtype=torch.float32)  # P5 = 5, P95 = 95
   assert n.update(x) == pytest.approx(90.0)
   assert n.update(x * 0) == pytest.approx(0.99 * 90.0)
   assert n.divisor() == pytest.approx(89.1)
   small = ReturnNormalizer()
   small.update(torch.full((10,), 0.3))
-  assert small.divisor() == 1.0                    # max(1, S)
+  assert small.divisor() == 1.0  # max(1, S)
 
 
 @pytest.mark.parametrize('links', [1, 2, 3])
 def test_prior_positions_integrate_velocities_exactly(links):
   cfg = small_cfg()
   wm = WorldModel(cfg, IMU, TOF, ACT, DT, links=links)
-  P = 2 + 2 * links   # (s1, w1, s_2..s_N, w_2..w_N)
+  P = 2 + 2 * links  # (s1, w1, s_2..s_N, w_2..w_N)
   assert wm.latent == P + cfg.free_latent
   s_prev = torch.randn(7, P + cfg.free_latent)
   h = torch.randn(7, cfg.deter)
   a = torch.rand(7, ACT)
   mean, std = wm.prior(h, s_prev, a)
   torch.testing.assert_close(mean[:, 0], s_prev[:, 0] + DT * s_prev[:, 1])
-  for j in range(links):   # each link's strain advances by its own rate
+  for j in range(links):  # each link's strain advances by its own rate
     torch.testing.assert_close(mean[:, 2 + j], s_prev[:, 2 + j] + DT * s_prev[:, 2 + links + j])
   # F1 sees only velocities: shifting the positions leaves the rigid velocity update unchanged.
   shifted = s_prev.clone()
@@ -132,6 +149,7 @@ def test_actor_samples_stay_in_bounds_and_log_prob_is_consistent():
   a, pre = actor.sample(feat)
   assert a.min() >= -1 and a.max() <= 1
   from crawler_env import gait
+
   low, high = gait.bounds()
   env_a = gait.from_unit(a.numpy(), low, high)
   assert (env_a >= low).all() and (env_a <= high).all()
@@ -144,15 +162,14 @@ def test_actor_samples_stay_in_bounds_and_log_prob_is_consistent():
 
 def test_replay_sampling_is_consecutive_and_marks_first():
   rep = Replay(50, dict(imu=2, tof=2, prev_action=3))
-  for i in range(80):   # wraps around the ring
-    rep.add(dict(imu=[i, i], tof=[0, 0], prev_action=[0, 0, 0], reward=i, is_first=float(i % 10 == 0),
-                 is_terminal=0.0))
+  for i in range(80):  # wraps around the ring
+    rep.add(dict(imu=[i, i], tof=[0, 0], prev_action=[0, 0, 0], reward=i, is_first=float(i % 10 == 0), is_terminal=0.0))
   assert len(rep) == 50
   s = rep.sample(64, 6, np.random.default_rng(0))
   r = s['reward']
   assert s['imu'].shape == (64, 6, 2)
-  np.testing.assert_array_equal(np.diff(r, axis=1), np.ones((64, 5)))   # consecutive, never across the write head
-  assert r.min() >= 30 and r.max() <= 79                                  # only the 50 newest steps
+  np.testing.assert_array_equal(np.diff(r, axis=1), np.ones((64, 5)))  # consecutive, never across the write head
+  assert r.min() >= 30 and r.max() <= 79  # only the 50 newest steps
   assert (s['is_first'][:, 0] == 1).all()
   with pytest.raises(ValueError, match='fewer than'):
     Replay(10, dict(imu=2, tof=2, prev_action=3)).sample(1, 5, np.random.default_rng(0))
@@ -194,6 +211,7 @@ def test_averaged_actor_is_a_polyak_average_and_acts():
 
 def test_forecast_rows_survive_an_episode_ending_inside_an_agent_step():
   from agent.forecast import step_rows
+
   np.testing.assert_array_equal(step_rows(4, 10, 41), [0, 10, 20, 30])
   np.testing.assert_array_equal(step_rows(5, 10, 35), [0, 10, 20, 30, 34])
 
@@ -204,10 +222,14 @@ def _train_metrics(fused, steps=2):
   agent = Agent(cfg, IMU, TOF, ACT, DT)
   rng = np.random.default_rng(0)
   B, T = cfg.batch, cfg.seq_len
-  batch = dict(imu=rng.normal(size=(B, T, IMU)).astype(np.float32), tof=rng.normal(size=(B, T, TOF)).astype(np.float32),
-               prev_action=rng.uniform(-1, 1, (B, T, ACT)).astype(np.float32),
-               reward=rng.normal(size=(B, T)).astype(np.float32),
-               is_first=np.eye(B, T, 3, dtype=np.float32), is_terminal=np.zeros((B, T), np.float32))
+  batch = dict(
+    imu=rng.normal(size=(B, T, IMU)).astype(np.float32),
+    tof=rng.normal(size=(B, T, TOF)).astype(np.float32),
+    prev_action=rng.uniform(-1, 1, (B, T, ACT)).astype(np.float32),
+    reward=rng.normal(size=(B, T)).astype(np.float32),
+    is_first=np.eye(B, T, 3, dtype=np.float32),
+    is_terminal=np.zeros((B, T), np.float32),
+  )
   torch.manual_seed(1)
   return [agent.train(batch) for _ in range(steps)], agent
 
@@ -229,6 +251,7 @@ def test_torch_gait_gives_the_worlds_forces(phase, repeat, body):
   import crawler_env
   from agent.agent import GaitForces
   from crawler_env.agent_view import AgentView, WorldConfig
+
   xml = crawler_env.variants()[body] if body else ''
   view = AgentView(WorldConfig(xml=xml, action_repeat=repeat, gait_phase=phase), seed=0, sensor_noise=False, own=True)
   g = GaitForces(view.gait_spec, 'cpu')
@@ -252,20 +275,20 @@ def test_paper_kl_direction_and_stop_gradients():
   expected = 4 * (np.log(2.0) + 1.25 / 8 - 0.5)
   assert dyn[0].item() == pytest.approx(expected, rel=1e-5) and rep[0].item() == pytest.approx(expected, rel=1e-5)
   g = torch.autograd.grad(dyn.sum(), [p_mean, p_std, q_mean, q_std], allow_unused=True)
-  assert g[0] is not None and g[1] is not None and g[2] is None and g[3] is None   # L2 trains the prior
+  assert g[0] is not None and g[1] is not None and g[2] is None and g[3] is None  # L2 trains the prior
   g = torch.autograd.grad(rep.sum(), [p_mean, p_std, q_mean, q_std], allow_unused=True)
-  assert g[0] is None and g[1] is None and g[2] is not None and g[3] is not None   # L1 trains the posterior
+  assert g[0] is None and g[1] is None and g[2] is not None and g[3] is not None  # L1 trains the posterior
   d_dyn, _ = kl_terms((p_mean, p_std), (q_mean, q_std), 'dreamer')
-  assert d_dyn[0].item() != pytest.approx(expected, rel=1e-3)   # the other direction differs
+  assert d_dyn[0].item() != pytest.approx(expected, rel=1e-3)  # the other direction differs
   with pytest.raises(ValueError, match='kl'):
     kl_terms((p_mean, p_std), (q_mean, q_std), 'reverse')
 
 
 def test_latent_planner_scores_by_hand_and_never_picks_worse_than_the_actor():
-  from agent.planner import LatentPlanner
   torch.manual_seed(0)
-  agent = Agent(small_cfg(act='plan', plan_horizon=3, plan_candidates=16, plan_rounds=2, plan_elites=4), IMU, TOF,
-                ACT, DT)
+  agent = Agent(
+    small_cfg(act='plan', plan_horizon=3, plan_candidates=16, plan_rounds=2, plan_elites=4), IMU, TOF, ACT, DT
+  )
   wm, ac = agent.wm, agent.ac
   state = {k: v + 0.1 for k, v in wm.initial(1).items()}
   plans = torch.rand(5, 3, ACT) * 2 - 1
@@ -275,11 +298,11 @@ def test_latent_planner_scores_by_hand_and_never_picks_worse_than_the_actor():
   for p in plans:
     s, total, alive = state, 0.0, 1.0
     for t in range(3):
-      s, _ = wm.img_step(s, p[t:t + 1], sample=False)
+      s, _ = wm.img_step(s, p[t : t + 1], sample=False)
       f = wm.feat(s)
-      total += alive * 0.95 ** t * wm.dec_reward(f)[0, 0].item()
+      total += alive * 0.95**t * wm.dec_reward(f)[0, 0].item()
       alive *= torch.sigmoid(wm.dec_cont(f))[0, 0].item()
-    expected.append(total + alive * 0.95 ** 3 * ac.critic(wm.feat(s))[0].item())
+    expected.append(total + alive * 0.95**3 * ac.critic(wm.feat(s))[0].item())
   np.testing.assert_allclose(planner.score(state, plans).detach().numpy(), expected, rtol=1e-5, atol=1e-6)
   action, plan = planner(state)
   assert action.shape == (1, ACT) and plan.shape == (3, ACT) and torch.all(plan.abs() <= 1)

@@ -8,7 +8,7 @@ import crawler_env
 from crawler_env import gait
 from crawler_env.agent_view import AgentView, AgentViewEnv, WorldConfig, flat_obs, summary
 
-FAST_GAIT = np.array([0.16, 0.6, 0.56, -0.6, -0.58, 19.5])   # 3.68 s to the goal on the default body
+FAST_GAIT = np.array([0.16, 0.6, 0.56, -0.6, -0.58, 19.5])  # 3.68 s to the goal on the default body
 
 
 def test_unit_map_hits_the_bounds_and_inverts():
@@ -17,7 +17,7 @@ def test_unit_map_hits_the_bounds_and_inverts():
   np.testing.assert_allclose(gait.from_unit(np.ones(6), low, high), high)
   np.testing.assert_allclose(gait.from_unit(np.zeros(6), low, high), [0, 0.3, 0, 0, 0, 20])
   np.testing.assert_allclose(gait.from_unit(gait.to_unit(FAST_GAIT, low, high), low, high), FAST_GAIT)
-  np.testing.assert_allclose(gait.from_unit(5 * np.ones(6), low, high), high)   # clipped
+  np.testing.assert_allclose(gait.from_unit(5 * np.ones(6), low, high), high)  # clipped
 
 
 def test_view_holds_the_gait_and_stacks_readings_like_the_env():
@@ -51,7 +51,7 @@ def test_episode_ends_inside_an_agent_step_and_the_summary_reports_it():
     obs, r, done, success = view.step(action)
     ret += r
     n += 1
-  assert success and n == 37   # 368 control steps: the last agent step is cut after 8
+  assert success and n == 37  # 368 control steps: the last agent step is cut after 8
   assert obs['imu'].shape == (20,)
   out = summary(view.trace(), ret, success, [FAST_GAIT] * n, oracle_s=3.2)
   assert out['time_to_goal_s'] == pytest.approx(3.68) and out['oracle_ratio'] == pytest.approx(3.68 / 3.2)
@@ -79,11 +79,14 @@ def test_gym_face_is_the_same_view():
 
 def test_agent_interface_gym_id_passes_the_checker_and_is_the_view():
   import warnings
+
   import gymnasium as gym
+
   from crawler_env.gym_env import GAIT_ENV_ID
+
   with warnings.catch_warnings():
     warnings.simplefilter('error')
-    warnings.filterwarnings('ignore', message='.*infinity')   # unbounded readings, as gymnasium's MuJoCo envs
+    warnings.filterwarnings('ignore', message='.*infinity')  # unbounded readings, as gymnasium's MuJoCo envs
     env = gym.make(GAIT_ENV_ID, action_repeat=5, train=False, render_mode='rgb_array')
     check_env(env.unwrapped)
   assert env.observation_space.shape == (20,) and env.unwrapped.view.K == 5
@@ -92,7 +95,7 @@ def test_agent_interface_gym_id_passes_the_checker_and_is_the_view():
   view = AgentView(WorldConfig(action_repeat=5), seed=4)
   np.testing.assert_allclose(obs, flat_obs(view.reset()), rtol=1e-6)
   a = np.array([0.2, 1, -0.5, 0.1, 0, 0.3], np.float32)
-  before = env.unwrapped.control_steps   # a running total over episodes (the SB3 budget)
+  before = env.unwrapped.control_steps  # a running total over episodes (the SB3 budget)
   np.testing.assert_allclose(env.step(a)[0], flat_obs(view.step(a.astype(float))[0]), rtol=1e-6)
   assert env.unwrapped.control_steps - before == 5
   train_env = gym.make(GAIT_ENV_ID, xml=crawler_env.variants()['soft_body'], train=True).unwrapped

@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 
 import crawler_env
-from crawler_env import gait
 from baselines import oracle
 from bench.runner import Trial, python, run_trials
+from crawler_env import gait
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_oracle_episode_matches_the_env_and_search_beats_the_start():
-  easy = crawler_env.variants()['easy_grip']   # the body before calibration: this gait took 1.47 s
+  easy = crawler_env.variants()['easy_grip']  # the body before calibration: this gait took 1.47 s
   r = oracle.episode(easy, np.array([0, 1, 0, 0, 0, 20.0]), time_limit=5.0)
   assert r['reached_goal'] and r['time_to_goal_s'] == pytest.approx(1.47, abs=1e-9)
   low, high = crawler_env.load(easy).action_spec().minimum, crawler_env.load(easy).action_spec().maximum
@@ -29,8 +29,11 @@ def test_oracle_episode_matches_the_env_and_search_beats_the_start():
 
 
 def _trials(tmp_path):
-  ok = Trial('ok', str(tmp_path / 'ok'), python('-c', "import json, sys; json.dump({'x': 1}, open(sys.argv[1], 'w'))",
-                                                '{run}/eval.json'))
+  ok = Trial(
+    'ok',
+    str(tmp_path / 'ok'),
+    python('-c', "import json, sys; json.dump({'x': 1}, open(sys.argv[1], 'w'))", '{run}/eval.json'),
+  )
   bad = Trial('bad', str(tmp_path / 'bad'), python('-c', 'raise SystemExit("boom")'))
   done_dir = tmp_path / 'done'
   done_dir.mkdir(exist_ok=True)
@@ -41,13 +44,15 @@ def _trials(tmp_path):
 
 def test_ray_trials_land_as_they_end(tmp_path):
   import ray
+
   from bench.runner import iter_trials
+
   write = "import json, sys, time; time.sleep(float(sys.argv[2])); json.dump({}, open(sys.argv[1], 'w'))"
   slow = Trial('slow', str(tmp_path / 'slow'), python('-c', write, '{run}/eval.json', '6'))
   fast = Trial('fast', str(tmp_path / 'fast'), python('-c', write, '{run}/eval.json', '0'))
   it = iter_trials([slow, fast], engine='ray', cpus_per_trial=1, cwd=ROOT)
   first = next(it)
-  assert first[:2] == ('fast', 'ok') and fast.finished() and not slow.finished()   # landed, the other still runs
+  assert first[:2] == ('fast', 'ok') and fast.finished() and not slow.finished()  # landed, the other still runs
   assert [x[:2] for x in it] == [('slow', 'ok')] and slow.finished()
   ray.shutdown()
   # The driver timed each trial from start to end on its node.
@@ -57,8 +62,10 @@ def test_ray_trials_land_as_they_end(tmp_path):
 
 @pytest.mark.parametrize('engine', ['serial', 'ray'])
 def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engine):
-  out = {name: (status, detail) for name, status, detail in
-         run_trials(_trials(tmp_path), engine=engine, cpus_per_trial=1, cwd=ROOT)}
+  out = {
+    name: (status, detail)
+    for name, status, detail in run_trials(_trials(tmp_path), engine=engine, cpus_per_trial=1, cwd=ROOT)
+  }
   assert out['bad'][0] == 'failed' and 'boom' in out['bad'][1]
   assert out['ok'][0] == 'ok' and json.load(open(tmp_path / 'ok' / 'eval.json')) == {'x': 1}
   assert out['done'][0] == 'skipped'
@@ -66,14 +73,29 @@ def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engin
   assert again == {'ok': 'skipped'}
   if engine == 'ray':
     import ray
+
     ray.shutdown()
 
 
 def test_compare_quick_writes_the_table(tmp_path):
   out_md = tmp_path / 'table.md'
-  r = subprocess.run([sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'serial',
-                      '--root', str(tmp_path / 'runs'), '--out', str(out_md)], cwd=ROOT, capture_output=True,
-                     text=True, timeout=900)
+  r = subprocess.run(
+    [
+      sys.executable,
+      os.path.join(ROOT, 'benchmarks', 'compare.py'),
+      '--quick',
+      '--engine',
+      'serial',
+      '--root',
+      str(tmp_path / 'runs'),
+      '--out',
+      str(out_md),
+    ],
+    cwd=ROOT,
+    capture_output=True,
+    text=True,
+    timeout=900,
+  )
   assert r.returncode == 0, r.stderr[-2000:]
   text = out_md.read_text()
   for method in ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo'):
@@ -85,35 +107,68 @@ def test_compare_quick_writes_the_table(tmp_path):
   oracle_row = next(x for x in rows if x['method'] == 'oracle' and x['body'] == 'default')
   assert oracle_row['oracle_ratio'] == 1.0 and oracle_row['seeds_reaching'] == 1
   limit_row = next(x for x in rows if x['method'] == 'limit' and x['body'] == 'default')
-  assert limit_row['limit_ratio'] == 1.0 and oracle_row['limit_ratio'] > 1.5   # the schedule beats any fixed gait
+  assert limit_row['limit_ratio'] == 1.0 and oracle_row['limit_ratio'] > 1.5  # the schedule beats any fixed gait
   centre = next(x for x in rows if x['method'] == 'centre' and x['body'] == 'default')
-  assert centre['time_to_goal_s'] is None or centre['oracle_ratio'] > 1.25   # the calibrated centre is slow
+  assert centre['time_to_goal_s'] is None or centre['oracle_ratio'] > 1.25  # the calibrated centre is slow
   assert os.path.isfile(tmp_path / 'figures' / 'compare' / 'eval_time_default.png')
   # A fresh clone has the records but no run directories: only trials whose record is unusable run again.
   records = tmp_path / 'records'
   shutil.copytree(tmp_path / 'runs' / 'records', records)
   bodies_named = {json.loads(f.read_text())['eval'].get('xml') for f in records.glob('*.json')} - {None, 'default'}
-  assert bodies_named and all(x.startswith('assets/') for x in bodies_named), bodies_named   # no worker's paths
-  assert all(json.loads(f.read_text())['trial_s'] > 0 for f in records.glob('*.json'))   # the driver timed each
+  assert bodies_named and all(x.startswith('assets/') for x in bodies_named), bodies_named  # no worker's paths
+  assert all(json.loads(f.read_text())['trial_s'] > 0 for f in records.glob('*.json'))  # the driver timed each
   assert 'Trial time: ' in text and ' min two side by side' in text
   (records / 'centre__default.json').write_text('{"name": "centre/def')
   rec = json.loads((records / 'oracle__default.json').read_text())
   rec['key']['cmd'] = rec['key']['cmd'].replace('--evals 24', '--evals 25')
   (records / 'oracle__default.json').write_text(json.dumps(rec))
-  r = subprocess.run([sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'serial',
-                      '--root', str(tmp_path / 'fresh'), '--records', str(records), '--out', str(out_md)], cwd=ROOT,
-                     capture_output=True, text=True, timeout=600)
+  r = subprocess.run(
+    [
+      sys.executable,
+      os.path.join(ROOT, 'benchmarks', 'compare.py'),
+      '--quick',
+      '--engine',
+      'serial',
+      '--root',
+      str(tmp_path / 'fresh'),
+      '--records',
+      str(records),
+      '--out',
+      str(out_md),
+    ],
+    cwd=ROOT,
+    capture_output=True,
+    text=True,
+    timeout=600,
+  )
   assert r.returncode == 0, r.stderr[-2000:]
   ran = sorted(line.split()[1].rstrip(':') for line in r.stdout.splitlines() if line.startswith('ok '))
   assert ran == ['centre/default', 'oracle/default'], r.stdout
   assert 'centre/default: ' in r.stdout and 'truncated or not a record' in r.stdout
   assert 'oracle/default: made with another preset, budget or body; rerunning' in r.stdout
-  assert json.load(open(tmp_path / 'table.json')) == rows   # the same table from the records
+  assert json.load(open(tmp_path / 'table.json')) == rows  # the same table from the records
   # --table-only runs nothing: the table of a comparison in progress names what is still to run.
   (records / 'ppo__default__0.json').unlink()
-  r = subprocess.run([sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'serial',
-                      '--root', str(tmp_path / 'fresh'), '--records', str(records), '--out', str(out_md),
-                      '--table-only'], cwd=ROOT, capture_output=True, text=True, timeout=300)
+  r = subprocess.run(
+    [
+      sys.executable,
+      os.path.join(ROOT, 'benchmarks', 'compare.py'),
+      '--quick',
+      '--engine',
+      'serial',
+      '--root',
+      str(tmp_path / 'fresh'),
+      '--records',
+      str(records),
+      '--out',
+      str(out_md),
+      '--table-only',
+    ],
+    cwd=ROOT,
+    capture_output=True,
+    text=True,
+    timeout=300,
+  )
   assert r.returncode == 0, r.stderr[-2000:]
   assert 'missing: ppo/default/0' in r.stdout and '\nok ' not in r.stdout
   assert 'Trials still to run: ppo/default/0.' in out_md.read_text() and '| ppo |' not in out_md.read_text()
@@ -121,18 +176,25 @@ def test_compare_quick_writes_the_table(tmp_path):
 
 def test_commands_in_docs_are_relative_to_the_repository():
   from bench.common import command
+
   inside = os.path.join(ROOT, 'runs', 'compare')
-  assert command('benchmarks/compare.py', ['--root', inside, f'--out={ROOT}/docs/x.md', '--seeds', '3']) == \
-      'python benchmarks/compare.py --root runs/compare --out=docs/x.md --seeds 3'
+  assert (
+    command('benchmarks/compare.py', ['--root', inside, f'--out={ROOT}/docs/x.md', '--seeds', '3'])
+    == 'python benchmarks/compare.py --root runs/compare --out=docs/x.md --seeds 3'
+  )
   assert command('b.py', ['--root', '/elsewhere/runs']) == 'python b.py --root /elsewhere/runs'
 
 
 def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
-  from bench.runner import Trial, python
   from bench.records import trial_key
+  from bench.runner import Trial, python
   from pipeline import config
-  trial = Trial('agent/default/0', '/tmp/x', python('train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml',
-                                                      '--preset', 'smoke', 'eval_every=1'))
+
+  trial = Trial(
+    'agent/default/0',
+    '/tmp/x',
+    python('train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml', '--preset', 'smoke', 'eval_every=1'),
+  )
   before = trial_key(trial)
   assert len(before['config_hash']) == 16 and before == trial_key(trial)
   monkeypatch.setitem(config.PRESETS, 'smoke', dict(config.PRESETS['smoke'], iterations=5))
@@ -143,6 +205,7 @@ def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
 def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
   from bench.learning import config_hash
   from pipeline import config
+
   a = config_hash('smoke', [])
   assert a == config_hash('smoke', []) and a != config_hash('smoke', ['entropy=0.001'])
   monkeypatch.setitem(config.PRESETS, 'smoke', dict(config.PRESETS['smoke'], iterations=5))
@@ -151,24 +214,34 @@ def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
 
 def test_a_wall_entry_carries_its_own_overrides():
   import argparse
+
   from bench.learning import config_hash, wall_trials
+
   a = argparse.Namespace(presets='smoke,smoke:entropy=0.001:kl=paper', seeds=2, root='/r', overrides=['iterations=3'])
   presets, trials = wall_trials(a)
   assert presets == ['smoke', 'smoke:entropy=0.001:kl=paper'] and len(trials) == 4
   base, own = trials[0], trials[2]
-  assert base.cmd[-2:] == ['threads=1', 'iterations=3'] and own.cmd[-3:] == ['iterations=3', 'entropy=0.001', 'kl=paper']
-  assert own.run_dir == f"/r/smoke-{config_hash('smoke', ['iterations=3', 'entropy=0.001', 'kl=paper'])}/seed0"
-  assert base.run_dir.startswith(f"/r/smoke-{config_hash('smoke', ['iterations=3'])}/") and base.run_dir != own.run_dir
+  assert base.cmd[-2:] == ['threads=1', 'iterations=3'] and own.cmd[-3:] == [
+    'iterations=3',
+    'entropy=0.001',
+    'kl=paper',
+  ]
+  assert own.run_dir == f'/r/smoke-{config_hash("smoke", ["iterations=3", "entropy=0.001", "kl=paper"])}/seed0'
+  assert base.run_dir.startswith(f'/r/smoke-{config_hash("smoke", ["iterations=3"])}/') and base.run_dir != own.run_dir
 
 
 def test_a_switch_at_its_earlier_behaviour_keeps_a_record_key():
-  from bench.runner import Trial, python
   from bench.records import trial_key
-  cmd = lambda *extra: Trial('agent/default/0', '/tmp/x', python(
-      'train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml', '--preset', 'cpu', 'iterations=120', *extra))
+  from bench.runner import Trial, python
+
+  cmd = lambda *extra: Trial(
+    'agent/default/0',
+    '/tmp/x',
+    python('train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml', '--preset', 'cpu', 'iterations=120', *extra),
+  )
   old = trial_key(cmd('select_episodes=0'))
   assert 'select_episodes' not in old['cmd']
-  assert trial_key(cmd()) != old   # the cpu preset selects on 20 seeds
+  assert trial_key(cmd()) != old  # the cpu preset selects on 20 seeds
   assert trial_key(cmd('select_episodes=8'))['config_hash'] != old['config_hash']
 
 
@@ -176,10 +249,13 @@ def test_the_committed_comparison_is_this_codes():
   """Every trial of `python benchmarks/compare.py` at its defaults has a usable committed record: a change
   to what a trial runs must come with its rerun (or leave the old behaviour selectable and pinned)."""
   import argparse
+
   from bench import compare
   from bench.records import read_records
-  a = argparse.Namespace(quick=False, root='runs/compare', seeds=5, variant_seeds=3, iterations=0, bodies=None,
-                         sb3_on_variants=False)
+
+  a = argparse.Namespace(
+    quick=False, root='runs/compare', seeds=5, variant_seeds=3, iterations=0, bodies=None, sb3_on_variants=False
+  )
   p1, p2, _ = compare.plan(a)
   recs = read_records(os.path.join(ROOT, 'docs', 'results', 'trials'), p1 + p2)
   assert len(p1) + len(p2) == 83 and sorted(recs) == sorted(t.name for t in p1 + p2)

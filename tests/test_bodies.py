@@ -17,7 +17,7 @@ def _compiled_fields(model):
       continue
     try:
       v = getattr(model, name)
-    except Exception:   # noqa: BLE001 - some attributes only exist for some models
+    except Exception:  # noqa: BLE001 - some attributes only exist for some models
       continue
     if isinstance(v, np.ndarray) or isinstance(v, (int, float)):
       out[name] = np.array(v)
@@ -26,7 +26,7 @@ def _compiled_fields(model):
 
 def test_generator_two_masses_is_the_shipped_body(tmp_path):
   path = bodies.write(str(tmp_path / 'crawler2.xml'), 2)
-  assert bodies.generate(2) == open(crawler_env.DEFAULT_XML).read()   # the file itself is the generator's
+  assert bodies.generate(2) == open(crawler_env.DEFAULT_XML).read()  # the file itself is the generator's
   a = _compiled_fields(mujoco.MjModel.from_xml_path(path))
   b = _compiled_fields(mujoco.MjModel.from_xml_path(crawler_env.DEFAULT_XML))
   assert set(a) == set(b) and len(a) > 100
@@ -56,8 +56,15 @@ def test_every_ray_reaches_the_wall_and_the_centre_of_mass_starts_at_the_scene_m
 
 
 def test_per_link_values_land_on_their_links(tmp_path):
-  path = bodies.write(str(tmp_path / 'c.xml'), 3, mass=[0.1, 0.2, 0.3], stiffness=[40, 60], damping=[0.1, 0.2],
-                      rest_length=[0.08, 0.12], friction_amplitude=[1, 2, 3])
+  path = bodies.write(
+    str(tmp_path / 'c.xml'),
+    3,
+    mass=[0.1, 0.2, 0.3],
+    stiffness=[40, 60],
+    damping=[0.1, 0.2],
+    rest_length=[0.08, 0.12],
+    friction_amplitude=[1, 2, 3],
+  )
   b = crawler_env.load(path).physics.body
   np.testing.assert_allclose(b.masses, [0.1, 0.2, 0.3])
   assert b.stiffnesses == [40.0, 60.0] and b.dampings == [0.1, 0.2]
@@ -65,14 +72,17 @@ def test_per_link_values_land_on_their_links(tmp_path):
   np.testing.assert_allclose(b.friction_amplitude, [1, 2, 3])
 
 
-@pytest.mark.parametrize('kw,message', [
+@pytest.mark.parametrize(
+  'kw,message',
+  [
     (dict(segments=1), 'segments must be an integer >= 2'),
     (dict(segments=3, mass=[0.2, -0.1, 0.2]), 'mass must be finite and > 0, got -0.1'),
     (dict(segments=3, stiffness=0), 'stiffness must be finite and > 0, got 0.0'),
     (dict(segments=3, rest_length=[0.1, -0.1]), 'rest_length must be finite and > 0, got -0.1'),
     (dict(segments=3, rest_length=[0.1, 0.03]), 'rest_length of link 2 is 0.03 m: the segments'),
     (dict(segments=3, mass=[0.2, 0.2]), 'mass needs 1 or 3 values, got 2'),
-])
+  ],
+)
 def test_bad_sizes_are_one_clear_error(kw, message):
   with pytest.raises(ValueError, match=message):
     bodies.generate(**kw)
@@ -88,16 +98,25 @@ def test_cli_writes_a_body_and_rejects_bad_input(tmp_path, capsys):
   assert not (tmp_path / 'x.xml').exists()
 
 
-@pytest.mark.parametrize('old,new,message', [
-    ('<motor name="drive2" tendon="body_spring2" gear="-1" ctrlrange="-5 5"/>', '',
-     'needs exactly 2 actuator(s) (drive1, drive2), has 1'),
+@pytest.mark.parametrize(
+  'old,new,message',
+  [
+    (
+      '<motor name="drive2" tendon="body_spring2" gear="-1" ctrlrange="-5 5"/>',
+      '',
+      'needs exactly 2 actuator(s) (drive1, drive2), has 1',
+    ),
     ('<rangefinder name="seg1_tof" site="seg1_tof"/>', '', 'missing rangefinder sensor named "seg1_tof"'),
     ('<accelerometer name="seg1_imu" site="seg1_imu"/>', '', 'missing accelerometer sensor named "seg1_imu"'),
     ('"body_spring2"', '"spring2"', 'missing fixed tendon named "body_spring2"'),
-    ('<numeric name="friction_amplitude" data="1 1 1"/>', '<numeric name="friction_amplitude" data="1 1"/>',
-     'numeric "friction_amplitude" has 2 value(s), needs 3'),
+    (
+      '<numeric name="friction_amplitude" data="1 1 1"/>',
+      '<numeric name="friction_amplitude" data="1 1"/>',
+      'numeric "friction_amplitude" has 2 value(s), needs 3',
+    ),
     ('<joint joint="seg1_x" coef="-1"/>', '<joint joint="base_x" coef="-1"/>', 'coef -1 on seg1_x'),
-])
+  ],
+)
 def test_three_mass_body_missing_a_piece_names_it(tmp_path, old, new, message):
   with pytest.raises(CrawlerModelError, match='broken3.xml') as e:
     crawler_env.load(broken_copy(tmp_path, old, new, 'broken3.xml', crawler_env.variants()['crawler3']))
@@ -107,6 +126,7 @@ def test_three_mass_body_missing_a_piece_names_it(tmp_path, old, new, message):
 @pytest.mark.parametrize('n', [3, 4])
 def test_view_and_gym_env_take_their_sizes_from_the_body(n):
   import gymnasium as gym
+
   xml = crawler_env.variants()[f'crawler{n}']
   view = agent_view.AgentView(agent_view.WorldConfig(xml=xml), seed=0, own=True)
   assert view.obs_dims == dict(imu=n * 10, tof=n * 10) and view.act_dim == 7
@@ -127,15 +147,16 @@ def test_view_and_gym_env_take_their_sizes_from_the_body(n):
 
 def test_an_agent_of_another_body_is_one_clear_error(tmp_path):
   import rundir
-  from rundir import RunError
   from pipeline.config import make_config
   from pipeline.episodes import load_weights, make_agent, make_view
+  from rundir import RunError
+
   cfg = make_config('smoke')
   two = make_agent(cfg, make_view(cfg, 0))
   rundir.save_checkpoint(str(tmp_path), dict(agent=two.state_dict(), counters=dict(iteration=0)))
   cfg.world.xml = crawler_env.variants()['crawler3']
   three = make_agent(cfg, make_view(cfg, 0))
-  assert three.wm.latent == 2 * 3 + cfg.learner.free_latent   # (s1, w1) and a strain pair per link
+  assert three.wm.latent == 2 * 3 + cfg.learner.free_latent  # (s1, w1) and a strain pair per link
   with pytest.raises(RunError, match=r'wm.enc_imu.0.weight is \(32, 20\) in the checkpoint and \(32, 30\) here'):
     load_weights(three, str(tmp_path))
   assert load_weights(two, str(tmp_path)) == dict(iteration=0)

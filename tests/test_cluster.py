@@ -14,7 +14,7 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PORT = 6391
 
-DRIVER = r'''
+DRIVER = r"""
 import json, os, sys, time
 from bench.runner import Trial, python, run_trials
 root, address = sys.argv[1], sys.argv[2]
@@ -30,14 +30,17 @@ read = ("import json, sys; x = json.load(open(sys.argv[1] + '/eval.json'))['x'];
 p2 = [Trial(f'two/{i}', os.path.join(root, 'two', str(i)), python('-c', read, '{in:src}', '{run}'),
             inputs=dict(src=os.path.join(root, 'one', str(i)))) for i in range(4)]
 print(json.dumps(run_trials(p2, engine='ray', address=address, cpus_per_trial=1, cwd=os.getcwd())))
-'''
+"""
 
 
 def _start(*args):
   """A Ray node in the foreground (--block) in its own session, so that it and only it can be stopped."""
-  return subprocess.Popen([sys.executable, '-m', 'ray.scripts.scripts', 'start', '--block', '--num-cpus=1',
-                           '--disable-usage-stats', *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                          start_new_session=True)
+  return subprocess.Popen(
+    [sys.executable, '-m', 'ray.scripts.scripts', 'start', '--block', '--num-cpus=1', '--disable-usage-stats', *args],
+    stdout=subprocess.DEVNULL,
+    stderr=subprocess.DEVNULL,
+    start_new_session=True,
+  )
 
 
 def _stop(proc):
@@ -49,8 +52,9 @@ def _stop(proc):
 
 
 def _wait_for_nodes(address, n, timeout=90):
-  code = ('import ray, sys; ray.init(address=sys.argv[1], log_to_driver=False); '
-          'print(sum(x["Alive"] for x in ray.nodes()))')
+  code = (
+    'import ray, sys; ray.init(address=sys.argv[1], log_to_driver=False); print(sum(x["Alive"] for x in ray.nodes()))'
+  )
   deadline = time.time() + timeout
   while time.time() < deadline:
     r = subprocess.run([sys.executable, '-c', code, address], capture_output=True, text=True, timeout=60)
@@ -81,26 +85,41 @@ def cluster():
 def test_two_node_cluster_without_a_shared_run_directory(cluster, tmp_path):
   address, head, node = cluster
   root = str(tmp_path / 'driver')
-  r = subprocess.run([sys.executable, '-c', DRIVER, root, address], cwd=ROOT, capture_output=True, text=True,
-                     timeout=300)
+  r = subprocess.run(
+    [sys.executable, '-c', DRIVER, root, address], cwd=ROOT, capture_output=True, text=True, timeout=300
+  )
   assert r.returncode == 0, r.stderr[-3000:]
   phase1, phase2 = [json.loads(line) for line in r.stdout.strip().splitlines()[-2:]]
   assert [s for _, s, _ in phase1] == ['ok'] * 4 and [s for _, s, _ in phase2] == ['ok'] * 4, (phase1, phase2)
   where = []
   for i in range(4):
     ev = json.load(open(os.path.join(root, 'one', str(i), 'eval.json')))
-    assert ev['x'] == i and not os.path.exists(ev['run'])   # the node-local run directory is gone
-    assert not ev['cwd'].startswith(ROOT)                    # the code came as a Ray working directory
+    assert ev['x'] == i and not os.path.exists(ev['run'])  # the node-local run directory is gone
+    assert not ev['cwd'].startswith(ROOT)  # the code came as a Ray working directory
     where.append('head' if ev['cwd'].startswith(head) else 'node' if ev['cwd'].startswith(node) else ev['cwd'])
     assert json.load(open(os.path.join(root, 'two', str(i), 'eval.json'))) == {'x': 10 * i}
     assert os.path.getsize(os.path.join(root, 'one', str(i), 'trial.log')) == 0
-  assert set(where) == {'head', 'node'}, where   # both nodes ran trials
+  assert set(where) == {'head', 'node'}, where  # both nodes ran trials
 
 
 def test_unreachable_cluster_is_one_clear_error_within_30_s():
   t = time.time()
-  r = subprocess.run([sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'ray',
-                      '--address', '127.0.0.1:9', '--root', '/nonexistent-root-for-test'], cwd=ROOT,
-                     capture_output=True, text=True, timeout=60)
+  r = subprocess.run(
+    [
+      sys.executable,
+      os.path.join(ROOT, 'benchmarks', 'compare.py'),
+      '--quick',
+      '--engine',
+      'ray',
+      '--address',
+      '127.0.0.1:9',
+      '--root',
+      '/nonexistent-root-for-test',
+    ],
+    cwd=ROOT,
+    capture_output=True,
+    text=True,
+    timeout=60,
+  )
   assert r.returncode != 0 and 'cannot reach the Ray cluster at' in r.stderr and 'Traceback' not in r.stderr
   assert time.time() - t < 30

@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import crawler_env
 from crawler_env.gym_env import ENV_ID, GAIT_ENV_ID
 
-FAST_GAIT = [0.16, 0.6, 0.56, -0.6, -0.58, 19.5]   # 3.68 s to the goal on the default body
+FAST_GAIT = [0.16, 0.6, 0.56, -0.6, -0.58, 19.5]  # 3.68 s to the goal on the default body
 
 
 @pytest.mark.parametrize('mode', ['gait', 'force'])
@@ -78,7 +77,7 @@ def test_make_vec_of_the_agents_interface_matches_single_envs():
     o, r, _, _, _ = env.step(actions[i])
     np.testing.assert_array_equal(vobs[i], o)
     assert vr[i] == r
-  assert len({round(float(x), 9) for x in vr}) == 4   # four different gaits, four different rewards
+  assert len({round(float(x), 9) for x in vr}) == 4  # four different gaits, four different rewards
   envs.close()
 
 
@@ -92,6 +91,7 @@ def test_render_rgb_array():
 @pytest.mark.parametrize('algo', ['PPO', 'SAC'])
 def test_stable_baselines3_trains(algo):
   import stable_baselines3 as sb3
+
   env = gym.make(ENV_ID, time_limit=0.5)
   kw = dict(n_steps=64, batch_size=32, n_epochs=1) if algo == 'PPO' else dict(learning_starts=32, batch_size=32)
   model = getattr(sb3, algo)('MlpPolicy', env, seed=0, device='cpu', **kw)

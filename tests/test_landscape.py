@@ -34,7 +34,7 @@ def test_fast_rollout_gives_the_environments_trajectory():
 
 def test_fail_score_hand_computed():
   assert rollout.fail_score(3.5, 0.5) == 3.5
-  assert rollout.fail_score(None, 0.25) == pytest.approx(30.0)   # 20 s + 20 s x half the goal left
+  assert rollout.fail_score(None, 0.25) == pytest.approx(30.0)  # 20 s + 20 s x half the goal left
   assert rollout.fail_score(None, -0.1) == pytest.approx(44.0)
   assert rollout.fail_score(None, 0.6) == 20.0
 
@@ -64,7 +64,7 @@ def test_speed_oracle_finds_the_resonance_of_a_pure_sine():
   A0, A1, A2, B1, B2, omega = out['gait_params_first']
   assert (A0, A2, B1, B2) == (0, 0, 0, 0)
   assert omega == pytest.approx(w_n, rel=0.1)
-  assert A1 > 0.9   # the largest allowed drive
+  assert A1 > 0.9  # the largest allowed drive
   # Independent check: a grid over omega at full amplitude peaks in the same place.
   physics = rollout.physics_for(xml)
   grid = np.arange(10.0, 40.1, 2.0)
@@ -94,16 +94,32 @@ def test_oracle_cache_reuses_by_compiled_body(tmp_path, monkeypatch):
 
 
 def test_landscape_reports_a_body_no_gait_moves():
-  row = landscape.landscape(
-      None, n_random=3, oracle_evals=12, numerics=dict(gait_bounds=(1e-3, 40)))   # a 1 mN drive
+  row = landscape.landscape(None, n_random=3, oracle_evals=12, numerics=dict(gait_bounds=(1e-3, 40)))  # a 1 mN drive
   assert row['centre_s'] is None and row['random_reach'] == 0.0 and row['random_median_s'] is None
   assert row['oracle_s'] is None
 
 
 def test_landscape_cli_row_and_bad_xml(tmp_path):
   out = tmp_path / 'rows.json'
-  r = subprocess.run([sys.executable, LANDSCAPE, crawler_env.DEFAULT_XML, '--random', '6', '--oracle-evals', '24',
-                      '--jobs', '1', '--json', str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+  r = subprocess.run(
+    [
+      sys.executable,
+      LANDSCAPE,
+      crawler_env.DEFAULT_XML,
+      '--random',
+      '6',
+      '--oracle-evals',
+      '24',
+      '--jobs',
+      '1',
+      '--json',
+      str(out),
+    ],
+    cwd=ROOT,
+    capture_output=True,
+    text=True,
+    timeout=300,
+  )
   assert r.returncode == 0, r.stderr[-2000:]
   row = json.load(open(out))[0]
   assert row['centre_s'] is None and 0 <= row['random_reach'] <= 1 and row['random_n'] == 6

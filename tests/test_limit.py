@@ -35,7 +35,7 @@ def test_schedule_replays_to_the_control_step_and_beats_the_fixed_gait(repeat, p
   assert replay_time(out, WorldConfig(action_repeat=repeat, gait_phase=phase)) == pytest.approx(t, abs=1e-9)
   assert len(out['schedule']) == int(np.ceil(round(t / 0.01) / repeat))
   o = oracle.reference(None, 24)['time_to_goal_s']
-  assert t <= o and t < 0.6 * o   # re-picking every agent step is worth much more than any fixed gait
+  assert t <= o and t < 0.6 * o  # re-picking every agent step is worth much more than any fixed gait
   ep = limit.replay(out)
   assert ep.success and ep.trace.t[-1] == pytest.approx(t) and len(ep.gaits) == len(out['schedule'])
   assert ep.summary['time_to_goal_s'] == pytest.approx(t) and ep.summary['limit_ratio'] == pytest.approx(1.0)
@@ -50,25 +50,45 @@ def test_never_slower_than_the_oracle_on_a_hard_body():
 
 
 def test_a_body_nothing_can_move_reports_none_with_the_distance():
-  out = limit.search(None, candidates=8, rounds=1, oracle_evals=0, time_limit=1.0,
-                     numerics=dict(gait_bounds=(0.02, 40.0)))
+  out = limit.search(
+    None, candidates=8, rounds=1, oracle_evals=0, time_limit=1.0, numerics=dict(gait_bounds=(0.02, 40.0))
+  )
   assert out['time_to_goal_s'] is None and 0 <= abs(out['distance_m']) < 0.05
-  assert len(out['schedule']) == 10   # every agent step of the 1 s searched
+  assert len(out['schedule']) == 10  # every agent step of the 1 s searched
 
 
 def test_cli_writes_the_schedule_and_names_a_broken_body(tmp_path):
   out = tmp_path / 'sched.json'
-  r = subprocess.run([sys.executable, '-m', 'baselines.limit', '--candidates', '16', '--rounds', '2',
-                      '--oracle-evals', '24', '--out', str(out), '--logdir', str(tmp_path / 'run')],
-                     cwd=ROOT, capture_output=True, text=True, timeout=300)
+  r = subprocess.run(
+    [
+      sys.executable,
+      '-m',
+      'baselines.limit',
+      '--candidates',
+      '16',
+      '--rounds',
+      '2',
+      '--oracle-evals',
+      '24',
+      '--out',
+      str(out),
+      '--logdir',
+      str(tmp_path / 'run'),
+    ],
+    cwd=ROOT,
+    capture_output=True,
+    text=True,
+    timeout=300,
+  )
   assert r.returncode == 0, r.stderr[-2000:]
   d = json.loads(out.read_text())
-  assert 'schedule limit' in r.stdout and f"{d['time_to_goal_s']:.2f} s" in r.stdout
+  assert 'schedule limit' in r.stdout and f'{d["time_to_goal_s"]:.2f} s' in r.stdout
   ev = json.loads((tmp_path / 'run' / 'eval.json').read_text())
   assert ev['method'] == 'limit' and ev['time_to_goal_s'] == pytest.approx(d['time_to_goal_s'], abs=1e-9)
   assert ev['limit_ratio'] == pytest.approx(1.0)
   bad = tmp_path / 'bad.xml'
   bad.write_text('<mujoco><worldbody/></mujoco>')
-  r = subprocess.run([sys.executable, '-m', 'baselines.limit', '--xml', str(bad)], cwd=ROOT, capture_output=True,
-                     text=True, timeout=60)
+  r = subprocess.run(
+    [sys.executable, '-m', 'baselines.limit', '--xml', str(bad)], cwd=ROOT, capture_output=True, text=True, timeout=60
+  )
   assert r.returncode != 0 and 'missing body named "base"' in r.stderr and 'Traceback' not in r.stderr

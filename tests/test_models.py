@@ -14,13 +14,16 @@ def test_default_xml_path_exists():
   assert os.path.isfile(crawler_env.DEFAULT_XML)
 
 
-@pytest.mark.parametrize('name,check', [
+@pytest.mark.parametrize(
+  'name,check',
+  [
     ('easy_grip', lambda b: b.anisotropy == 1.5 and b.gait_amplitude == 1.0),
     ('stiff_body', lambda b: b.stiffness == 400.0),
     ('soft_body', lambda b: b.stiffness == 6.25),
     ('heavy_body', lambda b: np.allclose(b.masses, [0.6, 0.6])),
     ('sticky_ground', lambda b: np.allclose(b.friction_amplitude, [2.0, 2.0])),
-])
+  ],
+)
 def test_variant_loads_runs_and_differs(name, check):
   path = crawler_env.variants()[name]
   env = crawler_env.load(path, sensor_noise=False)
@@ -58,23 +61,32 @@ def broken_copy(tmp_path, old, new, name='broken.xml', source=None):
 
 
 BROKEN = [
-    ('<body name="head"', '<body name="nose"', 'body named "head"'),
-    ('<joint name="base_x"/>', '<joint name="base_x" type="hinge" axis="0 0 1"/>', 'type="slide"'),
-    ('"body_spring"', '"spring"', 'fixed tendon named "body_spring"'),
-    ('tendon="body_spring" gear', 'tendon="body_visual" gear', 'must act on tendon "body_spring"'),
-    ('<joint joint="base_x" coef="-1"/>', '<joint joint="base_x" coef="1"/>', 'coef -1 on base_x'),
-    ('<motor name="drive"', '<motor name="engine"', 'actuator named "drive"'),
-    ('<rangefinder name="head_tof" site="head_tof"/>', '', 'sensor named "head_tof"'),
-    ('<accelerometer name="base_imu" site="base_imu"/>', '<rangefinder name="base_imu" site="base_imu"/>',
-     'sensor "base_imu" must be a accelerometer'),
-    ('<numeric name="friction_smoothing" data="0.01"/>', '', 'numeric name="friction_smoothing"'),
-    ('<numeric name="friction_amplitude" data="1 1"/>', '<numeric name="friction_amplitude" data="1"/>',
-     'has 1 value(s), needs 2'),
-    ('<numeric name="friction_anisotropy" data="2"/>', '<numeric name="friction_anisotropy" data="0.5"/>',
-     'N_f must be > 1'),
-    ('timestep="0.001"', 'timestep="0.003"', 'must divide'),
-    ('<include file="scene.xml"/>', '', 'hit nothing'),
-    ('<sensor>', '<sensor', 'could not load'),
+  ('<body name="head"', '<body name="nose"', 'body named "head"'),
+  ('<joint name="base_x"/>', '<joint name="base_x" type="hinge" axis="0 0 1"/>', 'type="slide"'),
+  ('"body_spring"', '"spring"', 'fixed tendon named "body_spring"'),
+  ('tendon="body_spring" gear', 'tendon="body_visual" gear', 'must act on tendon "body_spring"'),
+  ('<joint joint="base_x" coef="-1"/>', '<joint joint="base_x" coef="1"/>', 'coef -1 on base_x'),
+  ('<motor name="drive"', '<motor name="engine"', 'actuator named "drive"'),
+  ('<rangefinder name="head_tof" site="head_tof"/>', '', 'sensor named "head_tof"'),
+  (
+    '<accelerometer name="base_imu" site="base_imu"/>',
+    '<rangefinder name="base_imu" site="base_imu"/>',
+    'sensor "base_imu" must be a accelerometer',
+  ),
+  ('<numeric name="friction_smoothing" data="0.01"/>', '', 'numeric name="friction_smoothing"'),
+  (
+    '<numeric name="friction_amplitude" data="1 1"/>',
+    '<numeric name="friction_amplitude" data="1"/>',
+    'has 1 value(s), needs 2',
+  ),
+  (
+    '<numeric name="friction_anisotropy" data="2"/>',
+    '<numeric name="friction_anisotropy" data="0.5"/>',
+    'N_f must be > 1',
+  ),
+  ('timestep="0.001"', 'timestep="0.003"', 'must divide'),
+  ('<include file="scene.xml"/>', '', 'hit nothing'),
+  ('<sensor>', '<sensor', 'could not load'),
 ]
 
 
@@ -93,5 +105,6 @@ def test_missing_file(tmp_path):
 
 def test_gym_env_reports_the_same_error(tmp_path):
   import gymnasium as gym
+
   with pytest.raises(CrawlerModelError, match='body named "head"'):
     gym.make('crawler_env/Crawler-v0', xml_file=broken_copy(tmp_path, '<body name="head"', '<body name="x"'))

@@ -11,8 +11,14 @@ from crawler_env import friction
 
 def ode_params(physics):
   b = physics.body
-  return dict(m=b.masses, k=np.array(b.stiffnesses), c=np.array(b.dampings), F=b.friction_amplitude,
-              N=b.anisotropy, eps=b.smoothing)
+  return dict(
+    m=b.masses,
+    k=np.array(b.stiffnesses),
+    c=np.array(b.dampings),
+    F=b.friction_amplitude,
+    N=b.anisotropy,
+    eps=b.smoothing,
+  )
 
 
 def ode_rhs(state, u, p):
@@ -21,7 +27,7 @@ def ode_rhs(state, u, p):
   n = len(p['m'])
   x, v = state[:n], state[n:]
   u = np.broadcast_to(np.asarray(u, float), (n - 1,))
-  link = p['k'] * np.diff(x) + p['c'] * np.diff(v) + u   # tension of each link, pulling its ends together
+  link = p['k'] * np.diff(x) + p['c'] * np.diff(v) + u  # tension of each link, pulling its ends together
   f = p['F'] * friction.sigma(v, p['N'], p['eps'])
   f[:-1] += link
   f[1:] -= link
@@ -51,22 +57,22 @@ def test_dynamics_match_independent_ode_over_10s(xml):
   p, n = ode_params(ph), ph.body.n_masses
   state = np.zeros(2 * n)
   worst, strains = 0.0, []
-  for i in range(1000):   # 10 s, held per control step
+  for i in range(1000):  # 10 s, held per control step
     u = forcing(i, n - 1)
     env.step(u)
     state = rk4(state, u, p, 1e-4, 100)
     worst = max(worst, np.abs(ph.positions() - state[:n]).max())
-    strains.append(ph.strain()[:n - 1])
-  lo = -np.array(ph.body.rest_lengths) + 0.03   # the tendons' range (the ODE has no limit)
+    strains.append(ph.strain()[: n - 1])
+  lo = -np.array(ph.body.rest_lengths) + 0.03  # the tendons' range (the ODE has no limit)
   assert np.min(np.array(strains) - lo) > 0.01 and np.max(strains) < 0.1
-  assert ph.center_of_mass()[0] > 0.05   # it did crawl, so friction was exercised
+  assert ph.center_of_mass()[0] > 0.05  # it did crawl, so friction was exercised
   assert worst < 1e-3
 
 
 def test_parameters_read_from_model_are_the_papers():
   p = ode_params(crawler_env.load().physics)
   np.testing.assert_allclose(p['m'], [0.2, 0.2])
-  assert (p["k"], p["c"], p["N"], p["eps"]) == (50.0, 0.1, 2.0, 0.01)   # N_f calibrated (docs/model.md)
+  assert (p['k'], p['c'], p['N'], p['eps']) == (50.0, 0.1, 2.0, 0.01)  # N_f calibrated (docs/model.md)
   np.testing.assert_allclose(p['F'], [1.0, 1.0])
 
 
@@ -109,11 +115,12 @@ def test_rigid_internal_decomposition():
 def test_sigma_zero_at_rest_and_limits():
   for n, e in [(1.5, 0.01), (1.2, 0.05), (3.0, 0.002)]:
     assert friction.sigma(0.0, n, e) == pytest.approx(0.0, abs=1e-12)
-    assert friction.sigma(-1e3, n, e) == pytest.approx(1.0)            # backward: full resistance
-    assert friction.sigma(1e3, n, e) == pytest.approx((1 - n) / 2)     # forward: (1 - N_f) / 2
+    assert friction.sigma(-1e3, n, e) == pytest.approx(1.0)  # backward: full resistance
+    assert friction.sigma(1e3, n, e) == pytest.approx((1 - n) / 2)  # forward: (1 - N_f) / 2
     v = np.linspace(-0.5, 0.5, 101)
-    np.testing.assert_allclose([friction.scalar_sigma(n, e)(x) for x in v],
-                               friction.sigma(v, n, e), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(
+      [friction.scalar_sigma(n, e)(x) for x in v], friction.sigma(v, n, e), rtol=1e-12, atol=1e-15
+    )
   assert np.all(np.diff(friction.sigma(np.linspace(-1, 1, 201), 1.5, 0.01)) <= 0)
   with pytest.raises(ValueError, match='N_f must be > 1'):
     friction.v_offset(1.0, 0.01)
@@ -135,6 +142,7 @@ def test_process_noise_off_by_default_and_seeded_when_on():
     for _ in range(50):
       env.step([0.0])
     return env.physics.positions()
+
   np.testing.assert_array_equal(run(), np.zeros(2))
   a, b, c = run(process_noise=0.05, seed=1), run(process_noise=0.05, seed=1), run(process_noise=0.05, seed=2)
   np.testing.assert_array_equal(a, b)

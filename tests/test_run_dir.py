@@ -17,13 +17,16 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _state(i):
-  return dict(agent=dict(w=torch.full((3,), float(i)), mean=np.arange(3.0), n=np.int64(4)),
-              counters=dict(iteration=i), rng=dict(numpy=['MT19937', [1, 2, 3], 0, 0, 0.0]))
+  return dict(
+    agent=dict(w=torch.full((3,), float(i)), mean=np.arange(3.0), n=np.int64(4)),
+    counters=dict(iteration=i),
+    rng=dict(numpy=['MT19937', [1, 2, 3], 0, 0, 0.0]),
+  )
 
 
 def test_roundtrip_is_weights_only_and_keeps_numpy_values(tmp_path):
   rundir.save_checkpoint(str(tmp_path), _state(1))
-  ckpt = torch.load(tmp_path / rundir.CHECKPOINT, weights_only=True)   # would raise on pickled objects
+  ckpt = torch.load(tmp_path / rundir.CHECKPOINT, weights_only=True)  # would raise on pickled objects
   assert ckpt['layout'] == rundir.LAYOUT and ckpt['counters'] == dict(iteration=1)
   np.testing.assert_array_equal(np.asarray(ckpt['agent']['mean']), [0, 1, 2])
   assert ckpt['agent']['n'] == 4 and isinstance(ckpt['agent']['n'], int)
@@ -40,12 +43,15 @@ def test_previous_checkpoint_is_kept_and_used_when_the_latest_is_truncated(tmp_p
     assert rundir.load_checkpoint(d)['counters']['iteration'] == 1
 
 
-@pytest.mark.parametrize('make,message', [
+@pytest.mark.parametrize(
+  'make,message',
+  [
     (lambda p: p.write_bytes(b''), 'unreadable'),
     (lambda p: p.write_bytes(b'PK\x03\x04 truncated zip'), 'unreadable'),
     (lambda p: torch.save([1, 2, 3], p), 'not a crawler agent checkpoint'),
     (lambda p: torch.save(dict(layout=1, agent={}, counters={}), p), 'has layout 1'),
-])
+  ],
+)
 def test_every_bad_checkpoint_is_one_run_error(tmp_path, make, message):
   make(tmp_path / rundir.CHECKPOINT)
   with pytest.raises(RunError, match=message) as e:
@@ -89,6 +95,7 @@ def test_missing_and_broken_config_and_json(tmp_path):
 
 def test_config_from_another_version_is_a_run_error(tmp_path):
   from pipeline.config import load_config, make_config
+
   d = make_config('smoke').to_dict()
   d['learner']['not_a_field'] = 1
   (tmp_path / rundir.CONFIG).write_text(json.dumps(d))
@@ -114,17 +121,21 @@ def _imports_without(blocked, code):
 
 
 def test_agent_package_imports_without_the_simulator():
-  out = _imports_without(('mujoco', 'dm_control', 'crawler_env', 'pipeline', 'baselines', 'rundir'),
-                         'import pkgutil, importlib, agent\n'
-                         'mods = [m.name for m in pkgutil.iter_modules(agent.__path__)]\n'
-                         'for m in mods:\n'
-                         '  importlib.import_module("agent." + m)\n'
-                         'print(sorted(mods))\n')
+  out = _imports_without(
+    ('mujoco', 'dm_control', 'crawler_env', 'pipeline', 'baselines', 'rundir'),
+    'import pkgutil, importlib, agent\n'
+    'mods = [m.name for m in pkgutil.iter_modules(agent.__path__)]\n'
+    'for m in mods:\n'
+    '  importlib.import_module("agent." + m)\n'
+    'print(sorted(mods))\n',
+  )
   for m in ('agent', 'behavior', 'config', 'forecast', 'plots', 'replay', 'world_model'):
     assert f"'{m}'" in out
 
 
 def test_run_directory_io_knows_neither_world_nor_learner():
-  out = _imports_without(('mujoco', 'dm_control', 'crawler_env', 'agent', 'pipeline', 'baselines'),
-                         'import rundir\nprint(rundir.CHECKPOINT, rundir.LAYOUT)\n')
+  out = _imports_without(
+    ('mujoco', 'dm_control', 'crawler_env', 'agent', 'pipeline', 'baselines'),
+    'import rundir\nprint(rundir.CHECKPOINT, rundir.LAYOUT)\n',
+  )
   assert out.split() == ['checkpoint.pt', str(rundir.LAYOUT)]

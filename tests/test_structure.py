@@ -12,13 +12,13 @@ PACKAGES = ('crawler_env', 'agent', 'rundir', 'pipeline', 'baselines', 'bench', 
 SCRIPTS = ('train', 'evaluate')
 # What each package may import of the project's (itself aside); the scripts and doors sit on top.
 MAY_IMPORT = {
-    'crawler_env': set(),
-    'agent': set(),
-    'rundir': set(),
-    'baselines': {'crawler_env', 'rundir'},
-    'pipeline': {'crawler_env', 'agent', 'rundir', 'baselines'},
-    'bench': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
-    'scripts': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
+  'crawler_env': set(),
+  'agent': set(),
+  'rundir': set(),
+  'baselines': {'crawler_env', 'rundir'},
+  'pipeline': {'crawler_env', 'agent', 'rundir', 'baselines'},
+  'bench': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
+  'scripts': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
 }
 # Names of other libraries' objects that are public by their own documentation.
 ALLOWED_PRIVATE = {'_replace', '_asdict', '_fields', '_make', '_exit'}
@@ -32,7 +32,7 @@ def modules():
       for f in files:
         if f.endswith('.py'):
           rel = os.path.relpath(os.path.join(dirpath, f), ROOT)[:-3].replace(os.sep, '.')
-          out[rel[:-len('.__init__')] if rel.endswith('.__init__') else rel] = os.path.join(dirpath, f)
+          out[rel[: -len('.__init__')] if rel.endswith('.__init__') else rel] = os.path.join(dirpath, f)
   return out
 
 
@@ -63,8 +63,10 @@ def graph():
 def find_cycle(g):
   """One import circle as a list of modules, or None (a package's __init__ importing its own
   submodules is part of the package, not a circle)."""
+
   def inside(a, b):
     return b.startswith(a + '.')
+
   edges = {m: {d for d in deps if not inside(m, d)} for m, deps in g.items()}
   state, stack = {}, []
 
@@ -73,7 +75,7 @@ def find_cycle(g):
     stack.append(m)
     for d in sorted(edges.get(m, ())):
       if state.get(d) == 1:
-        return stack[stack.index(d):] + [d]
+        return stack[stack.index(d) :] + [d]
       if d not in state:
         c = visit(d)
         if c:
@@ -119,7 +121,7 @@ def test_tests_import_packages_not_doors():
   doors = set(SCRIPTS) | {m for m in mods if m.startswith('benchmarks.')}
   tests = os.path.join(ROOT, 'tests')
   for f in sorted(os.listdir(tests)):
-    if f.endswith('.py') and f != os.path.basename(__file__):   # this file names the pattern it looks for
+    if f.endswith('.py') and f != os.path.basename(__file__):  # this file names the pattern it looks for
       text = open(os.path.join(tests, f)).read()
       assert not re.search(r'import_module\([\'"](benchmarks|train|evaluate)\b|spec_from_file_location', text), f
       assert not imports(os.path.join(tests, f), mods) & doors, f
@@ -154,16 +156,22 @@ def private_uses(path):
         continue
       out.append(f'{os.path.relpath(path, ROOT)}:{node.lineno}: .{node.attr}')
     if isinstance(node, ast.ImportFrom):
-      out += [f'{os.path.relpath(path, ROOT)}:{node.lineno}: import {a.name}' for a in node.names
-              if a.name.startswith('_') and not a.name.startswith('__')]
+      out += [
+        f'{os.path.relpath(path, ROOT)}:{node.lineno}: import {a.name}'
+        for a in node.names
+        if a.name.startswith('_') and not a.name.startswith('__')
+      ]
   return out
 
 
 def test_private_use_finder_sees_one():
   import tempfile
+
   with tempfile.NamedTemporaryFile('w', suffix='.py', delete=False) as f:
-    f.write('from x import _y\nimport crawler\nt = crawler._GOAL\nclass A:\n  def _g(self):\n    return self._z\n'
-            '  @classmethod\n  def h(cls, other):\n    return other._g(), other._w\n')
+    f.write(
+      'from x import _y\nimport crawler\nt = crawler._GOAL\nclass A:\n  def _g(self):\n    return self._z\n'
+      '  @classmethod\n  def h(cls, other):\n    return other._g(), other._w\n'
+    )
   try:
     assert sorted(u.split(': ')[1] for u in private_uses(f.name)) == ['._GOAL', '._w', 'import _y']
   finally:

@@ -75,8 +75,14 @@ def test_env_reward_is_sum_of_terms_from_true_state():
     ts = env.step([u])
     s1, w1 = env.physics.center_of_mass()
     s2 = env.physics.strain()[0]
-    expected = (0.25 * (s1 - s1_prev) + 0.5 * max(0, w1) - 0.01 * u * u - 0.01 * (u - us[0]) ** 2
-                - 0.01 * (u - us[1]) ** 2 - (0.01 * abs(s2) if s2 < 0.01 else 0.0))
+    expected = (
+      0.25 * (s1 - s1_prev)
+      + 0.5 * max(0, w1)
+      - 0.01 * u * u
+      - 0.01 * (u - us[0]) ** 2
+      - 0.01 * (u - us[1]) ** 2
+      - (0.01 * abs(s2) if s2 < 0.01 else 0.0)
+    )
     assert ts.reward == pytest.approx(expected, abs=1e-12)
     assert ts.reward == pytest.approx(sum(env.task.reward_terms.values()))
     s1_prev, us = s1, [u, us[0]]
@@ -94,7 +100,7 @@ def test_success_ends_episode_with_bonus():
   assert env.task.success and ts.discount == 0.0
   assert env.task.reward_terms['r5'] == 2.0
   assert env.physics.center_of_mass()[0] >= 0.5
-  assert n == 368   # this gait reaches the goal in 3.68 s
+  assert n == 368  # this gait reaches the goal in 3.68 s
 
 
 def test_time_limit_ends_episode_with_penalty():
@@ -174,11 +180,11 @@ def test_absolute_gait_phase_is_the_papers_sin_k_omega_t():
     absl.step(p)
     us.append((cont.task.u[0], absl.task.u[0]))
   us = np.array(us)
-  np.testing.assert_allclose(us[:25, 0], us[:25, 1], atol=1e-12)   # constant omega: the same forces
+  np.testing.assert_allclose(us[:25, 0], us[:25, 1], atol=1e-12)  # constant omega: the same forces
   t = 30 * 0.01
-  assert us[30, 1] == pytest.approx(gait.force(b, 30.0 * t), abs=1e-12)   # omega' t, jumps at the switch
+  assert us[30, 1] == pytest.approx(gait.force(b, 30.0 * t), abs=1e-12)  # omega' t, jumps at the switch
   phi = 25 * 20.0 * 0.01 + 5 * 30.0 * 0.01
-  assert us[30, 0] == pytest.approx(gait.force(b, phi), abs=1e-9)      # continuous: phase carried on
+  assert us[30, 0] == pytest.approx(gait.force(b, phi), abs=1e-9)  # continuous: phase carried on
   with pytest.raises(ValueError, match='gait_phase'):
     crawler_env.load(gait_phase='relative')
 
@@ -187,11 +193,11 @@ CRAWLER3 = crawler_env.variants()['crawler3']
 
 
 def test_travelling_wave_lags_each_actuator_by_dphi():
-  a = [0.1, 0.5, -0.2, 0.3, 0.4, 1.1, 7.0]   # (A0, A1, A2, B1, B2, dphi, omega)
+  a = [0.1, 0.5, -0.2, 0.3, 0.4, 1.1, 7.0]  # (A0, A1, A2, B1, B2, dphi, omega)
   g = gait.Gait(0.01, phase=0.4, n_act=3)
   u = g.step(a)
   assert u == pytest.approx([gait.force(a, 0.4 - j * 1.1) for j in range(3)])
-  assert gait.force(a, 0.4) == gait.force(a[:5] + a[6:], 0.4)   # dphi is not a harmonic
+  assert gait.force(a, 0.4) == gait.force(a[:5] + a[6:], 0.4)  # dphi is not a harmonic
   assert g.phase == pytest.approx(0.4 + 7.0 * 0.01)
   low, high = gait.bounds(2, 0.6, 40.0, n_act=2)
   np.testing.assert_allclose(low, [-0.6, 0, -0.6, -0.6, -0.6, 0, 0])
@@ -219,4 +225,4 @@ def test_three_mass_task_sizes_rewards_and_forces():
     contact = sum(-0.01 * abs(x) for x in s if x < 0.01)
     assert ts.reward == pytest.approx(0.25 * (s1 - s1_prev) + 0.5 * max(0, w1) + effort + contact, abs=1e-12)
     s1_prev, hist, on = s1, [u, hist[0]], on + (s < 0.01)
-  assert np.all((0 < on) & (on < 60))   # each link's r4 term was on for some steps and off for others
+  assert np.all((0 < on) & (on < 60))  # each link's r4 term was on for some steps and off for others

@@ -15,8 +15,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _train(*args, timeout=170):
-  return subprocess.run([sys.executable, os.path.join(ROOT, 'train.py'), *args], cwd=ROOT, timeout=timeout,
-                        capture_output=True, text=True)
+  return subprocess.run(
+    [sys.executable, os.path.join(ROOT, 'train.py'), *args], cwd=ROOT, timeout=timeout, capture_output=True, text=True
+  )
 
 
 def _rows(run):
@@ -36,15 +37,37 @@ def smoke_run(tmp_path_factory):
 
 def test_smoke_run_writes_every_artifact(smoke_run):
   run = smoke_run
-  for name in ('config.json', 'metrics.csv', 'episodes.csv', 'checkpoint.pt', 'checkpoint.best.pt', 'eval.json',
-               'gait.mp4', 'locomotion.png', 'observations.png', 'returns.png', 'forecast.png', 'gait_vs_limit.png'):
+  for name in (
+    'config.json',
+    'metrics.csv',
+    'episodes.csv',
+    'checkpoint.pt',
+    'checkpoint.best.pt',
+    'eval.json',
+    'gait.mp4',
+    'locomotion.png',
+    'observations.png',
+    'returns.png',
+    'forecast.png',
+    'gait_vs_limit.png',
+  ):
     assert os.path.getsize(os.path.join(run, name)) > 100, name
   assert any(f.startswith('events.out.tfevents') for f in os.listdir(os.path.join(run, 'tb')))
   cfg = json.load(open(os.path.join(run, 'config.json')))
   assert cfg['run']['seed'] == 3 and cfg['learner']['deter'] == 32 and cfg['world']['action_repeat'] == 10
   ev = json.load(open(os.path.join(run, 'eval.json')))
-  for k in ('reached_goal', 'time_to_goal_s', 'mean_speed_mps', 'episode_return', 'gait_params_first',
-            'time_to_goal_p10_s', 'time_to_goal_p90_s', 'reached_goal_fraction', 'limit_time_to_goal_s', 'limit_ratio'):
+  for k in (
+    'reached_goal',
+    'time_to_goal_s',
+    'mean_speed_mps',
+    'episode_return',
+    'gait_params_first',
+    'time_to_goal_p10_s',
+    'time_to_goal_p90_s',
+    'reached_goal_fraction',
+    'limit_time_to_goal_s',
+    'limit_ratio',
+  ):
     assert k in ev
   assert ev['episodes'] == 20 and len(ev['all_episodes']) == 20 and ev['seeds'] == list(range(123, 143))
   assert ev['checkpoint'] == 'best' and ev['limit_time_to_goal_s'] < ev['oracle_time_to_goal_s']
@@ -59,8 +82,11 @@ def test_smoke_run_writes_every_artifact(smoke_run):
   progress = json.load(open(os.path.join(run, 'progress.json')))
   assert progress['limit_time_to_goal_s'] == ev['limit_time_to_goal_s']
   prof = json.load(open(os.path.join(run, 'profile.json')))
-  parts = [k for k in prof if k.endswith('_s') and 'total' not in k and not k.startswith('final_')
-           and k not in ('video_s', 'figures_s')]
+  parts = [
+    k
+    for k in prof
+    if k.endswith('_s') and 'total' not in k and not k.startswith('final_') and k not in ('video_s', 'figures_s')
+  ]
   assert {'env_s', 'policy_s', 'world_model_s', 'actor_critic_s', 'evaluation_s', 'references_s'} <= set(parts)
   assert 0 < sum(prof[k] for k in parts) <= prof['training_total_s'] <= prof['total_s']
   assert prof['final_episodes_s'] + prof['video_s'] + prof['figures_s'] <= prof['final_evaluation_total_s']
@@ -70,12 +96,13 @@ def test_smoke_run_writes_every_artifact(smoke_run):
 
 def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   from pipeline.evaluation import evaluate_run
+
   a = evaluate_run(smoke_run, episodes=3, seed=7, out_dir=str(tmp_path / 'a'))
   b = evaluate_run(smoke_run, episodes=3, seed=7, out_dir=str(tmp_path / 'b'))
   assert a['all_episodes'] == b['all_episodes'] and a['seeds'] == [7, 8, 9]
   assert a['time_to_goal_s'] == b['time_to_goal_s'] and a['mean_speed_mps'] == b['mean_speed_mps']
   c = evaluate_run(smoke_run, episodes=3, seed=8, out_dir=str(tmp_path / 'c'))
-  assert c['all_episodes'][:2] == a['all_episodes'][1:]   # an episode's numbers depend on its seed only
+  assert c['all_episodes'][:2] == a['all_episodes'][1:]  # an episode's numbers depend on its seed only
   last = evaluate_run(smoke_run, episodes=2, seed=7, out_dir=str(tmp_path / 'd'), checkpoint='last', goal=1.0)
   assert last['checkpoint'] == 'last' and last['checkpoint_iteration'] == 4 and last['goal_m'] == 1.0
   # The smoke world's 3 s limit scales to 6 s at twice the goal; no references at a goal they were not made for.
@@ -83,20 +110,32 @@ def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   assert max(e['episode_time_s'] for e in last['all_episodes']) > 3.0 or last['reached_goal_fraction'] > 0
   assert last['limit_ratio'] is None and last['limit_time_to_goal_s'] is None
   for bad in ('-1', 'nan', 'far'):
-    r = subprocess.run([sys.executable, os.path.join(ROOT, 'evaluate.py'), smoke_run, '--goal', bad, '--out',
-                        str(tmp_path / 'e')], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+      [sys.executable, os.path.join(ROOT, 'evaluate.py'), smoke_run, '--goal', bad, '--out', str(tmp_path / 'e')],
+      cwd=ROOT,
+      capture_output=True,
+      text=True,
+      timeout=120,
+    )
     assert r.returncode != 0 and 'goal must be a positive' in r.stderr and 'Traceback' not in r.stderr
 
 
 def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
   run = str(tmp_path / 'run')
   args = ['--logdir', run, '--preset', 'smoke', 'iterations=400', 'eval_every=1000', '--no-eval']
-  proc = subprocess.Popen([sys.executable, os.path.join(ROOT, 'train.py'), *args], cwd=ROOT,
-                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+  proc = subprocess.Popen(
+    [sys.executable, os.path.join(ROOT, 'train.py'), *args],
+    cwd=ROOT,
+    stdout=subprocess.DEVNULL,
+    stderr=subprocess.DEVNULL,
+  )
   deadline = time.time() + 120
   while time.time() < deadline:
-    if os.path.exists(os.path.join(run, 'checkpoint.pt')) and os.path.exists(os.path.join(run, 'metrics.csv')) \
-        and len(_rows(run)) >= 3:
+    if (
+      os.path.exists(os.path.join(run, 'checkpoint.pt'))
+      and os.path.exists(os.path.join(run, 'metrics.csv'))
+      and len(_rows(run)) >= 3
+    ):
       break
     time.sleep(0.2)
   proc.send_signal(signal.SIGKILL)
@@ -104,12 +143,13 @@ def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
   killed_rows = len(_rows(run))
   assert 3 <= killed_rows < 400
   import torch
+
   done = torch.load(os.path.join(run, 'checkpoint.pt'), weights_only=True)['counters']['iteration']
   target = done + 3
   out = _train('--resume', run, f'iterations={target}', '--no-eval')
   assert out.returncode == 0, out.stderr[-2000:]
   rows = _rows(run)
-  assert [int(r['iteration']) for r in rows] == list(range(1, target + 1))   # nothing repeated or skipped
+  assert [int(r['iteration']) for r in rows] == list(range(1, target + 1))  # nothing repeated or skipped
   steps = [int(r['step']) for r in rows]
   assert all(b > a for a, b in zip(steps, steps[1:]))
   grad = [int(r['grad_steps']) for r in rows]
@@ -124,6 +164,7 @@ def test_corrupt_checkpoint_gives_clear_error(tmp_path):
   out = _train('--resume', str(run))
   assert out.returncode != 0 and 'config.json: expected the parts' in out.stderr and 'Traceback' not in out.stderr
   from pipeline.config import make_config
+
   (run / 'config.json').write_text(json.dumps(make_config('smoke').to_dict()))
   (run / 'checkpoint.pt').write_bytes(b'not a checkpoint')
   out = _train('--resume', str(run))
@@ -138,10 +179,27 @@ def test_broken_xml_fails_fast(tmp_path):
   assert not os.path.exists(tmp_path / 'r' / 'checkpoint.pt')
 
 
-LITERAL_SMOKE = ['deter=32', 'hidden=32', 'recurrent_in=32', 'reward_hidden=32', 'ac_hidden=32', 'embed=4', 'batch=4',
-                 'seq_len=8', 'imag_starts=16', 'horizon=5', 'iterations=3', 'grad_steps_per_iter=2',
-                 'env_steps_per_iter=20', 'prefill=40', 'eval_every=2', 'checkpoint_every=1', 'train_time_limit=1.0',
-                 'time_limit=1.5', 'oracle_evals=24']
+LITERAL_SMOKE = [
+  'deter=32',
+  'hidden=32',
+  'recurrent_in=32',
+  'reward_hidden=32',
+  'ac_hidden=32',
+  'embed=4',
+  'batch=4',
+  'seq_len=8',
+  'imag_starts=16',
+  'horizon=5',
+  'iterations=3',
+  'grad_steps_per_iter=2',
+  'env_steps_per_iter=20',
+  'prefill=40',
+  'eval_every=2',
+  'checkpoint_every=1',
+  'train_time_limit=1.0',
+  'time_limit=1.5',
+  'oracle_evals=24',
+]
 
 
 def test_literal_preset_trains_resumes_and_evaluates(tmp_path):
@@ -157,8 +215,13 @@ def test_literal_preset_trains_resumes_and_evaluates(tmp_path):
   out = _train('--resume', run, 'iterations=5', '--no-eval')
   assert out.returncode == 0, out.stderr[-2000:]
   assert [int(r['iteration']) for r in _rows(run)] == [1, 2, 3, 4, 5]
-  r = subprocess.run([sys.executable, os.path.join(ROOT, 'evaluate.py'), run, '--out', str(tmp_path / 'ev')], cwd=ROOT,
-                     capture_output=True, text=True, timeout=170)
+  r = subprocess.run(
+    [sys.executable, os.path.join(ROOT, 'evaluate.py'), run, '--out', str(tmp_path / 'ev')],
+    cwd=ROOT,
+    capture_output=True,
+    text=True,
+    timeout=170,
+  )
   assert r.returncode == 0, r.stderr[-2000:]
   ev = json.load(open(tmp_path / 'ev' / 'eval.json'))
   assert ev['method'] == 'agent' and len(ev['gait_params_first']) == 6
@@ -179,7 +242,7 @@ def test_resume_is_exact_and_episode_stamps_follow_the_metrics_clock(tmp_path):
   out = _train('--logdir', cut, *args, 'iterations=2')
   assert out.returncode == 0, out.stderr[-2000:]
   ckpt = __import__('torch').load(os.path.join(cut, 'checkpoint.pt'), weights_only=True)
-  assert ckpt['episode']['view']['task']['steps'] > 0   # stopped inside an episode
+  assert ckpt['episode']['view']['task']['steps'] > 0  # stopped inside an episode
   out = _train('--resume', cut, 'iterations=4', '--no-eval')
   assert out.returncode == 0, out.stderr[-2000:]
   a, b = _table(os.path.join(full, 'metrics.csv')), _table(os.path.join(cut, 'metrics.csv'))
@@ -200,26 +263,35 @@ def test_eval_time_limit_cuts_only_the_evaluations_during_training(tmp_path):
   from pipeline.config import make_config
   from pipeline.episodes import make_view
   from pipeline.trainer import Trainer
+
   cfg = make_config('smoke', ['eval_time_limit=0.5'])
   trainer = Trainer(cfg, str(tmp_path / 'run'))
   ev = trainer.evaluate(episodes=2)
   assert [e['episode_time_s'] for e in ev] == pytest.approx([0.5, 0.5]) and not any(e['reached_goal'] for e in ev)
   final = make_view(cfg, 0)
-  assert final.env.task.time_limit == 3.0   # the smoke world's limit, untouched
+  assert final.env.task.time_limit == 3.0  # the smoke world's limit, untouched
   with pytest.raises(ValueError, match='eval_time_limit'):
     Trainer(make_config('smoke', ['eval_time_limit=nan']), str(tmp_path / 'bad'))
 
 
 def test_best_checkpoint_is_chosen_on_select_episodes_near_the_best(tmp_path):
   from types import SimpleNamespace
+
   from pipeline import trainer as tr
+
   times = {10_000 + i: t for i, t in enumerate([2.0, 1.0, 3.0, 2.0, 1.0, 4.0, 4.0, 4.0])}
   asked = []
+
   def evaluate(seeds):
     asked.append(list(seeds))
     return [dict(time_to_goal_s=times[s], mean_speed_mps=0.5 / times[s]) for s in seeds]
-  fake = lambda n, best: SimpleNamespace(cfg=SimpleNamespace(run=SimpleNamespace(select_episodes=n)), best=best,
-                                         counters=dict(iteration=7), evaluate=evaluate)
+
+  fake = lambda n, best: SimpleNamespace(
+    cfg=SimpleNamespace(run=SimpleNamespace(select_episodes=n)),
+    best=best,
+    counters=dict(iteration=7),
+    evaluate=evaluate,
+  )
   ev = [dict(time_to_goal_s=times[10_000 + i], mean_speed_mps=0.5 / times[10_000 + i]) for i in range(5)]
   st = tr.episode_stats(ev)
   assert st['time_to_goal_s'] == 2.0
@@ -229,12 +301,13 @@ def test_best_checkpoint_is_chosen_on_select_episodes_near_the_best(tmp_path):
   # Near the best (2.0 <= 1.15 x 1.8): runs on to 8 seeds, 10,005-10,007, and competes on their median.
   key, st8 = tr.Trainer._selection(fake(8, [1.8, -1.0, 3]), ev, st)
   assert asked == [[10_005, 10_006, 10_007]] and st8['episodes'] == 8
-  assert key == [2.5, -1.0, 7]   # median of 1, 1, 2, 2, 3, 4, 4, 4
+  assert key == [2.5, -1.0, 7]  # median of 1, 1, 2, 2, 3, 4, 4, 4
   # Beyond the margin (2.0 > 1.15 x 1.7): no candidate, nothing more run.
   key, _ = tr.Trainer._selection(fake(8, [1.7, -1.0, 3]), ev, st)
   assert key is None and len(asked) == 1
   # The real trainer's extra seeds continue the evaluation's own.
   from pipeline.config import make_config
+
   trainer = tr.Trainer(make_config('smoke', ['select_episodes=3', 'eval_episodes=2']), str(tmp_path / 'run'))
   a, b = trainer.evaluate(episodes=3), trainer.evaluate(seeds=[10_002])
   assert a[2]['time_to_goal_s'] == b[0]['time_to_goal_s'] and a[2]['episode_return'] == b[0]['episode_return']

@@ -10,7 +10,7 @@ def test_gait_video_has_moving_frames(tmp_path):
   frames = np.array([f for f in imageio.get_reader(str(path))])
   assert frames.shape[0] >= 24 and frames.shape[-1] == 3
   assert np.abs(frames[-1].astype(int) - frames[0].astype(int)).mean() > 1.0
-  assert states[-1, 3] > 0.05   # centre of mass moved
+  assert states[-1, 3] > 0.05  # centre of mass moved
 
 
 def test_cli_writes_file(tmp_path, capsys):
@@ -20,13 +20,33 @@ def test_cli_writes_file(tmp_path, capsys):
 
 
 def test_cli_on_a_three_segment_body_and_a_gait_of_the_wrong_size(tmp_path, capsys):
-  import crawler_env
   import pytest
+
+  import crawler_env
+
   xml = crawler_env.variants()['crawler3']
   out = tmp_path / 'c3.mp4'
   # The three-segment oracle's travelling wave (docs/results.md): 0.5 m in 2.10 s.
-  video.main(['--xml', xml, '--gait', '0.44', '0.47', '0.57', '0.59', '-0.59', '1.64', '14.12', '--seconds', '2.0',
-              '--out', str(out), '--fps', '10'])
+  video.main(
+    [
+      '--xml',
+      xml,
+      '--gait',
+      '0.44',
+      '0.47',
+      '0.57',
+      '0.59',
+      '-0.59',
+      '1.64',
+      '14.12',
+      '--seconds',
+      '2.0',
+      '--out',
+      str(out),
+      '--fps',
+      '10',
+    ]
+  )
   moved = float(capsys.readouterr().out.split('moved ')[1].split(' m')[0])
   assert 0.45 < moved < 0.5
   with pytest.raises(SystemExit):
