@@ -153,7 +153,7 @@ def main(argv=None):
   p.add_argument('--xml')
   p.add_argument('--logdir')
   p.add_argument('--objective', choices=OBJECTIVES, default='time')
-  p.add_argument('--evals', type=int, default=600)
+  p.add_argument('--evals', type=int, default=600, help='search budget (--baseline: of the oracle it is put against)')
   p.add_argument('--restarts', type=int, default=3)
   p.add_argument('--seed', type=int, default=0)
   p.add_argument(
@@ -166,7 +166,9 @@ def main(argv=None):
   progress = None
   try:
     if a.baseline:
-      out, progress = fixed_gait_baselines(a.xml, a.baseline, a.env_steps, a.seed, reference(a.xml)['time_to_goal_s'])
+      out, progress = fixed_gait_baselines(
+        a.xml, a.baseline, a.env_steps, a.seed, reference(a.xml, a.evals)['time_to_goal_s']
+      )
     else:
       out = search(a.xml, a.evals, a.seed, a.objective, a.restarts)
   except crawler_env.CrawlerModelError as e:

@@ -48,7 +48,8 @@ def bodies(a):
 
 def plan(a):
   """Two phases of trials: phase 2 (zero-shot, adaptation) needs phase 1's default-body agents."""
-  preset = 'smoke' if a.quick else 'cpu'
+  # The comparison's records were made with the cpu preset of before the one recipe (cpu480).
+  preset = 'smoke' if a.quick else 'cpu480'
   n = a.iterations or (0 if a.quick else ITERATIONS)
   cfg = make_config(preset, [f'iterations={n}'] if n else [])
   run = cfg.run
@@ -68,6 +69,7 @@ def plan(a):
   d = lambda *p: os.path.join(a.root, *p)
   p1, p2 = [], []
   limit_args = ['--candidates', '16', '--rounds', '2'] if a.quick else []
+  quick_evals = ['--evals', oracle_evals] if a.quick else []  # the oracle the fixed-gait baselines are put against
   for body, xml in bodies(a).items():
     xml = repo_path(xml)  # relative: a worker node runs in its own copy of the repository
     p1.append(
@@ -100,7 +102,7 @@ def plan(a):
       Trial(
         f'centre/{body}',
         d('centre', body),
-        python('-m', 'baselines.oracle', '--xml', xml, '--baseline', 'centre', '--logdir', '{run}'),
+        python('-m', 'baselines.oracle', '--xml', xml, '--baseline', 'centre', '--logdir', '{run}', *quick_evals),
       )
     )
     for s in range(a.seeds if body == 'default' else a.variant_seeds):
@@ -121,6 +123,7 @@ def plan(a):
             str(s),
             '--logdir',
             '{run}',
+            *quick_evals,
           ),
         )
       )

@@ -5,6 +5,7 @@ body and runs only the missing ones (compare.py and ablation.py share them)."""
 import hashlib
 import json
 import os
+import re
 
 import numpy as np
 
@@ -46,6 +47,19 @@ def trial_key(trial):
     text = json.dumps(cfg, sort_keys=True)
     key['config_hash'] = hashlib.sha256(text.encode()).hexdigest()[:16]
   return key
+
+
+def same_work(a, b):
+  """Whether two record keys name the same work: a training trial's preset name is left out, as its config
+  hash already names what the preset resolves to (a preset renamed with its values unchanged keeps its
+  records)."""
+
+  def plain(key):
+    if 'config_hash' not in key:
+      return key
+    return dict(key, cmd=re.sub(r'--preset \S+ ?', '', key['cmd']).strip())
+
+  return plain(a) == plain(b)
 
 
 def record_path(records, name):
@@ -103,7 +117,7 @@ def read_record(records, trial):
       f'record  {trial.name}: {os.path.relpath(path, ROOT)} is truncated or not a record ({e}); rerunning', flush=True
     )
     return None
-  if rec['key'] != trial_key(trial):
+  if not same_work(rec['key'], trial_key(trial)):
     print(f'record  {trial.name}: made with another preset, budget or body; rerunning', flush=True)
     return None
   return rec

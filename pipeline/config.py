@@ -122,12 +122,15 @@ _CPU = dict(
 
 PRESETS = {
   'paper': {},
-  # Sized for a 2-core CPU (docs/results.md): training episodes that go on to 1.5 m, so that the gait
-  # keeps its speed past the 0.5 m goal, and 8x cpu60's schedule: the gait still improves up to 480
-  # iterations (docs/agent.md); evaluations during training stop at 20 s, 5x the speed oracle (a slower
-  # gait is no best checkpoint); an evaluation near the best runs on to 20 seeds, and the best
-  # checkpoint is chosen on those.
-  'cpu': dict(_CPU, iterations=480, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
+  # One recipe for every body, sized for a 2-core CPU (docs/agent.md, "One recipe for every body"): cpu60's
+  # networks, the GRU fed the forces it applied (u, as the paper does), 80 iterations; training episodes
+  # that go on to 1.5 m, so that the gait keeps its speed past the 0.5 m goal; evaluations during training
+  # stop at 20 s (a slower gait is no best checkpoint); an evaluation near the best runs on to 20 seeds,
+  # and the best checkpoint is chosen on those.
+  'cpu': dict(_CPU, model_input='force', iterations=80, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
+  # The cpu preset before the one recipe: the GRU fed the gait parameters, 480 iterations. The comparison's
+  # agent trials were made with it and are pinned to it until they are rerun.
+  'cpu480': dict(_CPU, iterations=480, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
   # The cpu preset of commit d369e6c (60 iterations, training episodes end at the goal): the
   # baseline of `benchmarks/learning.py --wall`.
   'cpu60': _CPU,
@@ -157,6 +160,8 @@ PRESETS = {
     train_time_limit=2.0,
     time_limit=3.0,
     oracle_evals=24,
+    limit_candidates=16,
+    limit_rounds=2,
   ),
 }
 

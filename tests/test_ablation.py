@@ -80,7 +80,11 @@ def test_table_from_records_counts_failures_as_slow(tmp_path, capsys):
   [row] = ablation.table(recs, 3)
   assert row['time_to_goal_s'] == 5.0 and row['oracle_ratio'] == 1.25 and row['limit_ratio'] == 2.5
   assert row['seeds_reaching'] == 2 and row['seed_times_s'] == [5.0, None, 4.0] and row['wall_s'] == 61.0
-  assert row['env_steps_to_within_limit'] == 9_000 and row['seeds_within_limit'] == 1
+  # One seed of three got within 1.5x: the median seed never did.
+  assert row['env_steps_to_within_limit'] is None and row['seeds_within_limit'] == 1
+  two = dict(recs, **{'default/literal/0': _record(trials['default/literal/0'], 5.0, 12_000)})
+  [row] = ablation.table(two, 3)
+  assert row['env_steps_to_within_limit'] == 12_000 and row['seeds_within_limit'] == 2
   # With --only naming the recorded row, a rerun runs nothing and the table comes from the records.
   out = tmp_path / 'abl.md'
   ablation.main(

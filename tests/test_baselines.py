@@ -245,6 +245,20 @@ def test_a_switch_at_its_earlier_behaviour_keeps_a_record_key():
   assert trial_key(cmd('select_episodes=8'))['config_hash'] != old['config_hash']
 
 
+def test_a_renamed_preset_with_the_same_values_keeps_its_records():
+  from bench.records import same_work, trial_key
+  from bench.runner import Trial, python
+
+  key = lambda preset, *extra: trial_key(
+    Trial('agent/default/0', '/tmp/x', python('train.py', '--xml', 'assets/crawler.xml', '--preset', preset, *extra))
+  )
+  # cpu480 is the cpu preset of before the one recipe: the comparison's records were made as `--preset cpu`.
+  old = dict(key('cpu480', 'iterations=120'), cmd='train.py --xml assets/crawler.xml --preset cpu iterations=120')
+  assert same_work(old, key('cpu480', 'iterations=120'))
+  assert not same_work(old, key('cpu', 'iterations=120'))  # today's cpu resolves to another config
+  assert not same_work(old, key('cpu480', 'iterations=121'))
+
+
 def test_the_committed_comparison_is_this_codes():
   """Every trial of `python benchmarks/compare.py` at its defaults has a usable committed record: a change
   to what a trial runs must come with its rerun (or leave the old behaviour selectable and pinned)."""

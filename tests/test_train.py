@@ -199,6 +199,8 @@ LITERAL_SMOKE = [
   'train_time_limit=1.0',
   'time_limit=1.5',
   'oracle_evals=24',
+  'limit_candidates=16',
+  'limit_rounds=2',
 ]
 
 

@@ -1,0 +1,200 @@
+"""Every body from scratch with one recipe: the `cpu` preset trained on each shipped body, nothing tuned per body.
+
+  python benchmarks/bodies.py [--seeds 3] [--preset cpu] [--bodies default,stiff_body,...] [--root runs/bodies]
+                              [--records docs/results/bodies] [--out docs/results-bodies.md]
+                              [--engine auto|ray|serial] [--cpus-per-trial 1] [--table-only] [field=value ...]
+Each trial trains the preset from scratch on one body (one thread) and evaluates its best checkpoint on 20
+held-out sensor-noise seeds (123-142, never used by selection, which runs on 10,000 on). Each finished trial
+leaves a small record in --records (committed), and a rerun, here or in a fresh clone, runs only the trials
+without a usable record, so the table can be completed over several sittings. Per body the table gives the
+median of the seeds' 20-episode medians, the 10th and 90th percentiles of all their episodes, the ratio to
+the body's schedule limit (and the worst seed's), and the median seed's env steps and wall-clock to its
+first evaluation within 1.5x and 1.25x of the limit. A body whose limit search finds no arriving schedule
+shows `none` for the limit and the distance the learner's median episode travelled. Prints, does not assert.
+"""
+
+import argparse
+import os
+import sys
+
+import crawler_env
+import rundir
+from bench.common import ROOT, command, fmt, repo_path
+from bench.records import read_records, run_phase, seed_times, trial_minutes
+from bench.runner import Trial, python
+from crawler_env.agent_view import time_ratio
+from pipeline.stats import MEDIAN_NOTE, median_time, percentile_time
+
+BODIES = ('default', 'easy_grip', 'soft_body', 'heavy_body', 'sticky_ground', 'stiff_body', 'crawler3', 'crawler4')
+MILESTONES = {'1.5': 'first_within_1.5x_limit', '1.25': 'first_near_limit'}
+
+
+def shipped():
+  return dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
+
+
+def bodies(names=None):
+  """{name: xml} of the bodies asked for (all of BODIES by default); an unknown name is one error."""
+  names = names.split(',') if names else list(BODIES)
+  known = shipped()
+  unknown = [n for n in names if n not in known]
+  if unknown:
+    raise SystemExit(f'error: unknown bodies {unknown}; shipped: {sorted(known)}')
+  return {n: known[n] for n in names}
+
+
+def plan(a):
+  """One trial per (body, seed): `train.py --preset P --seed S --xml BODY threads=1 [overrides]`."""
+  trials = []
+  for body, xml in bodies(a.bodies).items():
+    for s in range(a.seeds):
+      trials.append(
+        Trial(
+          f'{body}/{a.preset}/{s}',
+          os.path.join(a.root, body, a.preset, f'seed{s}'),
+          python(
+            'train.py',
+            '--logdir',
+            '{run}',
+            '--preset',
+            a.preset,
+            '--seed',
+            str(s),
+            '--xml',
+            repo_path(xml),
+            'threads=1',
+            *a.overrides,
+          ),
+        )
+      )
+  return trials
+
+
+def _distance(ev):
+  """m the median episode travelled (speed times duration)."""
+  return ev['mean_speed_mps'] * ev['episode_time_s'] if ev.get('episode_time_s') else None
+
+
+def table(recs, names, preset, seeds):
+  """One row per body with at least one record."""
+  rows = []
+  for body in names:
+    runs = [recs[n] for n in (f'{body}/{preset}/{s}' for s in range(seeds)) if n in recs]
+    if not runs:
+      continue
+    times = [r['eval']['time_to_goal_s'] for r in runs]
+    episodes = [t for r in runs for t in r['eval'].get('episode_times_s', [r['eval']['time_to_goal_s']])]
+    lim = runs[0]['progress'].get('limit_time_to_goal_s')
+    med = median_time(times)
+    worst = None if None in times else max(times)
+    row = dict(
+      body=body,
+      seeds=len(runs),
+      seed_times_s=times,
+      time_to_goal_s=med,
+      p10_s=percentile_time(episodes, 0.1),
+      p90_s=percentile_time(episodes, 0.9),
+      limit_s=lim,
+      limit_ratio=time_ratio(med, lim),
+      worst_limit_ratio=time_ratio(worst, lim),
+      seeds_reaching=sum(t is not None for t in times),
+      distance_m=median_time([_distance(r['eval']) for r in runs]) if med is None else None,
+      train_wall_s=median_time([r['progress']['counters']['wall_s'] for r in runs]),
+      env_steps=median_time([r['progress']['counters']['env_steps'] for r in runs]),
+    )
+    for x, key in MILESTONES.items():
+      at = [r['progress'].get(key) for r in runs]
+      row[f'env_steps_to_{x}x'] = median_time([m['env_steps'] if m else None for m in at])
+      row[f'wall_s_to_{x}x'] = median_time([m['wall_s'] if m else None for m in at])
+      row[f'seeds_to_{x}x'] = sum(bool(m) for m in at)
+    rows.append(row)
+  return rows
+
+
+def write(rows, recs, out, argv, preset):
+  head = [
+    'body',
+    'median (s)',
+    'seeds (s)',
+    'p10-p90 (s)',
+    'limit (s)',
+    '/ limit',
+    'worst seed / limit',
+    'env steps to 1.5x (seeds)',
+    'wall-clock to 1.5x (s)',
+    'env steps to 1.25x (seeds)',
+    'wall-clock to 1.25x (s)',
+    'training (s)',
+  ]
+  lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+  for r in rows:
+    med = fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else f'fails ({fmt(r["distance_m"])} m)'
+    spread = f'{fmt(r["p10_s"])}-{fmt(r["p90_s"]) if r["p90_s"] else "fails"}'
+    cells = [
+      r['body'],
+      med,
+      seed_times(r['seed_times_s']),
+      spread,
+      fmt(r['limit_s']) if r['limit_s'] else 'none',
+      fmt(r['limit_ratio']),
+      fmt(r['worst_limit_ratio']),
+    ]
+    for x in MILESTONES:
+      cells += [f'{fmt(r[f"env_steps_to_{x}x"], 0)} ({r[f"seeds_to_{x}x"]}/{r["seeds"]})', fmt(r[f'wall_s_to_{x}x'], 0)]
+    cells.append(fmt(r['train_wall_s'], 0))
+    lines.append('| ' + ' | '.join(cells) + ' |')
+  text = '\n'.join(lines)
+  total, side_by_side, _ = trial_minutes(recs)
+  with open(out, 'w') as f:
+    f.write(
+      f'# Every body from scratch, one recipe (`--preset {preset}`)\n\nMade by `'
+      + command('benchmarks/bodies.py', argv)
+      + '` from the trial records in `docs/results/bodies/` (each made on this 2-core machine, one thread per '
+      'trial, two side by side; a record is reused while its command, config and body are unchanged). Each seed '
+      'trains from scratch and is evaluated on 20 held-out sensor-noise seeds (noisy sensors, 200 s); "median" '
+      "is the median of the seeds' 20-episode medians, p10-p90 the spread of all their episodes. "
+      + MEDIAN_NOTE
+      + ' "/ limit" divides by the body\'s schedule limit (its best gait schedule at the agent\'s interface, '
+      "clean sensors); the milestones are the median seed's env steps and training wall-clock at its first "
+      'evaluation (5 seeds) within that ratio of the limit, a seed that never got there ranked last.\n\n'
+      + text
+      + f'\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n'
+    )
+  rundir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
+  return text
+
+
+def main(argv=None):
+  argv = sys.argv[1:] if argv is None else argv
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('--seeds', type=int, default=3)
+  p.add_argument('--preset', default='cpu')
+  p.add_argument('--bodies', help=f'comma-separated (default: {",".join(BODIES)})')
+  p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'bodies'))
+  p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'bodies'))
+  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-bodies.md'))
+  p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
+  p.add_argument('--address')
+  p.add_argument('--cpus-per-trial', type=int, default=1)
+  p.add_argument('--table-only', action='store_true', help='write the table from the records, run nothing')
+  p.add_argument('overrides', nargs='*', help='field=value for every trial')
+  a = p.parse_args(argv)
+  for xml in bodies(a.bodies).values():
+    try:
+      crawler_env.load(xml)  # one clear error on a body that is not a crawler, before any training
+    except crawler_env.CrawlerModelError as e:
+      raise SystemExit(f'error: {e}') from None
+  trials = plan(a)
+  try:
+    recs = (
+      read_records(a.records, trials)
+      if a.table_only
+      else run_phase(trials, a.records, a.engine, a.address, a.cpus_per_trial, method='agent')
+    )
+  except ConnectionError as e:
+    raise SystemExit(f'error: {e}') from None
+  print(write(table(recs, list(bodies(a.bodies)), a.preset, a.seeds), recs, a.out, argv, a.preset))
+
+
+if __name__ == '__main__':
+  main()

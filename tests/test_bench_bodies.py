@@ -1,0 +1,57 @@
+"""benchmarks/bodies.py: one trial per body and seed, and its table from hand-made records."""
+
+import argparse
+
+import pytest
+
+from bench import bodies
+
+
+def _args(tmp_path, **kw):
+  return argparse.Namespace(
+    **dict(dict(bodies=None, seeds=3, preset='cpu', root=str(tmp_path), overrides=['iterations=2']), **kw)
+  )
+
+
+def test_plan_has_every_shipped_body_and_seed(tmp_path):
+  trials = bodies.plan(_args(tmp_path))
+  assert len(trials) == 8 * 3 and len({t.run_dir for t in trials}) == 24
+  t = {t.name: t for t in trials}['sticky_ground/cpu/2']
+  assert t.cmd[t.cmd.index('--xml') + 1] == 'assets/variants/sticky_ground.xml'
+  assert t.cmd[-2:] == ['threads=1', 'iterations=2'] and t.cmd[t.cmd.index('--seed') + 1] == '2'
+  with pytest.raises(SystemExit, match='unknown bodies'):
+    bodies.plan(_args(tmp_path, bodies='default,no_such_body'))
+
+
+def _rec(t, episodes, limit_s, within=None, wall=300.0, speed=0.2, length=1.0):
+  progress = dict(
+    limit_time_to_goal_s=limit_s,
+    counters=dict(env_steps=26_000, wall_s=wall),
+    **{'first_within_1.5x_limit': within, 'first_near_limit': None},
+  )
+  ev = dict(time_to_goal_s=t, episode_times_s=episodes, mean_speed_mps=speed, episode_time_s=length)
+  return dict(eval=ev, progress=progress)
+
+
+def test_table_ranks_failures_last_and_reports_the_worst_seed():
+  recs = {
+    'stiff_body/cpu/0': _rec(2.0, [2.0] * 10 + [1.8] * 10, 1.6, dict(env_steps=8_000, wall_s=90.0)),
+    'stiff_body/cpu/1': _rec(None, [None] * 20, 1.6, wall=500.0),
+    'stiff_body/cpu/2': _rec(3.2, [3.2] * 20, 1.6, dict(env_steps=12_000, wall_s=150.0), wall=400.0),
+  }
+  [row] = bodies.table(recs, ['stiff_body', 'default'], 'cpu', 3)
+  assert row['time_to_goal_s'] == 3.2 and row['limit_ratio'] == pytest.approx(2.0)
+  assert row['worst_limit_ratio'] is None and row['seeds_reaching'] == 2  # one seed never arrives
+  # 60 episodes: 10 at 1.8 s, 10 at 2.0, 20 at 3.2, 20 failures.
+  assert row['p10_s'] == 1.8 and row['p90_s'] is None
+  assert row['env_steps_to_1.5x'] == 12_000 and row['wall_s_to_1.5x'] == 150.0 and row['seeds_to_1.5x'] == 2
+  assert row['env_steps_to_1.25x'] is None and row['seeds_to_1.25x'] == 0
+  assert row['train_wall_s'] == 400.0 and row['distance_m'] is None
+
+
+def test_a_body_with_no_limit_and_no_arrival_shows_the_distance(tmp_path):
+  recs = {f'crawler4/cpu/{s}': _rec(None, [None] * 20, None, speed=0.001 * (s + 1), length=200.0) for s in range(3)}
+  [row] = bodies.table(recs, ['crawler4'], 'cpu', 3)
+  assert row['limit_s'] is None and row['limit_ratio'] is None and row['distance_m'] == pytest.approx(0.4)
+  text = bodies.write([row], recs, str(tmp_path / 'b.md'), ['--bodies', 'crawler4'], 'cpu')
+  assert '| crawler4 | fails (0.40 m) |' in text and '| none |' in text
