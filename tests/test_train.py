@@ -268,6 +268,13 @@ def test_eval_time_limit_cuts_only_the_evaluations_during_training(tmp_path):
 
   cfg = make_config('smoke', ['eval_time_limit=0.5'])
   trainer = Trainer(cfg, str(tmp_path / 'run'))
+  # Everything a checkpoint holds exists from the constructor on: saving before training works and resumes.
+  trainer.save()
+  again = Trainer(cfg, str(tmp_path / 'run'), resume=True)
+  assert again.counters == trainer.counters and again.replay.state_dict()['size'] == 1
+  np.testing.assert_array_equal(again.obs['imu'], trainer.obs['imu'])
+  a, b = again.view.noise_state(), trainer.view.noise_state()
+  assert a[2] == b[2] and np.array_equal(a[1], b[1])
   ev = trainer.evaluate(episodes=2)
   assert [e['episode_time_s'] for e in ev] == pytest.approx([0.5, 0.5]) and not any(e['reached_goal'] for e in ev)
   final = make_view(cfg, 0)
