@@ -20,11 +20,9 @@ import os
 import sys
 
 import crawler_env
-import rundir
 from bench.common import ROOT, command, fmt, repo_path
-from bench.records import WITHIN, read_records, run_phase, seed_times, trial_minutes
+from bench.records import WITHIN, reached, read_records, run_phase, seed_cells, seed_times, write_page
 from bench.runner import Trial, python
-from crawler_env.agent_view import time_ratio
 from pipeline.config import make_config
 from pipeline.stats import MEDIAN_NOTE, median_time
 
@@ -104,8 +102,6 @@ def table(recs, seeds):
       runs = [recs[n] for n in (f'{body}/{_slug(row)}/{s}' for s in range(seeds)) if n in recs]
       if not runs:
         continue
-      times = [r['eval']['time_to_goal_s'] for r in runs]
-      med = median_time(times)
       o = runs[0]['progress'].get('oracle_time_to_goal_s')
       lim = runs[0]['progress'].get('limit_time_to_goal_s')
       near = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
@@ -113,15 +109,10 @@ def table(recs, seeds):
         dict(
           body=body,
           row=row,
-          time_to_goal_s=med,
-          oracle_ratio=time_ratio(med, o),
-          limit_ratio=time_ratio(med, lim),
-          seed_times_s=times,
-          seeds_reaching=sum(t is not None for t in times),
-          seeds=len(runs),
+          **seed_cells(runs, o, lim),
           env_steps=median_time([r['progress']['counters']['env_steps'] for r in runs]),
           wall_s=median_time([r['progress']['counters']['wall_s'] for r in runs]),
-          env_steps_to_within_limit=median_time([n['env_steps'] if n else None for n in near]),
+          env_steps_to_within_limit=reached(near, 'env_steps'),
           seeds_within_limit=sum(bool(n) for n in near),
         )
       )
@@ -143,22 +134,21 @@ def write(rows, recs, out, argv):
       f'{fmt(r["env_steps_to_within_limit"], 0)} ({r["seeds_within_limit"]}) |'
     )
   text = '\n'.join(lines)
-  total, side_by_side, untimed = trial_minutes(recs)
-  with open(out, 'w') as f:
-    f.write(
-      "# Ablation: the literal agent against the project's\n\nMade by `"
-      + command('benchmarks/ablation.py', argv)
-      + '` from the trial records in `docs/results/ablation/` (each made on this 2-core machine, one thread '
-      'per trial, two side by side; a record is reused while its command, config and body are unchanged). '
-      'Time to goal of the final evaluation (the median over its 20 sensor-noise seeds; noisy sensors, '
-      '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body, "/ limit" by its schedule '
-      'limit at the row\'s interface (action repeat, phase); "env steps to <= 1.5x limit" is the median over '
-      'the seeds of the env steps at the first evaluation within that ratio, a seed that never got there '
-      'ranked last ("–": the median seed never did), with the number of seeds that got there.\n\n'
-      + text
-      + f'\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n'
-    )
-  rundir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
+  write_page(
+    out,
+    "# Ablation: the literal agent against the project's\n\nMade by `"
+    + command('benchmarks/ablation.py', argv)
+    + '` from the trial records in `docs/results/ablation/` (each made on this 2-core machine, one thread '
+    'per trial, two side by side; a record is reused while its command, config and body are unchanged). '
+    'Time to goal of the final evaluation (the median over its 20 sensor-noise seeds; noisy sensors, '
+    '200 s). ' + MEDIAN_NOTE + ' "/ oracle" divides by the speed oracle of the body, "/ limit" by its schedule '
+    'limit at the row\'s interface (action repeat, phase); "env steps to <= 1.5x limit" is the median over '
+    'the seeds of the env steps at the first evaluation within that ratio, a seed that never got there '
+    'ranked last ("–": the median seed never did), with the number of seeds that got there.',
+    text,
+    rows,
+    recs,
+  )
   return text
 
 

@@ -18,9 +18,8 @@ import os
 import sys
 
 import crawler_env
-import rundir
 from bench.common import ROOT, command, fmt, repo_path
-from bench.records import read_records, run_phase, seed_times, trial_minutes
+from bench.records import reached, read_records, run_phase, seed_cells, seed_times, write_page
 from bench.runner import Trial, python
 from crawler_env.agent_view import time_ratio
 from pipeline.stats import MEDIAN_NOTE, median_time, percentile_time
@@ -82,31 +81,28 @@ def table(recs, names, preset, seeds):
     runs = [recs[n] for n in (f'{body}/{preset}/{s}' for s in range(seeds)) if n in recs]
     if not runs:
       continue
-    times = [r['eval']['time_to_goal_s'] for r in runs]
-    episodes = [t for r in runs for t in r['eval'].get('episode_times_s', [r['eval']['time_to_goal_s']])]
     lim = runs[0]['progress'].get('limit_time_to_goal_s')
-    med = median_time(times)
-    worst = None if None in times else max(times)
-    row = dict(
-      body=body,
-      seeds=len(runs),
-      seed_times_s=times,
-      time_to_goal_s=med,
+    row = dict(body=body, **seed_cells(runs, limit_s=lim))
+    times = row['seed_times_s']
+    episodes = [t for r in runs for t in r['eval'].get('episode_times_s', [r['eval']['time_to_goal_s']])]
+    row.update(
       p10_s=percentile_time(episodes, 0.1),
       p90_s=percentile_time(episodes, 0.9),
       limit_s=lim,
-      limit_ratio=time_ratio(med, lim),
-      worst_limit_ratio=time_ratio(worst, lim),
-      seeds_reaching=sum(t is not None for t in times),
-      distance_m=median_time([_distance(r['eval']) for r in runs]) if med is None else None,
+      worst_limit_ratio=time_ratio(None if None in times else max(times), lim),
+      distance_m=median_time([_distance(r['eval']) for r in runs]) if row['time_to_goal_s'] is None else None,
       train_wall_s=median_time([r['progress']['counters']['wall_s'] for r in runs]),
       env_steps=median_time([r['progress']['counters']['env_steps'] for r in runs]),
     )
     for x, key in MILESTONES.items():
       at = [r['progress'].get(key) for r in runs]
-      row[f'env_steps_to_{x}x'] = median_time([m['env_steps'] if m else None for m in at])
-      row[f'wall_s_to_{x}x'] = median_time([m['wall_s'] if m else None for m in at])
-      row[f'seeds_to_{x}x'] = sum(bool(m) for m in at)
+      row.update(
+        {
+          f'env_steps_to_{x}x': reached(at, 'env_steps'),
+          f'wall_s_to_{x}x': reached(at, 'wall_s'),
+          f'seeds_to_{x}x': sum(bool(m) for m in at),
+        }
+      )
     rows.append(row)
   return rows
 
@@ -144,9 +140,9 @@ def write(rows, recs, out, argv, preset):
     cells.append(fmt(r['train_wall_s'], 0))
     lines.append('| ' + ' | '.join(cells) + ' |')
   text = '\n'.join(lines)
-  total, side_by_side, _ = trial_minutes(recs)
-  with open(out, 'w') as f:
-    f.write(
+  write_page(
+    out,
+    (
       f'# Every body from scratch, one recipe (`--preset {preset}`)\n\nMade by `'
       + command('benchmarks/bodies.py', argv)
       + '` from the trial records in `docs/results/bodies/` (each made on this 2-core machine, one thread per '
@@ -156,11 +152,12 @@ def write(rows, recs, out, argv, preset):
       + MEDIAN_NOTE
       + ' "/ limit" divides by the body\'s schedule limit (its best gait schedule at the agent\'s interface, '
       "clean sensors); the milestones are the median seed's env steps and training wall-clock at its first "
-      'evaluation (5 seeds) within that ratio of the limit, a seed that never got there ranked last.\n\n'
-      + text
-      + f'\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n'
-    )
-  rundir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
+      'evaluation (5 seeds) within that ratio of the limit, a seed that never got there ranked last.'
+    ),
+    text,
+    rows,
+    recs,
+  )
   return text
 
 

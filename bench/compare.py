@@ -25,9 +25,18 @@ import crawler_env
 import rundir
 from agent import plots
 from bench.common import ROOT, command, fmt, repo_path
-from bench.records import WITHIN, read_record, read_records, record_path, run_phase, seed_times, trial_minutes
+from bench.records import (
+  WITHIN,
+  reached,
+  read_record,
+  read_records,
+  record_path,
+  run_phase,
+  seed_cells,
+  seed_times,
+  trial_minutes,
+)
 from bench.runner import Trial, python
-from crawler_env.agent_view import time_ratio
 from pipeline.config import make_config
 from pipeline.stats import MEDIAN_NOTE, median_time
 
@@ -184,12 +193,6 @@ def collect(recs, method, body):
   return [r for n, r in sorted(recs.items()) if n.split('/')[:2] == [method, body]]
 
 
-def _reached(milestones, field):
-  """The median seed's counter at a milestone, a seed that never got there ranked last (None: the median
-  seed never did)."""
-  return median_time([m[field] if m else None for m in milestones])
-
-
 def table(recs, names):
   rows = []
   for body in names:
@@ -200,8 +203,6 @@ def table(recs, names):
       runs = collect(recs, m, body)
       if not runs:
         continue
-      times = [r['eval']['time_to_goal_s'] for r in runs]
-      med = median_time(times)
       near = [r['progress'].get('first_near_oracle') for r in runs]
       within = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
       learner = m in ('agent', 'adapt', 'sac', 'ppo')  # the trials with evaluations during training
@@ -209,17 +210,12 @@ def table(recs, names):
         dict(
           method=m,
           body=body,
-          time_to_goal_s=med,
-          oracle_ratio=time_ratio(med, o),
-          limit_ratio=time_ratio(med, lim),
-          seed_times_s=times,
-          seeds_reaching=sum(t is not None for t in times),
-          seeds=len(runs),
-          env_steps_to_near_oracle=_reached(near, 'env_steps'),
+          **seed_cells(runs, o, lim),
+          env_steps_to_near_oracle=reached(near, 'env_steps'),
           seeds_near_oracle=sum(bool(n) for n in near) if learner else None,
-          env_steps_to_within_limit=_reached(within, 'env_steps'),
+          env_steps_to_within_limit=reached(within, 'env_steps'),
           seeds_within_limit=sum(bool(n) for n in within) if learner else None,
-          wall_s_to_within_limit=_reached(within, 'wall_s'),
+          wall_s_to_within_limit=reached(within, 'wall_s'),
           grad_steps_per_s=median_time([r['progress'].get('grad_steps_per_s') for r in runs]),
         )
       )

@@ -14,7 +14,9 @@ from baselines import cache
 from bench.common import ROOT
 from bench.runner import TRIAL_INFO, iter_trials
 from crawler_env import rollout
+from crawler_env.agent_view import time_ratio
 from pipeline.config import make_config
+from pipeline.stats import median_time
 
 # Config fields added after records were made, at the value that reproduces the earlier behaviour: at
 # that value they are left out of a key's command and config, so those records stay valid.
@@ -149,6 +151,35 @@ def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, me
       have[t.name] = rec
   print(f'records {len(have)} of {len(trials)} trials ({len(trials) - len(todo)} reused)', flush=True)
   return have
+
+
+def seed_cells(runs, oracle_s=None, limit_s=None):
+  """What every table says of a row's seeds: the median of their final times (failures ranked last), its
+  ratios to the references, each seed's time and how many arrive."""
+  times = [r['eval']['time_to_goal_s'] for r in runs]
+  med = median_time(times)
+  return dict(
+    time_to_goal_s=med,
+    oracle_ratio=time_ratio(med, oracle_s),
+    limit_ratio=time_ratio(med, limit_s),
+    seed_times_s=times,
+    seeds_reaching=sum(t is not None for t in times),
+    seeds=len(runs),
+  )
+
+
+def reached(milestones, field):
+  """The median seed's counter at a milestone, a seed that never got there ranked last (None: the median
+  seed never did)."""
+  return median_time([m[field] if m else None for m in milestones])
+
+
+def write_page(out, heading, table, rows, recs):
+  """A benchmark's page: its heading paragraph, the table and the trial time; its rows as JSON beside it."""
+  total, side_by_side, _ = trial_minutes(recs)
+  with open(out, 'w') as f:
+    f.write(f'{heading}\n\n{table}\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n')
+  rundir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
 
 
 def trial_minutes(recs, parallel=2):

@@ -79,13 +79,14 @@ def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engin
 
 def test_compare_quick_writes_the_table(tmp_path):
   out_md = tmp_path / 'table.md'
+  # On Ray: two trials side by side, one core each, as the comparison runs.
   r = subprocess.run(
     [
       sys.executable,
       os.path.join(ROOT, 'benchmarks', 'compare.py'),
       '--quick',
       '--engine',
-      'serial',
+      'ray',
       '--root',
       str(tmp_path / 'runs'),
       '--out',

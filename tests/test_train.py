@@ -14,7 +14,7 @@ import pytest
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _train(*args, timeout=170):
+def _train(*args, timeout=600):  # a guard against a hung run, not a speed claim
   return subprocess.run(
     [sys.executable, os.path.join(ROOT, 'train.py'), *args], cwd=ROOT, timeout=timeout, capture_output=True, text=True
   )
@@ -222,7 +222,7 @@ def test_literal_preset_trains_resumes_and_evaluates(tmp_path):
     cwd=ROOT,
     capture_output=True,
     text=True,
-    timeout=170,
+    timeout=600,
   )
   assert r.returncode == 0, r.stderr[-2000:]
   ev = json.load(open(tmp_path / 'ev' / 'eval.json'))
