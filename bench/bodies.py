@@ -2,7 +2,8 @@
 
   python benchmarks/bodies.py [--seeds 3] [--preset cpu] [--bodies default,stiff_body,...] [--root runs/bodies]
                               [--records docs/results/bodies] [--out docs/results-bodies.md]
-                              [--engine auto|ray|serial] [--cpus-per-trial 1] [--table-only] [field=value ...]
+                              [--engine auto|ray|serial] [--cpus-per-trial 1] [--table-only]
+                              [--only default/cpu/3,...] [field=value ...]
 Each trial trains the preset from scratch on one body (one thread) and evaluates its best checkpoint on 20
 held-out sensor-noise seeds (123-142, never used by selection, which runs on 10,000 on). Each finished trial
 leaves a small record in --records (committed), and a rerun, here or in a fresh clone, runs only the trials
@@ -174,6 +175,7 @@ def main(argv=None):
   p.add_argument('--address')
   p.add_argument('--cpus-per-trial', type=int, default=1)
   p.add_argument('--table-only', action='store_true', help='write the table from the records, run nothing')
+  p.add_argument('--only', help='comma-separated trial names (body/preset/seed) to run; the table shows all')
   p.add_argument('overrides', nargs='*', help='field=value for every trial')
   a = p.parse_args(argv)
   for xml in bodies(a.bodies).values():
@@ -182,14 +184,14 @@ def main(argv=None):
     except crawler_env.CrawlerModelError as e:
       raise SystemExit(f'error: {e}') from None
   trials = plan(a)
+  only = set(a.only.split(',')) if a.only else None
+  todo = [] if a.table_only else [t for t in trials if only is None or t.name in only]
   try:
-    recs = (
-      read_records(a.records, trials)
-      if a.table_only
-      else run_phase(trials, a.records, a.engine, a.address, a.cpus_per_trial, method='agent')
-    )
+    if todo:
+      run_phase(todo, a.records, a.engine, a.address, a.cpus_per_trial, method='agent')
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
+  recs = read_records(a.records, trials)
   print(write(table(recs, list(bodies(a.bodies)), a.preset, a.seeds), recs, a.out, argv, a.preset))
 
 

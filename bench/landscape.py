@@ -17,7 +17,6 @@ Prints, does not assert.
 import argparse
 import itertools
 import json
-import math
 import os
 import sys
 from multiprocessing import Pool
@@ -30,6 +29,7 @@ from baselines import limit, oracle
 from bench.common import ROOT
 from crawler_env import rollout
 from crawler_env.agent_view import time_ratio
+from pipeline.stats import percentile_time
 
 SWEEP = dict(
   friction_anisotropy=(1.5, 2.0, 2.5), friction_smoothing=(0.005, 0.01, 0.02), amplitude=(0.5, 0.6, 0.75, 1.0)
@@ -50,7 +50,6 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
   bounds = physics.body.gait_bounds()
   centre, _ = rollout.time_to_goal(physics, rollout.box_centre(bounds), bounds=bounds)
   times = [rollout.time_to_goal(physics, g, bounds=bounds)[0] for g in rollout.random_gaits(n_random, bounds, seed)]
-  t = np.array([math.inf if x is None else x for x in times]) if times else np.full(1, np.nan)
   best = oracle.search(xml, evals=oracle_evals, seed=seed, numerics=numerics) if oracle_evals else None
   b = physics.body
   row = dict(
@@ -61,9 +60,10 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
     omega_max=float(bounds[1][-1]),
     centre_s=centre,
     random_n=n_random,
-    random_reach=float(np.mean(np.isfinite(t))) if times else None,
-    random_median_s=_finite(np.quantile(t, 0.5, method='inverted_cdf')),
-    random_p10_s=_finite(np.quantile(t, 0.1, method='inverted_cdf')),
+    random_reach=float(np.mean([x is not None for x in times])) if times else None,
+    # Percentiles of actual gaits' times, a gait that fails ranked last (the median of 200 is the 100th).
+    random_median_s=percentile_time(times, 0.5),
+    random_p10_s=percentile_time(times, 0.1),
     oracle_s=best['time_to_goal_s'] if best else None,
     oracle_gait=best['gait_params_first'] if best else None,
   )
@@ -77,10 +77,6 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
     row['zero_shot_s'] = ref
     row['zero_shot_ratio'] = time_ratio(ref, row['oracle_s'])
   return row
-
-
-def _finite(x):
-  return float(x) if np.isfinite(x) else None  # inf: slower than the episode; nan: no gaits drawn
 
 
 def _fmt(x, nd=2, none='none'):

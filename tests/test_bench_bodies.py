@@ -55,3 +55,19 @@ def test_a_body_with_no_limit_and_no_arrival_shows_the_distance(tmp_path):
   assert row['limit_s'] is None and row['limit_ratio'] is None and row['distance_m'] == pytest.approx(0.4)
   text = bodies.write([row], recs, str(tmp_path / 'b.md'), ['--bodies', 'crawler4'], 'cpu')
   assert '| crawler4 | fails (0.40 m) |' in text and '| none |' in text
+
+
+def test_table_only_reads_the_records_and_runs_nothing(tmp_path, capsys):
+  import json
+
+  from bench.records import record_path, trial_key
+
+  records, out = tmp_path / 'records', tmp_path / 'bodies.md'
+  records.mkdir()
+  [trial] = [t for t in bodies.plan(_args(tmp_path, bodies='crawler3', overrides=[])) if t.name.endswith('/1')]
+  rec = dict(_rec(1.9, [1.9] * 20, 1.0), name=trial.name, key=trial_key(trial), trial_s=60.0)
+  open(record_path(str(records), trial.name), 'w').write(json.dumps(rec))
+  bodies.main(['--bodies', 'crawler3', '--table-only', '--records', str(records), '--out', str(out)])
+  text = out.read_text()
+  assert '| crawler3 | 1.90 | 1.90 | 1.90-1.90 | 1.00 | 1.90 | 1.90 |' in text  # one seed of three recorded
+  assert 'Trial time: 1 min summed' in text and 'ok ' not in capsys.readouterr().out
