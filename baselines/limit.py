@@ -172,14 +172,13 @@ def replay(result, world=None):
   )
   schedule = [np.asarray(a, float) for a in result['schedule']]
   steps = iter(schedule)
-  ep = run_episode(
+  return run_episode(
     view,
     lambda obs, first: next(steps),
     max_agent_steps=len(schedule),
     oracle_s=result['oracle_time_to_goal_s'],
     limit_s=result['time_to_goal_s'],
   )
-  return ep
 
 
 def episode(result):

@@ -19,8 +19,7 @@ import argparse
 import os
 import sys
 
-import crawler_env
-from bench.common import ROOT, command, fmt, repo_path
+from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import WITHIN, reached, read_records, run_phase, seed_cells, seed_times, write_page
 from bench.runner import Trial, python
 from pipeline.config import make_config
@@ -62,7 +61,7 @@ def overrides(row, quick=False):
 
 def plan(a, only=None):
   trials = []
-  shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
+  shipped = shipped_bodies()
   for body, rows in (('default', list(ROWS)), ('easy_grip', list(EASY_ROWS))):
     for row in rows:
       if only and f'{body}/{_slug(row)}' not in only:

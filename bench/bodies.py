@@ -19,7 +19,7 @@ import os
 import sys
 
 import crawler_env
-from bench.common import ROOT, command, fmt, repo_path
+from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import reached, read_records, run_phase, seed_cells, seed_times, write_page
 from bench.runner import Trial, python
 from crawler_env.agent_view import time_ratio
@@ -29,14 +29,10 @@ BODIES = ('default', 'easy_grip', 'soft_body', 'heavy_body', 'sticky_ground', 's
 MILESTONES = {'1.5': 'first_within_1.5x_limit', '1.25': 'first_near_limit'}
 
 
-def shipped():
-  return dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
-
-
 def bodies(names=None):
   """{name: xml} of the bodies asked for (all of BODIES by default); an unknown name is one error."""
   names = names.split(',') if names else list(BODIES)
-  known = shipped()
+  known = shipped_bodies()
   unknown = [n for n in names if n not in known]
   if unknown:
     raise SystemExit(f'error: unknown bodies {unknown}; shipped: {sorted(known)}')

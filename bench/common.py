@@ -6,6 +6,13 @@ import os
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
+def shipped_bodies():
+  """{name: xml} of every body the project ships: the default one and assets/variants/."""
+  import crawler_env
+
+  return dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
+
+
 def fmt(x, nd=2):
   """A table cell: '–' for None, thousands for nd=0."""
   return '–' if x is None else (f'{x:,.0f}' if nd == 0 else f'{x:.{nd}f}')

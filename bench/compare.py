@@ -21,10 +21,9 @@ import sys
 
 import numpy as np
 
-import crawler_env
 import rundir
 from agent import plots
-from bench.common import ROOT, command, fmt, repo_path
+from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import (
   WITHIN,
   reached,
@@ -47,7 +46,7 @@ METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 
 
 
 def bodies(a):
-  shipped = dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
+  shipped = shipped_bodies()
   names = a.bodies.split(',') if a.bodies else (['default', 'soft_body'] if a.quick else ['default', *HARD])
   unknown = [n for n in names if n not in shipped]
   if unknown:
