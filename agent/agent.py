@@ -120,8 +120,9 @@ class Agent:
     )
 
   # Acting.
-  def initial(self):
-    return dict(state=self.wm.initial(1), action=torch.zeros(1, self.wm.act_dim, device=self.device))
+  def initial(self, n=1):
+    """The carry of n episodes at their start."""
+    return dict(state=self.wm.initial(n), action=torch.zeros(n, self.wm.act_dim, device=self.device))
 
   def observe_stats(self, obs):
     for k in self.norm:
@@ -130,36 +131,53 @@ class Agent:
   def _tensor(self, x):
     return torch.as_tensor(np.asarray(x, np.float32), device=self.device)
 
-  @torch.no_grad()
   def policy(self, obs, carry, is_first, mode='sample'):
     """Action in [-1, 1]^d for one observation; carry holds the filtered latent and last action.
 
     mode: 'sample' (exploring), 'mode' (deterministic: the actor's mode, or with cfg.act = 'plan' the
     latent planner's pick; filtering as cfg.act_latent says) or 'random'.
     """
-    imu = self._tensor(self.norm['imu'](obs['imu']))[None]
-    tof = self._tensor(self.norm['tof'](obs['tof']))[None]
-    assert imu.shape == (1, self.norm['imu'].mean.size) and tof.shape == (1, self.norm['tof'].mean.size), (
+    batch = {k: np.asarray(v)[None] for k, v in obs.items()}
+    action, carry = self.policy_batch(batch, carry, [is_first], mode)
+    return action[0], carry
+
+  @torch.no_grad()
+  def policy_batch(self, obs, carry, is_first, mode='sample', noise=None):
+    """policy() for n episodes at once: obs arrays (n, ...), is_first (n,), actions (n, d).
+
+    noise: (n, wm.noise_size) standard normals for the latent's draws, so that each episode can take
+    its numbers from a generator of its own (default: torch's generator). Each row of a batch is
+    computed on its own, so with noise given a row's action depends on its inputs and the batch's size
+    only (tests/test_agent.py), not on the other rows.
+    """
+    n = len(is_first)
+    imu = self._tensor(self.norm['imu'](obs['imu']))
+    tof = self._tensor(self.norm['tof'](obs['tof']))
+    assert imu.shape == (n, self.norm['imu'].mean.size) and tof.shape == (n, self.norm['tof'].mean.size), (
       imu.shape,
       tof.shape,
     )
-    first = torch.tensor([float(is_first)], device=self.device)
+    first = self._tensor(np.asarray(is_first, np.float32))
     # The model's input for the step that led here: the forces it applied (in the observation) or the action.
-    model_in = self._tensor(obs['u'])[None] if self.force_input else carry['action']
+    model_in = self._tensor(obs['u']) if self.force_input else carry['action']
     sample = mode != 'mode' or self.cfg.act_latent == 'sample'
-    state, _, _ = self.wm.obs_step(carry['state'], model_in, imu, tof, first, sample=sample)
+    if noise is not None:
+      noise = self._tensor(noise)
+      assert noise.shape == (n, self.wm.noise_size), noise.shape
+    state, _, _ = self.wm.obs_step(carry['state'], model_in, imu, tof, first, sample=sample, noise=noise)
     feat = self.wm.feat(state)
     out = dict(state=state)
     if mode == 'random':
-      action = torch.rand(1, self.act_dim, device=self.device) * 2 - 1
+      action = torch.rand(n, self.act_dim, device=self.device) * 2 - 1
     elif mode == 'mode' and self.cfg.act == 'plan':
-      action, out['plan'] = self.planner(state, None if is_first else carry.get('plan'))
+      assert n == 1, 'the planner acts for one episode at a time'
+      action, out['plan'] = self.planner(state, None if is_first[0] else carry.get('plan'))
     elif mode == 'mode':
       action = self.ac.acting_actor.mode(feat)
     else:
       action = self.ac.actor.sample(feat)[0]
     out['action'] = action
-    return action[0].cpu().numpy(), out
+    return action.cpu().numpy(), out
 
   # Training.
   def to_batch(self, seq):

@@ -75,13 +75,22 @@ class WorldModel(nn.Module):
   def feat(state):
     return torch.cat([state['s'], state['h']], -1)
 
-  def encode(self, imu, tof, sample=True):
-    """Reparameterised Gaussian embeddings A_t (IMU) and Z_t (TOF) (their means if not sample)."""
+  @property
+  def noise_size(self):
+    """Standard normals one sampled obs_step draws: A_t's, Z_t's, then the posterior's."""
+    return 2 * self.cfg.embed + self.latent
+
+  def encode(self, imu, tof, sample=True, noise=None):
+    """Reparameterised Gaussian embeddings A_t (IMU) and Z_t (TOF) (their means if not sample); noise:
+    (B, >= 2 embed) standard normals to use instead of fresh draws."""
     a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
     z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
     if not sample:
       return a_mean, z_mean
-    return a_mean + a_std * torch.randn_like(a_std), z_mean + z_std * torch.randn_like(z_std)
+    if noise is None:
+      return a_mean + a_std * torch.randn_like(a_std), z_mean + z_std * torch.randn_like(z_std)
+    e = self.cfg.embed
+    return a_mean + a_std * noise[:, :e], z_mean + z_std * noise[:, e : 2 * e]
 
   def prior(self, h, s_prev, action):
     """q(S_t | h_t) with the kinematic mean: positions advance by the previous velocities."""
@@ -107,16 +116,20 @@ class WorldModel(nn.Module):
     s = mean + std * torch.randn_like(std) if sample else mean
     return dict(h=h, s=s), (mean, std)
 
-  def obs_step(self, state, action, imu, tof, is_first, sample=True):
+  def obs_step(self, state, action, imu, tof, is_first, sample=True, noise=None):
     """Prior then posterior for one observed step; is_first resets the carry. sample=False takes the
-    posterior's mean (and the embeddings' means) instead of a draw."""
+    posterior's mean (and the embeddings' means) instead of a draw; noise: (B, noise_size) standard
+    normals for the draws (default: fresh from torch's generator)."""
     keep = (1.0 - is_first.float())[:, None]
     state = {k: v * keep for k, v in state.items()}
     action = action * keep
     prior_state, prior = self.img_step(state, action, sample=False)
-    a_emb, z_emb = self.encode(imu, tof, sample)
+    a_emb, z_emb = self.encode(imu, tof, sample, noise)
     mean, std = self.posterior(prior_state['h'], a_emb, z_emb)
-    s = mean + std * torch.randn_like(std) if sample else mean
+    if not sample:
+      s = mean
+    else:
+      s = mean + std * (torch.randn_like(std) if noise is None else noise[:, 2 * self.cfg.embed :])
     return dict(h=prior_state['h'], s=s), prior, (mean, std)
 
   def observe(self, state, actions, imu, tof, is_first):

@@ -212,20 +212,42 @@ def run_episode(view, act, max_agent_steps=None, oracle_s=None, limit_s=None):
   """The episode every method's evaluation runs: from a reset, act(obs, first) -> an action in [-1, 1]^d
   at each agent step until the episode ends (or after max_agent_steps); summed reward, the gaits, the
   summary against the references."""
-  obs, first = view.reset(), True
-  ret, gaits, done, success = 0.0, [], False, False
-  steps = [dict(obs=obs, prev_action=np.zeros(view.act_dim))]
-  while not done and (max_agent_steps is None or len(gaits) < max_agent_steps):
-    action = act(obs, first)
-    obs, r, done, success = view.step(action)
-    ret += r
-    gaits.append(view.gait(action))
-    steps.append(dict(obs=obs, prev_action=action))
+  batch_act = lambda obs, first: [act(obs[0], first)]
+  return run_episodes([view], batch_act, max_agent_steps, oracle_s, limit_s)[0]
+
+
+def run_episodes(views, act, max_agent_steps=None, oracle_s=None, limit_s=None):
+  """run_episode on several views in lockstep, one act call per agent step for them all:
+  act(obs, first) gets a list with each view's observation (None for an episode that has ended) and
+  returns an action per view (those of ended episodes are ignored). Each view's episode is what
+  run_episode gives it when act treats the views' rows independently."""
+  n = len(views)
+  obs, first = [v.reset() for v in views], True
+  ret, gaits, done, success = [0.0] * n, [[] for _ in views], [False] * n, [False] * n
+  steps = [[dict(obs=o, prev_action=np.zeros(v.act_dim))] for o, v in zip(obs, views)]
+
+  def running(i):
+    return not done[i] and (max_agent_steps is None or len(gaits[i]) < max_agent_steps)
+
+  live = [i for i in range(n) if running(i)]
+  while live:
+    actions = act([obs[i] if i in live else None for i in range(n)], first)
+    for i in live:
+      action = actions[i]
+      obs[i], r, done[i], success[i] = views[i].step(action)
+      ret[i] += r
+      gaits[i].append(views[i].gait(action))
+      steps[i].append(dict(obs=obs[i], prev_action=action))
     first = False
-  trace = view.trace()
-  # An episode cut before its first step has applied no gait: the box's lower corner stands for it.
-  shown = gaits or [view.gait(-np.ones(view.act_dim))]
-  return Episode(summary(trace, ret, success, shown, oracle_s, limit_s), trace, steps, gaits, ret, bool(success))
+    live = [i for i in live if running(i)]
+  out = []
+  for i, view in enumerate(views):
+    trace = view.trace()
+    # An episode cut before its first step has applied no gait: the box's lower corner stands for it.
+    shown = gaits[i] or [view.gait(-np.ones(view.act_dim))]
+    info = summary(trace, ret[i], success[i], shown, oracle_s, limit_s)
+    out.append(Episode(info, trace, steps[i], gaits[i], ret[i], bool(success[i])))
+  return out
 
 
 def flat_obs(obs):

@@ -79,9 +79,8 @@ def acting(agent, mode='mode'):
 
 
 def run_episode(agent, view, mode='mode', max_agent_steps=None, oracle_s=None, limit_s=None):
-  """One episode with the agent; returns the eval summary, the per-agent-step data and the trace."""
-  ep = agent_view.run_episode(view, acting(agent, mode), max_agent_steps, oracle_s, limit_s)
-  return ep.summary, ep.steps, ep.trace
+  """One episode with the agent (an agent_view.Episode)."""
+  return agent_view.run_episode(view, acting(agent, mode), max_agent_steps, oracle_s, limit_s)
 
 
 @contextlib.contextmanager
@@ -99,3 +98,43 @@ def run_seeded(agent, view, seed, **kwargs):
   view.reseed(seed)
   with seeded_torch(seed, agent.device):
     return run_episode(agent, view, **kwargs)
+
+
+# Evaluation episodes are stepped together in batches of this many rows (unused rows padded). A row's
+# numbers depend on its inputs and the batch's row count only, so a fixed count makes an episode
+# depend on its seed only, whichever seeds share its batch.
+EVAL_BATCH = 20
+
+
+def acting_batch(agent, seeds, width=EVAL_BATCH):
+  """The agent as run_episodes' act for one deterministic episode per seed, in `width` rows: each
+  episode's latent draws come from a generator seeded with its seed."""
+  assert len(seeds) <= width, (len(seeds), width)
+  gens = [torch.Generator().manual_seed(int(s)) for s in seeds]
+  sample = agent.cfg.act_latent == 'sample'
+  carry, zero = None, None
+
+  def act(obs, first):
+    nonlocal carry, zero
+    if first:
+      carry = agent.initial(width)
+      zero = {k: np.zeros_like(v) for k, v in obs[0].items()}
+    rows = [o if o is not None else zero for o in obs] + [zero] * (width - len(obs))
+    batch = {k: np.stack([r[k] for r in rows]) for k in zero}
+    noise = None
+    if sample:
+      noise = torch.zeros(width, agent.wm.noise_size)
+      for i, (g, o) in enumerate(zip(gens, obs)):
+        if o is not None:
+          noise[i] = torch.randn(agent.wm.noise_size, generator=g)
+    actions, carry = agent.policy_batch(batch, carry, [first] * width, 'mode', noise)
+    return actions[: len(obs)]
+
+  return act
+
+
+def run_batch(agent, views, seeds, oracle_s=None, limit_s=None):
+  """One deterministic episode per (view, seed), stepped together; each view reseeded with its seed."""
+  for view, s in zip(views, seeds):
+    view.reseed(s)
+  return agent_view.run_episodes(views, acting_batch(agent, seeds), oracle_s=oracle_s, limit_s=limit_s)

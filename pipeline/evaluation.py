@@ -14,7 +14,7 @@ from crawler_env.agent_view import time_ratio
 from crawler_env.crawler import check_goal
 from pipeline import references
 from pipeline.config import load_config
-from pipeline.episodes import load_weights, make_agent, make_view, run_seeded, seeded_torch
+from pipeline.episodes import EVAL_BATCH, load_weights, make_agent, make_view, run_batch, run_seeded, seeded_torch
 from pipeline.profiling import Stopwatch
 from pipeline.stats import episode_stats, median_index
 
@@ -33,16 +33,26 @@ SHOWN = (
 )
 
 
-def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, view=None, curves=None):
-  """Summaries of one deterministic episode per seed (sensor noise and latent draws from the seed);
-  curves, if a list, gets each episode's (t, centre of mass)."""
-  view = view or make_view(cfg, seeds[0] if seeds else 0)
+def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, views=None, curves=None):
+  """Summaries of one deterministic episode per seed (sensor noise and latent draws from the seed),
+  stepped together EVAL_BATCH at a time (with the planner, one after another); views: a list of cfg's
+  views to reuse, extended as needed; curves, if a list, gets each episode's (t, centre of mass)."""
+  seeds = list(seeds)
+  views = views if views is not None else []
+  width = 1 if cfg.learner.act == 'plan' else EVAL_BATCH
+  while len(views) < min(width, len(seeds)):
+    views.append(make_view(cfg, seeds[len(views)]))
   out = []
-  for s in seeds:
-    summary, _, trace = run_seeded(agent, view, s, oracle_s=oracle_s, limit_s=limit_s)
-    out.append(summary)
-    if curves is not None:
-      curves.append((trace.t, trace.s1))
+  for i in range(0, len(seeds), width):
+    chunk = seeds[i : i + width]
+    if width == 1:
+      episodes = [run_seeded(agent, views[0], chunk[0], oracle_s=oracle_s, limit_s=limit_s)]
+    else:
+      episodes = run_batch(agent, views[: len(chunk)], chunk, oracle_s, limit_s)
+    for ep in episodes:
+      out.append(ep.summary)
+      if curves is not None:
+        curves.append((ep.trace.t, ep.trace.s1))
   return out
 
 
@@ -107,7 +117,7 @@ def evaluate_run(
     seeds = [seed + i for i in range(n)]
   with watch('final_episodes_s'):
     curves = []
-    results = evaluate_agent(agent, cfg, seeds, refs.oracle_s, refs.limit_s, view, curves)
+    results = evaluate_agent(agent, cfg, seeds, refs.oracle_s, refs.limit_s, [view], curves)
   stats = episode_stats(results)
   mi = median_index(results)
   with watch('video_s'):
@@ -144,9 +154,14 @@ def evaluate_run(
 
 
 def _show(agent, cfg, view, refs, seed, out_dir):
-  """The median episode run again (deterministic) with frames; its video, if the run makes one."""
+  """The median episode run again (deterministic, as evaluate_agent ran it) with frames; its video, if
+  the run makes one."""
   view.render_every = 2 if cfg.run.video else 0
-  summary, steps, trace = run_seeded(agent, view, seed, oracle_s=refs.oracle_s, limit_s=refs.limit_s)
+  if cfg.learner.act == 'plan':
+    ep = run_seeded(agent, view, seed, oracle_s=refs.oracle_s, limit_s=refs.limit_s)
+  else:
+    (ep,) = run_batch(agent, [view], [seed], refs.oracle_s, refs.limit_s)
+  summary, steps, trace = ep.summary, ep.steps, ep.trace
   frames, view.render_every = view.frames, 0
   if frames:
     from crawler_env import video
@@ -197,7 +212,8 @@ def _forecast_figure(agent, cfg, view, seed, out_dir):
   fcfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, goal=FORECAST_DISTANCE))
   fview = make_view(fcfg, seed + 1)
   n_filter, n_pred = 5, 3 * cfg.learner.horizon
-  _, fsteps, ft = run_seeded(agent, fview, seed + 1, max_agent_steps=n_filter + n_pred)
+  ep = run_seeded(agent, fview, seed + 1, max_agent_steps=n_filter + n_pred)
+  fsteps, ft = ep.steps, ep.trace
   with seeded_torch(seed + 1, agent.device):
     preds, s1 = forecast.open_loop_forecast(agent, fsteps, n_filter)
   K = view.K

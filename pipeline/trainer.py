@@ -104,7 +104,7 @@ class Trainer:
       if run.eval_time_limit <= 0
       else dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
     )
-    self.eval_view = make_view(ecfg, seed=EVAL_SEED)
+    self.eval_cfg, self.eval_views = ecfg, [make_view(ecfg, seed=EVAL_SEED)]
     self.metrics = rundir.MetricsLog(logdir)
     if resume:
       self._restore(rundir.load_checkpoint(logdir))
@@ -243,7 +243,7 @@ class Trainer:
     if seeds is None:
       seeds = range(EVAL_SEED, EVAL_SEED + (episodes or self.cfg.run.eval_episodes))
     seeds = list(seeds)
-    return evaluate_agent(self.agent, self.cfg, seeds, self.oracle_s, self.limit_s, self.eval_view)
+    return evaluate_agent(self.agent, self.eval_cfg, seeds, self.oracle_s, self.limit_s, self.eval_views)
 
   def run(self):
     from tqdm import tqdm

@@ -315,3 +315,34 @@ def test_latent_planner_scores_by_hand_and_never_picks_worse_than_the_actor():
   assert a.shape == (ACT,) and carry['plan'].shape == (3, ACT)
   with pytest.raises(ValueError, match='act'):
     Agent(small_cfg(act='plan', model_input='force'), IMU, TOF, ACT, DT, gait_spec=None)
+
+
+def test_a_batch_row_depends_on_its_own_inputs_and_noise_only():
+  cfg = small_cfg()
+  torch.manual_seed(0)
+  agent = Agent(cfg, IMU, TOF, ACT, DT)
+  rng = np.random.default_rng(0)
+  n = 6
+  obs = dict(imu=rng.normal(size=(n, IMU)), tof=rng.normal(size=(n, TOF)))
+  noise = rng.normal(size=(n, agent.wm.noise_size))
+  a, carry = agent.policy_batch(obs, agent.initial(n), [True] * n, 'mode', noise)
+  # Row 2 alone in the same batch size, the other rows replaced: the same action and latent, bit for bit.
+  other = dict(imu=rng.normal(size=(n, IMU)), tof=rng.normal(size=(n, TOF)))
+  other_noise = rng.normal(size=(n, agent.wm.noise_size))
+  for k in other:
+    other[k][4] = obs[k][2]
+  other_noise[4] = noise[2]
+  b, carry_b = agent.policy_batch(other, agent.initial(n), [True] * n, 'mode', other_noise)
+  assert np.array_equal(a[2], b[4]) and torch.equal(carry['state']['s'][2], carry_b['state']['s'][4])
+  assert not np.array_equal(a[2], b[2])
+  # The noise is the posterior's draw: s = mean + std * noise (the last latent-size columns).
+  _, _, (mean, std) = agent.wm.obs_step(
+    agent.wm.initial(n),
+    torch.zeros(n, ACT),
+    torch.as_tensor(agent.norm['imu'](obs['imu'])),
+    torch.as_tensor(agent.norm['tof'](obs['tof'])),
+    torch.ones(n),
+    noise=torch.as_tensor(noise, dtype=torch.float32),
+  )
+  e = cfg.embed
+  torch.testing.assert_close(carry['state']['s'], mean + std * torch.as_tensor(noise[:, 2 * e :], dtype=torch.float32))

@@ -133,3 +133,33 @@ def test_episode_state_continues_an_episode_exactly():
     np.testing.assert_array_equal(o1['tof'], o2['tof'])
     assert (r1, d1, s1) == (r2, d2, s2)
   assert other.physics.data.time == view.physics.data.time == pytest.approx(0.7)
+
+
+def test_lockstep_episodes_are_the_single_episodes():
+  # Three views stepped together, each with its own open-loop schedule and time limit, end where
+  # run_episode ends them; an ended episode gets no further observation.
+  from crawler_env.agent_view import run_episode, run_episodes
+
+  limits = (0.5, 1.0, 0.8)
+  rng = np.random.default_rng(3)
+  plans = [rng.uniform(-1, 1, size=(12, 6)) for _ in limits]
+  views = [AgentView(WorldConfig(time_limit=t), seed=s) for s, t in enumerate(limits)]
+  counters = [0, 0, 0]
+
+  def act(obs, first):
+    out = []
+    for i, o in enumerate(obs):
+      out.append(None if o is None else plans[i][counters[i]])
+      counters[i] += o is not None
+    return out
+
+  together = run_episodes(views, act, max_agent_steps=12)
+  for s, t in enumerate(limits):
+    steps = iter(plans[s])
+    alone = run_episode(AgentView(WorldConfig(time_limit=t), seed=s), lambda obs, first: next(steps), 12)
+    ep = together[s]
+    assert ep.summary == alone.summary and ep.episode_return == alone.episode_return
+    np.testing.assert_array_equal(ep.trace.s1, alone.trace.s1)
+    np.testing.assert_array_equal(ep.trace.imu, alone.trace.imu)
+  # 0.1 s per agent step: the episodes end on their time limits after 5, 10 and 8 steps.
+  assert [len(ep.gaits) for ep in together] == [5, 10, 8] and counters == [5, 10, 8]
