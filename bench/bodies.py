@@ -67,7 +67,9 @@ def plan(a):
 
 
 def _distance(ev):
-  """m the median episode travelled (speed times duration)."""
+  """m the median episode travelled (records before distance_m: speed times duration)."""
+  if 'distance_m' in ev:
+    return ev['distance_m']
   return ev['mean_speed_mps'] * ev['episode_time_s'] if ev.get('episode_time_s') else None
 
 

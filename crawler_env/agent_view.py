@@ -311,6 +311,7 @@ def summary(trace, episode_return, success, gaits, oracle_s=None, limit_s=None):
     reached_goal=bool(success),
     time_to_goal_s=ttg,
     mean_speed_mps=float((trace.s1[-1] - trace.s1[0]) / t_end),
+    distance_m=float(trace.s1[-1] - trace.s1[0]),
     episode_return=float(episode_return),
     episode_time_s=t_end,
     gait_params_first=g[0].tolist(),

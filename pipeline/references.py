@@ -22,13 +22,14 @@ class References:
     return self.limit['time_to_goal_s'] if self.limit else None
 
 
-def _at_goal(cfg):
+def at_goal(cfg):
+  """Whether the run is measured at the goal its references are made for."""
   return abs(cfg.world.goal - crawler.GOAL_DISTANCE) < 1e-12
 
 
 def for_run(cfg):
   """The References of a run's body, interface and budgets (run.oracle_evals, run.limit_candidates)."""
-  if not _at_goal(cfg):
+  if not at_goal(cfg):
     return References()
   run = cfg.run
   oracle_s = oracle.reference(cfg.world.xml or None, run.oracle_evals)['time_to_goal_s'] if run.oracle_evals else None

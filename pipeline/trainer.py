@@ -388,6 +388,12 @@ def train(
   watch = Stopwatch(*PROFILE)
   with watch('references_s'):
     refs = references.for_run(cfg)
+  if refs.limit is not None and refs.limit_s is None:
+    print(
+      f'note: no gait schedule of the limit search reaches the {cfg.world.goal:g} m goal on this body; it trains '
+      'without a schedule limit (its ratios stay empty; eval.json gives the distance travelled, distance_m)',
+      file=sys.stderr,
+    )
   trainer = Trainer(cfg, logdir, refs, resume=bool(resume), init_from=init_from, watch=watch)
   trainer.run()
   profile = dict(trainer.time_profile(), training_total_s=time.perf_counter() - t0)
