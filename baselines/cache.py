@@ -1,4 +1,8 @@
-"""On-disk cache of per-body references (speed oracle, schedule limit), keyed by the compiled model."""
+"""On-disk cache of per-body references (speed oracle, schedule limit), keyed by the compiled model.
+
+The shipped bodies' references at the presets' budgets come with the package (baselines/shipped/, written by
+`python benchmarks/references.py`), so a fresh clone does not search for them; any other body, or another
+budget, is searched once and kept in the user's cache."""
 
 import hashlib
 import json
@@ -6,6 +10,8 @@ import os
 
 import mujoco
 import numpy as np
+
+SHIPPED_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'shipped')
 
 
 def cache_dir():
@@ -20,19 +26,39 @@ def model_hash(physics):
   return hashlib.sha1(buf.tobytes()).hexdigest()[:16]
 
 
-def cached(kind, key, compute):
-  """compute()'s JSON result, stored under cache_dir()/kind/key.json; a broken entry is recomputed."""
-  path = os.path.join(cache_dir(), kind, key + '.json')
-  if os.path.isfile(path):
-    try:
-      with open(path) as f:
-        return json.load(f)
-    except (OSError, json.JSONDecodeError):
-      pass
-  out = compute()
+def _read(path):
+  try:
+    with open(path) as f:
+      return json.load(f)
+  except (OSError, json.JSONDecodeError):
+    return None
+
+
+def _write(path, out):
   os.makedirs(os.path.dirname(path), exist_ok=True)
   tmp = f'{path}.{os.getpid()}.tmp'
   with open(tmp, 'w') as f:
-    json.dump(out, f)
+    json.dump(out, f, indent=1 if path.startswith(SHIPPED_DIR) else None)
   os.replace(tmp, path)
+
+
+def cached(kind, key, compute):
+  """compute()'s JSON result, stored under cache_dir()/kind/key.json (or shipped with the package); a
+  broken entry is recomputed."""
+  path = os.path.join(cache_dir(), kind, key + '.json')
+  for p in (path, os.path.join(SHIPPED_DIR, kind, key + '.json')):
+    out = _read(p) if os.path.isfile(p) else None
+    if out is not None:
+      return out
+  out = compute()
+  _write(path, out)
+  return out
+
+
+def ship(kind, key, xml):
+  """Copies a cached entry into SHIPPED_DIR, its body named by xml (a repository path, or 'default')."""
+  out = _read(os.path.join(cache_dir(), kind, key + '.json'))
+  if out is None:
+    raise FileNotFoundError(f'no cached {kind} entry {key}')
+  _write(os.path.join(SHIPPED_DIR, kind, key + '.json'), dict(out, xml=xml))
   return out

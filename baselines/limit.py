@@ -146,14 +146,24 @@ def search(
   return out
 
 
-def reference(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', oracle_evals=600, **kwargs):
-  """The limit's dict for a body and interface, cached on disk by the compiled model and the search."""
+def _options(kwargs):
+  return dict(dict(candidates=CANDIDATES, rounds=ROUNDS, lookahead=LOOKAHEAD_S, seed=0), **kwargs)
+
+
+def reference_key(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', oracle_evals=600, **kwargs):
+  """The cache key of reference(): the compiled model, the interface and the search."""
   physics = rollout.physics_for(xml, **(kwargs.get('numerics') or {}))
-  opts = dict(dict(candidates=CANDIDATES, rounds=ROUNDS, lookahead=LOOKAHEAD_S, seed=0), **kwargs)
-  key = (
+  opts = _options(kwargs)
+  return (
     f'{cache.model_hash(physics)}-k{action_repeat}-{gait_phase}-c{opts["candidates"]}-r{opts["rounds"]}'
     f'-h{opts["lookahead"]}-s{opts["seed"]}-o{oracle_evals}'
   )
+
+
+def reference(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', oracle_evals=600, **kwargs):
+  """The limit's dict for a body and interface, cached on disk by the compiled model and the search."""
+  key = reference_key(xml, action_repeat, gait_phase, oracle_evals, **kwargs)
+  opts = _options(kwargs)
   return cache.cached('limit', key, lambda: search(xml, action_repeat, gait_phase, oracle_evals=oracle_evals, **opts))
 
 

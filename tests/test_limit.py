@@ -92,3 +92,42 @@ def test_cli_writes_the_schedule_and_names_a_broken_body(tmp_path):
     [sys.executable, '-m', 'baselines.limit', '--xml', str(bad)], cwd=ROOT, capture_output=True, text=True, timeout=60
   )
   assert r.returncode != 0 and 'missing body named "base"' in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_the_cache_reads_the_users_entry_then_the_shipped_one_then_computes(tmp_path, monkeypatch):
+  from baselines import cache
+
+  monkeypatch.setenv('CRAWLER_CACHE', str(tmp_path / 'user'))
+  monkeypatch.setattr(cache, 'SHIPPED_DIR', str(tmp_path / 'shipped'))
+  calls = []
+
+  def compute(v):
+    return lambda: calls.append(v) or dict(v=v)
+
+  assert cache.cached('limit', 'k', compute(1)) == dict(v=1) and calls == [1]
+  assert cache.cached('limit', 'k', compute(2)) == dict(v=1) and calls == [1]  # the user's entry
+  cache.ship('limit', 'k', 'assets/x.xml')
+  os.remove(tmp_path / 'user' / 'limit' / 'k.json')
+  assert cache.cached('limit', 'k', compute(3)) == dict(v=1, xml='assets/x.xml') and calls == [1]
+  (tmp_path / 'shipped' / 'limit' / 'k.json').write_text('{broken')
+  assert cache.cached('limit', 'k', compute(4)) == dict(v=4) and calls == [1, 4]
+
+
+def test_every_shipped_body_ships_its_references_and_each_replays_to_its_time():
+  from baselines import cache
+  from bench.common import shipped_bodies
+  from bench.references import keys
+  from pipeline.config import make_config
+
+  for name, xml in shipped_bodies().items():
+    cfg = make_config('cpu', [f'xml={xml}'])
+    for kind, key in keys(cfg):
+      path = os.path.join(cache.SHIPPED_DIR, kind, key + '.json')
+      assert os.path.isfile(path), f'{name} has no shipped {kind}: run python benchmarks/references.py'
+      with open(path) as f:
+        out = json.load(f)
+      t = out['time_to_goal_s']
+      if kind == 'limit':
+        assert replay_time(out, WorldConfig(xml=xml)) == pytest.approx(t, abs=1e-9), name
+      else:
+        assert oracle.episode(xml, out['gait_params_first'])['time_to_goal_s'] == pytest.approx(t, abs=1e-9), name

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -177,6 +178,24 @@ def test_broken_xml_fails_fast(tmp_path):
   out = _train('--logdir', str(tmp_path / 'r'), '--preset', 'smoke', '--xml', str(bad))
   assert out.returncode != 0 and 'missing body named "base"' in out.stderr
   assert not os.path.exists(tmp_path / 'r' / 'checkpoint.pt')
+
+
+def test_a_body_no_schedule_moves_trains_and_says_so(tmp_path):
+  # A gait box of 0.02 N: nothing reaches the goal, the limit included; the run still trains and evaluates.
+  shutil.copy(os.path.join(ROOT, 'assets', 'scene.xml'), tmp_path)
+  with open(os.path.join(ROOT, 'assets', 'crawler.xml')) as f:
+    text = f.read().replace('name="gait_bounds" data="0.6 40"', 'name="gait_bounds" data="0.02 40"')
+  (tmp_path / 'weak.xml').write_text(text)
+  run = str(tmp_path / 'r')
+  small = ['iterations=2', 'final_episodes=2', 'time_limit=1.0', 'oracle_evals=0', 'limit_candidates=8']
+  small.append('limit_rounds=1')
+  out = _train('--logdir', run, '--preset', 'smoke', '--xml', str(tmp_path / 'weak.xml'), *small, 'video=false')
+  assert out.returncode == 0, out.stderr[-2000:]
+  assert 'no gait schedule of the limit search reaches the 0.5 m goal' in out.stderr
+  with open(os.path.join(run, 'eval.json')) as f:
+    ev = json.load(f)
+  assert ev['limit_time_to_goal_s'] is None and ev['limit_ratio'] is None and ev['time_to_goal_s'] is None
+  assert 0 <= abs(ev['distance_m']) < 0.05
 
 
 LITERAL_SMOKE = [
