@@ -1,15 +1,18 @@
 """The README's main command as a new user runs it: a fresh clone, a fresh venv, an empty reference cache.
 
-  python benchmarks/readme.py [--records docs/results/readme] [--keep DIR]
+  python benchmarks/readme.py [--records docs/results/readme] [--out docs/results-readme.md] [--keep DIR]
+                              [--table-only]
 Clones the committed HEAD into a temporary directory, runs the README's quickstart line (the one that
 trains a gait) verbatim there, its install part and its training part timed apart, and writes a record
 named by the commit: the wall-clock of each part, profile.json's breakdown (references, training,
 final evaluation), eval.json's median, spread and ratio to the limit, and this machine's raw physics
 rate (`mj_step`s per second) so that a slow day shows as one. Targets (issue 24): <= 10 minutes from
-`pip install` to eval.json, median <= 1.15x the limit, p90 <= 1.2x the median. Prints, does not assert.
+`pip install` to eval.json, median <= 1.15x the limit, p90 <= 1.2x the median. The page --out is a
+table of every record (rebuilt alone by --table-only). Prints, does not assert.
 """
 
 import argparse
+import glob
 import json
 import os
 import shutil
@@ -56,11 +59,48 @@ def _timed(cmd, cwd, env, log):
   return time.perf_counter() - t
 
 
+def table(records):
+  """The page: one row per record, oldest first."""
+  recs = []
+  for path in sorted(glob.glob(os.path.join(records, '*.json'))):
+    with open(path) as f:
+      recs.append(json.load(f))
+  recs.sort(key=lambda r: r.get('made', ''))
+  head = (
+    "# The README's main command from a fresh clone\n\n"
+    'Made by `python benchmarks/readme.py --table-only` from the records in `docs/results/readme/` (each made by '
+    '`python benchmarks/readme.py` on this 2-core machine with nothing else running: a clone of the commit, a new '
+    'venv, an empty reference cache, the README line verbatim). "install" is the line up to `train.py`; '
+    '"references" the speed oracle and schedule limit (searched, or read from `baselines/shipped/`); the times '
+    'to goal are the 20 held-out noise seeds of the final evaluation; "mj_step/s" is this machine\'s raw physics '
+    'rate when the record was made (a slow day shows as a low one). Targets: <= 10 min in all, <= 1.15x the '
+    'limit, p90 <= 1.2x the median.\n\n'
+    '| commit | made | total (min) | install (s) | references (s) | training (s) | final evaluation (s) | median (s) '
+    '| / limit | p90 / median | mj_step/s |\n|---|---|---|---|---|---|---|---|---|---|---|\n'
+  )
+  rows = []
+  for r in recs:
+    p, med = r['profile'], r['time_to_goal_s']
+    rows.append(
+      f'| {r["commit"][:7]} | {r.get("made", "–")} | {fmt(r["total_s"] / 60, 1)} | {fmt(r["install_s"], 0)} '
+      f'| {fmt(p["references_s"], 0)} | {fmt(p["training_total_s"] - p["references_s"], 0)} '
+      f'| {fmt(p["final_evaluation_total_s"], 0)} | {fmt(med)} | {fmt(r["limit_ratio"])} '
+      f'| {fmt(r["time_to_goal_p90_s"] / med if med else None)} | {fmt(r["mj_steps_per_s"], 0)} |'
+    )
+  return head + '\n'.join(rows) + '\n'
+
+
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'readme'))
+  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-readme.md'))
   p.add_argument('--keep', help='clone into this directory and keep it (default: a temporary one, removed)')
+  p.add_argument('--table-only', action='store_true', help='rebuild --out from the records, run nothing')
   a = p.parse_args(argv)
+  if a.table_only:
+    with open(a.out, 'w') as f:
+      f.write(table(a.records))
+    return
   commit = subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=ROOT, capture_output=True, text=True, check=True).stdout
   commit = commit.strip()
   install, training, line = readme_command()
@@ -81,6 +121,7 @@ def main(argv=None):
   rec = dict(
     name=f'readme/{commit[:12]}',
     commit=commit,
+    made=time.strftime('%Y-%m-%d %H:%M'),
     command=line,
     install_s=install_s,
     train_command_s=train_s,
@@ -98,6 +139,8 @@ def main(argv=None):
   rundir.write_json(a.records, commit[:12] + '.json', rec)
   if not a.keep:
     shutil.rmtree(work, ignore_errors=True)
+  with open(a.out, 'w') as f:
+    f.write(table(a.records))
   p90 = rec['time_to_goal_p90_s'] / rec['time_to_goal_s'] if rec['time_to_goal_s'] else None
   print(
     json.dumps(

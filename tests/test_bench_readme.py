@@ -24,3 +24,24 @@ def test_the_readme_line_splits_into_install_and_training(tmp_path):
 def test_the_shipped_readme_has_its_line():
   install, training, _ = readme_command()
   assert 'pip install torch==2.13.0' in install and training.startswith('MUJOCO_GL=egl python train.py')
+
+
+def test_the_table_gives_each_records_parts_and_ratios(tmp_path):
+  import json
+
+  from bench.readme import table
+
+  rec = dict(
+    commit='abcdef1234567',
+    made='2026-12-16 13:00',
+    total_s=540.0,
+    install_s=150.0,
+    profile=dict(references_s=10.0, training_total_s=370.0, final_evaluation_total_s=20.0, total_s=390.0),
+    time_to_goal_s=1.5,
+    time_to_goal_p90_s=1.53,
+    limit_ratio=1.5 / 1.33,
+    mj_steps_per_s=200000.0,
+  )
+  (tmp_path / 'a.json').write_text(json.dumps(rec))
+  row = table(str(tmp_path)).splitlines()[-1]
+  assert row == '| abcdef1 | 2026-12-16 13:00 | 9.0 | 150 | 10 | 360 | 20 | 1.50 | 1.13 | 1.02 | 200,000 |'
