@@ -34,11 +34,11 @@ def _read(path):
     return None
 
 
-def _write(path, out):
+def _write(path, out, indent=None):
   os.makedirs(os.path.dirname(path), exist_ok=True)
   tmp = f'{path}.{os.getpid()}.tmp'
   with open(tmp, 'w') as f:
-    json.dump(out, f, indent=1 if path.startswith(SHIPPED_DIR) else None)
+    json.dump(out, f, indent=indent)
   os.replace(tmp, path)
 
 
@@ -60,5 +60,5 @@ def ship(kind, key, xml):
   out = _read(os.path.join(cache_dir(), kind, key + '.json'))
   if out is None:
     raise FileNotFoundError(f'no cached {kind} entry {key}')
-  _write(os.path.join(SHIPPED_DIR, kind, key + '.json'), dict(out, xml=xml))
+  _write(os.path.join(SHIPPED_DIR, kind, key + '.json'), dict(out, xml=xml), indent=1)
   return out

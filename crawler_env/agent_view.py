@@ -231,7 +231,7 @@ def run_episodes(views, act, max_agent_steps=None, oracle_s=None, limit_s=None):
 
   live = [i for i in range(n) if running(i)]
   while live:
-    actions = act([obs[i] if i in live else None for i in range(n)], first)
+    actions = act([obs[i] if running(i) else None for i in range(n)], first)
     for i in live:
       action = actions[i]
       obs[i], r, done[i], success[i] = views[i].step(action)

@@ -120,27 +120,21 @@ _CPU = dict(
   checkpoint_every=5,
 )
 
+_CPU80 = dict(_CPU, model_input='force', iterations=80, train_goal=1.5, eval_time_limit=20.0, select_episodes=20)
+
 PRESETS = {
   'paper': {},
-  # One recipe for every body, sized for a 2-core CPU (docs/agent.md, "One recipe for every body"): cpu60's
-  # networks, the GRU fed the forces it applied (u, as the paper does), 80 iterations; training episodes
-  # that go on to 1.5 m, so that the gait keeps its speed past the 0.5 m goal, but end after 20 s (the
-  # 20/3 s limit scales with the goal), so a body that barely moves still gets many starts; an entropy
-  # scale of 1e-3 keeps the actor trying large forces while the effort penalty outweighs the progress it
-  # has seen; evaluations during training stop at 20 s (a slower gait is no best checkpoint); an
-  # evaluation near the best runs on to 20 seeds, and the best checkpoint is chosen on those.
-  'cpu': dict(
-    _CPU,
-    model_input='force',
-    iterations=80,
-    train_goal=1.5,
-    train_time_limit=20.0 / 3,
-    entropy=1e-3,
-    eval_time_limit=20.0,
-    select_episodes=20,
-  ),
-  # The one recipe's first draft (60 s training episodes, entropy 1e-4): docs/results-bodies.md's cpu80 rows.
-  'cpu80': dict(_CPU, model_input='force', iterations=80, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
+  # One recipe for every body, sized for a 2-core CPU (docs/agent.md, "One recipe for every body"): the first
+  # draft (cpu80, below) with training episodes that end after 20 s (the 20/3 s limit scales with the 1.5 m
+  # training goal), so a body that barely moves still gets many starts, and an entropy scale of 1e-3, which
+  # keeps the actor trying large forces while the effort penalty outweighs the progress it has seen.
+  'cpu': dict(_CPU80, train_time_limit=20.0 / 3, entropy=1e-3),
+  # The one recipe's first draft: cpu60's networks, the GRU fed the forces it applied (u, as the paper does),
+  # 80 iterations; training episodes that go on to 1.5 m (60 s), so that the gait keeps its speed past the
+  # 0.5 m goal; evaluations during training stop at 20 s (a slower gait is no best checkpoint); an
+  # evaluation near the best runs on to 20 seeds, and the best checkpoint is chosen on those. Its five
+  # default-body seeds are in docs/results.md.
+  'cpu80': _CPU80,
   # The cpu preset before the one recipe: the GRU fed the gait parameters, 480 iterations. The comparison's
   # agent trials were made with it and are pinned to it until they are rerun.
   'cpu480': dict(_CPU, iterations=480, train_goal=1.5, eval_time_limit=20.0, select_episodes=20),
