@@ -135,7 +135,8 @@ class Agent:
     """Action in [-1, 1]^d for one observation; carry holds the filtered latent and last action.
 
     mode: 'sample' (exploring), 'mode' (deterministic: the actor's mode, or with cfg.act = 'plan' the
-    latent planner's pick; filtering as cfg.act_latent says) or 'random'.
+    latent planner's pick; filtering as cfg.act_latent says), 'random' (uniform in the box) or 'corners'
+    (each dimension -1 or 1 at random: bang-bang forces, which slide a body that small forces do not).
     """
     batch = {k: np.asarray(v)[None] for k, v in obs.items()}
     action, carry = self.policy_batch(batch, carry, [is_first], mode)
@@ -169,6 +170,8 @@ class Agent:
     out = dict(state=state)
     if mode == 'random':
       action = torch.rand(n, self.act_dim, device=self.device) * 2 - 1
+    elif mode == 'corners':
+      action = torch.randint(0, 2, (n, self.act_dim), device=self.device).float() * 2 - 1
     elif mode == 'mode' and self.cfg.act == 'plan':
       assert n == 1, 'the planner acts for one episode at a time'
       action, out['plan'] = self.planner(state, None if is_first[0] else carry.get('plan'))

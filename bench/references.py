@@ -10,31 +10,10 @@ to the time it states).
 
 import argparse
 
-from baselines import cache, limit, oracle
+from baselines import cache
 from bench.common import fmt, repo_path, shipped_bodies
-from crawler_env import rollout
 from pipeline import references
 from pipeline.config import make_config
-
-
-def keys(cfg):
-  """(kind, key) of the references for_run(cfg) asks for."""
-  run, world = cfg.run, cfg.world
-  xml = world.xml or None
-  out = []
-  if run.oracle_evals:
-    out.append(('oracle', oracle.body_key(rollout.physics_for(xml), run.oracle_evals, 0)))
-  if run.limit_candidates:
-    key = limit.reference_key(
-      xml,
-      world.action_repeat,
-      world.gait_phase,
-      run.oracle_evals,
-      candidates=run.limit_candidates,
-      rounds=run.limit_rounds,
-    )
-    out.append(('limit', key))
-  return out
 
 
 def main(argv=None):
@@ -48,7 +27,7 @@ def main(argv=None):
     xml = known[name]
     cfg = make_config(a.preset, [f'xml={xml}'])
     refs = references.for_run(cfg)
-    for kind, key in keys(cfg):
+    for kind, key in references.cache_keys(cfg):
       cache.ship(kind, key, 'default' if name == 'default' else repo_path(xml))
     print(f'{name}: oracle {fmt(refs.oracle_s)} s, limit {fmt(refs.limit_s)} s')
 

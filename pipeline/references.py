@@ -6,7 +6,7 @@ disk by `baselines`, so asking again costs a file read."""
 import dataclasses
 
 from baselines import limit, oracle
-from crawler_env import crawler
+from crawler_env import crawler, rollout
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,6 +27,14 @@ def at_goal(cfg):
   return abs(cfg.world.goal - crawler.GOAL_DISTANCE) < 1e-12
 
 
+def _limit_args(cfg):
+  """The body, interface and search budget of a run's limit: the arguments of limit.reference."""
+  w, run = cfg.world, cfg.run
+  return (w.xml or None, w.action_repeat, w.gait_phase, run.oracle_evals), dict(
+    candidates=run.limit_candidates, rounds=run.limit_rounds
+  )
+
+
 def for_run(cfg):
   """The References of a run's body, interface and budgets (run.oracle_evals, run.limit_candidates)."""
   if not at_goal(cfg):
@@ -35,12 +43,18 @@ def for_run(cfg):
   oracle_s = oracle.reference(cfg.world.xml or None, run.oracle_evals)['time_to_goal_s'] if run.oracle_evals else None
   result = None
   if run.limit_candidates:
-    result = limit.reference(
-      cfg.world.xml or None,
-      cfg.world.action_repeat,
-      cfg.world.gait_phase,
-      run.oracle_evals,
-      candidates=run.limit_candidates,
-      rounds=run.limit_rounds,
-    )
+    args, kwargs = _limit_args(cfg)
+    result = limit.reference(*args, **kwargs)
   return References(oracle_s, result)
+
+
+def cache_keys(cfg):
+  """(kind, key) of the cache entries for_run(cfg) reads, in its order."""
+  out = []
+  if cfg.run.oracle_evals:
+    physics = rollout.physics_for(cfg.world.xml or None)
+    out.append(('oracle', oracle.body_key(physics, cfg.run.oracle_evals, 0)))
+  if cfg.run.limit_candidates:
+    args, kwargs = _limit_args(cfg)
+    out.append(('limit', limit.reference_key(*args, **kwargs)))
+  return out

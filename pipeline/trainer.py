@@ -52,6 +52,9 @@ def _numpy(x):
   return x
 
 
+# prefill_gaits -> the agent's acting mode while the replay fills.
+PREFILL_MODES = dict(uniform='random', corners='corners')
+
 # The parts of a run's wall-clock, in profile.json's order.
 PROFILE = ('references_s', 'env_s', 'policy_s', 'replay_s', 'evaluation_s', 'checkpoint_s', 'logging_s')
 
@@ -64,6 +67,8 @@ def validate(run):
     raise ValueError(
       f'select_episodes must be 0 or more than eval_episodes ({run.eval_episodes}), got {run.select_episodes}'
     )
+  if run.prefill_gaits not in PREFILL_MODES:
+    raise ValueError(f'prefill_gaits must be one of {sorted(PREFILL_MODES)}, got {run.prefill_gaits!r}')
 
 
 class Trainer:
@@ -222,7 +227,8 @@ class Trainer:
     c = self.counters
     for _ in range(n):
       # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
-      mode = 'random' if len(self.replay) < self.cfg.run.prefill and not self.pretrained else 'sample'
+      prefill = len(self.replay) < self.cfg.run.prefill and not self.pretrained
+      mode = PREFILL_MODES[self.cfg.run.prefill_gaits] if prefill else 'sample'
       with self.watch('policy_s'):
         action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
       with self.watch('env_s'):

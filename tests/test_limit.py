@@ -113,15 +113,29 @@ def test_the_cache_reads_the_users_entry_then_the_shipped_one_then_computes(tmp_
   assert cache.cached('limit', 'k', compute(4)) == dict(v=4) and calls == [1, 4]
 
 
+def test_cache_keys_are_the_entries_a_run_reads(monkeypatch):
+  from baselines import cache
+  from pipeline import references
+  from pipeline.config import make_config
+
+  read = []
+  monkeypatch.setattr(cache, 'cached', lambda kind, key, compute: read.append((kind, key)) or dict(time_to_goal_s=1.0))
+  for preset, xml in (('cpu', 'assets/variants/stiff_body.xml'), ('literal', '')):
+    cfg = make_config(preset, [f'xml={xml}'])
+    read.clear()
+    refs = references.for_run(cfg)
+    assert read == references.cache_keys(cfg) and [k for k, _ in read] == ['oracle', 'limit'] and refs.limit_s == 1.0
+
+
 def test_every_shipped_body_ships_its_references_and_each_replays_to_its_time():
   from baselines import cache
   from bench.common import shipped_bodies
-  from bench.references import keys
   from pipeline.config import make_config
+  from pipeline.references import cache_keys
 
   for name, xml in shipped_bodies().items():
     cfg = make_config('cpu', [f'xml={xml}'])
-    for kind, key in keys(cfg):
+    for kind, key in cache_keys(cfg):
       path = os.path.join(cache.SHIPPED_DIR, kind, key + '.json')
       assert os.path.isfile(path), f'{name} has no shipped {kind}: run python benchmarks/references.py'
       with open(path) as f:

@@ -302,6 +302,25 @@ def test_eval_time_limit_cuts_only_the_evaluations_during_training(tmp_path):
     Trainer(make_config('smoke', ['eval_time_limit=nan']), str(tmp_path / 'bad'))
 
 
+def test_prefill_gaits_fill_the_replay_from_the_box_or_its_corners(tmp_path):
+  from pipeline.config import make_config
+  from pipeline.trainer import Trainer
+
+  acts = {}
+  for mode in ('uniform', 'corners'):
+    trainer = Trainer(make_config('smoke', [f'prefill_gaits={mode}', 'seed=1']), str(tmp_path / mode))
+    trainer.collect(trainer.cfg.run.prefill - len(trainer.replay))  # as run() does
+    d = trainer.replay.state_dict()
+    acts[mode] = d['prev_action'][d['is_first'] == 0]
+    assert len(acts[mode]) >= trainer.cfg.run.prefill - 3  # a smoke episode may end inside the prefill
+  assert set(np.unique(acts['corners'])) == {-1.0, 1.0}
+  # Each corner dimension is a fair coin; uniform draws fill the box and never sit on a bound.
+  assert abs(acts['corners'].mean()) < 0.25
+  assert np.all(np.abs(acts['uniform']) < 1) and acts['uniform'].std() == pytest.approx(1 / np.sqrt(3), abs=0.1)
+  with pytest.raises(ValueError, match='prefill_gaits'):
+    Trainer(make_config('smoke', ['prefill_gaits=edges']), str(tmp_path / 'bad'))
+
+
 def test_best_checkpoint_is_chosen_on_select_episodes_near_the_best(tmp_path):
   from types import SimpleNamespace
 
