@@ -130,6 +130,24 @@ def read_records(records, trials):
   return {t.name: r for t in trials if (r := read_record(records, t)) is not None}
 
 
+def set_aside_if_stale(trial):
+  """A finished run directory with no record is reused only if its trial.json names this trial's work;
+  one made by another preset, budget or body (or before keys were kept there) is renamed aside, so the
+  trial runs again instead of turning an old run into a new record."""
+  info = rundir.read_json(trial.run_dir, TRIAL_INFO) or {}
+  if 'key' in info and same_work(info['key'], trial_key(trial)):
+    return False
+  n = 0
+  while os.path.exists(f'{trial.run_dir}.stale{n}'):
+    n += 1
+  os.rename(trial.run_dir, f'{trial.run_dir}.stale{n}')
+  print(
+    f'stale   {trial.name}: {os.path.relpath(trial.run_dir, ROOT)} was made by other work; kept as .stale{n}',
+    flush=True,
+  )
+  return True
+
+
 def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, method=None):
   """Runs the trials without a usable record and writes a record for each as it finishes; returns
   {name: record}. A trial's method (for its curve) is the first part of its name unless given."""
@@ -139,6 +157,8 @@ def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, me
     if rec is not None:
       have[t.name] = rec
     else:
+      if t.finished():
+        set_aside_if_stale(t)
       todo.append(t)
   by_name = {t.name: t for t in todo}
   # Each record is written as its trial ends, so a stop in the middle keeps every finished one.
@@ -146,6 +166,8 @@ def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, me
     print(f'{status:8s} {name}: {detail}', flush=True)
     t = by_name[name]
     if t.finished():
+      info = rundir.read_json(t.run_dir, TRIAL_INFO) or {}
+      rundir.write_json(t.run_dir, TRIAL_INFO, dict(info, key=trial_key(t)))
       rec = make_record(t, method or t.name.split('/')[0])
       rundir.write_json(records, os.path.basename(record_path(records, t.name)), rec)
       have[t.name] = rec

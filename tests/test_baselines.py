@@ -274,3 +274,28 @@ def test_the_committed_comparison_is_this_codes():
   p1, p2, _ = compare.plan(a)
   recs = read_records(os.path.join(ROOT, 'docs', 'results', 'trials'), p1 + p2)
   assert len(p1) + len(p2) == 83 and sorted(recs) == sorted(t.name for t in p1 + p2)
+
+
+def test_a_finished_run_of_other_work_is_set_aside_not_recorded(tmp_path, capsys):
+  from bench.records import read_record, run_phase, trial_key
+
+  write = "import json, sys; json.dump({'time_to_goal_s': float(sys.argv[2])}, open(sys.argv[1], 'w'))"
+  trial = lambda t: Trial(
+    'random/default/0', str(tmp_path / 'run'), python('-c', write, '{run}/eval.json', t, '--xml', 'assets/crawler.xml')
+  )
+  # A run left by other work (here: before run directories kept their key), finished but never recorded.
+  (tmp_path / 'run').mkdir()
+  (tmp_path / 'run' / 'eval.json').write_text(json.dumps({'time_to_goal_s': 9.0}))
+  (tmp_path / 'run' / 'trial.json').write_text(json.dumps({'seconds': 1.0}))
+  recs = run_phase([trial('2.5')], str(tmp_path / 'records'), engine='serial')
+  assert recs['random/default/0']['eval'] == {'time_to_goal_s': 2.5}
+  assert json.load(open(tmp_path / 'run.stale0' / 'eval.json')) == {'time_to_goal_s': 9.0}
+  assert 'kept as .stale0' in capsys.readouterr().out
+  # The landed run names its work: with its record gone it is recorded again, not rerun.
+  assert json.load(open(tmp_path / 'run' / 'trial.json'))['key'] == trial_key(trial('2.5'))
+  os.remove(tmp_path / 'records' / 'random__default__0.json')
+  (tmp_path / 'run' / 'eval.json').write_text(json.dumps({'time_to_goal_s': 2.0}))
+  assert run_phase([trial('2.5')], str(tmp_path / 'records'), engine='serial')['random/default/0']['eval'] == {
+    'time_to_goal_s': 2.0
+  }
+  assert not os.path.exists(tmp_path / 'run.stale1') and read_record(str(tmp_path / 'records'), trial('2.5'))
