@@ -41,6 +41,21 @@ class RunningNorm:
     self.n, self.mean, self.m2 = int(d['n']), np.asarray(d['mean']), np.asarray(d['m2'])
 
 
+RANDOM_MODES = ('random', 'corners')
+
+
+def random_actions(mode, n, act_dim, angle_dims=(), generator=None, device='cpu'):
+  """(n, act_dim) random actions in [-1, 1]: 'random' uniform, 'corners' each dimension -1 or 1 (bang-bang),
+  except angle_dims, whose bounds are the same gait: those are drawn uniformly after the corners."""
+  if mode == 'random':
+    return torch.rand(n, act_dim, generator=generator, device=device) * 2 - 1
+  assert mode == 'corners', mode
+  out = torch.randint(0, 2, (n, act_dim), generator=generator, device=device).float() * 2 - 1
+  if angle_dims:
+    out[:, list(angle_dims)] = torch.rand(n, len(angle_dims), generator=generator, device=device) * 2 - 1
+  return out
+
+
 class GaitForces:
   """The gait u = A0 + sum_k A_k sin(k phi) + B_k cos(k phi) in torch, so that imagination can turn the
   actor's actions into the forces a force-fed world model expects (model_input = 'force').
@@ -98,6 +113,7 @@ class Agent:
       if gait_spec is None:
         raise ValueError("model_input='force' needs the interface's gait_spec")
       self.gait = GaitForces(gait_spec, self.device)
+    self.angle_dims = list((gait_spec or {}).get('angle_dims', []))  # e.g. dphi: both bounds are one gait
     model_in = self.gait.size if self.force_input else act_dim
     self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links).to(self.device)
     feat = self.wm.latent + cfg.deter
@@ -168,10 +184,8 @@ class Agent:
     state, _, _ = self.wm.obs_step(carry['state'], model_in, imu, tof, first, sample=sample, noise=noise)
     feat = self.wm.feat(state)
     out = dict(state=state)
-    if mode == 'random':
-      action = torch.rand(n, self.act_dim, device=self.device) * 2 - 1
-    elif mode == 'corners':
-      action = torch.randint(0, 2, (n, self.act_dim), device=self.device).float() * 2 - 1
+    if mode in RANDOM_MODES:
+      action = random_actions(mode, n, self.act_dim, self.angle_dims, device=self.device)
     elif mode == 'mode' and self.cfg.act == 'plan':
       assert n == 1, 'the planner acts for one episode at a time'
       action, out['plan'] = self.planner(state, None if is_first[0] else carry.get('plan'))

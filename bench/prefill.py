@@ -10,17 +10,18 @@ replay never sees move gives the model nothing to learn a gait from (docs/agent.
 import argparse
 
 import numpy as np
+import torch
 
+from agent.agent import random_actions
 from bench.common import fmt, shipped_bodies
 from crawler_env.agent_view import AgentView
 from pipeline.config import make_config
-
-DRAWS = dict(uniform=lambda rng, d: rng.uniform(-1, 1, d), corners=lambda rng, d: rng.choice([-1.0, 1.0], d))
+from pipeline.trainer import PREFILL_MODES
 
 
 def travel(world, draw, hold, episodes, seed=0):
   """(distances m, returns) of `episodes` training episodes under random gaits held `hold` agent steps."""
-  rng = np.random.default_rng(seed)
+  rng = torch.Generator().manual_seed(seed)
   view = AgentView(world, seed=seed, train=True, record=False)
   dist, rets = [], []
   for _ in range(episodes):
@@ -28,7 +29,7 @@ def travel(world, draw, hold, episodes, seed=0):
     x0, ret, done, steps = view.physics.center_of_mass()[0], 0.0, False, 0
     while not done:
       if steps % hold == 0:
-        a = DRAWS[draw](rng, view.act_dim)
+        a = random_actions(PREFILL_MODES[draw], 1, view.act_dim, view.angle_dims, generator=rng)[0].numpy()
       _, r, done, _ = view.step(a)
       ret, steps = ret + r, steps + 1
     dist.append(view.physics.center_of_mass()[0] - x0)
@@ -48,7 +49,7 @@ def main(argv=None):
   print('|---|---|---|---|---|---|')
   for name in names:
     world = make_config(a.preset, [f'xml={known[name]}']).world
-    for draw in DRAWS:
+    for draw in PREFILL_MODES:
       for hold, label in ((1, '0.1 s'), (10, '1 s')):
         d, r = travel(world, draw, hold, a.episodes)
         span = f'{fmt(d.min())}-{fmt(d.max())}'

@@ -21,6 +21,11 @@ def action_size(n_harmonics, n_act=1):
   return 2 * n_harmonics + 2 + (n_act > 1)
 
 
+def angle_dims(size, n_act=1):
+  """Indices of the gait vector's angles (dphi), whose two bounds are the same gait."""
+  return [size - 2] if n_act > 1 else []
+
+
 def n_harmonics_of(size):
   """Harmonics of a gait vector of this size (odd sizes carry dphi)."""
   return (size - 2) // 2
