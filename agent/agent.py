@@ -44,15 +44,15 @@ class RunningNorm:
 RANDOM_MODES = ('random', 'corners')
 
 
-def random_actions(mode, n, act_dim, angle_dims=(), generator=None, device='cpu'):
-  """(n, act_dim) random actions in [-1, 1]: 'random' uniform, 'corners' each dimension -1 or 1 (bang-bang),
-  except angle_dims, whose bounds are the same gait: those are drawn uniformly after the corners."""
+def random_actions(mode, n, act_dim, phase_dims=(), generator=None, device='cpu'):
+  """(n, act_dim) random actions in [-1, 1]: 'random' uniform; 'corners' bang-bang, each force amplitude -1
+  or 1, with the phase parameters (phase_dims: the frequency, the wave's offset) drawn uniformly after them."""
   if mode == 'random':
     return torch.rand(n, act_dim, generator=generator, device=device) * 2 - 1
   assert mode == 'corners', mode
   out = torch.randint(0, 2, (n, act_dim), generator=generator, device=device).float() * 2 - 1
-  if angle_dims:
-    out[:, list(angle_dims)] = torch.rand(n, len(angle_dims), generator=generator, device=device) * 2 - 1
+  if phase_dims:
+    out[:, list(phase_dims)] = torch.rand(n, len(phase_dims), generator=generator, device=device) * 2 - 1
   return out
 
 
@@ -113,7 +113,7 @@ class Agent:
       if gait_spec is None:
         raise ValueError("model_input='force' needs the interface's gait_spec")
       self.gait = GaitForces(gait_spec, self.device)
-    self.angle_dims = list((gait_spec or {}).get('angle_dims', []))  # e.g. dphi: both bounds are one gait
+    self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
     model_in = self.gait.size if self.force_input else act_dim
     self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links).to(self.device)
     feat = self.wm.latent + cfg.deter
@@ -185,7 +185,7 @@ class Agent:
     feat = self.wm.feat(state)
     out = dict(state=state)
     if mode in RANDOM_MODES:
-      action = random_actions(mode, n, self.act_dim, self.angle_dims, device=self.device)
+      action = random_actions(mode, n, self.act_dim, self.phase_dims, device=self.device)
     elif mode == 'mode' and self.cfg.act == 'plan':
       assert n == 1, 'the planner acts for one episode at a time'
       action, out['plan'] = self.planner(state, None if is_first[0] else carry.get('plan'))

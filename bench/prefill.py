@@ -29,7 +29,7 @@ def travel(world, draw, hold, episodes, seed=0):
     x0, ret, done, steps = view.physics.center_of_mass()[0], 0.0, False, 0
     while not done:
       if steps % hold == 0:
-        a = random_actions(PREFILL_MODES[draw], 1, view.act_dim, view.angle_dims, generator=rng)[0].numpy()
+        a = random_actions(PREFILL_MODES[draw], 1, view.act_dim, view.phase_dims, generator=rng)[0].numpy()
       _, r, done, _ = view.step(a)
       ret, steps = ret + r, steps + 1
     dist.append(view.physics.center_of_mass()[0] - x0)

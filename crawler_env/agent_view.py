@@ -91,9 +91,9 @@ class AgentView:
     # What the agent knows of its own actuators: the K forces of the last step, the gait clock and phase.
     self.own_dims = dict(u=self.n_act * self.K, clock=1, phase=1)
     self.own = bool(own)
-    self.angle_dims = gait.angle_dims(self.act_dim, self.n_act)
+    self.phase_dims = gait.phase_dims(self.act_dim, self.n_act)
     self.gait_spec = dict(
-      angle_dims=self.angle_dims,
+      phase_dims=self.phase_dims,
       low=self.low.tolist(),
       high=self.high.tolist(),
       phase=world.gait_phase,

@@ -21,9 +21,10 @@ def action_size(n_harmonics, n_act=1):
   return 2 * n_harmonics + 2 + (n_act > 1)
 
 
-def angle_dims(size, n_act=1):
-  """Indices of the gait vector's angles (dphi), whose two bounds are the same gait."""
-  return [size - 2] if n_act > 1 else []
+def phase_dims(size, n_act=1):
+  """Indices of the gait vector's phase parameters ([dphi,] omega): the force is linear in the others
+  (A0, A_k, B_k), so a bang-bang gait sets those at their bounds and these anywhere in their range."""
+  return [size - 2, size - 1] if n_act > 1 else [size - 1]
 
 
 def n_harmonics_of(size):

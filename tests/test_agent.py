@@ -348,20 +348,20 @@ def test_a_batch_row_depends_on_its_own_inputs_and_noise_only():
   torch.testing.assert_close(carry['state']['s'], mean + std * torch.as_tensor(noise[:, 2 * e :], dtype=torch.float32))
 
 
-def test_corner_actions_are_bang_bang_except_the_wave_offset():
+def test_corner_actions_are_bang_bang_amplitudes_at_any_phase():
   import crawler_env
   from agent.agent import random_actions
   from crawler_env import gait
   from crawler_env.agent_view import AgentView, WorldConfig
 
   view = AgentView(WorldConfig(xml=crawler_env.variants()['crawler3']), seed=0, record=False)
-  assert view.angle_dims == [5] and gait.names(2, view.n_act)[5] == 'dphi'
-  assert AgentView(WorldConfig(), seed=0, record=False).angle_dims == []
-  a = random_actions('corners', 4000, view.act_dim, view.angle_dims, generator=torch.Generator().manual_seed(0))
-  bang = a[:, [0, 1, 2, 3, 4, 6]]
+  assert view.phase_dims == [5, 6] and gait.names(2, view.n_act)[5:] == ['dphi', 'omega']
+  assert AgentView(WorldConfig(), seed=0, record=False).phase_dims == [5]  # omega of A0, A1, A2, B1, B2, omega
+  a = random_actions('corners', 4000, view.act_dim, view.phase_dims, generator=torch.Generator().manual_seed(0))
+  bang = a[:, :5]
   assert set(bang.unique().tolist()) == {-1.0, 1.0} and abs(float(bang.mean())) < 0.03
-  # dphi's bounds 0 and 2 pi are the same wave, so the offset is drawn from the whole circle.
-  d = a[:, 5]
-  assert float(d.abs().max()) < 1 and float(d.std()) == pytest.approx(1 / np.sqrt(3), abs=0.02)
+  # The force is linear in the amplitudes only: the frequency and the wave's offset are drawn over their range.
+  ph = a[:, 5:]
+  assert float(ph.abs().max()) < 1 and ph.std(0).tolist() == pytest.approx([1 / np.sqrt(3)] * 2, abs=0.02)
   u = random_actions('random', 4000, 3, generator=torch.Generator().manual_seed(0))
   assert float(u.abs().max()) < 1 and float(u.std()) == pytest.approx(1 / np.sqrt(3), abs=0.02)

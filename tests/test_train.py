@@ -313,9 +313,9 @@ def test_prefill_gaits_fill_the_replay_from_the_box_or_its_corners(tmp_path):
     d = trainer.replay.state_dict()
     acts[mode] = d['prev_action'][d['is_first'] == 0]
     assert len(acts[mode]) >= trainer.cfg.run.prefill - 3  # a smoke episode may end inside the prefill
-  assert set(np.unique(acts['corners'])) == {-1.0, 1.0}
-  # Each corner dimension is a fair coin; uniform draws fill the box and never sit on a bound.
-  assert abs(acts['corners'].mean()) < 0.25
+  # Amplitudes at a bound (each a fair coin), omega anywhere; uniform draws fill the box, never on a bound.
+  assert set(np.unique(acts['corners'][:, :-1])) == {-1.0, 1.0} and abs(acts['corners'][:, :-1].mean()) < 0.25
+  assert np.all(np.abs(acts['corners'][:, -1]) < 1)
   assert np.all(np.abs(acts['uniform']) < 1) and acts['uniform'].std() == pytest.approx(1 / np.sqrt(3), abs=0.1)
   with pytest.raises(ValueError, match='prefill_gaits'):
     Trainer(make_config('smoke', ['prefill_gaits=edges']), str(tmp_path / 'bad'))
