@@ -127,10 +127,11 @@ PRESETS = {
   'paper': {},
   # One recipe for every body, sized for a 2-core CPU (docs/agent.md, "One recipe for every body"): the first
   # draft (cpu80, below) with training episodes that end after 20 s (the 20/3 s limit scales with the 1.5 m
-  # training goal), so a body that barely moves still gets many starts; an entropy scale of 1e-3, which
+  # training goal), so a body that barely moves still gets many starts; an entropy scale of 3e-3, which
   # keeps the actor trying large forces while the effort penalty outweighs the progress it has seen; and a
-  # prefill of bang-bang gaits (the box's corners), which slide a body that small random forces do not.
-  'cpu': dict(_CPU80, train_time_limit=20.0 / 3, entropy=1e-3, prefill_gaits='corners'),
+  # prefill of bang-bang gaits (force amplitudes at the box's bounds), which slide a body that small random
+  # forces do not.
+  'cpu': dict(_CPU80, train_time_limit=20.0 / 3, entropy=3e-3, prefill_gaits='corners'),
   # The one recipe's first draft: cpu60's networks, the GRU fed the forces it applied (u, as the paper does),
   # 80 iterations; training episodes that go on to 1.5 m (60 s), so that the gait keeps its speed past the
   # 0.5 m goal; evaluations during training stop at 20 s (a slower gait is no best checkpoint); an
