@@ -20,7 +20,7 @@ from pipeline.stats import median_time
 
 # Config fields added after records were made, at the value that reproduces the earlier behaviour: at
 # that value they are left out of a key's command and config, so those records stay valid.
-NEUTRAL = dict(select_episodes=0)
+NEUTRAL = dict(select_episodes=0, prefill_gaits='uniform')
 WITHIN = 1.5  # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
 
 
