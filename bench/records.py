@@ -166,9 +166,9 @@ def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, me
     print(f'{status:8s} {name}: {detail}', flush=True)
     t = by_name[name]
     if t.finished():
-      info = rundir.read_json(t.run_dir, TRIAL_INFO) or {}
-      rundir.write_json(t.run_dir, TRIAL_INFO, dict(info, key=trial_key(t)))
       rec = make_record(t, method or t.name.split('/')[0])
+      info = rundir.read_json(t.run_dir, TRIAL_INFO) or {}
+      rundir.write_json(t.run_dir, TRIAL_INFO, dict(info, key=rec['key']))
       rundir.write_json(records, os.path.basename(record_path(records, t.name)), rec)
       have[t.name] = rec
   print(f'records {len(have)} of {len(trials)} trials ({len(trials) - len(todo)} reused)', flush=True)
