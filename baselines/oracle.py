@@ -9,6 +9,7 @@ other method's evaluation.
 """
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -18,8 +19,9 @@ import numpy as np
 import crawler_env
 import rundir
 from baselines import cache
-from crawler_env import gait, rollout
-from crawler_env.agent_view import AgentView, WorldConfig, note_milestones, run_episode, time_ratio
+from crawler_env import gait, protocol, rollout
+from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, run_episode, time_ratio
+from crawler_env.stats import median_index
 
 SEARCH_TIME_LIMIT = rollout.TRAIN_TIME_LIMIT
 OBJECTIVES = ('time', 'return')
@@ -97,44 +99,82 @@ def search(
   )
 
 
-def fixed_gait_baselines(xml=None, method='random', env_steps=26_000, seed=0, oracle_s=None):
+def fixed_gait_baselines(
+  xml=None,
+  method='random',
+  env_steps=26_000,
+  seed=0,
+  oracle_s=None,
+  limit_s=None,
+  eval_every=None,
+  eval_time_limit=20.0,
+  final_episodes=protocol.FINAL_EPISODES,
+):
   """The references a learner must beat, as trials: `centre`, the gait box's centre held fixed, or
   `random`, uniform random gaits tried one 20 s training episode each (an episode that reaches the goal
-  costs its length) until env_steps control steps are spent, keeping the fastest. Returns
-  (eval.json dict, progress dict with first_near_oracle in env steps)."""
+  costs its length) until env_steps control steps are spent. Random gaits go through the one protocol:
+  every eval_every control steps (default env_steps / 20) the fastest gait so far is the policy evaluated
+  on the selection seeds; the reported figure is the chosen gait on held-out seeds. Returns (eval.json
+  dict, progress dict with the milestones in env steps)."""
   physics = rollout.physics_for(xml)
   bounds = physics.body.gait_bounds()
+  world = WorldConfig(xml=xml or '', time_limit=eval_time_limit)
   t0 = time.time()
-  progress = dict(first_goal=None, first_near_oracle=None)
+  progress = dict(dict.fromkeys(MILESTONES), evaluations=[])
+  current = dict(gait=rollout.box_centre(bounds))
+  unit = lambda g: gait.to_unit(g, *bounds)
+  policy = lambda obs, first: np.tile(unit(current['gait']), (len(obs), 1))
+  chosen = dict(gait=current['gait'], env_steps=0)
   if method == 'centre':
-    best, used = rollout.box_centre(bounds), 0
+    used = 0
   elif method == 'random':
+    select = protocol.Selection(protocol.policy_evaluator(world, policy, oracle_s, limit_s))
+    every = eval_every or max(env_steps // 20, 1)
     rng_gaits = rollout.random_gaits(max(env_steps // 50, 1), bounds, seed)
-    best, best_t, used = None, np.inf, 0
+    best_t, used, next_eval, current['gait'] = np.inf, 0, every, rng_gaits[0]
+
+    def evaluation(steps):
+      _, st, _, better = select(steps)
+      protocol.note(progress, st, oracle_s, limit_s, env_steps=steps, wall_s=time.time() - t0)
+      if better:
+        chosen.update(gait=current['gait'], env_steps=steps)
+
     for g in rng_gaits:
       if used >= env_steps:
         break
       t, _ = rollout.time_to_goal(physics, g)
       used += int(round((t if t is not None else SEARCH_TIME_LIMIT) / 0.01))
       if t is not None and t < best_t:
-        best, best_t = g, t
-        note_milestones(
-          progress,
-          dict(env_steps=used, wall_s=time.time() - t0, time_to_goal_s=t, oracle_ratio=time_ratio(t, oracle_s)),
-        )
-    if best is None:
-      best = rng_gaits[0]
+        best_t, current['gait'] = t, g
+      while used >= next_eval:
+        evaluation(next_eval)
+        next_eval += every
+    if not progress['evaluations'] or progress['evaluations'][-1]['env_steps'] < used:
+      evaluation(used)
   else:
     raise ValueError(f'method must be centre or random, got {method!r}')
-  out = episode(xml, best)
-  out.update(
+  current['gait'] = chosen['gait']
+  final = protocol.policy_evaluator(
+    dataclasses.replace(world, time_limit=WorldConfig.time_limit), policy, oracle_s, limit_s
+  )
+  seeds, results, st = protocol.final(final, final_episodes)
+  med = st['time_to_goal_s']
+  out = dict(
+    results[median_index(results)],
+    **st,
     method=method,
     xml=xml or 'default',
     env_steps=used,
+    reached_goal=med is not None,
+    mean_speed_mps=st['median_speed_mps'],
     oracle_time_to_goal_s=oracle_s,
-    oracle_ratio=time_ratio(out['time_to_goal_s'], oracle_s),
+    oracle_ratio=time_ratio(med, oracle_s),
+    limit_ratio=time_ratio(med, limit_s),
+    checkpoint=f'gait at {chosen["env_steps"]} env steps',
+    checkpoint_env_steps=chosen['env_steps'],
+    seeds=seeds,
   )
-  return out, dict(progress, oracle_time_to_goal_s=oracle_s, env_steps=used)
+  return out, dict(progress, oracle_time_to_goal_s=oracle_s, limit_time_to_goal_s=limit_s, env_steps=used)
 
 
 def body_key(physics, evals, seed):
@@ -162,13 +202,14 @@ def main(argv=None):
     help='instead of the search: the box centre, or the best random gait within --env-steps',
   )
   p.add_argument('--env-steps', type=int, default=26_000)
+  p.add_argument('--eval-every', type=int, help='control steps between evaluations (default --env-steps / 20)')
+  p.add_argument('--limit-s', type=float, help="the body's schedule limit, for the random gaits' milestones")
   a = p.parse_args(argv)
   progress = None
   try:
     if a.baseline:
-      out, progress = fixed_gait_baselines(
-        a.xml, a.baseline, a.env_steps, a.seed, reference(a.xml, a.evals)['time_to_goal_s']
-      )
+      oracle_s = reference(a.xml, a.evals)['time_to_goal_s']
+      out, progress = fixed_gait_baselines(a.xml, a.baseline, a.env_steps, a.seed, oracle_s, a.limit_s, a.eval_every)
     else:
       out = search(a.xml, a.evals, a.seed, a.objective, a.restarts)
   except crawler_env.CrawlerModelError as e:

@@ -22,8 +22,8 @@ import sys
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import WITHIN, reached, read_records, run_phase, seed_cells, seed_times, write_page
 from bench.runner import Trial, python
+from crawler_env.stats import MEDIAN_NOTE, median_time
 from pipeline.config import make_config
-from pipeline.stats import MEDIAN_NOTE, median_time
 
 LITERAL = dict(action_repeat=1, gait_phase='absolute', free_latent=0, model_input='force', kl='paper')
 PROJECT = dict(action_repeat=10, gait_phase='continuous', free_latent=12, model_input='action', kl='dreamer')

@@ -23,7 +23,7 @@ from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import reached, read_records, run_phase, seed_cells, seed_times, write_page
 from bench.runner import Trial, python
 from crawler_env.agent_view import time_ratio
-from pipeline.stats import MEDIAN_NOTE, median_time, percentile_time
+from crawler_env.stats import MEDIAN_NOTE, median_time, percentile_time
 
 BODIES = ('default', 'easy_grip', 'soft_body', 'heavy_body', 'sticky_ground', 'stiff_body', 'crawler3', 'crawler4')
 MILESTONES = {'1.5': 'first_within_1.5x_limit', '1.25': 'first_near_limit'}

@@ -36,8 +36,8 @@ from bench.records import (
   trial_minutes,
 )
 from bench.runner import Trial, python
+from crawler_env.stats import MEDIAN_NOTE, median_time
 from pipeline.config import make_config
-from pipeline.stats import MEDIAN_NOTE, median_time
 
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
 # Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 480 alone).

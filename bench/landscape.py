@@ -29,7 +29,7 @@ from baselines import limit, oracle
 from bench.common import ROOT
 from crawler_env import rollout
 from crawler_env.agent_view import time_ratio
-from pipeline.stats import percentile_time
+from crawler_env.stats import percentile_time
 
 SWEEP = dict(
   friction_anisotropy=(1.5, 2.0, 2.5), friction_smoothing=(0.005, 0.01, 0.02), amplitude=(0.5, 0.6, 0.75, 1.0)

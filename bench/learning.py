@@ -178,7 +178,7 @@ def _inf(x):
 
 def main_wall(a):
   from bench.runner import run_trials
-  from pipeline.stats import median_time
+  from crawler_env.stats import median_time
 
   presets, trials = wall_trials(a)
   for name, status, detail in run_trials(trials, 'auto', cpus_per_trial=1, cwd=ROOT):

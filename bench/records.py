@@ -2,10 +2,12 @@
 rerun, in this clone or a fresh one, reuses every trial made by the same command on the same compiled
 body and runs only the missing ones (compare.py and ablation.py share them)."""
 
+import functools
 import hashlib
 import json
 import os
 import re
+import subprocess
 
 import numpy as np
 
@@ -15,8 +17,8 @@ from bench.common import ROOT
 from bench.runner import TRIAL_INFO, iter_trials
 from crawler_env import rollout
 from crawler_env.agent_view import time_ratio
+from crawler_env.stats import median_time
 from pipeline.config import make_config
-from pipeline.stats import median_time
 
 # Config fields added after records were made, at the value that reproduces the earlier behaviour: at
 # that value they are left out of a key's command and config, so those records stay valid.
@@ -69,16 +71,28 @@ def record_path(records, name):
 
 
 def curve(method, run):
-  """(env steps, time to goal or nan) of a trial's evaluations during training."""
+  """(env steps, time to goal or nan) of a trial's evaluations during training: the agent's metrics.csv,
+  every other learner's progress.json (empty for a method that does not train)."""
   if method in ('agent', 'adapt'):
     return rundir.eval_times(run)
-  if method in ('sac', 'ppo'):
-    ev = (rundir.read_json(run, rundir.PROGRESS) or {}).get('evaluations', [])
-    return (
-      np.array([e['env_steps'] for e in ev], float),
-      np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float),
-    )
-  return np.zeros(0), np.zeros(0)
+  ev = (rundir.read_json(run, rundir.PROGRESS) or {}).get('evaluations', [])
+  return (
+    np.array([e['env_steps'] for e in ev], float),
+    np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float),
+  )
+
+
+@functools.lru_cache(maxsize=1)
+def code_version():
+  """The commit a record is made with, '+' when the code (docs aside) has uncommitted changes; None
+  outside a git checkout."""
+  git = lambda *a: subprocess.run(['git', *a], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+  try:
+    head = git('rev-parse', 'HEAD')
+    dirty = git('status', '--porcelain', '--untracked-files=no', '--', '.', ':!docs')
+  except (OSError, subprocess.CalledProcessError):
+    return None
+  return head + ('+' if dirty else '')
 
 
 def make_record(trial, method):
@@ -97,6 +111,7 @@ def make_record(trial, method):
   return dict(
     name=trial.name,
     key=trial_key(trial),
+    code=code_version(),
     eval=ev,
     progress=progress,
     trial_s=info.get('seconds'),

@@ -9,14 +9,14 @@ import numpy as np
 import rundir
 from agent import forecast, plots
 from baselines import limit
-from crawler_env import gait
+from crawler_env import gait, protocol
 from crawler_env.agent_view import time_ratio
 from crawler_env.crawler import check_goal
+from crawler_env.stats import median_index
 from pipeline import references
 from pipeline.config import load_config
 from pipeline.episodes import EVAL_BATCH, load_weights, make_agent, make_view, run_batch, run_seeded, seeded_torch
 from pipeline.profiling import Stopwatch
-from pipeline.stats import episode_stats, median_index
 
 FORECAST_DISTANCE = 1.5  # m of centre-of-mass travel
 # What the commands print of eval.json.
@@ -92,7 +92,7 @@ def evaluate_run(
   xml=None,
   episodes=None,
   runs=None,
-  seed=123,
+  seed=protocol.HELD_OUT_SEED,
   out_dir=None,
   checkpoint=None,
   goal=None,
@@ -114,11 +114,10 @@ def evaluate_run(
     if n < 1:
       raise ValueError(f'episodes must be >= 1, got {n}')
     refs = references.for_run(cfg)
-    seeds = [seed + i for i in range(n)]
   with watch('final_episodes_s'):
     curves = []
-    results = evaluate_agent(agent, cfg, seeds, refs.oracle_s, refs.limit_s, [view], curves)
-  stats = episode_stats(results)
+    run_seeds = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, [view], curves)
+    seeds, results, stats = protocol.final(run_seeds, n, seed, cfg.run.select_episodes)
   mi = median_index(results)
   with watch('video_s'):
     shown = _show(agent, cfg, view, refs, seeds[mi], out_dir)

@@ -17,18 +17,14 @@ import torch
 import crawler_env
 import rundir
 from agent.replay import Replay
+from crawler_env import protocol
 from crawler_env.agent_view import MILESTONES, note_milestones, time_ratio
 from pipeline import references
 from pipeline.config import load_config, make_config
 from pipeline.episodes import load_weights, make_agent, make_view, seed_all
 from pipeline.evaluation import evaluate_agent, evaluate_run
 from pipeline.profiling import Stopwatch
-from pipeline.stats import episode_stats
 from rundir import RunError
-
-# An evaluation whose median is within this factor of the best's is run on to select_episodes seeds.
-SELECT_MARGIN = 1.15
-EVAL_SEED = 10_000  # the first sensor-noise seed of every evaluation during training
 
 
 def _np_state(state):
@@ -63,10 +59,8 @@ def validate(run):
   """Raises ValueError naming the first run setting that cannot work, before any work starts."""
   if not (np.isfinite(run.eval_time_limit) and run.eval_time_limit >= 0):
     raise ValueError(f'eval_time_limit must be a finite number of seconds >= 0, got {run.eval_time_limit}')
-  if run.select_episodes and run.select_episodes <= run.eval_episodes:
-    raise ValueError(
-      f'select_episodes must be 0 or more than eval_episodes ({run.eval_episodes}), got {run.select_episodes}'
-    )
+  protocol.check_selection(run.eval_episodes, run.select_episodes)
+  protocol.check_held_out(protocol.HELD_OUT_SEED, run.final_episodes, run.select_episodes)
   if run.prefill_gaits not in PREFILL_MODES:
     raise ValueError(f'prefill_gaits must be one of {sorted(PREFILL_MODES)}, got {run.prefill_gaits!r}')
 
@@ -98,7 +92,10 @@ class Trainer:
     self.episodes = []  # (env_steps, wall_s, return, length_s, success)
     self.milestones = dict.fromkeys(MILESTONES)
     self.last_eval = dict(time_to_goal=None, oracle_ratio=None, limit_ratio=None)
-    self.best = None  # (median time or inf, -fraction arriving, iteration) of the best evaluation
+    # The one protocol's selection: the best checkpoint by evaluations on the selection seeds.
+    self.selection = protocol.Selection(
+      lambda seeds: self.evaluate(seeds=seeds), run.eval_episodes, run.select_episodes
+    )
     # The episode in progress: from the checkpoint on resume, else started at the end of __init__.
     self.obs, self.carry, self.first, self.ep_ret = None, None, True, 0.0
     self.t0, self.wall0 = time.time(), self.counters['wall_s']  # the wall clock this process adds to
@@ -109,7 +106,7 @@ class Trainer:
       if run.eval_time_limit <= 0
       else dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
     )
-    self.eval_cfg, self.eval_views = ecfg, [make_view(ecfg, seed=EVAL_SEED)]
+    self.eval_cfg, self.eval_views = ecfg, [make_view(ecfg, seed=protocol.SELECT_SEED)]
     self.metrics = rundir.MetricsLog(logdir)
     if resume:
       self._restore(rundir.load_checkpoint(logdir))
@@ -148,7 +145,7 @@ class Trainer:
       rng=self._rng_states(),
       config=self.cfg.to_dict(),
       episode=episode,
-      best=self.best,
+      best=self.selection.best,
       **self.milestones,
     )
     rundir.save_checkpoint(self.logdir, state)
@@ -161,7 +158,7 @@ class Trainer:
         **self.milestones,
         oracle_time_to_goal_s=self.oracle_s,
         limit_time_to_goal_s=self.limit_s,
-        best_evaluation=self.best,
+        best_evaluation=self.selection.best,
         grad_steps_per_s=c['grad_steps'] / max(c['wall_s'], 1e-9),
         time_profile=self.time_profile(),
       ),
@@ -179,7 +176,7 @@ class Trainer:
       self.episodes = [tuple(e) for e in ckpt['episodes']]
       self.milestones = {k: ckpt.get(k) for k in self.milestones}
       self.last_eval = dict(self.last_eval, **ckpt['last_eval'])
-      self.best = ckpt.get('best')
+      self.selection.best = ckpt.get('best')
       r = ckpt['rng']
       py = r['python']
       random.setstate((py[0], tuple(py[1]), py[2]))
@@ -245,9 +242,9 @@ class Trainer:
         self._start_episode()
 
   def evaluate(self, episodes=None, seeds=None):
-    """Summaries over the same sensor-noise seeds at every evaluation, so evaluations compare checkpoints."""
+    """Summaries over the same selection seeds at every evaluation, so evaluations compare checkpoints."""
     if seeds is None:
-      seeds = range(EVAL_SEED, EVAL_SEED + (episodes or self.cfg.run.eval_episodes))
+      seeds = protocol.seeds(protocol.SELECT_SEED, episodes or self.cfg.run.eval_episodes)
     seeds = list(seeds)
     return evaluate_agent(self.agent, self.eval_cfg, seeds, self.oracle_s, self.limit_s, self.eval_views)
 
@@ -315,8 +312,7 @@ class Trainer:
 
   def _evaluation(self, row):
     c = self.counters
-    ev = self.evaluate()
-    st = episode_stats(ev)
+    ev, st, sel, better = self.selection(c['iteration'])
     ttg = st['time_to_goal_s']  # the median over seeds, failures ranked last
     ratio, lratio = time_ratio(ttg, self.oracle_s), time_ratio(ttg, self.limit_s)
     row.update(
@@ -340,27 +336,10 @@ class Trainer:
         limit_ratio=lratio,
       ),
     )
-    key, st = self._selection(ev, st)
-    if key is not None and (self.best is None or key[:2] < self.best[:2]):
-      self.best = key
+    if better:
       rundir.save_checkpoint(
-        self.logdir, dict(agent=self.agent.state_dict(), counters=dict(c), evaluation=st), name=rundir.BEST
+        self.logdir, dict(agent=self.agent.state_dict(), counters=dict(c), evaluation=sel), name=rundir.BEST
       )
-
-  def _selection(self, ev, st):
-    """The evaluation's key for the best checkpoint (median time, -fraction arriving, iteration) and the
-    statistics it rests on, or (None, st) when it is no candidate. With select_episodes, an evaluation
-    whose median is within SELECT_MARGIN of the best's runs on to that many seeds (the first ones are
-    those already run) and competes on those: the best of many 5-seed medians is mostly the luckiest."""
-    n, it = self.cfg.run.select_episodes, self.counters['iteration']
-    ttg = st['time_to_goal_s']
-    if n > len(ev) and ttg is not None:
-      if self.best is not None and np.isfinite(self.best[0]) and ttg > SELECT_MARGIN * self.best[0]:
-        return None, st
-      ev = ev + self.evaluate(seeds=range(EVAL_SEED + len(ev), EVAL_SEED + n))
-      st = episode_stats(ev)
-      ttg = st['time_to_goal_s']
-    return [np.inf if ttg is None else ttg, -st['reached_goal_fraction'], it], st
 
 
 def train(

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -118,6 +119,7 @@ def test_compare_quick_writes_the_table(tmp_path):
   bodies_named = {json.loads(f.read_text())['eval'].get('xml') for f in records.glob('*.json')} - {None, 'default'}
   assert bodies_named and all(x.startswith('assets/') for x in bodies_named), bodies_named  # no worker's paths
   assert all(json.loads(f.read_text())['trial_s'] > 0 for f in records.glob('*.json'))  # the driver timed each
+  assert all(re.fullmatch(r'[0-9a-f]{40}\+?', json.loads(f.read_text())['code']) for f in records.glob('*.json'))
   assert 'Trial time: ' in text and ' min two side by side' in text
   (records / 'centre__default.json').write_text('{"name": "centre/def')
   rec = json.loads((records / 'oracle__default.json').read_text())

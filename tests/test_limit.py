@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 import pytest
@@ -145,3 +146,11 @@ def test_every_shipped_body_ships_its_references_and_each_replays_to_its_time():
         assert replay_time(out, WorldConfig(xml=xml)) == pytest.approx(t, abs=1e-9), name
       else:
         assert oracle.episode(xml, out['gait_params_first'])['time_to_goal_s'] == pytest.approx(t, abs=1e-9), name
+
+
+def test_the_tests_never_use_the_users_cache():
+  from baselines import cache
+
+  home = os.path.join(os.path.expanduser('~'), '.cache', 'soft-crawler')
+  assert os.path.realpath(cache.cache_dir()).startswith(os.path.realpath(tempfile.gettempdir()))
+  assert not os.path.realpath(cache.cache_dir()).startswith(os.path.realpath(home))

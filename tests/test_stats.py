@@ -1,4 +1,4 @@
-from pipeline.stats import median_time
+from crawler_env.stats import median_time
 
 
 def test_median_ranks_failures_last_and_averages_the_middle_pair():
@@ -11,7 +11,7 @@ def test_median_ranks_failures_last_and_averages_the_middle_pair():
 
 
 def test_episode_stats_hand_computed():
-  from pipeline.stats import episode_stats, median_index, percentile_time
+  from crawler_env.stats import episode_stats, median_index, percentile_time
 
   eps = [
     dict(time_to_goal_s=t, mean_speed_mps=v)

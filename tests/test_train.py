@@ -321,42 +321,16 @@ def test_prefill_gaits_fill_the_replay_from_the_box_or_its_corners(tmp_path):
     Trainer(make_config('smoke', ['prefill_gaits=edges']), str(tmp_path / 'bad'))
 
 
-def test_best_checkpoint_is_chosen_on_select_episodes_near_the_best(tmp_path):
-  from types import SimpleNamespace
-
+def test_the_trainer_evaluates_on_the_protocols_selection_seeds(tmp_path):
   from pipeline import trainer as tr
-
-  times = {10_000 + i: t for i, t in enumerate([2.0, 1.0, 3.0, 2.0, 1.0, 4.0, 4.0, 4.0])}
-  asked = []
-
-  def evaluate(seeds):
-    asked.append(list(seeds))
-    return [dict(time_to_goal_s=times[s], mean_speed_mps=0.5 / times[s]) for s in seeds]
-
-  fake = lambda n, best: SimpleNamespace(
-    cfg=SimpleNamespace(run=SimpleNamespace(select_episodes=n)),
-    best=best,
-    counters=dict(iteration=7),
-    evaluate=evaluate,
-  )
-  ev = [dict(time_to_goal_s=times[10_000 + i], mean_speed_mps=0.5 / times[10_000 + i]) for i in range(5)]
-  st = tr.episode_stats(ev)
-  assert st['time_to_goal_s'] == 2.0
-  # Off: the five seeds decide.
-  key, _ = tr.Trainer._selection(fake(0, None), ev, st)
-  assert key == [2.0, -1.0, 7] and asked == []
-  # Near the best (2.0 <= 1.15 x 1.8): runs on to 8 seeds, 10,005-10,007, and competes on their median.
-  key, st8 = tr.Trainer._selection(fake(8, [1.8, -1.0, 3]), ev, st)
-  assert asked == [[10_005, 10_006, 10_007]] and st8['episodes'] == 8
-  assert key == [2.5, -1.0, 7]  # median of 1, 1, 2, 2, 3, 4, 4, 4
-  # Beyond the margin (2.0 > 1.15 x 1.7): no candidate, nothing more run.
-  key, _ = tr.Trainer._selection(fake(8, [1.7, -1.0, 3]), ev, st)
-  assert key is None and len(asked) == 1
-  # The real trainer's extra seeds continue the evaluation's own.
   from pipeline.config import make_config
 
+  # The extra seeds of a selection continue the evaluation's own.
   trainer = tr.Trainer(make_config('smoke', ['select_episodes=3', 'eval_episodes=2']), str(tmp_path / 'run'))
+  assert trainer.selection.eval_episodes == 2 and trainer.selection.select_episodes == 3
   a, b = trainer.evaluate(episodes=3), trainer.evaluate(seeds=[10_002])
   assert a[2]['time_to_goal_s'] == b[0]['time_to_goal_s'] and a[2]['episode_return'] == b[0]['episode_return']
   with pytest.raises(ValueError, match='select_episodes'):
     tr.Trainer(make_config('smoke', ['select_episodes=2', 'eval_episodes=2']), str(tmp_path / 'bad'))
+  with pytest.raises(ValueError, match='overlap the selection seeds'):
+    tr.Trainer(make_config('smoke', ['final_episodes=10000']), str(tmp_path / 'bad2'))
