@@ -1,0 +1,246 @@
+"""sheeprl's DreamerV3, unmodified, on the agent's gym id; its checkpoints measured by the one protocol.
+
+  python -m baselines.dreamerv3 --logdir DIR [--xml FILE] [--seed 0] [--env-steps 12000] [--eval-every 2000]
+                                [--set algo.replay_ratio=0.5 ...]
+Runs `python -m sheeprl exp=dreamer_v3 env=gym env.id=crawler_env:crawler_env/CrawlerGait-v0` with the
+body (`env.wrapper.xml`), the training world (`env.wrapper.train=True`), the budget in agent steps and a
+checkpoint every --eval-every control steps. DreamerV3's own recipe for proprioceptive control as sheeprl
+ships it: the S model, replay ratio 0.5 (its DMC setting) and sheeprl's defaults otherwise; --set adds any
+sheeprl override. Each checkpoint is then evaluated in order by the protocol (`crawler_env/protocol.py`),
+the greedy action of its player through `AgentView`; the best is kept (`best.ckpt`), the others removed.
+Writes eval.json, progress.json (the evaluations, wall-clock from the checkpoints' times) and
+episodes.csv-free sheeprl logs under DIR/sheeprl.
+"""
+
+import argparse
+import glob
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import crawler_env
+import rundir
+from baselines import limit, oracle
+from crawler_env import protocol
+from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, flat_obs, run_episodes, time_ratio
+from crawler_env.gym_env import GAIT_ENV_ID
+from crawler_env.stats import median_index
+
+SHEEPRL = '0.8.4'  # the version the comparison's records were made with (pyproject's peers extra pins it)
+# DreamerV3's proprioceptive recipe in sheeprl: the S model, replay ratio 0.5 (exp dreamer_v3_dmc_*).
+RECIPE = ('algo=dreamer_v3_S', 'algo.replay_ratio=0.5')
+BEST = 'best.ckpt'
+
+
+def overrides(xml, seed, agent_steps, every, extra=()):
+  """sheeprl's command-line overrides for one trial."""
+  return [
+    'exp=dreamer_v3',
+    'env=gym',
+    f'env.id=crawler_env:{GAIT_ENV_ID}',
+    f'+env.wrapper.xml={xml or ""}',
+    '+env.wrapper.train=True',
+    'env.num_envs=1',
+    'env.sync_env=True',
+    'env.capture_video=False',
+    'env.frame_stack=1',
+    *RECIPE,
+    'algo.cnn_keys.encoder=[]',
+    'algo.mlp_keys.encoder=[state]',
+    'algo.cnn_keys.decoder=[]',
+    'algo.mlp_keys.decoder=[state]',
+    f'algo.total_steps={agent_steps}',
+    f'checkpoint.every={every}',
+    'checkpoint.keep_last=100000',
+    'checkpoint.save_last=True',
+    'buffer.checkpoint=False',
+    'buffer.memmap=False',
+    'fabric.accelerator=cpu',
+    'fabric.devices=1',
+    'metric.log_level=0',
+    f'seed={seed}',
+    'root_dir=sheeprl',
+    'run_name=run',
+    *extra,
+  ]
+
+
+def checkpoints(logdir):
+  """[(agent steps, path)] of the run's checkpoints, in order."""
+  out = []
+  for p in glob.glob(os.path.join(logdir, 'logs', 'runs', 'sheeprl', 'run', '*', 'checkpoint', 'ckpt_*_0.ckpt')):
+    m = re.search(r'ckpt_(\d+)_0\.ckpt$', p)
+    out.append((int(m.group(1)), p))
+  return sorted(out)
+
+
+def load_player(path, n):
+  """sheeprl's DreamerV3 player from a checkpoint, for n environments in lockstep."""
+  import gymnasium as gym
+  from lightning import Fabric
+  from omegaconf import OmegaConf
+  from sheeprl.algos.dreamer_v3.agent import build_agent
+  from sheeprl.utils import fs
+  from sheeprl.utils.env import make_env
+  from sheeprl.utils.utils import dotdict
+
+  cfg = dotdict(OmegaConf.to_container(fs.load_yaml(fs.run_config(path)), resolve=True))
+  fabric = Fabric(accelerator='cpu', devices=1)
+  state = fs.load_checkpoint(fabric, path, weights_only=False)
+  env = make_env(cfg, cfg.seed, 0, None, 'test', vector_env_idx=0)()
+  obs_space, act_space = env.observation_space, env.action_space
+  env.close()
+  assert isinstance(act_space, gym.spaces.Box), act_space
+  *_, player = build_agent(fabric, tuple(act_space.shape), True, cfg, obs_space, state['world_model'], state['actor'])
+  player.num_envs = n
+  return player, cfg.algo.mlp_keys.encoder[0]
+
+
+def evaluator(path, xml=None, time_limit=None, oracle_s=None, limit_s=None, width=20):
+  """The protocol's evaluate(seeds) for a checkpoint's greedy player (noisy sensors, no process noise). The
+  player's latent draws come from torch's generator seeded with each batch's first seed."""
+  import torch
+
+  world = WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit)
+  player, key = load_player(path, width)
+  views = []
+
+  def act(obs, first):
+    if first:
+      player.init_states()
+    zero = next(flat_obs(o) for o in obs if o is not None) * 0
+    rows = [flat_obs(o) if o is not None else zero for o in obs] + [zero] * (width - len(obs))
+    with torch.no_grad():
+      x = {key: torch.as_tensor(np.stack(rows), dtype=torch.float32).view(1, width, -1)}
+      a = torch.cat(player.get_actions(x, greedy=True), -1).view(width, -1).numpy()
+    return list(np.clip(a[: len(obs)], -1, 1))
+
+  def evaluate(seeds):
+    seeds, out = list(seeds), []
+    for i in range(0, len(seeds), width):
+      chunk = seeds[i : i + width]
+      while len(views) < len(chunk):
+        views.append(AgentView(world, seed=chunk[len(views)]))
+      for view, s in zip(views, chunk):
+        view.reseed(s)
+      torch.manual_seed(chunk[0])
+      out += [ep.summary for ep in run_episodes(views[: len(chunk)], act, oracle_s=oracle_s, limit_s=limit_s)]
+    return out
+
+  return evaluate
+
+
+def train(
+  logdir,
+  xml=None,
+  seed=0,
+  env_steps=12_000,
+  eval_every=2_000,
+  eval_time_limit=20.0,
+  final_time_limit=None,
+  extra=(),
+  eval_episodes=protocol.EVAL_EPISODES,
+  select_episodes=protocol.SELECT_EPISODES,
+  final_episodes=protocol.FINAL_EPISODES,
+  refs=None,
+):
+  """Trains DreamerV3 for env_steps control steps, then measures its checkpoints by the protocol; returns
+  eval.json."""
+  protocol.check_held_out(protocol.HELD_OUT_SEED, final_episodes, select_episodes)
+  if xml:
+    crawler_env.load(xml)  # a broken body is one error before sheeprl starts
+  logdir = os.path.abspath(logdir)
+  os.makedirs(logdir, exist_ok=True)
+  oracle_s, limit_s = refs or (oracle.reference(xml)['time_to_goal_s'], limit.reference(xml)['time_to_goal_s'])
+  k = AgentView(WorldConfig(xml=xml or ''), seed=0, record=False).K
+  cmd = [
+    sys.executable,
+    '-m',
+    'sheeprl',
+    *overrides(xml and os.path.abspath(xml), seed, env_steps // k, max(eval_every // k, 1), extra),
+  ]
+  env = dict(os.environ, OMP_NUM_THREADS=os.environ.get('OMP_NUM_THREADS', '1'), HYDRA_FULL_ERROR='1')
+  t0 = time.time()
+  with open(os.path.join(logdir, 'sheeprl.log'), 'w') as f:
+    rc = subprocess.run(cmd, cwd=logdir, env=env, stdout=f, stderr=subprocess.STDOUT).returncode
+  wall = time.time() - t0
+  if rc != 0:
+    raise RuntimeError(f'sheeprl failed ({rc}); see {os.path.join(logdir, "sheeprl.log")}')
+  ckpts = checkpoints(logdir)
+  if not ckpts:
+    raise RuntimeError(f'sheeprl wrote no checkpoint under {logdir}/logs')
+  progress = dict(
+    dict.fromkeys(MILESTONES), oracle_time_to_goal_s=oracle_s, limit_time_to_goal_s=limit_s, evaluations=[]
+  )
+  current = {}
+  select = protocol.Selection(lambda s: current['evaluate'](s), eval_episodes, select_episodes)
+  best = dict(env_steps=None)
+  for steps, path in ckpts:
+    current['evaluate'] = evaluator(path, xml, eval_time_limit, oracle_s, limit_s)
+    _, st, sel, better = select(steps * k)
+    protocol.note(progress, st, oracle_s, limit_s, env_steps=steps * k, wall_s=os.path.getmtime(path) - t0)
+    if better:
+      shutil.copy(path, os.path.join(logdir, BEST))
+      shutil.copy(
+        os.path.join(os.path.dirname(os.path.dirname(path)), 'config.yaml'), os.path.join(logdir, 'config.yaml')
+      )
+      best.update(env_steps=steps * k, selection=sel)
+  for _, path in ckpts:
+    os.remove(path)  # the best is kept beside config.yaml; the others are large and measured
+  os.makedirs(os.path.join(logdir, 'checkpoint'), exist_ok=True)
+  kept = os.path.join(logdir, 'checkpoint', BEST)
+  shutil.move(os.path.join(logdir, BEST), kept)  # sheeprl finds a checkpoint's config one folder up
+  seeds, results, st = protocol.final(
+    evaluator(kept, xml, final_time_limit, oracle_s, limit_s), final_episodes, select_episodes=select_episodes
+  )
+  med = st['time_to_goal_s']
+  out = dict(
+    results[median_index(results)],
+    **st,
+    method='dreamerv3',
+    xml=xml or 'default',
+    sheeprl=SHEEPRL,
+    settings=list(RECIPE) + list(extra),
+    reached_goal=med is not None,
+    mean_speed_mps=st['median_speed_mps'],
+    oracle_ratio=time_ratio(med, oracle_s),
+    limit_ratio=time_ratio(med, limit_s),
+    checkpoint=os.path.relpath(kept, logdir),
+    checkpoint_env_steps=best['env_steps'],
+    selection=best.get('selection'),
+    seeds=seeds,
+    all_episodes=results,
+    env_steps=ckpts[-1][0] * k,
+    wall_s=wall,
+  )
+  rundir.write_json(logdir, rundir.PROGRESS, progress)
+  rundir.write_json(logdir, rundir.EVAL, out)  # last: a sweep treats a directory with eval.json as finished
+  return out
+
+
+def main(argv=None):
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('--logdir', required=True)
+  p.add_argument('--xml')
+  p.add_argument('--seed', type=int, default=0)
+  p.add_argument('--env-steps', type=int, default=12_000)
+  p.add_argument('--eval-every', type=int, default=2_000)
+  p.add_argument('--eval-time-limit', type=float, default=20.0)
+  p.add_argument('--final-time-limit', type=float)
+  p.add_argument('--set', dest='extra', action='append', default=[], metavar='KEY=VALUE', help='a sheeprl override')
+  a = p.parse_args(argv)
+  try:
+    out = train(a.logdir, a.xml, a.seed, a.env_steps, a.eval_every, a.eval_time_limit, a.final_time_limit, a.extra)
+  except crawler_env.CrawlerModelError as e:
+    raise SystemExit(f'error: {e}') from None
+  print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'limit_ratio', 'checkpoint_env_steps')}))
+
+
+if __name__ == '__main__':
+  main()

@@ -1,0 +1,78 @@
+"""Every peer of the comparison trains a few hundred env steps on the agent's gym id and is measured by the
+one protocol: its selection ran on the selection seeds, its figure on the held-out ones."""
+
+import json
+import os
+
+import pytest
+
+from crawler_env import protocol
+
+SMALL = dict(eval_time_limit=1.0, final_time_limit=1.0, eval_episodes=2, select_episodes=3, final_episodes=3)
+
+
+@pytest.fixture
+def calls(monkeypatch):
+  """Counts the protocol's selections and final evaluations, and the seeds each evaluation ran."""
+  seen = dict(select=0, final=0, seeds=[])
+  real_select, real_final = protocol.Selection.__call__, protocol.final
+
+  def select(self, step):
+    seen['select'] += 1
+    inner = self.evaluate
+    self.evaluate = lambda s: (seen['seeds'].append(list(s)), inner(s))[1]
+    try:
+      return real_select(self, step)
+    finally:
+      self.evaluate = inner
+
+  def final(evaluate, *a, **k):
+    seen['final'] += 1
+    return real_final(evaluate, *a, **k)
+
+  monkeypatch.setattr(protocol.Selection, '__call__', select)
+  monkeypatch.setattr(protocol, 'final', final)
+  return seen
+
+
+def check(out, seen, logdir, evaluations):
+  assert seen['final'] == 1 and seen['select'] == evaluations
+  assert all(s[0] >= protocol.SELECT_SEED for s in seen['seeds']) and seen['seeds'][0] == [10_000, 10_001]
+  assert out['seeds'] == [123, 124, 125] and out['episodes'] == 3 and len(out['all_episodes']) == 3
+  at = [e['env_steps'] for e in json.load(open(os.path.join(logdir, 'progress.json')))['evaluations']]
+  # Every 1,000 control steps (a 20 s episode's last agent step may hold fewer than 10 of them).
+  assert at == pytest.approx([1000 * (i + 1) for i in range(evaluations)], abs=10) and out['checkpoint_env_steps'] in at
+  assert abs(out['distance_m']) < 0.5 and out['time_to_goal_s'] is None  # 1 s episodes never arrive
+  assert json.load(open(os.path.join(logdir, 'eval.json')))['seeds'] == out['seeds']
+
+
+@pytest.mark.parametrize('algo', ['sac', 'ppo', 'crossq', 'tqc'])
+def test_an_sb3_peer_trains_and_is_measured_by_the_protocol(algo, tmp_path, calls):
+  from baselines import sb3
+
+  small = dict(learning_starts=50, batch_size=32) if algo != 'ppo' else dict(n_steps=100, batch_size=50)
+  logdir = str(tmp_path / algo)
+  out = sb3.train(algo, logdir, env_steps=2000, eval_every=1000, refs=(3.69, 1.33), settings=small, **SMALL)
+  check(out, calls, logdir, 2)
+  assert out['method'] == algo and os.path.isfile(os.path.join(logdir, sb3.BEST)) and out['grad_steps_per_s'] > 0
+
+
+def test_sheeprl_dreamerv3_trains_and_is_measured_by_the_protocol(tmp_path, calls):
+  from baselines import dreamerv3
+
+  logdir = str(tmp_path / 'dv3')
+  tiny = ['algo=dreamer_v3_XS', 'algo.learning_starts=150', 'algo.replay_ratio=0.05']
+  out = dreamerv3.train(logdir, env_steps=2000, eval_every=1000, extra=tiny, refs=(3.69, 1.33), **SMALL)
+  check(out, calls, logdir, 2)
+  assert out['method'] == 'dreamerv3' and out['sheeprl'] == dreamerv3.SHEEPRL
+  assert os.path.isfile(os.path.join(logdir, out['checkpoint'])) and not dreamerv3.checkpoints(logdir)
+  # The kept checkpoint acts as it was measured: the same seeds give the same episodes.
+  again = dreamerv3.evaluator(os.path.join(logdir, out['checkpoint']), time_limit=1.0)([123, 124, 125])
+  assert [e['distance_m'] for e in again] == pytest.approx([e['distance_m'] for e in out['all_episodes']], abs=1e-12)
+
+
+def test_a_peer_named_wrong_is_one_error():
+  from baselines import sb3
+
+  with pytest.raises(ValueError, match='algo must be one of'):
+    sb3.algo_class('ddpg-ish')
