@@ -102,9 +102,10 @@ def load_player(path, n):
   return player, cfg.algo.mlp_keys.encoder[0]
 
 
-def evaluator(path, xml=None, time_limit=None, oracle_s=None, limit_s=None, width=20):
-  """The protocol's evaluate(seeds) for a checkpoint's greedy player (noisy sensors, no process noise). The
-  player's latent draws come from torch's generator seeded with each batch's first seed."""
+def evaluator(path, xml=None, time_limit=None, oracle_s=None, limit_s=None, width=20, robust=False):
+  """The protocol's evaluate(seeds) for a checkpoint's greedy player (noisy sensors, no process noise;
+  robust: the robustness evaluation's world). The player's latent draws come from torch's generator
+  seeded with each batch's first seed."""
   import torch
 
   world = WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit)
@@ -126,7 +127,7 @@ def evaluator(path, xml=None, time_limit=None, oracle_s=None, limit_s=None, widt
     for i in range(0, len(seeds), width):
       chunk = seeds[i : i + width]
       while len(views) < len(chunk):
-        views.append(AgentView(world, seed=chunk[len(views)]))
+        views.append(AgentView(world, seed=chunk[len(views)], robust=robust))
       for view, s in zip(views, chunk):
         view.reseed(s)
       torch.manual_seed(chunk[0])
@@ -199,6 +200,7 @@ def train(
   seeds, results, st = protocol.final(
     evaluator(kept, xml, final_time_limit, oracle_s, limit_s), final_episodes, select_episodes=select_episodes
   )
+  robust = protocol.robustness(evaluator(kept, xml, final_time_limit, oracle_s, limit_s, robust=True), seeds, limit_s)
   med = st['time_to_goal_s']
   out = dict(
     results[median_index(results)],
@@ -215,6 +217,7 @@ def train(
     checkpoint_env_steps=best['env_steps'],
     selection=best.get('selection'),
     seeds=seeds,
+    **robust,
     all_episodes=results,
     env_steps=ckpts[-1][0] * k,
     wall_s=wall,

@@ -154,10 +154,11 @@ def fixed_gait_baselines(
   else:
     raise ValueError(f'method must be centre or random, got {method!r}')
   current['gait'] = chosen['gait']
-  final = protocol.policy_evaluator(
-    dataclasses.replace(world, time_limit=WorldConfig.time_limit), policy, oracle_s, limit_s
+  final_world = dataclasses.replace(world, time_limit=WorldConfig.time_limit)
+  seeds, results, st = protocol.final(protocol.policy_evaluator(final_world, policy, oracle_s, limit_s), final_episodes)
+  robust = protocol.robustness(
+    protocol.policy_evaluator(final_world, policy, oracle_s, limit_s, robust=True), seeds, limit_s
   )
-  seeds, results, st = protocol.final(final, final_episodes)
   med = st['time_to_goal_s']
   out = dict(
     results[median_index(results)],
@@ -173,6 +174,7 @@ def fixed_gait_baselines(
     checkpoint=f'gait at {chosen["env_steps"]} env steps',
     checkpoint_env_steps=chosen['env_steps'],
     seeds=seeds,
+    **robust,
   )
   return out, dict(progress, oracle_time_to_goal_s=oracle_s, limit_time_to_goal_s=limit_s, env_steps=used)
 

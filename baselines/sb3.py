@@ -56,11 +56,12 @@ def make_env(xml=None, seed=0):
   return env
 
 
-def evaluator(model, xml=None, time_limit=None, oracle_s=None, limit_s=None):
-  """The protocol's evaluate(seeds) for the model's deterministic policy (noisy sensors, no process noise)."""
+def evaluator(model, xml=None, time_limit=None, oracle_s=None, limit_s=None, robust=False):
+  """The protocol's evaluate(seeds) for the model's deterministic policy (noisy sensors, no process noise;
+  robust: the robustness evaluation's world)."""
   world = WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit)
   act = lambda obs, first: np.clip(model.predict(obs, deterministic=True)[0], -1, 1)
-  return protocol.policy_evaluator(world, act, oracle_s, limit_s)
+  return protocol.policy_evaluator(world, act, oracle_s, limit_s, robust=robust)
 
 
 def gradient_steps(model, algo):
@@ -143,6 +144,7 @@ def train(
   best = cls.load(os.path.join(logdir, BEST), device='cpu')
   final = evaluator(best, xml, final_time_limit, oracle_s, limit_s)
   seeds, results, st = protocol.final(final, final_episodes, select_episodes=select_episodes)
+  robust = protocol.robustness(evaluator(best, xml, final_time_limit, oracle_s, limit_s, robust=True), seeds, limit_s)
   med = st['time_to_goal_s']
   shown = results[median_index(results)]  # the median episode's summary, as the agent's eval.json
   out = dict(
@@ -159,6 +161,7 @@ def train(
     checkpoint_env_steps=best_at['env_steps'],
     selection=best_at.get('selection'),
     seeds=seeds,
+    **robust,
     all_episodes=results,
     env_steps=steps,
     wall_s=wall,

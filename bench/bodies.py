@@ -20,7 +20,7 @@ import sys
 
 import crawler_env
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
-from bench.records import reached, read_records, run_phase, seed_cells, seed_times, write_page
+from bench.records import reached, read_records, robust_cell, run_phase, seed_cells, seed_times, write_page
 from bench.runner import Trial, python
 from crawler_env.agent_view import time_ratio
 from crawler_env.stats import MEDIAN_NOTE, median_time, percentile_time
@@ -115,6 +115,7 @@ def write(rows, recs, out, argv, preset):
     'limit (s)',
     '/ limit',
     'worst seed / limit',
+    'robust (s)',
     'env steps to 1.5x (seeds)',
     'wall-clock to 1.5x (s)',
     'env steps to 1.25x (seeds)',
@@ -133,6 +134,7 @@ def write(rows, recs, out, argv, preset):
       fmt(r['limit_s']) if r['limit_s'] else 'none',
       fmt(r['limit_ratio']),
       fmt(r['worst_limit_ratio']),
+      robust_cell(r),
     ]
     for x in MILESTONES:
       cells += [f'{fmt(r[f"env_steps_to_{x}x"], 0)} ({r[f"seeds_to_{x}x"]}/{r["seeds"]})', fmt(r[f'wall_s_to_{x}x'], 0)]
@@ -151,7 +153,10 @@ def write(rows, recs, out, argv, preset):
       + MEDIAN_NOTE
       + ' "/ limit" divides by the body\'s schedule limit (its best gait schedule at the agent\'s interface, '
       "clean sensors); the milestones are the median seed's env steps and training wall-clock at its first "
-      'evaluation (5 seeds) within that ratio of the limit, a seed that never got there ranked last.'
+      'evaluation (5 seeds) within that ratio of the limit, a seed that never got there ranked last. "robust" is '
+      "the median of the seeds' robustness figures: the same 20 held-out seeds from a randomised start "
+      '(strains within 10% of rest, speeds within 0.05 m/s) with the training process noise on ("–": records '
+      'made before the figure).'
     ),
     text,
     rows,

@@ -30,6 +30,7 @@ from bench.records import (
   read_record,
   read_records,
   record_path,
+  robust_cell,
   run_phase,
   seed_cells,
   seed_times,
@@ -232,9 +233,9 @@ def cost(recs):
 
 def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
   lines = [
-    '| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | '
+    '| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | robust (s) | '
     f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | grad steps / s |',
-    '|' + '---|' * 10,
+    '|' + '---|' * 11,
   ]
   for r in rows:
     within = (
@@ -246,6 +247,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
     lines.append(
       f'| {r["method"]} | {r["body"]} | {fmt(r["time_to_goal_s"]) if r["time_to_goal_s"] else "fails"} | '
       f'{seeds} | {fmt(r["oracle_ratio"])} | {fmt(r["limit_ratio"])} | {r["seeds_reaching"]}/{r["seeds"]} | '
+      f'{robust_cell(r)} | '
       f'{within} | {fmt(r["wall_s_to_within_limit"], 0)} | {fmt(r["grad_steps_per_s"])} |'
     )
   text = '\n'.join(lines)
@@ -263,7 +265,9 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
       "(best gait schedule at the agent's interface, clean sensors; docs/baselines.md); "
       f'"env steps to <= {WITHIN}x limit" is the median over the seeds of the env steps at the first '
       'evaluation within that ratio, a seed that never got there ranked last ("–": the median seed never '
-      'did; the JSON also has it for <= 1.25x the oracle); zero-shot '
+      'did; the JSON also has it for <= 1.25x the oracle); "robust" is the median of the seeds\' robustness '
+      'figures (the same held-out seeds from a randomised start with the training process noise on; "–": '
+      'records made before it); zero-shot '
       'trials do not train.\n\n'
       + text
       + f'\n\n{cost(recs)}'

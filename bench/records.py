@@ -192,10 +192,14 @@ def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, me
 
 def seed_cells(runs, oracle_s=None, limit_s=None):
   """What every table says of a row's seeds: the median of their final times (failures ranked last), its
-  ratios to the references, each seed's time and how many arrive."""
+  ratios to the references, each seed's time and how many arrive, and the median of their robustness
+  figures over the records that have one (robust_seeds of them: records made before it have none)."""
   times = [r['eval']['time_to_goal_s'] for r in runs]
   med = median_time(times)
+  robust = [r['eval']['robust_time_to_goal_s'] for r in runs if 'robust_time_to_goal_s' in r['eval']]
   return dict(
+    robust_time_to_goal_s=median_time(robust),
+    robust_seeds=len(robust),
     time_to_goal_s=med,
     oracle_ratio=time_ratio(med, oracle_s),
     limit_ratio=time_ratio(med, limit_s),
@@ -203,6 +207,15 @@ def seed_cells(runs, oracle_s=None, limit_s=None):
     seeds_reaching=sum(t is not None for t in times),
     seeds=len(runs),
   )
+
+
+def robust_cell(row):
+  """A table cell of a row's robustness figure: '–' where no record has one."""
+  if not row['robust_seeds']:
+    return '–'
+  t = row['robust_time_to_goal_s']
+  cell = 'fails' if t is None else f'{t:.2f}'
+  return cell if row['robust_seeds'] == row['seeds'] else f'{cell} ({row["robust_seeds"]}/{row["seeds"]} seeds)'
 
 
 def reached(milestones, field):

@@ -64,16 +64,20 @@ class AgentView:
 
   own: also observe what the agent knows of its own actuator (`own_dims`: the K forces of the last
   step, the gait clock and phase), for learners fed forces; off, those arrays are not built.
+  robust: the evaluation world with a randomised start (`crawler.START_STRAIN`, `START_SPEED`) and the
+  training process noise, for the protocol's robustness figure.
   """
 
-  def __init__(self, world, seed, train=False, sensor_noise=True, record=True, own=False, **task_kwargs):
+  def __init__(self, world, seed, train=False, sensor_noise=True, record=True, own=False, robust=False, **task_kwargs):
     self.world = world
     goal = crawler.check_goal(world.train_goal if train and world.train_goal else world.goal)
     scale = goal / crawler.GOAL_DISTANCE
+    if robust:  # the robustness evaluation: a randomised start and the training process noise
+      task_kwargs = dict(task_kwargs, random_start=True)
     self.env = crawler.load(
       world.xml or None,
       sensor_noise=sensor_noise,
-      process_noise=world.process_noise if train else None,
+      process_noise=world.process_noise if train or robust else None,
       time_limit=(world.train_time_limit if train else world.time_limit) * scale,
       seed=seed,
       gait_phase=world.gait_phase,

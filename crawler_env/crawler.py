@@ -32,6 +32,10 @@ IMU_NOISE_STD = 0.2
 TOF_NOISE_STD = 0.2
 # Training default for the SDE's G dW, as a force noise intensity in N s^0.5 (docs/model.md).
 TRAINING_PROCESS_NOISE = 0.02
+# A randomised start (the robustness evaluation): each link's strain uniform within +-this fraction of its rest
+# length (the centre of mass kept at rest's), each mass's velocity uniform within +-START_SPEED m/s.
+START_STRAIN = 0.1
+START_SPEED = 0.05
 
 # Reward weights (paper, "Simulation Case Studies").
 K1, K2, K3, K4, K5, K6 = 0.25, 0.5, 0.01, 0.01, 0.01, 0.01
@@ -463,6 +467,7 @@ class Crawler(base.Task):
     n_harmonics=gait.DEFAULT_HARMONICS,
     goal_distance=GOAL_DISTANCE,
     gait_phase='continuous',
+    random_start=False,
     random=None,
   ):
     if action_mode not in ACTION_MODES:
@@ -475,6 +480,7 @@ class Crawler(base.Task):
     self.action_mode = action_mode
     self.sensor_noise = bool(sensor_noise)
     self.process_noise = float(process_noise)
+    self.random_start = bool(random_start)
     self.time_limit = float(time_limit)
     self.n_harmonics = n_harmonics
     self.goal_distance = check_goal(goal_distance)
@@ -497,6 +503,8 @@ class Crawler(base.Task):
     return specs.BoundedArray(low.shape, np.float64, low, high, name='gait')
 
   def initialize_episode(self, physics):
+    if self.random_start:
+      self._randomise_start(physics)
     physics.set_process_noise(self.process_noise, self.random)
     n_act = physics.body.n_act
     self.oscillator = gait.Gait(CONTROL_TIMESTEP, mode=self.gait_phase, n_act=n_act)
@@ -508,6 +516,18 @@ class Crawler(base.Task):
     self.success = False
     self.reward_terms = dict(r1=0.0, r2=0.0, r4=0.0, r5=0.0)
     super().initialize_episode(physics)
+
+  def _randomise_start(self, physics):
+    """Strains and velocities drawn from the task's generator (START_STRAIN, START_SPEED), the centre of
+    mass where the rest pose has it."""
+    b, d = physics.body, physics.data
+    strains = [self.random.uniform(-START_STRAIN, START_STRAIN) * r for r in b.rest_lengths]
+    x = np.concatenate([[0.0], np.cumsum(strains)])
+    x -= np.dot(b.mass_list, x) / sum(b.mass_list)
+    for i, adr in enumerate(b.qpos_adr):
+      d.qpos[adr] = x[i]
+    for adr in b.dof_adr:
+      d.qvel[adr] = self.random.uniform(-START_SPEED, START_SPEED)
 
   def reseed(self, seed):
     """A fresh sensor- and process-noise generator (it takes effect from the next reset)."""

@@ -5,7 +5,9 @@ deterministic episode on each of the same `eval_episodes` selection seeds (SELEC
 whose median is within SELECT_MARGIN of the best so far runs on to `select_episodes` selection seeds and
 competes on their median (the best of many 5-seed medians is mostly the luckiest). The best snapshot is
 kept; the figure reported is its median over `final_episodes` held-out seeds (HELD_OUT_SEED on), which no
-selection ever ran. Failures rank after every arrival (`stats.median_time`).
+selection ever ran. Failures rank after every arrival (`stats.median_time`). Beside it, the robustness
+figure: the same snapshot on the same held-out seeds from a randomised start with the training process noise
+on (`AgentView(robust=True)`).
 """
 
 import numpy as np
@@ -95,9 +97,22 @@ def final(evaluate, episodes=FINAL_EPISODES, first=HELD_OUT_SEED, select_episode
   return s, ev, stats.episode_stats(ev)
 
 
-def policy_evaluator(world, act_rows, oracle_s=None, limit_s=None, width=20):
+def robustness(evaluate, seeds, limit_s=None):
+  """The robustness figure of eval.json: evaluate (a robust evaluator) on the final evaluation's seeds."""
+  st = stats.episode_stats(evaluate(seeds))
+  return dict(
+    robust_time_to_goal_s=st['time_to_goal_s'],
+    robust_time_to_goal_p10_s=st['time_to_goal_p10_s'],
+    robust_time_to_goal_p90_s=st['time_to_goal_p90_s'],
+    robust_reached_goal_fraction=st['reached_goal_fraction'],
+    robust_limit_ratio=time_ratio(st['time_to_goal_s'], limit_s),
+  )
+
+
+def policy_evaluator(world, act_rows, oracle_s=None, limit_s=None, width=20, robust=False):
   """evaluate(seeds) for a feedforward policy: act_rows(flat observations [n, d], first) -> actions
-  [n, act_dim] for the episodes still running; `width` episodes stepped in lockstep, the views made once."""
+  [n, act_dim] for the episodes still running; `width` episodes stepped in lockstep, the views made once
+  (robust: the robustness evaluation's)."""
   views = []
 
   def act(obs, first):
@@ -112,7 +127,7 @@ def policy_evaluator(world, act_rows, oracle_s=None, limit_s=None, width=20):
     for i in range(0, len(seeds), width):
       chunk = seeds[i : i + width]
       while len(views) < len(chunk):
-        views.append(AgentView(world, seed=chunk[len(views)]))
+        views.append(AgentView(world, seed=chunk[len(views)], robust=robust))
       for view, s in zip(views, chunk):
         view.reseed(s)
       out += [ep.summary for ep in run_episodes(views[: len(chunk)], act, oracle_s=oracle_s, limit_s=limit_s)]

@@ -30,18 +30,20 @@ SHOWN = (
   'oracle_ratio',
   'limit_ratio',
   'mean_speed_mps',
+  'robust_time_to_goal_s',
 )
 
 
-def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, views=None, curves=None):
+def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, views=None, curves=None, robust=False):
   """Summaries of one deterministic episode per seed (sensor noise and latent draws from the seed),
   stepped together EVAL_BATCH at a time (with the planner, one after another); views: a list of cfg's
-  views to reuse, extended as needed; curves, if a list, gets each episode's (t, centre of mass)."""
+  views to reuse, extended as needed; curves, if a list, gets each episode's (t, centre of mass);
+  robust: the robustness evaluation's world (a randomised start, the training process noise)."""
   seeds = list(seeds)
   views = views if views is not None else []
   width = 1 if cfg.learner.act == 'plan' else EVAL_BATCH
   while len(views) < min(width, len(seeds)):
-    views.append(make_view(cfg, seeds[len(views)]))
+    views.append(make_view(cfg, seeds[len(views)], robust=robust))
   out = []
   for i in range(0, len(seeds), width):
     chunk = seeds[i : i + width]
@@ -118,6 +120,9 @@ def evaluate_run(
     curves = []
     run_seeds = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, [view], curves)
     seeds, results, stats = protocol.final(run_seeds, n, seed, cfg.run.select_episodes)
+  with watch('final_robust_episodes_s'):
+    run_robust = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, robust=True)
+    robust = protocol.robustness(run_robust, seeds, refs.limit_s)
   mi = median_index(results)
   with watch('video_s'):
     shown = _show(agent, cfg, view, refs, seeds[mi], out_dir)
@@ -138,6 +143,7 @@ def evaluate_run(
     checkpoint=which,
     checkpoint_iteration=counters.get('iteration'),
     seeds=seeds,
+    **robust,
     act=cfg.learner.act,
     act_latent=cfg.learner.act_latent,
     shown_episode_seed=shown.seed,

@@ -71,7 +71,7 @@ def test_sb3_reports_its_best_snapshot_not_its_last(tmp_path, monkeypatch):
   asked = []
   planted = {100: 3.0, 200: 1.5, 300: 2.5}  # agent steps -> time to goal of that policy
 
-  def evaluator(model, xml=None, time_limit=None, oracle_s=None, limit_s=None):
+  def evaluator(model, xml=None, time_limit=None, oracle_s=None, limit_s=None, robust=False):
     def evaluate(seeds):
       asked.append((model.num_timesteps, list(seeds)))
       return summaries([planted[model.num_timesteps]] * len(seeds))
@@ -96,7 +96,7 @@ def test_random_gaits_report_the_gait_the_protocol_chose(monkeypatch):
   monkeypatch.setattr(oracle.rollout, 'time_to_goal', lambda physics, g: (float(next(train_times)), None))
   order, planted = [], [3.0, 1.5, 2.5]
 
-  def evaluator(world, policy, oracle_s=None, limit_s=None, width=20):
+  def evaluator(world, policy, oracle_s=None, limit_s=None, width=20, robust=False):
     def evaluate(seeds):
       a = tuple(np.round(policy([None], True)[0], 9))
       if a not in order:
@@ -127,3 +127,31 @@ def test_the_agent_reports_its_best_checkpoint_not_its_last(tmp_path, monkeypatc
   monkeypatch.setattr(tr.Trainer, 'evaluate', planted)
   ev = tr.train(str(tmp_path / 'run'), preset='smoke', overrides=['final_episodes=2', 'video=false'])
   assert ev['checkpoint'] == 'best' and ev['checkpoint_iteration'] == 2 and ev['seeds'] == [123, 124]
+
+
+def test_the_robust_world_starts_strained_and_moving_with_process_noise():
+  from crawler_env import crawler
+  from crawler_env.agent_view import AgentView, WorldConfig
+
+  world = WorldConfig(xml=crawler_env_variant('crawler3'))
+  starts = []
+  for seed in (1, 2, 1):
+    view = AgentView(world, seed=seed, robust=True)
+    view.reset()
+    ph = view.physics
+    starts.append((ph.positions().copy(), ph.velocities().copy()))
+    rest = ph.body.rest_lengths
+    assert np.all(np.abs(np.diff(starts[-1][0])) <= crawler.START_STRAIN * np.array(rest) + 1e-12)
+    assert np.all(np.abs(starts[-1][1]) <= crawler.START_SPEED) and abs(ph.center_of_mass()[0]) < 1e-12
+    assert view.env.task.process_noise == world.process_noise > 0
+  assert np.array_equal(starts[0][0], starts[2][0]) and np.array_equal(starts[0][1], starts[2][1])
+  assert not np.allclose(starts[0][0], starts[1][0]) and np.abs(np.diff(starts[1][0])).max() > 0.01 * min(rest)
+  plain = AgentView(world, seed=1)
+  plain.reset()
+  assert np.all(plain.physics.positions() == 0) and plain.env.task.process_noise == 0
+
+
+def crawler_env_variant(name):
+  import crawler_env
+
+  return crawler_env.variants()[name]

@@ -68,6 +68,8 @@ def test_smoke_run_writes_every_artifact(smoke_run):
     'reached_goal_fraction',
     'limit_time_to_goal_s',
     'limit_ratio',
+    'robust_time_to_goal_s',
+    'robust_reached_goal_fraction',
   ):
     assert k in ev
   assert ev['episodes'] == 20 and len(ev['all_episodes']) == 20 and ev['seeds'] == list(range(123, 143))
