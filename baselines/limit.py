@@ -1,6 +1,6 @@
 """The schedule limit: the fastest a body reaches the goal through the agent's own interface.
 
-  python -m baselines.limit [--xml FILE] [--out FILE] [--candidates 96] [--rounds 4] [--lookahead 0.3]
+  python -m baselines.limit [--xml FILE] [--out FILE] [--candidates 96] [--rounds 4] [--lookahead 0.3] [--strong]
 Receding-horizon search on the true simulator from the true state (clean sensors, no process noise):
 at every agent step (action_repeat control steps) a cross-entropy search over plans of the look-ahead
 (one gait of the body's gait box per agent step) picks the gait to apply for that step; the gait's
@@ -10,7 +10,9 @@ warm start) and tries the speed oracle's gait held throughout; a schedule slower
 gait is replaced by that gait held throughout (a fixed gait is a schedule too), so the limit is never
 slower than the oracle. Evaluation has no process noise, so the schedule replayed open loop through
 `AgentView` from a reset gives the same time to the control step. Prints the time to goal and writes
-the schedule (actions in [-1, 1]^d, one per agent step) as JSON.
+the schedule (actions in [-1, 1]^d, one per agent step) as JSON. --strong: the best of several stated
+searches (`strong`: restarts at twice the budget, a terminal value, the repeat-10 schedule at repeat 1, a
+whole-schedule CMA-ES polish of the best), each search's time printed.
 """
 
 import argparse
@@ -28,6 +30,7 @@ from crawler_env import crawler, gait, rollout
 from crawler_env.agent_view import ACTION_REPEAT, TRAIN_TIME_LIMIT, AgentView, WorldConfig, run_episode
 
 CANDIDATES, ROUNDS, ELITES, LOOKAHEAD_S = 96, 4, 8, 0.3
+POLISH_EVALS = 3000
 
 
 class Sim:
@@ -41,6 +44,7 @@ class Sim:
     self.start = physics.center_of_mass().item(0)
     self.osc = gait.Gait(crawler.CONTROL_TIMESTEP, mode=gait_phase, n_act=physics.body.n_act)
     self.steps = 0
+    self.initial = self.save()
 
   def save(self):
     return self.physics.integration_state(), self.osc.state_dict(), self.steps
@@ -74,9 +78,11 @@ def search(
   seed=0,
   oracle_evals=600,
   numerics=None,
+  terminal=False,
 ):
   """The receding-horizon schedule; returns a JSON-able dict (time_to_goal_s None where no schedule
-  found arrives within time_limit, with the distance travelled)."""
+  found arrives within time_limit, with the distance travelled). terminal: plans that do not arrive are
+  ranked by the distance plus the centre of mass's speed times the look-ahead (a value past its end)."""
   t0 = time.time()
   physics = rollout.physics_for(xml, **(numerics or {}))
   sim = Sim(physics, gait_phase)
@@ -110,7 +116,8 @@ def search(
             break
         sims += n
         # Earlier arrival first, then farther travel.
-        scored.append(((0, n) if ok else (1, -sim.distance()), x))
+        value = sim.distance() + (sim.physics.center_of_mass().item(1) * lookahead if terminal else 0.0)
+        scored.append(((0, n) if ok else (1, -value), x))
       scored.sort(key=lambda s: s[0])
       if best is None or scored[0][0] < best[0]:
         best = scored[0]
@@ -143,6 +150,102 @@ def search(
     # A fixed gait is a schedule: the oracle's, held for every agent step.
     n = int(math.ceil(round(o / crawler.CONTROL_TIMESTEP) / action_repeat))
     out.update(time_to_goal_s=o, schedule=[ref_action.tolist()] * n, source='oracle', distance_m=sim.goal)
+  return out
+
+
+def play(sim, schedule, action_repeat, max_steps=None):
+  """Replays a schedule (unit actions, one per agent step) from the start in sim; (arrived, control steps,
+  distance). Past max_steps (default: the schedule's own length) it stops."""
+  sim.restore(sim.initial)
+  arrived, n = False, 0
+  max_steps = max_steps or len(schedule) * action_repeat
+  for a in schedule:
+    arrived, k = sim.run(a, min(action_repeat, max_steps - n))
+    n += k
+    if arrived or n >= max_steps:
+      break
+  return arrived, n, sim.distance()
+
+
+def polish(result, xml=None, evals=POLISH_EVALS, sigma0=0.1, seed=0, numerics=None, time_limit=TRAIN_TIME_LIMIT):
+  """A whole-schedule search: CMA-ES over every action of the result's open-loop schedule at once, started
+  from it. Its objective is the distance covered by the schedule's own arrival step, a smooth proxy for the
+  time to goal (a schedule that covers more by then arrives no later); each improvement that arrives
+  earlier shortens the schedule and the search goes on from there. Returns a copy of result with the
+  polished schedule (unchanged where nothing arrives earlier)."""
+  import cma
+
+  if result['time_to_goal_s'] is None:
+    return dict(result)
+  k, phase = result['action_repeat'], result['gait_phase']
+  physics = rollout.physics_for(xml, **(numerics or {}))
+  sim = Sim(physics, phase)
+  best = np.array(result['schedule'], float)
+  ok, steps, _ = play(sim, best, k)
+  assert ok, 'the schedule to polish must arrive'
+  used, out = 0, dict(result)
+  while used < evals:
+    n_act = int(math.ceil(steps / k))
+    x0 = best[:n_act].ravel()
+    es = cma.CMAEvolutionStrategy(
+      x0, sigma0, dict(bounds=[-1, 1], seed=seed + used + 1, verbose=-9, maxfevals=evals - used, tolfun=1e-6)
+    )
+    improved = False
+    while not es.stop() and not improved:
+      xs = es.ask()
+      # Distance by step `steps`, never stopping at the goal: more means an arrival no later.
+      sim.goal = math.inf
+      fs = [-play(sim, np.reshape(x, (n_act, -1)), k, steps)[2] for x in xs]
+      sim.goal = result.get('goal_m', crawler.GOAL_DISTANCE)
+      used += len(xs)
+      es.tell(xs, fs)
+      cand = np.reshape(es.result.xbest, (n_act, -1))
+      ok, n, _ = play(sim, cand, k)
+      if ok and n < steps:
+        best, steps, improved = cand, n, True
+    if not improved:
+      break
+  if steps < round(result['time_to_goal_s'] / crawler.CONTROL_TIMESTEP):
+    out.update(time_to_goal_s=round(steps * crawler.CONTROL_TIMESTEP, 6), schedule=best.tolist(), source='polish')
+  out['polish_evals'] = used
+  return out
+
+
+def strong(
+  xml=None,
+  action_repeat=ACTION_REPEAT,
+  gait_phase='continuous',
+  restarts=3,
+  polish_evals=POLISH_EVALS,
+  oracle_evals=600,
+  numerics=None,
+  time_limit=TRAIN_TIME_LIMIT,
+  **opts,
+):
+  """The best of several stated searches: the receding-horizon search from `restarts` seeds at twice the
+  budget, once with a terminal value (the centre of mass's speed carried past the look-ahead), the
+  repeat-10 absolute-phase schedule replayed where the interface is repeat 1 with the absolute phase, then
+  the whole-schedule polish of the best. Returns the best result with `searches`: each one's time."""
+  t0, found = time.time(), []
+  kw = dict(_options(opts), numerics=numerics, oracle_evals=oracle_evals, time_limit=time_limit)
+  kw.update(candidates=2 * kw['candidates'])
+  for s in range(restarts):
+    found.append((f'receding seed {s}', search(xml, action_repeat, gait_phase, **dict(kw, seed=s))))
+  found.append(('receding, terminal value', search(xml, action_repeat, gait_phase, **dict(kw, terminal=True))))
+  if action_repeat == 1 and gait_phase == 'absolute':
+    r10 = search(xml, ACTION_REPEAT, gait_phase, **kw)
+    if r10['time_to_goal_s'] is not None:
+      rep = dict(r10, action_repeat=1, schedule=[a for a in r10['schedule'] for _ in range(ACTION_REPEAT)])
+      found.append(('repeat-10 schedule replayed', dict(rep, source='repeat-10')))
+  rank = lambda r: math.inf if r['time_to_goal_s'] is None else r['time_to_goal_s']
+  best = min((r for _, r in found), key=rank)
+  polished = polish(best, xml, polish_evals, numerics=numerics)
+  found.append(('whole-schedule polish of the best', polished))
+  out = dict(min((r for _, r in found), key=rank))
+  out.update(
+    searches=[dict(name=n, time_to_goal_s=r['time_to_goal_s'], source=r.get('source')) for n, r in found],
+    strong_wall_s=time.time() - t0,
+  )
   return out
 
 
@@ -215,17 +318,18 @@ def main(argv=None):
   p.add_argument('--oracle-evals', type=int, default=600)
   p.add_argument('--out', help='schedule JSON (default: runs/limit/BODY.json)')
   p.add_argument('--logdir', help='also write eval.json (the fields of every method) here')
+  p.add_argument(
+    '--strong', action='store_true', help='the best of several stated searches and a whole-schedule polish (uncached)'
+  )
   a = p.parse_args(argv)
+  opts = dict(candidates=a.candidates, rounds=a.rounds, lookahead=a.lookahead)
   try:
-    out = reference(
-      a.xml,
-      a.action_repeat,
-      a.gait_phase,
-      a.oracle_evals,
-      candidates=a.candidates,
-      rounds=a.rounds,
-      lookahead=a.lookahead,
-    )
+    if a.strong:
+      out = strong(a.xml, a.action_repeat, a.gait_phase, oracle_evals=a.oracle_evals, **opts)
+      for s in out['searches']:
+        print(f'  {s["name"]}: {s["time_to_goal_s"]} s')
+    else:
+      out = reference(a.xml, a.action_repeat, a.gait_phase, a.oracle_evals, **opts)
   except crawler_env.CrawlerModelError as e:
     raise SystemExit(f'error: {e}') from None
   body = os.path.basename(a.xml or crawler_env.DEFAULT_XML)[:-4]

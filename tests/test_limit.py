@@ -154,3 +154,30 @@ def test_the_tests_never_use_the_users_cache():
   home = os.path.join(os.path.expanduser('~'), '.cache', 'soft-crawler')
   assert os.path.realpath(cache.cache_dir()).startswith(os.path.realpath(tempfile.gettempdir()))
   assert not os.path.realpath(cache.cache_dir()).startswith(os.path.realpath(home))
+
+
+def test_the_polish_never_slows_a_schedule_and_replays_exactly():
+  r = limit.reference()  # the shipped default-body limit
+  p = limit.polish(r, evals=120)
+  assert p['time_to_goal_s'] <= r['time_to_goal_s'] and p['polish_evals'] >= 120
+  assert limit.replay(p).summary['time_to_goal_s'] == pytest.approx(p['time_to_goal_s'], abs=1e-9)
+  assert limit.polish(dict(r, time_to_goal_s=None))['time_to_goal_s'] is None  # nothing to start from
+
+
+def test_the_strong_limit_states_each_search_and_keeps_the_repeat_10_schedule_at_repeat_1():
+  small = dict(candidates=8, rounds=1, oracle_evals=0, restarts=1, polish_evals=40, time_limit=3.0)
+  out = limit.strong(None, 1, 'absolute', **small)
+  names = [s['name'] for s in out['searches']]
+  assert names == [
+    'receding seed 0',
+    'receding, terminal value',
+    'repeat-10 schedule replayed',
+    'whole-schedule polish of the best',
+  ]
+  times = {s['name']: s['time_to_goal_s'] for s in out['searches']}
+  assert out['time_to_goal_s'] == min(t for t in times.values() if t is not None)
+  r10 = limit.search(None, 10, 'absolute', candidates=16, rounds=1, oracle_evals=0, time_limit=3.0)
+  assert times['repeat-10 schedule replayed'] == r10['time_to_goal_s']  # replayed exactly at repeat 1
+  assert out['time_to_goal_s'] <= r10['time_to_goal_s']
+  world = WorldConfig(action_repeat=1, gait_phase='absolute')
+  assert limit.replay(out, world).summary['time_to_goal_s'] == pytest.approx(out['time_to_goal_s'], abs=1e-9)
