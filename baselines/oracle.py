@@ -109,6 +109,7 @@ def fixed_gait_baselines(
   eval_every=None,
   eval_time_limit=20.0,
   final_episodes=protocol.FINAL_EPISODES,
+  final_time_limit=None,
 ):
   """The references a learner must beat, as trials: `centre`, the gait box's centre held fixed, or
   `random`, uniform random gaits tried one 20 s training episode each (an episode that reaches the goal
@@ -154,7 +155,7 @@ def fixed_gait_baselines(
   else:
     raise ValueError(f'method must be centre or random, got {method!r}')
   current['gait'] = chosen['gait']
-  final_world = dataclasses.replace(world, time_limit=WorldConfig.time_limit)
+  final_world = dataclasses.replace(world, time_limit=final_time_limit or WorldConfig.time_limit)
   seeds, results, st = protocol.final(protocol.policy_evaluator(final_world, policy, oracle_s, limit_s), final_episodes)
   robust = protocol.robustness(
     protocol.policy_evaluator(final_world, policy, oracle_s, limit_s, robust=True), seeds, limit_s
@@ -206,12 +207,15 @@ def main(argv=None):
   p.add_argument('--env-steps', type=int, default=26_000)
   p.add_argument('--eval-every', type=int, help='control steps between evaluations (default --env-steps / 20)')
   p.add_argument('--limit-s', type=float, help="the body's schedule limit, for the random gaits' milestones")
+  p.add_argument('--final-time-limit', type=float, help="s; the final evaluation's episodes (default the world's)")
   a = p.parse_args(argv)
   progress = None
   try:
     if a.baseline:
       oracle_s = reference(a.xml, a.evals)['time_to_goal_s']
-      out, progress = fixed_gait_baselines(a.xml, a.baseline, a.env_steps, a.seed, oracle_s, a.limit_s, a.eval_every)
+      out, progress = fixed_gait_baselines(
+        a.xml, a.baseline, a.env_steps, a.seed, oracle_s, a.limit_s, a.eval_every, final_time_limit=a.final_time_limit
+      )
     else:
       out = search(a.xml, a.evals, a.seed, a.objective, a.restarts)
   except crawler_env.CrawlerModelError as e:

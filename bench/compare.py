@@ -37,6 +37,7 @@ from bench.records import (
   trial_minutes,
 )
 from bench.runner import Trial, python
+from crawler_env.agent_view import WorldConfig
 from crawler_env.stats import MEDIAN_NOTE, median_time
 from pipeline.config import make_config
 
@@ -74,11 +75,18 @@ def plan(a):
     '--eval-time-limit',
     str(cfg.world.time_limit),
   ]
+  # The final evaluation's episodes end where the agent's do (the world's limit): an argument only where
+  # that is not the default 200 s, so the full comparison's commands, and its records, stay as they were.
+  world_limit = (
+    [] if cfg.world.time_limit == WorldConfig.time_limit else ['--final-time-limit', str(cfg.world.time_limit)]
+  )
+  sb3_args += world_limit
   oracle_evals = '24' if a.quick else '600'
   d = lambda *p: os.path.join(a.root, *p)
   p1, p2 = [], []
   limit_args = ['--candidates', '16', '--rounds', '2'] if a.quick else []
   quick_evals = ['--evals', oracle_evals] if a.quick else []  # the oracle the fixed-gait baselines are put against
+  quick_evals += world_limit
   for body, xml in bodies(a).items():
     xml = repo_path(xml)  # relative: a worker node runs in its own copy of the repository
     p1.append(
@@ -133,6 +141,7 @@ def plan(a):
             '--logdir',
             '{run}',
             *quick_evals,
+            *(['--eval-every', str(budget)] if a.quick else []),  # as SAC and PPO: one evaluation at the end
           ),
         )
       )
