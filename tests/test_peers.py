@@ -76,3 +76,26 @@ def test_a_peer_named_wrong_is_one_error():
 
   with pytest.raises(ValueError, match='algo must be one of'):
     sb3.algo_class('ddpg-ish')
+
+
+def test_the_sweep_plans_three_settings_per_peer_and_tables_their_records(tmp_path):
+  import argparse
+
+  from bench import peers
+
+  a = argparse.Namespace(seeds=2, algos='sac,crossq', root=str(tmp_path / 'runs'))
+  trials = peers.plan(a)
+  assert len(trials) == 12 and trials[2].name == 'sac/agent_ratio/0'
+  cmd = ' '.join(trials[2].cmd)
+  assert '--set train_freq=8 --set gradient_steps=5 --set batch_size=512' in cmd and '--env-steps 49990' in cmd
+  assert '--eval-every 2500 --eval-time-limit 20.0' in cmd
+  ev = lambda t: dict(eval=dict(time_to_goal_s=t), progress=dict(limit_time_to_goal_s=1.25))
+  recs = {'sac/agent_ratio/0': ev(2.0), 'sac/agent_ratio/1': ev(None), 'crossq/utd4/0': ev(1.5)}
+  rows = peers.table(recs, trials)
+  assert [(r['algo'], r['setting']) for r in rows] == [('sac', 'agent_ratio'), ('crossq', 'utd4')]
+  assert rows[0]['time_to_goal_s'] is None and rows[0]['seeds_reaching'] == 1  # a failing seed ranks last
+  assert rows[1]['time_to_goal_s'] == 1.5 and rows[1]['limit_ratio'] == 1.2
+  text = peers.write(rows, recs, str(tmp_path / 'peers.md'), [])
+  assert '| sac | agent_ratio (train_freq=8, gradient_steps=5, batch_size=512) | fails | 2.00, fails |' in text
+  with pytest.raises(SystemExit, match='unknown peer'):
+    peers.plan(argparse.Namespace(seeds=1, algos='ddpg', root='r'))
