@@ -5,6 +5,7 @@ The shipped bodies' references at the presets' budgets come with the package (ba
 budget, is searched once and kept in the user's cache."""
 
 import hashlib
+import inspect
 import json
 import os
 
@@ -24,6 +25,20 @@ def model_hash(physics):
   buf = np.zeros(mujoco.mj_sizeModel(m), np.uint8)
   mujoco.mj_saveModel(m, None, buf)
   return hashlib.sha1(buf.tobytes()).hexdigest()[:16]
+
+
+def code_version(*objects):
+  """A short hash of the source of the functions, classes and modules a cached search runs: part of its
+  key, so an entry made by other search code is searched again, not reused."""
+  return hashlib.sha1(''.join(inspect.getsource(o) for o in objects).encode()).hexdigest()[:8]
+
+
+def physics_code():
+  """The simulation a search runs on: the crawler physics (friction before every substep), the gait
+  oscillator and the fixed-gait rollout."""
+  from crawler_env import crawler, friction, gait, rollout
+
+  return (crawler.Physics, friction, gait.Gait, rollout.hold, rollout.time_to_goal)
 
 
 def _read(path):

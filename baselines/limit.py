@@ -254,13 +254,18 @@ def _options(kwargs):
 
 
 def reference_key(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', oracle_evals=600, **kwargs):
-  """The cache key of reference(): the compiled model, the interface and the search."""
+  """The cache key of reference(): the compiled model, the interface, the search and its code."""
   physics = rollout.physics_for(xml, **(kwargs.get('numerics') or {}))
   opts = _options(kwargs)
   return (
     f'{cache.model_hash(physics)}-k{action_repeat}-{gait_phase}-c{opts["candidates"]}-r{opts["rounds"]}'
-    f'-h{opts["lookahead"]}-s{opts["seed"]}-o{oracle_evals}'
+    f'-h{opts["lookahead"]}-s{opts["seed"]}-o{oracle_evals}-v{search_code()}'
   )
+
+
+def search_code():
+  """The version of the limit's search code (cache.code_version, the oracle's included), in its cache key."""
+  return cache.code_version(search, Sim, *cache.physics_code()) + oracle.search_code()[:4]
 
 
 def reference(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', oracle_evals=600, **kwargs):

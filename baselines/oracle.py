@@ -180,9 +180,14 @@ def fixed_gait_baselines(
   return out, dict(progress, oracle_time_to_goal_s=oracle_s, limit_time_to_goal_s=limit_s, env_steps=used)
 
 
+def search_code():
+  """The version of the oracle's search code (cache.code_version), in its cache key."""
+  return cache.code_version(search, _cma, episode, rollout.fail_score, *cache.physics_code())
+
+
 def body_key(physics, evals, seed):
-  """Identifies a compiled body (includes and numerics resolved) and the search budget."""
-  return f'{cache.model_hash(physics)}-e{evals}-s{seed}'
+  """Identifies a compiled body (includes and numerics resolved), the search budget and the search code."""
+  return f'{cache.model_hash(physics)}-e{evals}-s{seed}-c{search_code()}'
 
 
 def reference(xml=None, evals=600, seed=0, numerics=None):

@@ -181,3 +181,15 @@ def test_the_strong_limit_states_each_search_and_keeps_the_repeat_10_schedule_at
   assert out['time_to_goal_s'] <= r10['time_to_goal_s']
   world = WorldConfig(action_repeat=1, gait_phase='absolute')
   assert limit.replay(out, world).summary['time_to_goal_s'] == pytest.approx(out['time_to_goal_s'], abs=1e-9)
+
+
+def test_a_cache_key_names_the_search_code(monkeypatch):
+  key, okey = limit.reference_key(), oracle.body_key(oracle.rollout.physics_for(None), 600, 0)
+  assert key.endswith('-v' + limit.search_code()) and okey.endswith('-c' + oracle.search_code())
+
+  def other_search(*a, **k):  # another search: its entries must not be the old one's
+    return None
+
+  monkeypatch.setattr(oracle, 'search', other_search)
+  assert oracle.body_key(oracle.rollout.physics_for(None), 600, 0) != okey
+  assert limit.reference_key() != key  # the limit rests on the oracle's code too
