@@ -28,7 +28,7 @@ import crawler_env
 import rundir
 from baselines import limit, oracle
 from crawler_env import protocol
-from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, flat_obs, run_episodes, time_ratio
+from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, flat_obs, time_ratio
 from crawler_env.gym_env import GAIT_ENV_ID
 from crawler_env.stats import median_index
 
@@ -110,7 +110,6 @@ def evaluator(path, xml=None, time_limit=None, oracle_s=None, limit_s=None, widt
 
   world = WorldConfig(xml=xml or '', time_limit=time_limit or WorldConfig.time_limit)
   player, key = load_player(path, width)
-  views = []
 
   def act(obs, first):
     if first:
@@ -122,19 +121,8 @@ def evaluator(path, xml=None, time_limit=None, oracle_s=None, limit_s=None, widt
       a = torch.cat(player.get_actions(x, greedy=True), -1).view(width, -1).numpy()
     return list(np.clip(a[: len(obs)], -1, 1))
 
-  def evaluate(seeds):
-    seeds, out = list(seeds), []
-    for i in range(0, len(seeds), width):
-      chunk = seeds[i : i + width]
-      while len(views) < len(chunk):
-        views.append(AgentView(world, seed=chunk[len(views)], robust=robust))
-      for view, s in zip(views, chunk):
-        view.reseed(s)
-      torch.manual_seed(chunk[0])
-      out += [ep.summary for ep in run_episodes(views[: len(chunk)], act, oracle_s=oracle_s, limit_s=limit_s)]
-    return out
-
-  return evaluate
+  seeded = lambda chunk: torch.manual_seed(chunk[0])
+  return protocol.lockstep_evaluator(world, act, oracle_s, limit_s, width, robust, seeded)
 
 
 def train(

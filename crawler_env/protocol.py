@@ -109,18 +109,11 @@ def robustness(evaluate, seeds, limit_s=None):
   )
 
 
-def policy_evaluator(world, act_rows, oracle_s=None, limit_s=None, width=20, robust=False):
-  """evaluate(seeds) for a feedforward policy: act_rows(flat observations [n, d], first) -> actions
-  [n, act_dim] for the episodes still running; `width` episodes stepped in lockstep, the views made once
-  (robust: the robustness evaluation's)."""
+def lockstep_evaluator(world, act, oracle_s=None, limit_s=None, width=20, robust=False, per_batch=None):
+  """evaluate(seeds) for any policy as run_episodes' act (a list of observations, None for an ended
+  episode): `width` seeds stepped together, the views made once (robust: the robustness evaluation's);
+  per_batch(seeds), if given, runs before each batch (e.g. to seed a policy's own draws)."""
   views = []
-
-  def act(obs, first):
-    live = [i for i, o in enumerate(obs) if o is not None]
-    out = [None] * len(obs)
-    for i, a in zip(live, act_rows(np.stack([flat_obs(obs[i]) for i in live]), first)):
-      out[i] = np.asarray(a, float)
-    return out
 
   def evaluate(seeds):
     seeds, out = list(seeds), []
@@ -130,7 +123,23 @@ def policy_evaluator(world, act_rows, oracle_s=None, limit_s=None, width=20, rob
         views.append(AgentView(world, seed=chunk[len(views)], robust=robust))
       for view, s in zip(views, chunk):
         view.reseed(s)
+      if per_batch is not None:
+        per_batch(chunk)
       out += [ep.summary for ep in run_episodes(views[: len(chunk)], act, oracle_s=oracle_s, limit_s=limit_s)]
     return out
 
   return evaluate
+
+
+def policy_evaluator(world, act_rows, oracle_s=None, limit_s=None, width=20, robust=False):
+  """evaluate(seeds) for a feedforward policy: act_rows(flat observations [n, d], first) -> actions
+  [n, act_dim] for the episodes still running (robust: the robustness evaluation's world)."""
+
+  def act(obs, first):
+    live = [i for i, o in enumerate(obs) if o is not None]
+    out = [None] * len(obs)
+    for i, a in zip(live, act_rows(np.stack([flat_obs(obs[i]) for i in live]), first)):
+      out[i] = np.asarray(a, float)
+    return out
+
+  return lockstep_evaluator(world, act, oracle_s, limit_s, width, robust)
