@@ -2,10 +2,15 @@
 
   python evaluate.py RUN_DIR [RUN_DIR ...] [--xml FILE] [--episodes 20] [--seed 123] [--goal 0.5]
                      [--final best|last] [--act actor|plan] [--act-latent sample|mean] [--out DIR]
+                     [--forecast] [--forecast-start 0.5]
 eval.json reports the median time to goal over the seeds with its 10th and 90th percentiles and the
 fraction that arrives, against the speed oracle and the schedule limit; the same seed gives the same
 numbers on every call. Several run dirs: the first is evaluated, the return figure shows mean and
-spread across all. The work is done by `pipeline.evaluation.evaluate_run`.
+spread across all. eval.json's `latent` says how well the world model knows the body: the affine-fit
+residual of the true centre of mass on the filtered s1 (and of the strain on s2), and the open-loop
+forecast's errors at 0.5, 1 and 2 s; --forecast also writes forecast.mp4, the simulated crawler beside a
+translucent one at the (grounded) model's forecast positions. The work is done by
+`pipeline.evaluation.evaluate_run`.
 """
 
 import argparse
@@ -29,6 +34,8 @@ def main(argv=None):
   )
   p.add_argument('--act-latent', choices=['sample', 'mean'], help='filter with a posterior sample or its mean')
   p.add_argument('--out', help='write the results here instead of into the run directory')
+  p.add_argument('--forecast', action='store_true', help='write forecast.mp4 (needs a model trained with ground=True)')
+  p.add_argument('--forecast-start', type=float, default=0.5, help='s of filtering before the forecast (default 0.5)')
   a = p.parse_args(argv)
   overrides = [f'{k}={v}' for k, v in (('act', a.act), ('act_latent', a.act_latent)) if v]
   try:
@@ -42,10 +49,15 @@ def main(argv=None):
       checkpoint=a.final,
       goal=a.goal,
       overrides=overrides,
+      forecast_video=a.forecast,
+      forecast_start=a.forecast_start,
     )
   except (RunError, CrawlerModelError, ValueError) as e:
     raise SystemExit(f'error: {e}') from None
   print(json.dumps({k: out[k] for k in SHOWN}, indent=2))
+  lat = out['latent']
+  keys = ('com_residual_m', 'strain_residual_of_range', 'forecast_com_error_m')
+  print(json.dumps(dict(latent={k: lat[k] for k in keys}), indent=2))
 
 
 if __name__ == '__main__':

@@ -93,10 +93,11 @@ class GaitForces:
 class Agent:
   """initial / policy for acting; train for one gradient step; state_dict for checkpoints.
 
-  gait_spec (the interface's gait, see GaitForces) is needed only when cfg.model_input == 'force'.
+  gait_spec (the interface's gait, see GaitForces) is needed only when cfg.model_input == 'force';
+  masses (the body's, tail to head) only when cfg.ground (equal masses if not given).
   """
 
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu', gait_spec=None, links=1):
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu', gait_spec=None, links=1, masses=None):
     self.cfg = cfg
     self.device = torch.device(device)
     self.act_dim = act_dim
@@ -115,7 +116,7 @@ class Agent:
       self.gait = GaitForces(gait_spec, self.device)
     self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
     model_in = self.gait.size if self.force_input else act_dim
-    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links).to(self.device)
+    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses).to(self.device)
     feat = self.wm.latent + cfg.deter
     self.ac = ActorCritic(cfg, feat, act_dim).to(self.device)
     self.model_opt = torch.optim.Adam(self.wm.parameters(), lr=cfg.model_lr, eps=1e-6)
@@ -143,6 +144,8 @@ class Agent:
   def observe_stats(self, obs):
     for k in self.norm:
       self.norm[k].update(obs[k])
+    if self.wm.grounded:  # the physical TOF decoder predicts in the observations' normalised units
+      self.wm.dec_tof.set_norm(self.norm['tof'].mean, self.norm['tof'].std)
 
   def _tensor(self, x):
     return torch.as_tensor(np.asarray(x, np.float32), device=self.device)

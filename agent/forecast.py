@@ -10,22 +10,35 @@ def step_rows(n_steps, k, n_trace):
 
 
 @torch.no_grad()
-def open_loop_forecast(agent, steps, n_filter):
-  """Filter n_filter steps with the posterior, then predict open loop with the recorded actions."""
+def open_loop(agent, episodes, n_filter):
+  """Filter agent steps 0 .. n_filter - 1 of each episode with the posterior's mean, then predict open loop
+  (the prior's mean) under the recorded model inputs. episodes: lists of steps (dict(obs, prev_action)),
+  cut to the shortest. Returns the latent states (B, T, S), the physical block's positions and velocities
+  (B, T, N) each if the model is grounded (else None), and the decoded readings {'imu', 'tof'} (B, T, dim)
+  in the observations' units."""
   wm, dev = agent.wm, agent.device
-  t = lambda x: torch.as_tensor(np.asarray(x, np.float32), device=dev)[None]
-  state = wm.initial(1)
-  latents, preds = [], []
-  for i, st in enumerate(steps):
-    action = t(st['obs']['u'] if agent.force_input else st['prev_action'])
+  T = min(len(e) for e in episodes)
+  t = lambda xs: torch.as_tensor(np.stack(xs).astype(np.float32), device=dev)
+  state = wm.initial(len(episodes))
+  latents, pos, vel, preds = [], [], [], {'imu': [], 'tof': []}
+  for i in range(T):
+    rows = [e[i] for e in episodes]
+    action = t([r['obs']['u'] for r in rows]) if agent.force_input else t([r['prev_action'] for r in rows])
     if i < n_filter:
-      imu, tof = t(agent.norm['imu'](st['obs']['imu'])), t(agent.norm['tof'](st['obs']['tof']))
-      state, _, _ = wm.obs_step(state, action, imu, tof, torch.tensor([float(i == 0)]))
+      imu = t([agent.norm['imu'](r['obs']['imu']) for r in rows])
+      tof = t([agent.norm['tof'](r['obs']['tof']) for r in rows])
+      first = torch.full((len(rows),), float(i == 0), device=dev)
+      state, _, _ = wm.obs_step(state, action, imu, tof, first, sample=False)
     else:
       state, _ = wm.img_step(state, action, sample=False)
     f = wm.feat(state)
-    preds.append(
-      {k: agent.norm[k].denormalize(dec(f)[0].cpu().numpy()) for k, dec in (('imu', wm.dec_imu), ('tof', wm.dec_tof))}
-    )
-    latents.append(state['s'][0, 0].item())
-  return preds, np.array(latents)
+    latents.append(state['s'].cpu().numpy())
+    if wm.grounded:
+      x, v = wm.dec_tof.kinematics(state['s'])
+      pos.append(x.cpu().numpy())
+      vel.append(v.cpu().numpy())
+    for k, dec in (('imu', wm.decode_imu), ('tof', wm.dec_tof)):
+      preds[k].append(agent.norm[k].denormalize(dec(f).cpu().numpy()))
+  stack = lambda xs: np.stack(xs, 1)
+  grounded = (stack(pos), stack(vel)) if wm.grounded else (None, None)
+  return stack(latents), *grounded, {k: stack(v) for k, v in preds.items()}

@@ -145,8 +145,9 @@ def returns(path, runs, window=20, xlabel='episode', evals=None, oracle_s=None, 
   plt.close(fig)
 
 
-def forecast(path, t, actual, predicted, s1_latent, com, t0, horizon_t, names):
-  """Open-loop predictions from t0: sensors (one row each) and latent s1 against the true COM."""
+def forecast(path, t, actual, predicted, com_model, com, t0, horizon_t, names, grounded=False):
+  """Open-loop predictions from t0: sensors (one row each) and the model's centre of mass against the
+  true one: a grounded model's own (s1 in metres), otherwise s1 under an affine fit on the filtered part."""
   k = actual.shape[1]
   fig, axes = plt.subplots(k + 1, 1, figsize=(6, 1.6 * (k + 1)), sharex=True)
   for i in range(k):
@@ -155,11 +156,13 @@ def forecast(path, t, actual, predicted, s1_latent, com, t0, horizon_t, names):
     axes[i].set_ylabel(names[i], fontsize=8)
   ax = axes[-1]
   ax.plot(t, com, color='tab:green', label='true centre of mass')
-  # The latent s1 is defined up to an affine map; fit it on the filtered part only.
-  obs = t <= t0
-  A = np.stack([s1_latent[obs], np.ones(obs.sum())], 1)
-  coef = np.linalg.lstsq(A, com[obs], rcond=None)[0] if obs.sum() > 1 else np.array([1.0, 0.0])
-  ax.plot(t, s1_latent * coef[0] + coef[1], color='tab:purple', label='latent $s_1$ (affine fit on filtered part)')
+  if grounded:
+    ax.plot(t, com_model, color='tab:purple', label="model's centre of mass (grounded $s_1$)")
+  else:
+    obs = t <= t0
+    A = np.stack([com_model[obs], np.ones(obs.sum())], 1)
+    coef = np.linalg.lstsq(A, com[obs], rcond=None)[0] if obs.sum() > 1 else np.array([1.0, 0.0])
+    ax.plot(t, com_model * coef[0] + coef[1], color='tab:purple', label='latent $s_1$ (affine fit on filtered part)')
   ax.set(ylabel='COM (m)', xlabel='time (s)')
   for a in axes:
     a.axvline(t0, color='k', ls=':', lw=1)

@@ -5,6 +5,12 @@ The prior's mean integrates positions by velocities, s <- s + w dt; learned netw
 updates: F1(w1, w2) for the rigid motion (translation invariant), F2(s2, w1, w2, a, z) for the
 internal motion. A body of N masses has N - 1 links and an internal block per link: S = (s1, w1,
 s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
+
+Grounded (cfg.ground): s1 is the centre of mass's displacement in POSITION_UNIT, s2 each link's strain in
+STRAIN_UNIT, because the TOF decoder is the physics' own map (`PhysicalTOF`: distance = offset - each
+mass's displacement) and the posterior corrects the prior's kinematics by the TOF innovation (the reading
+minus what the prior expects), as a Kalman filter would. The rest of the model is translation invariant:
+the GRU and the IMU decoder never see s1.
 """
 
 import torch
@@ -15,6 +21,8 @@ from torch.distributions import kl_divergence
 from agent.nets import GaussianHead, gaussian, mlp, sg
 
 PHYS = 4  # (s1, w1, s2, w2) on the two-mass body
+POSITION_UNIT = 0.1  # m per unit of a grounded s1 (m/s per unit of w1): a 0.5 m crawl spans 5 units
+STRAIN_UNIT = 0.01  # m per unit of a grounded s2 (m/s per unit of w2): strains are centimetres
 
 
 def phys_size(links):
@@ -22,18 +30,86 @@ def phys_size(links):
   return 2 + 2 * links
 
 
+def com_offsets(masses):
+  """C (N, N - 1): each mass's displacement minus the centre of mass's, per unit strain of each link
+  (link j joins masses j and j + 1; x_i = x_0 + sum_{j < i} strain_j)."""
+  m = torch.as_tensor(masses, dtype=torch.float64)
+  m = m / m.sum()
+  n = len(m)
+  i, j = torch.arange(n)[:, None], torch.arange(n - 1)[None, :]
+  behind = torch.flip(torch.cumsum(torch.flip(m, [0]), 0), [0])[1:]  # sum_{k > j} m_k
+  return ((j < i).double() - behind[None, :]).float()
+
+
+class PhysicalTOF(nn.Module):
+  """The TOF readings as the physics makes them, normalised like the observations.
+
+  Reading k of mass i in an agent step (K of them, k = K - 1 the newest) is offset_i - x_i(t - lag_k), with
+  x_i = POSITION_UNIT s1 + STRAIN_UNIT (C s2)_i and, over the step, x_i(t - lag) = x_i - lag v_i, v_i the
+  same map of (w1, w2). Only the offsets are learned (set from the first readings of the first batch).
+  """
+
+  def __init__(self, masses, tof_dim, dt):
+    super().__init__()
+    n = len(masses)
+    if tof_dim % n:
+      raise ValueError(f'tof_dim {tof_dim} is not a multiple of the {n} masses')
+    k = tof_dim // n
+    self.n, self.k, self.links = n, k, n - 1
+    self.register_buffer('C', com_offsets(masses))
+    lag = (k - 1 - torch.arange(k, dtype=torch.float32)) * (dt / k)
+    self.register_buffer('lag', lag.repeat_interleave(n))  # readings are reading-major: k * n + i
+    self.register_buffer('mass', torch.arange(tof_dim) % n)
+    self.offset = nn.Parameter(torch.zeros(n))
+    self.register_buffer('mean', torch.zeros(tof_dim))
+    self.register_buffer('std', torch.ones(tof_dim))
+    self.register_buffer('ready', torch.tensor(False))
+
+  def set_norm(self, mean, std):
+    self.mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+    self.std.copy_(torch.as_tensor(std, dtype=torch.float32))
+
+  def kinematics(self, s):
+    """Each mass's displacement (m) and mean velocity over the step (m/s), (..., N) each."""
+    L = self.links
+    s1, w1 = s[..., 0:1], s[..., 1:2]
+    s2, w2 = s[..., 2 : 2 + L], s[..., 2 + L : 2 + 2 * L]
+    x = POSITION_UNIT * s1 + STRAIN_UNIT * s2 @ self.C.T
+    v = POSITION_UNIT * w1 + STRAIN_UNIT * w2 @ self.C.T
+    return x, v
+
+  def raw(self, s):
+    x, v = self.kinematics(s)
+    return self.offset[self.mass] - x[..., self.mass] + self.lag * v[..., self.mass]
+
+  def forward(self, s):
+    return (self.raw(s) - self.mean) / self.std
+
+  @torch.no_grad()
+  def start(self, tof, is_first):
+    """Offsets from the batch's first readings (the crawler at rest, x = 0), once; normalised tof (B, T, D)."""
+    if bool(self.ready):
+      return
+    raw = tof * self.std + self.mean
+    rows = raw[is_first.bool()] if bool(is_first.any()) else raw.reshape(-1, raw.shape[-1])
+    self.offset.copy_(rows.reshape(-1, self.k, self.n).mean((0, 1)))
+    self.ready.fill_(True)
+
+
 class WorldModel(nn.Module):
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1):
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None):
     super().__init__()
     self.cfg, self.dt, self.act_dim, self.links = cfg, dt, act_dim, int(links)
     self.phys = phys_size(self.links)
     self.latent = self.phys + cfg.free_latent
+    self.grounded = bool(cfg.ground)
+    self._in = 1 if self.grounded else 0  # the GRU and the IMU decoder skip a grounded s1
     h, e = cfg.hidden, cfg.embed
     self.enc_imu = mlp(imu_dim, h, 2)
     self.enc_imu_head = GaussianHead(h, e, cfg.min_std)
     self.enc_tof = mlp(tof_dim, h, 2)
     self.enc_tof_head = GaussianHead(h, e, cfg.min_std)
-    self.rnn_in = mlp(self.latent + act_dim, cfg.recurrent_in, 1)
+    self.rnn_in = mlp(self.latent - self._in + act_dim, cfg.recurrent_in, 1)
     self.gru = nn.GRUCell(cfg.recurrent_in, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
     L = self.links
@@ -45,27 +121,45 @@ class WorldModel(nn.Module):
     self.post_net = mlp(cfg.deter + 2 * e, h, 1)
     self.post_head = GaussianHead(h, self.latent, cfg.min_std)
     feat = self.latent + cfg.deter
-    self.dec_imu = mlp(feat, h, 2, imu_dim)
-    self.dec_tof = mlp(feat, h, 2, tof_dim)
+    self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
+    if self.grounded:
+      self.dec_tof = PhysicalTOF(masses or [1.0] * (self.links + 1), tof_dim, dt)
+    else:
+      self.dec_tof = mlp(feat, h, 2, tof_dim)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
 
     # Per-step cells of the fused loops, optionally compiled; noise is drawn outside so that a compiled
     # cell consumes the same random numbers as the plain loop.
     self._obs_cell, self._img_cell = self._obs_cell_impl, self._img_cell_impl
+    self._obs_cell_ground = self._obs_cell_grounded
     if cfg.compile:
       self._obs_cell = torch.compile(self._obs_cell_impl, dynamic=False)
+      self._obs_cell_ground = torch.compile(self._obs_cell_grounded, dynamic=False)
       self._img_cell = torch.compile(self._img_cell_impl, dynamic=False)
 
   def _obs_cell_impl(self, h, s, a, a_emb, z_emb, eps):
-    h = self.gru(self.rnn_in(torch.cat([s, a], -1)), h)
+    h = self.gru(self._rnn(s, a), h)
     mean, std = self.posterior(h, a_emb, z_emb)
     return h, mean, std, mean + std * eps
 
+  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps):
+    h = self.gru(self._rnn(s, a), h)
+    kin = self.kinematics(s, a)
+    z_mean, z_std = self.enc_tof_head(self.enc_tof(tof - self.dec_tof(kin)))
+    mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin)
+    return h, mean, std, mean + std * eps
+
   def _img_cell_impl(self, h, s, a, eps):
-    h = self.gru(self.rnn_in(torch.cat([s, a], -1)), h)
+    h = self.gru(self._rnn(s, a), h)
     mean, std = self.prior(h, s, a)
     return h, mean + std * eps
+
+  def _rnn(self, s, a):
+    return self.rnn_in(torch.cat([s[..., self._in :], a], -1))
+
+  def decode_imu(self, feat):
+    return self.dec_imu(feat[..., self._in :])
 
   def initial(self, batch):
     z = torch.zeros(batch, self.latent, device=self.gru.weight_hh.device)
@@ -92,26 +186,33 @@ class WorldModel(nn.Module):
     e = self.cfg.embed
     return a_mean + a_std * noise[:, :e], z_mean + z_std * noise[:, e : 2 * e]
 
-  def prior(self, h, s_prev, action):
-    """q(S_t | h_t) with the kinematic mean: positions advance by the previous velocities."""
+  def kinematics(self, s_prev, action):
+    """The prior's mean of the physical block: positions advance by the velocities (the previous ones;
+    grounded, the new ones, so that w is the step's mean velocity the TOF decoder assumes)."""
     L, P = self.links, self.phys
     s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
     s2, w2 = s_prev[..., 2 : 2 + L], s_prev[..., 2 + L : P]
     free = s_prev[..., P:]
-    dw1 = self.f1(torch.cat([w1, w2], -1))
-    dw2 = self.f2(torch.cat([s2, w1, w2, action, free], -1))
-    mean, std = self.prior_head(self.prior_net(h))
-    phys = torch.cat([s1 + w1 * self.dt, w1 + dw1 * self.dt, s2 + w2 * self.dt, w2 + dw2 * self.dt], -1)
-    mean = torch.cat([phys, mean[..., P:]], -1)
-    return mean, std
+    w1n = w1 + self.f1(torch.cat([w1, w2], -1)) * self.dt
+    w2n = w2 + self.f2(torch.cat([s2, w1, w2, action, free], -1)) * self.dt
+    v1, v2 = (w1n, w2n) if self.grounded else (w1, w2)
+    return torch.cat([s1 + v1 * self.dt, w1n, s2 + v2 * self.dt, w2n], -1)
 
-  def posterior(self, h, a_emb, z_emb):
-    """p(S_t | h_t, A_t, Z_t)."""
-    return self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
+  def prior(self, h, s_prev, action):
+    """q(S_t | h_t) with the kinematic mean."""
+    mean, std = self.prior_head(self.prior_net(h))
+    return torch.cat([self.kinematics(s_prev, action), mean[..., self.phys :]], -1), std
+
+  def posterior(self, h, a_emb, z_emb, kin=None):
+    """p(S_t | h_t, A_t, Z_t); grounded, its physical mean is the prior's kinematics kin plus a correction."""
+    mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
+    if kin is not None:
+      mean = torch.cat([kin + mean[..., : self.phys], mean[..., self.phys :]], -1)
+    return mean, std
 
   def img_step(self, state, action, sample=True):
     """One prior step: h_t = f(h_{t-1}, S_{t-1}, u_{t-1}), S_t ~ q(S_t | h_t)."""
-    h = self.gru(self.rnn_in(torch.cat([state['s'], action], -1)), state['h'])
+    h = self.gru(self._rnn(state['s'], action), state['h'])
     mean, std = self.prior(h, state['s'], action)
     s = mean + std * torch.randn_like(std) if sample else mean
     return dict(h=h, s=s), (mean, std)
@@ -124,8 +225,9 @@ class WorldModel(nn.Module):
     state = {k: v * keep for k, v in state.items()}
     action = action * keep
     prior_state, prior = self.img_step(state, action, sample=False)
-    a_emb, z_emb = self.encode(imu, tof, sample, noise)
-    mean, std = self.posterior(prior_state['h'], a_emb, z_emb)
+    kin = prior[0][..., : self.phys] if self.grounded else None
+    a_emb, z_emb = self.encode(imu, tof if kin is None else tof - self.dec_tof(kin), sample, noise)
+    mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin)
     if not sample:
       s = mean
     else:
@@ -192,9 +294,10 @@ class WorldModel(nn.Module):
       ]
     )
     a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
-    z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
     a_emb = a_mean + a_std * noise[..., :e].transpose(0, 1)
-    z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
+    if not self.grounded:  # grounded, the TOF encoder sees the innovation, which needs the step's prior
+      z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
+      z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
     keep = 1.0 - is_first.float()
     h, s = state['h'], state['s']
     hs, ss, s_prev, acts, post_m, post_s = [], [], [], [], [], []
@@ -203,7 +306,11 @@ class WorldModel(nn.Module):
       h, s, a = h * k, s * k, actions[:, t] * k
       s_prev.append(s)
       acts.append(a)
-      h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e :])
+      if self.grounded:
+        z_eps, eps = noise[t, :, e : 2 * e], noise[t, :, 2 * e :]
+        h, mean, std, s = self._obs_cell_ground(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps)
+      else:
+        h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e :])
       hs.append(h)
       ss.append(s)
       post_m.append(mean)
@@ -238,12 +345,14 @@ class WorldModel(nn.Module):
     state = state or self.initial(B)
     observe = self.observe_fused if cfg.fused else self.observe
     inputs = batch['u'] if cfg.model_input == 'force' else batch['prev_action']
+    if self.grounded:
+      self.dec_tof.start(batch['tof'], batch['is_first'])
     states, prior, post, last = observe(state, inputs, batch['imu'], batch['tof'], batch['is_first'])
     kl_dyn, kl_rep = kl_terms(prior, post, cfg.kl)
     loss_dyn = torch.clamp(kl_dyn, min=cfg.free_bits).mean()
     loss_rep = torch.clamp(kl_rep, min=cfg.free_bits).mean()
     feat = self.feat(states)
-    rec_imu = 0.5 * (self.dec_imu(feat) - batch['imu']).pow(2).sum(-1).mean()
+    rec_imu = 0.5 * (self.decode_imu(feat) - batch['imu']).pow(2).sum(-1).mean()
     rec_tof = 0.5 * (self.dec_tof(feat) - batch['tof']).pow(2).sum(-1).mean()
     rew = 0.5 * (self.dec_reward(feat)[..., 0] - batch['reward']).pow(2).mean()
     cont = F.binary_cross_entropy_with_logits(self.dec_cont(feat)[..., 0], 1.0 - batch['is_terminal'])

@@ -106,6 +106,7 @@ class AgentView:
       actuators=self.n_act,
     )
     self.rest_length = self.env.physics.body.rest_length
+    self.masses = list(body.mass_list)  # kg, tail to head: a body constant, not a state
     self.record, self.render_every = record, 0
     self.frames, self._rows = [], []
 

@@ -30,6 +30,46 @@ def rollout_frames(env, policy, seconds, width=480, height=360, camera='track', 
   return frames, np.array(states)
 
 
+GHOST_RGBA = (0.9, 0.2, 0.2, 0.45)
+
+
+def ghost_frames(physics, x_true, x_ghost, labels=None, width=480, height=360, camera='track'):
+  """Frames of the crawler placed at displacements x_true (T, N), with a translucent copy of its masses'
+  geoms at x_ghost (T, N) (e.g. a model's forecast) and a caption per frame. The physics' state is restored."""
+  import mujoco
+  from PIL import Image, ImageDraw
+
+  m, d = physics.model.ptr, physics.data.ptr
+  body, saved = physics.body, physics.get_state().copy()
+  owner = {b: i for i, b in enumerate(body.body_ids)}
+  frames = []
+  with mujoco.Renderer(m, height, width) as r:
+    for f, (xt, xg) in enumerate(zip(x_true, x_ghost)):
+      d.qpos[body.qpos_adr] = xt
+      d.qvel[:] = 0.0
+      mujoco.mj_forward(m, d)
+      r.update_scene(d, camera)
+      scn = r.scene
+      for g in range(scn.ngeom):
+        geom = scn.geoms[g]
+        i = owner.get(int(m.geom_bodyid[geom.objid])) if geom.objtype == mujoco.mjtObj.mjOBJ_GEOM else None
+        if i is None or scn.ngeom >= scn.maxgeom:
+          continue
+        pos = np.array(geom.pos)
+        pos[0] += xg[i] - xt[i]
+        mujoco.mjv_initGeom(scn.geoms[scn.ngeom], geom.type, geom.size, pos, geom.mat.flatten(), np.array(GHOST_RGBA))
+        scn.ngeom += 1
+      img = r.render()
+      if labels is not None:
+        im = Image.fromarray(img)
+        ImageDraw.Draw(im).text((8, 8), labels[f], fill=(0, 0, 0))
+        img = np.asarray(im)
+      frames.append(img)
+  physics.set_state(saved)
+  physics.forward()
+  return frames
+
+
 def write_mp4(path, frames, fps=50):
   with imageio.get_writer(path, fps=fps, codec='libx264', quality=7, macro_block_size=8) as w:
     for f in frames:

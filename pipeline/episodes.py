@@ -34,6 +34,7 @@ def make_agent(cfg, view):
     device=cfg.run.device,
     gait_spec=view.gait_spec,
     links=view.n_act,
+    masses=view.masses,
   )
 
 
@@ -133,8 +134,9 @@ def acting_batch(agent, seeds, width=EVAL_BATCH):
   return act
 
 
-def run_batch(agent, views, seeds, oracle_s=None, limit_s=None):
+def run_batch(agent, views, seeds, oracle_s=None, limit_s=None, max_agent_steps=None):
   """One deterministic episode per (view, seed), stepped together; each view reseeded with its seed."""
   for view, s in zip(views, seeds):
     view.reseed(s)
-  return agent_view.run_episodes(views, acting_batch(agent, seeds), oracle_s=oracle_s, limit_s=limit_s)
+  act = acting_batch(agent, seeds)
+  return agent_view.run_episodes(views, act, max_agent_steps, oracle_s=oracle_s, limit_s=limit_s)

@@ -13,12 +13,11 @@ from crawler_env import gait, protocol
 from crawler_env.agent_view import time_ratio
 from crawler_env.crawler import check_goal
 from crawler_env.stats import median_index
-from pipeline import references
+from pipeline import latent, references
 from pipeline.config import load_config
-from pipeline.episodes import EVAL_BATCH, load_weights, make_agent, make_view, run_batch, run_seeded, seeded_torch
+from pipeline.episodes import EVAL_BATCH, load_weights, make_agent, make_view, run_batch, run_seeded
 from pipeline.profiling import Stopwatch
 
-FORECAST_DISTANCE = 1.5  # m of centre-of-mass travel
 # What the commands print of eval.json.
 SHOWN = (
   'checkpoint',
@@ -100,16 +99,20 @@ def evaluate_run(
   goal=None,
   overrides=None,
   profile=None,
+  forecast_video=False,
+  forecast_start=latent.START_S,
 ):
   """Evaluates the run's 'best' (default: the run's `final` setting) or 'last' checkpoint over `episodes`
   seeds (default: the run's final_episodes) from `seed` on; writes eval.json, gait.mp4 (the median
   episode) and figures into out_dir (default logdir); returns eval.json's dict. overrides: `field=value`
   items for the run's config, e.g. act=plan or act_latent=mean (how the deterministic policy acts).
   profile: a dict that gets the seconds of each part (episodes, the shown episode with video frames,
-  figures)."""
+  figures). forecast_video: also write forecast.mp4 (a grounded model's forecast from forecast_start s)."""
   watch = Stopwatch()
   with watch('final_references_s'):
     cfg, view, agent, which, counters = _load(logdir, xml, goal, overrides, checkpoint, seed)
+    if forecast_video and not agent.wm.grounded:
+      raise ValueError(latent.UNGROUNDED)
     out_dir = out_dir or logdir
     os.makedirs(out_dir, exist_ok=True)
     n = episodes or cfg.run.final_episodes
@@ -123,12 +126,16 @@ def evaluate_run(
   with watch('final_robust_episodes_s'):
     run_robust = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, robust=True)
     robust = protocol.robustness(run_robust, seeds, refs.limit_s)
+  with watch('final_latent_s'):
+    lat = latent.measure(agent, cfg, seeds, forecast_start)
   mi = median_index(results)
   with watch('video_s'):
     shown = _show(agent, cfg, view, refs, seeds[mi], out_dir)
   shown.others, shown.n_seeds = [c for i, c in enumerate(curves) if i != mi], len(seeds)
   with watch('figures_s'):
-    _figures(agent, cfg, view, shown, refs, runs or [logdir], seed, out_dir)
+    _figures(agent, cfg, view, shown, refs, runs or [logdir], seed, out_dir, forecast_start)
+    if forecast_video:
+      lat['video'] = latent.forecast_video(os.path.join(out_dir, 'forecast.mp4'), agent, cfg, seed + 1, forecast_start)
   med = stats['time_to_goal_s']
   out = dict(
     shown.summary,
@@ -144,6 +151,7 @@ def evaluate_run(
     checkpoint_iteration=counters.get('iteration'),
     seeds=seeds,
     **robust,
+    latent=lat,
     act=cfg.learner.act,
     act_latent=cfg.learner.act_latent,
     shown_episode_seed=shown.seed,
@@ -175,7 +183,7 @@ def _show(agent, cfg, view, refs, seed, out_dir):
   return Shown(seed, summary, steps, trace, [], 1)
 
 
-def _figures(agent, cfg, view, shown, refs, run_list, seed, out_dir):
+def _figures(agent, cfg, view, shown, refs, run_list, seed, out_dir, forecast_start=latent.START_S):
   """locomotion, gait_vs_limit, observations, returns and forecast figures."""
   trace, dt, goal = shown.trace, view.dt, cfg.world.goal
   gaits = [view.gait(st['prev_action']) for st in shown.steps[1:]]
@@ -208,36 +216,36 @@ def _figures(agent, cfg, view, shown, refs, run_list, seed, out_dir):
     limit_s=refs.limit_s,
     time_limit=cfg.world.time_limit,
   )
-  _forecast_figure(agent, cfg, view, seed, out_dir)
+  _forecast_figure(agent, cfg, seed, out_dir, forecast_start)
 
 
-def _forecast_figure(agent, cfg, view, seed, out_dir):
-  """Filter 5 agent steps, then predict up to 3H steps open loop. The goal is moved to 1.5 m so the
-  rollout goes on past 0.5 m but ends before the TOF wall (2 m), where the rays would see nothing."""
-  fcfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, goal=FORECAST_DISTANCE))
-  fview = make_view(fcfg, seed + 1)
-  n_filter, n_pred = 5, 3 * cfg.learner.horizon
-  ep = run_seeded(agent, fview, seed + 1, max_agent_steps=n_filter + n_pred)
-  fsteps, ft = ep.steps, ep.trace
-  with seeded_torch(seed + 1, agent.device):
-    preds, s1 = forecast.open_loop_forecast(agent, fsteps, n_filter)
-  K = view.K
+def _forecast_figure(agent, cfg, seed, out_dir, start_s=latent.START_S):
+  """The posterior filters up to start_s, then the model predicts 3 s open loop under the agent's recorded
+  actions, against the simulator's readings and centre of mass (goal moved to FORECAST_DISTANCE)."""
+  view = make_view(latent.forecast_config(cfg), seed + 1)
+  dt, K, n = view.dt, view.K, view.n_masses
+  i0 = int(round(start_s / dt))
+  (ep,) = run_batch(agent, [view], [seed + 1], max_agent_steps=i0 + int(round(3.0 / dt)) + 1)
+  i0 = latent.start_step(start_s, dt, len(ep.steps))
+  lat, x, _, preds = forecast.open_loop(agent, [ep.steps], i0 + 1)
+  ft, T = ep.trace, len(ep.steps)
   sensors = np.concatenate([ft.imu, ft.tof], 1)
-  actual = sensors[1 : 1 + K * (len(fsteps) - 1)]
-  n = view.n_masses
-  pred = np.concatenate([np.concatenate([p['imu'].reshape(K, n), p['tof'].reshape(K, n)], 1) for p in preds[1:]])[
-    : len(actual)
-  ]
+  actual = sensors[1 : 1 + K * (T - 1)]
+  pred = np.concatenate([preds['imu'][0, 1:].reshape(-1, K, n), preds['tof'][0, 1:].reshape(-1, K, n)], 2)
+  pred = pred.reshape(-1, 2 * n)[: len(actual)]
   tt = ft.t[1 : 1 + len(actual)]
-  com_agent = ft.s1[forecast.step_rows(len(fsteps), K, len(ft))]
+  com = latent.truth(ft, T, K)[0]
+  # Grounded: the model's own centre of mass; otherwise s1 mapped by an affine fit on the filtered part.
+  model_com = latent.POSITION_UNIT * lat[0, :, 0] if x is not None else lat[0, :, 0]
   plots.forecast(
     os.path.join(out_dir, 'forecast.png'),
     tt,
     actual,
     pred,
-    np.repeat(s1, K)[: len(tt)],
-    np.repeat(com_agent, K)[: len(tt)],
-    t0=n_filter * view.dt,
-    horizon_t=cfg.learner.horizon * view.dt,
+    np.repeat(model_com[1:], K)[: len(tt)],
+    np.repeat(com[1:], K)[: len(tt)],
+    t0=i0 * dt,
+    horizon_t=cfg.learner.horizon * dt,
     names=[f'{k} {m}' for k in ('IMU', 'TOF') for m in view.segment_names],
+    grounded=x is not None,
   )

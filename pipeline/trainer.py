@@ -19,7 +19,7 @@ import rundir
 from agent.replay import Replay
 from crawler_env import protocol
 from crawler_env.agent_view import MILESTONES, note_milestones, time_ratio
-from pipeline import references
+from pipeline import latent, references
 from pipeline.config import load_config, make_config
 from pipeline.episodes import load_weights, make_agent, make_view, seed_all
 from pipeline.evaluation import evaluate_agent, evaluate_run
@@ -107,6 +107,7 @@ class Trainer:
       else dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, time_limit=run.eval_time_limit))
     )
     self.eval_cfg, self.eval_views = ecfg, [make_view(ecfg, seed=protocol.SELECT_SEED)]
+    self.forecast_views = []
     self.metrics = rundir.MetricsLog(logdir)
     if resume:
       self._restore(rundir.load_checkpoint(logdir))
@@ -284,6 +285,7 @@ class Trainer:
         eval_oracle_ratio=None,
         eval_time_to_goal_p90=None,
         eval_limit_ratio=None,
+        eval_forecast_com_1s_m=None,
       )
       if c['iteration'] % run.eval_every == 0 or c['iteration'] == run.iterations:
         with self.watch('evaluation_s'):
@@ -324,6 +326,10 @@ class Trainer:
       eval_limit_ratio=lratio,
     )
     self.last_eval = dict(time_to_goal=ttg, oracle_ratio=ratio, limit_ratio=lratio)
+    # How well the model knows the body, at every evaluation: its centre-of-mass forecast 1 s ahead.
+    seeds = protocol.seeds(protocol.SELECT_SEED, self.cfg.run.eval_episodes)
+    lat = latent.measure(self.agent, self.eval_cfg, seeds, horizons_s=(1.0,), views=self.forecast_views, say=None)
+    row['eval_forecast_com_1s_m'] = lat['forecast_com_error_m']['1']
     note_milestones(
       self.milestones,
       dict(

@@ -1,0 +1,205 @@
+"""The grounded latent: the physical TOF decoder against MuJoCo's rangefinders, translation invariance,
+the fit and forecast measures, forecast.mp4 on a smoke run."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from agent.forecast import open_loop
+from agent.world_model import POSITION_UNIT, STRAIN_UNIT, PhysicalTOF, WorldModel, com_offsets
+from crawler_env.agent_view import AgentView, WorldConfig
+from pipeline import latent
+from pipeline.config import make_config
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+GAIT = np.array([0.2, 0.9, 0.8, -0.9, -0.8, 0.3])  # in [-1, 1]^6: a gait that crawls
+
+
+def test_com_offsets_by_hand():
+  # Two masses 1 and 3 kg: the base sits 3/4 of the strain behind the centre of mass, the head 1/4 ahead.
+  np.testing.assert_allclose(com_offsets([1.0, 3.0]), [[-0.75], [0.25]])
+  # 1, 1, 2 kg: x_i - COM per unit strain of link j is [j < i] - (mass fraction beyond link j).
+  C = com_offsets([1.0, 1.0, 2.0])
+  np.testing.assert_allclose(C, [[-0.75, -0.5], [0.25, -0.5], [0.25, 0.5]])
+  np.testing.assert_allclose(torch.tensor([0.25, 0.25, 0.5]) @ C, [0.0, 0.0], atol=1e-7)
+
+
+@pytest.mark.parametrize('body', [None, 'crawler3'])
+def test_physical_tof_reads_what_the_rangefinders_read(body):
+  """The decoder fed the simulator's own centre of mass, strains and their step-mean rates reproduces the
+  noise-free TOF readings: the step's newest exactly, each earlier one up to exactly how far the mass
+  strayed from a straight line over the 0.1 s step (the decoder's one approximation)."""
+  import crawler_env
+
+  xml = crawler_env.variants()[body] if body else ''
+  view = AgentView(WorldConfig(xml=xml), seed=0, sensor_noise=False)
+  gait = GAIT if view.act_dim == 6 else np.r_[GAIT[:5], 0.0, GAIT[5]]
+  obs = [view.reset()]
+  for _ in range(15):
+    obs.append(view.step(gait)[0])
+  tr, K, n, dt = view.trace(), view.K, view.n_masses, view.dt
+  com, strain, _ = latent.truth(tr, len(obs), K)
+  rate = lambda y: np.vstack([np.zeros_like(y[:1]), np.diff(y, axis=0) / dt])
+  s = np.concatenate([com[:, None] / POSITION_UNIT, rate(com[:, None]) / POSITION_UNIT], 1)
+  s = np.concatenate([s, strain / STRAIN_UNIT, rate(strain) / STRAIN_UNIT], 1)
+  dec = PhysicalTOF(view.masses, n * K, dt)
+  with torch.no_grad():
+    dec.offset.copy_(torch.as_tensor(obs[0]['tof'][:n]))
+    pred = dec(torch.as_tensor(s, dtype=torch.float32)).numpy()
+  err = np.abs(pred[1:] - np.stack([o['tof'] for o in obs[1:]]))
+  assert com[-1] > 0.05  # it moved
+  assert err[:, -n:].max() < 1e-5, err[:, -n:].max()
+  x = tr.x
+  for i in range(1, len(obs)):
+    r = np.arange((i - 1) * K + 1, i * K + 1)
+    lag = (i * K - r)[:, None] * (dt / K)
+    chord = x[i * K] - lag * (x[i * K] - x[(i - 1) * K]) / dt
+    np.testing.assert_allclose(err[i - 1].reshape(K, n), np.abs(x[r] - chord), atol=1e-5)
+  assert 0 < err.mean() < 0.01  # millimetres, against the sensor's 0.2 m noise
+  # And the centre of mass it implies is the simulator's: x = COM + C strain.
+  x = com[:, None] + strain @ com_offsets(view.masses).numpy().T
+  np.testing.assert_allclose(x, latent.truth(tr, len(obs), K)[2], atol=1e-9)
+
+
+def _model(**kw):
+  cfg = make_config('smoke', ['ground=True'] + [f'{k}={v}' for k, v in kw.items()]).learner
+  torch.manual_seed(0)
+  return WorldModel(cfg, 20, 20, 6, 0.1, masses=[1.0, 2.0])
+
+
+def test_grounded_model_is_translation_invariant():
+  """Shifting s1 changes nothing but the TOF prediction, which moves by exactly the shift in metres."""
+  wm = _model()
+  wm.dec_tof.set_norm(np.full(20, 1.5), np.full(20, 0.2))
+  g = torch.Generator().manual_seed(1)
+  state = dict(h=torch.randn(4, wm.cfg.deter, generator=g), s=torch.randn(4, wm.latent, generator=g))
+  shifted = dict(h=state['h'], s=state['s'] + torch.eye(wm.latent)[0] * 3.0)
+  a = torch.rand(4, 6, generator=g) * 2 - 1
+  with torch.no_grad():
+    (s0, p0), (s1, p1) = wm.img_step(state, a, sample=False), wm.img_step(shifted, a, sample=False)
+    torch.testing.assert_close(s0['h'], s1['h'])
+    torch.testing.assert_close(p1[0] - p0[0], torch.eye(wm.latent)[0].expand(4, -1) * 3.0)
+    f0, f1 = wm.feat(s0), wm.feat(s1)
+    torch.testing.assert_close(wm.decode_imu(f0), wm.decode_imu(f1))
+    torch.testing.assert_close(wm.dec_tof(f1) - wm.dec_tof(f0), torch.full((4, 20), -3.0 * POSITION_UNIT / 0.2))
+
+
+def test_grounded_prior_moves_positions_by_the_new_velocities():
+  wm = _model()
+  s = torch.zeros(1, wm.latent)
+  s[0, 1], s[0, 3] = 2.0, -1.0  # w1, w2
+  with torch.no_grad():
+    kin = wm.kinematics(s, torch.zeros(1, 6))
+  w1, w2 = kin[0, 1], kin[0, 3]
+  torch.testing.assert_close(kin[0, 0], w1 * 0.1)
+  torch.testing.assert_close(kin[0, 2], w2 * 0.1)
+
+
+@pytest.mark.parametrize('ground', [False, True])
+def test_fused_grounded_step_gives_the_plain_steps_losses(ground):
+  from agent.agent import Agent
+
+  results = []
+  for fused in (False, True):
+    cfg = make_config('smoke', [f'fused={fused}', f'ground={ground}', 'ac_warmup=0']).learner
+    torch.manual_seed(0)
+    agent = Agent(cfg, 20, 20, 6, 0.1, masses=[1.0, 1.0])
+    rng = np.random.default_rng(0)
+    B, T = cfg.batch, cfg.seq_len
+    batch = dict(
+      imu=rng.normal(size=(B, T, 20)).astype(np.float32),
+      tof=rng.normal(1.5, 0.2, size=(B, T, 20)).astype(np.float32),
+      prev_action=rng.uniform(-1, 1, (B, T, 6)).astype(np.float32),
+      reward=rng.normal(size=(B, T)).astype(np.float32),
+      is_first=np.eye(B, T, 3, dtype=np.float32),
+      is_terminal=np.zeros((B, T), np.float32),
+    )
+    for row in batch['tof'].reshape(-1, 20)[:50]:
+      agent.observe_stats(dict(imu=np.zeros(20), tof=row))
+    torch.manual_seed(1)
+    results.append([agent.train(batch) for _ in range(2)])
+  for mp, mf in zip(*results):
+    for k in mp:
+      assert mf[k] == pytest.approx(mp[k], rel=1e-4, abs=1e-5), k
+
+
+def test_affine_residual_and_rows_by_hand():
+  x = np.arange(6.0)
+  y = 2 * x + 1 + np.array([1, -1, 1, -1, 1, -1]) * 0.01
+  res, coef = latent.affine_residual(y, x)
+  # The alternating part is nearly orthogonal to (x, 1); its RMS is 0.01 less what the fit absorbs.
+  assert 0.0095 < res <= 0.01 and coef[0] == pytest.approx(2, abs=0.01)
+  # Two agent steps of K = 2: rows 0, 1, 2, 3, 4; row 1 lies one control step (0.05 s) before step 1's end.
+  xs, vs = np.array([[0.0], [1.0], [3.0]]), np.array([[0.0], [10.0], [20.0]])
+  np.testing.assert_allclose(latent.positions_per_row(xs, vs, 5, 2, 0.05)[:, 0], [0.0, 0.5, 1.0, 2.0, 3.0])
+
+
+def test_a_start_past_the_episode_is_clamped_and_said():
+  said = []
+  assert latent.start_step(5.0, 0.1, 10, say=said.append) == 8
+  assert '5 s is past the episode end (0.90 s): starting at 0.80 s' in said[0]
+  assert latent.start_step(0.5, 0.1, 10, say=said.append) == 5 and len(said) == 1
+
+
+@pytest.fixture(scope='module')
+def grounded_run(tmp_path_factory):
+  run = str(tmp_path_factory.mktemp('grounded') / 'run')
+  cmd = [sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', run, '--preset', 'smoke', 'ground=True', 'seed=2']
+  out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
+  assert out.returncode == 0, out.stderr[-2000:]
+  return run
+
+
+def test_forecast_video_figure_and_errors_against_the_simulator(grounded_run, tmp_path):
+  from pipeline.episodes import load_weights, make_agent, make_view, run_batch
+  from pipeline.evaluation import evaluate_run
+
+  out = evaluate_run(grounded_run, episodes=3, out_dir=str(tmp_path), forecast_video=True, forecast_start=0.3)
+  for f in ('forecast.mp4', 'forecast.png', 'eval.json'):
+    assert os.path.getsize(tmp_path / f) > 1000, f
+  lat = json.loads((tmp_path / 'eval.json').read_text())['latent']
+  assert lat['grounded'] and lat['episodes'] == 3 and lat['forecast_start_s'] == pytest.approx(0.3)
+  assert lat['video']['frames'] > 50
+  errs = lat['forecast_com_error_m']
+  assert set(errs) == {'0.5', '1', '2'} and all(np.isfinite(v) for v in errs.values())
+  assert np.isfinite(lat['com_residual_m']) and np.isfinite(lat['strain_residual_of_range'])
+  assert out['latent'] == {k: v for k, v in lat.items()}
+  # The 1 s error of one seed by hand: the model's s1 in metres against the simulator's own trajectory.
+  from pipeline.config import load_config
+
+  cfg = load_config(grounded_run)
+  view = make_view(latent.forecast_config(cfg), 123)
+  agent = make_agent(cfg, view)
+  load_weights(agent, grounded_run, 'best')
+  (ep,) = run_batch(agent, [view], [123], max_agent_steps=3 + 20 + 1)
+  lat_f, x, v, _ = open_loop(agent, [ep.steps], 3 + 1)
+  com_true = ep.trace.s1[13 * view.K] - ep.trace.s1[0]
+  by_hand = abs(POSITION_UNIT * lat_f[0, 13, 0] - com_true)
+  one = latent.measure(agent, cfg, [123], start_s=0.3, horizons_s=(1.0,))
+  assert one['forecast_com_error_m']['1'] == pytest.approx(by_hand, rel=1e-6)
+
+
+def test_an_ungrounded_run_has_no_forecast_crawler(tmp_path):
+  """One clear error before any episode runs; the fit and forecast figures still work without grounding."""
+  from pipeline.evaluation import evaluate_run
+
+  run = str(tmp_path / 'plain')
+  cmd = [sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', run, '--preset', 'smoke', 'iterations=2']
+  cmd.append('--no-eval')
+  assert subprocess.run(cmd, capture_output=True, timeout=600, cwd=ROOT).returncode == 0
+  with pytest.raises(ValueError, match=r'no grounded physical block \(ground=False\).*ground=True'):
+    evaluate_run(run, episodes=2, out_dir=str(tmp_path / 'e'), forecast_video=True)
+  assert not os.path.exists(tmp_path / 'e' / 'eval.json')
+  cmd = [sys.executable, os.path.join(ROOT, 'evaluate.py'), run, '--episodes', '2', '--forecast']
+  out = subprocess.run(
+    cmd + ['--out', str(tmp_path / 'f')],
+    capture_output=True,
+    text=True,
+    cwd=ROOT,
+  )
+  assert out.returncode != 0 and out.stderr.strip().count('\n') == 0 and 'ground=True' in out.stderr
