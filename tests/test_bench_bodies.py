@@ -71,3 +71,24 @@ def test_table_only_reads_the_records_and_runs_nothing(tmp_path, capsys):
   text = out.read_text()
   assert '| crawler3 | 1.90 | 1.90 | 1.90-1.90 | 1.00 | 1.90 | 1.90 |' in text  # one seed of three recorded
   assert 'Trial time: 1 min summed' in text and 'ok ' not in capsys.readouterr().out
+
+
+def test_the_latent_table_takes_medians_over_the_records_that_measured_it():
+  from bench import latent as bench_latent
+
+  def lat(res, e1):
+    return dict(
+      com_residual_m=res,
+      strain_residual_of_range=0.05,
+      forecast_com_error_m={'0.5': e1 / 2, '1': e1, '2': 2 * e1},
+      forecast_sensor_error={'tof_base': {'0.5': 0.2, '1': 0.3, '2': 0.4}},
+    )
+
+  runs = [_rec(1.5, [1.5] * 20, 1.33), _rec(1.6, [1.6] * 20, 1.33), _rec(1.4, [1.4] * 20, 1.33)]
+  runs[0]['eval']['latent'], runs[1]['eval']['latent'] = lat(0.004, 0.01), lat(0.008, 0.03)
+  row = bench_latent.row('grounded', runs)
+  assert row['seeds'] == 3 and row['time_to_goal_s'] == 1.5 and row['latent_seeds'] == 2
+  assert row['com_residual_m'] == pytest.approx(0.006) and row['com_error_1s_m'] == pytest.approx(0.02)
+  assert row['com_error_2s_m'] == pytest.approx(0.04) and row['sensor_error_1s'] == {'tof_base': 0.3}
+  empty = bench_latent.row('plain', runs[2:])
+  assert empty['latent_seeds'] == 0 and empty['com_residual_m'] is None and empty['sensor_error_1s'] == {}

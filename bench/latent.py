@@ -1,0 +1,144 @@
+"""The grounded latent beside the plain one: `--preset cpu ground=True` trained from scratch on a body, side
+by side with the bodies benchmark's `cpu` trials of that body.
+
+  python benchmarks/latent.py [--seeds 3] [--body default] [--root runs/latent] [--records docs/results/latent]
+                              [--plain docs/results/bodies] [--out docs/results-latent.md]
+                              [--engine auto|ray|serial] [--table-only] [field=value ...]
+Each grounded trial is a bodies-benchmark trial with ground=True (one thread, 20 held-out seeds), its record
+in --records. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
+medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit residual of
+the true centre of mass on the filtered s1, of the strain on s2 (fraction of its range), the open-loop
+centre-of-mass forecast error at 0.5, 1 and 2 s and the sensors' at 1 s. Plain records made before the
+latent was measured have no such figures; each cell says how many seeds it rests on. Targets (issue 26):
+residual <= 1 cm and <= 10%, forecast <= 1 cm at 1 s and <= 3 cm at 2 s, no slower than the plain model.
+Prints, does not assert.
+"""
+
+import argparse
+import os
+import sys
+
+from bench import bodies
+from bench.common import ROOT, command, fmt
+from bench.records import read_records, run_phase, seed_cells, write_page
+from crawler_env.stats import MEDIAN_NOTE, median_time
+
+HORIZONS = ('0.5', '1', '2')
+
+
+def plan(a, grounded=True):
+  extra = ['ground=True'] if grounded else []
+  ns = argparse.Namespace(bodies=a.body, seeds=a.seeds, preset='cpu', root=a.root, overrides=extra + a.overrides)
+  return bodies.plan(ns)
+
+
+def _median(values):
+  values = [v for v in values if v is not None]
+  return (median_time(values), len(values)) if values else (None, 0)
+
+
+def row(name, runs):
+  """A table row from a model's records."""
+  lim = runs[0]['progress'].get('limit_time_to_goal_s') if runs else None
+  out = dict(model=name, **seed_cells(runs, limit_s=lim), limit_s=lim)
+  lat = [r['eval'].get('latent') for r in runs]
+  lat = [x for x in lat if x]
+  out['latent_seeds'] = len(lat)
+  out['com_residual_m'] = _median([x['com_residual_m'] for x in lat])[0]
+  out['strain_residual_of_range'] = _median([x['strain_residual_of_range'] for x in lat])[0]
+  for h in HORIZONS:
+    out[f'com_error_{h}s_m'] = _median([x['forecast_com_error_m'].get(h) for x in lat])[0]
+  sensors = sorted({s for x in lat for s in x['forecast_sensor_error']})
+  out['sensor_error_1s'] = {s: _median([x['forecast_sensor_error'][s].get('1') for x in lat])[0] for s in sensors}
+  out['train_wall_s'] = median_time([r['progress']['counters']['wall_s'] for r in runs]) if runs else None
+  return out
+
+
+def _cm(x):
+  return fmt(100 * x, 1) if x is not None else '–'
+
+
+def write(rows, recs, out, argv):
+  head = [
+    'model',
+    'seeds',
+    'median (s)',
+    '/ limit',
+    'latent seeds',
+    's1 residual (cm)',
+    's2 residual (% of range)',
+    *[f'COM forecast {h} s (cm)' for h in HORIZONS],
+    'sensors at 1 s (RMS)',
+    'training (s)',
+  ]
+  lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+  for r in rows:
+    sens = ', '.join(f'{k} {fmt(v)}' for k, v in r['sensor_error_1s'].items()) or '–'
+    s2 = r['strain_residual_of_range']
+    cells = [
+      r['model'],
+      str(r['seeds']),
+      fmt(r['time_to_goal_s']),
+      fmt(r['limit_ratio']),
+      str(r['latent_seeds']),
+      _cm(r['com_residual_m']),
+      fmt(100 * s2, 0) if s2 is not None else '–',
+      *[_cm(r[f'com_error_{h}s_m']) for h in HORIZONS],
+      sens,
+      fmt(r['train_wall_s'], 0),
+    ]
+    lines.append('| ' + ' | '.join(cells) + ' |')
+  text = '\n'.join(lines)
+  write_page(
+    out,
+    (
+      '# The grounded latent beside the plain one\n\nMade by `'
+      + command('benchmarks/latent.py', argv)
+      + '` from the trial records in `docs/results/latent/` (grounded: `--preset cpu ground=True`) and '
+      '`docs/results/bodies/` (plain: `--preset cpu`), each trained from scratch on this 2-core machine (one '
+      'thread per trial, two side by side) and evaluated on 20 held-out sensor-noise seeds; medians over seeds. '
+      + MEDIAN_NOTE
+      + ' The latent columns are eval.json\'s `latent` (docs/agent.md, "The grounded physical block"): RMS '
+      'residual of the affine fit of the true centre of mass on the filtered s1 over an episode, of the strain '
+      'on s2 as a fraction of its range, the open-loop centre-of-mass forecast error from a posterior at 0.5 s '
+      "(grounded: the model's own 0.1 m x s1; plain: s1 through the fit of the filtered episode), and the "
+      "sensors' RMS forecast error at 1 s against the noisy readings (0.2 is the sensors' noise). \"latent "
+      'seeds" counts the records that carry these figures (plain records made before them have none). '
+      'Targets: s1 residual <= 1 cm, s2 <= 10%, forecast <= 1 cm at 1 s and <= 3 cm at 2 s, the gait no slower.'
+    ),
+    text,
+    rows,
+    recs,
+  )
+  return text
+
+
+def main(argv=None):
+  argv = sys.argv[1:] if argv is None else argv
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('--seeds', type=int, default=3)
+  p.add_argument('--body', default='default')
+  p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'latent'))
+  p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'latent'))
+  p.add_argument('--plain', default=os.path.join(ROOT, 'docs', 'results', 'bodies'))
+  p.add_argument('--plain-seeds', type=int, default=5, help="the plain model's seeds read from --plain")
+  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-latent.md'))
+  p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
+  p.add_argument('--address')
+  p.add_argument('--table-only', action='store_true')
+  p.add_argument('overrides', nargs='*')
+  a = p.parse_args(argv)
+  trials = plan(a)
+  try:
+    if not a.table_only:
+      run_phase(trials, a.records, a.engine, a.address, method='agent')
+  except ConnectionError as e:
+    raise SystemExit(f'error: {e}') from None
+  grounded = read_records(a.records, trials)
+  plain = read_records(a.plain, plan(argparse.Namespace(**dict(vars(a), seeds=a.plain_seeds)), grounded=False))
+  rows = [row('plain (`cpu`)', list(plain.values())), row('grounded (`cpu ground=True`)', list(grounded.values()))]
+  print(write(rows, {**{f'plain/{k}': v for k, v in plain.items()}, **grounded}, a.out, argv))
+
+
+if __name__ == '__main__':
+  main()
