@@ -28,7 +28,8 @@ class Replay:
     return self.size
 
   def sample(self, batch, length, rng):
-    """(batch, length) sequences of consecutive steps; the first of each starts a fresh carry."""
+    """(batch, length) sequences of consecutive steps; the first of each starts a fresh carry (is_first),
+    is_start marks the episodes' own first steps."""
     if self.size < length:
       raise ValueError(f'replay holds {self.size} steps, fewer than the sequence length {length}')
     # Valid starts: sequences that do not run over the write position of the ring.
@@ -37,6 +38,7 @@ class Replay:
       starts = (starts + self.pos) % self.capacity
     idx = (starts[:, None] + np.arange(length)[None]) % self.capacity
     out = {k: v[idx] for k, v in self.data.items()}
+    out['is_start'] = out['is_first']  # where an episode really starts (the crawler at rest, at the origin)
     out['is_first'] = out['is_first'].copy()
     out['is_first'][:, 0] = 1.0
     return out

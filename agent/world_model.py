@@ -86,13 +86,13 @@ class PhysicalTOF(nn.Module):
     return (self.raw(s) - self.mean) / self.std
 
   @torch.no_grad()
-  def start(self, tof, is_first):
-    """Offsets from the batch's first readings (the crawler at rest, x = 0), once; normalised tof (B, T, D)."""
-    if bool(self.ready):
+  def start(self, tof, is_start):
+    """Offsets from the readings at the batch's episode starts (the crawler at rest, x = 0), once, at the
+    first batch that has one; tof normalised (B, T, D)."""
+    if bool(self.ready) or not bool(is_start.any()):
       return
     raw = tof * self.std + self.mean
-    rows = raw[is_first.bool()] if bool(is_first.any()) else raw.reshape(-1, raw.shape[-1])
-    self.offset.copy_(rows.reshape(-1, self.k, self.n).mean((0, 1)))
+    self.offset.copy_(raw[is_start.bool()].reshape(-1, self.k, self.n).mean((0, 1)))
     self.ready.fill_(True)
 
 
@@ -143,12 +143,18 @@ class WorldModel(nn.Module):
     mean, std = self.posterior(h, a_emb, z_emb)
     return h, mean, std, mean + std * eps
 
-  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps):
+  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, start):
     h = self.gru(self._rnn(s, a), h)
     kin = self.kinematics(s, a)
     z_mean, z_std = self.enc_tof_head(self.enc_tof(tof - self.dec_tof(kin)))
     mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin)
+    mean = self.pin(mean, start)
     return h, mean, std, mean + std * eps
+
+  @staticmethod
+  def pin(mean, start):
+    """A grounded posterior's mean with s1 = 0 where an episode starts (start: (B, 1) of 0/1)."""
+    return torch.cat([mean[..., :1] * (1.0 - start), mean[..., 1:]], -1)
 
   def _img_cell_impl(self, h, s, a, eps):
     h = self.gru(self._rnn(s, a), h)
@@ -217,10 +223,11 @@ class WorldModel(nn.Module):
     s = mean + std * torch.randn_like(std) if sample else mean
     return dict(h=h, s=s), (mean, std)
 
-  def obs_step(self, state, action, imu, tof, is_first, sample=True, noise=None):
+  def obs_step(self, state, action, imu, tof, is_first, sample=True, noise=None, is_start=None):
     """Prior then posterior for one observed step; is_first resets the carry. sample=False takes the
     posterior's mean (and the embeddings' means) instead of a draw; noise: (B, noise_size) standard
-    normals for the draws (default: fresh from torch's generator)."""
+    normals for the draws (default: fresh from torch's generator). is_start: where an episode starts
+    (default: is_first), which pins a grounded s1 to 0."""
     keep = (1.0 - is_first.float())[:, None]
     state = {k: v * keep for k, v in state.items()}
     action = action * keep
@@ -228,13 +235,15 @@ class WorldModel(nn.Module):
     kin = prior[0][..., : self.phys] if self.grounded else None
     a_emb, z_emb = self.encode(imu, tof if kin is None else tof - self.dec_tof(kin), sample, noise)
     mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin)
+    if kin is not None:
+      mean = self.pin(mean, (is_first if is_start is None else is_start).float()[:, None])
     if not sample:
       s = mean
     else:
       s = mean + std * (torch.randn_like(std) if noise is None else noise[:, 2 * self.cfg.embed :])
     return dict(h=prior_state['h'], s=s), prior, (mean, std)
 
-  def observe(self, state, actions, imu, tof, is_first):
+  def observe(self, state, actions, imu, tof, is_first, is_start=None):
     """Posterior states over a (B, T) sequence; returns stacked states, priors, posteriors."""
     B, T = actions.shape[:2]
     assert actions.shape == (B, T, self.act_dim), actions.shape
@@ -246,7 +255,8 @@ class WorldModel(nn.Module):
     assert state['h'].shape == (B, self.cfg.deter) and state['s'].shape == (B, self.latent)
     states, priors, posts = [], [], []
     for t in range(actions.shape[1]):
-      state, prior, post = self.obs_step(state, actions[:, t], imu[:, t], tof[:, t], is_first[:, t])
+      start = None if is_start is None else is_start[:, t]
+      state, prior, post = self.obs_step(state, actions[:, t], imu[:, t], tof[:, t], is_first[:, t], is_start=start)
       states.append(state)
       priors.append(prior)
       posts.append(post)
@@ -278,7 +288,7 @@ class WorldModel(nn.Module):
         conts.append(torch.sigmoid(self.dec_cont(f)[..., 0]))
     return dict(feat=torch.stack(feats), pre=torch.stack(pres), reward=torch.stack(rewards), cont=torch.stack(conts))
 
-  def observe_fused(self, state, actions, imu, tof, is_first):
+  def observe_fused(self, state, actions, imu, tof, is_first, is_start=None):
     """`observe` with the same maths and random draws, fewer kernels: the encoders run on the whole
     sequence at once and the prior (needed only for the KL) after the loop; the loop keeps only the
     GRU and the posterior, which depend on the previous step."""
@@ -299,6 +309,7 @@ class WorldModel(nn.Module):
       z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
       z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
     keep = 1.0 - is_first.float()
+    start = (is_first if is_start is None else is_start).float()
     h, s = state['h'], state['s']
     hs, ss, s_prev, acts, post_m, post_s = [], [], [], [], [], []
     for t in range(T):
@@ -308,7 +319,7 @@ class WorldModel(nn.Module):
       acts.append(a)
       if self.grounded:
         z_eps, eps = noise[t, :, e : 2 * e], noise[t, :, 2 * e :]
-        h, mean, std, s = self._obs_cell_ground(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps)
+        h, mean, std, s = self._obs_cell_ground(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps, start[:, t, None])
       else:
         h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e :])
       hs.append(h)
@@ -345,9 +356,10 @@ class WorldModel(nn.Module):
     state = state or self.initial(B)
     observe = self.observe_fused if cfg.fused else self.observe
     inputs = batch['u'] if cfg.model_input == 'force' else batch['prev_action']
+    is_start = batch.get('is_start', batch['is_first'])
     if self.grounded:
-      self.dec_tof.start(batch['tof'], batch['is_first'])
-    states, prior, post, last = observe(state, inputs, batch['imu'], batch['tof'], batch['is_first'])
+      self.dec_tof.start(batch['tof'], is_start)
+    states, prior, post, last = observe(state, inputs, batch['imu'], batch['tof'], batch['is_first'], is_start)
     kl_dyn, kl_rep = kl_terms(prior, post, cfg.kl)
     loss_dyn = torch.clamp(kl_dyn, min=cfg.free_bits).mean()
     loss_rep = torch.clamp(kl_rep, min=cfg.free_bits).mean()

@@ -203,3 +203,25 @@ def test_an_ungrounded_run_has_no_forecast_crawler(tmp_path):
     cwd=ROOT,
   )
   assert out.returncode != 0 and out.stderr.strip().count('\n') == 0 and 'ground=True' in out.stderr
+
+
+def test_an_episode_start_pins_s1_and_sets_the_offsets():
+  """Where an episode starts the crawler is at the origin: s1 = 0 there, and the offsets are the readings of
+  the starts only (a replayed chunk's first step also resets the carry, but the crawler is anywhere)."""
+  wm = _model()
+  wm.dec_tof.set_norm(np.full(20, 1.5), np.full(20, 0.2))
+  B, T = 2, 3
+  tof = torch.zeros(B, T, 20)
+  tof[0, 0], tof[1, 0] = 2.0, -1.0  # normalised: raw 1.9 m at the start, 1.3 m at a chunk's first step
+  is_first = torch.zeros(B, T)
+  is_first[:, 0] = 1
+  is_start = torch.zeros(B, T)
+  is_start[0, 0] = 1
+  wm.dec_tof.start(tof, is_start)
+  torch.testing.assert_close(wm.dec_tof.offset.data, torch.tensor([1.9, 1.9]))
+  state = wm.initial(B)
+  with torch.no_grad():
+    _, _, (mean, _) = wm.obs_step(
+      state, torch.zeros(B, 6), torch.zeros(B, 20), tof[:, 0], is_first[:, 0], False, None, is_start[:, 0]
+    )
+  assert mean[0, 0] == 0 and mean[1, 0] != 0
