@@ -1,9 +1,14 @@
 """Side by side, one machine, one run: speed oracle, box centre, random gaits, the agent, SAC and PPO
 per body, and on the hard bodies the default-body agent zero-shot and adapted (`--init-from`).
 
-  python benchmarks/compare.py [--quick] [--root runs/compare] [--seeds 5] [--variant-seeds 3]
+  python benchmarks/compare.py [--quick] [--equal] [--root runs/compare] [--seeds 5] [--variant-seeds 3]
                                [--iterations 60] [--bodies default,soft_body,...] [--engine auto|ray|serial]
                                [--address HOST:PORT] [--records docs/results/trials] [--table-only]
+--equal is the comparison on equal terms (every learner through the one protocol at the same env-step budget
+and evaluation cadence): the `cpu` agent, every peer on every body (SAC, CrossQ and TQC at their sweep's best
+setting, `benchmarks/peers.py`; PPO at the library's; sheeprl's DreamerV3), records in
+docs/results/compare-equal/ and the page docs/results-compare-equal.md; the comparison without it is the
+one whose records docs/results/trials/ holds (the `cpu480` agent, SAC and PPO on the default body).
 Each trial fills a run directory under --root and leaves a small record (its eval summary, milestones
 and evaluation curve) in --records, committed with the project: a rerun, in this clone or a fresh one,
 reuses every record made by the same command on the same compiled body and runs only the missing
@@ -44,7 +49,9 @@ from pipeline.config import make_config
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
 # Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 480 alone).
 ITERATIONS = 120
-METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', 'adapt', 'sac', 'ppo')
+LEARNERS = ('agent', 'adapt', 'sac', 'ppo', 'crossq', 'tqc', 'dreamerv3')  # evaluated during training
+METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', *LEARNERS[1:])
+SB3_PEERS = ('sac', 'ppo', 'crossq', 'tqc')
 
 
 def bodies(a):
@@ -56,24 +63,45 @@ def bodies(a):
   return {n: shipped[n] for n in names}
 
 
+def peer_settings(a):
+  """{peer: [--set NAME=VALUE, ...]}: the sweep's best setting of each swept peer (the library's for a quick
+  comparison, and for PPO); one clear error where the sweep has not finished."""
+  from bench import peers
+
+  if a.quick:
+    return {}
+  best = peers.best_settings(getattr(a, 'peer_records', None) or peers.RECORDS)
+  missing = [algo for algo in peers.SWEEP if algo not in best]
+  if missing:
+    raise SystemExit(f'error: the sweep has no records for {missing}: run `python benchmarks/peers.py` first')
+  return {algo: [x for k, v in sets.items() for x in ('--set', f'{k}={v}')] for algo, sets in best.items()}
+
+
 def plan(a):
   """Two phases of trials: phase 2 (zero-shot, adaptation) needs phase 1's default-body agents."""
-  # The comparison's records were made with the cpu preset of before the one recipe (cpu480).
-  preset = 'smoke' if a.quick else 'cpu480'
+  equal = getattr(a, 'equal', False)
+  # The comparison's records were made with the cpu preset of before the one recipe (cpu480); on equal
+  # terms the agent is the one recipe, trained to the same budget.
+  preset = 'smoke' if a.quick else ('cpu' if equal else 'cpu480')
   n = a.iterations or (0 if a.quick else ITERATIONS)
   cfg = make_config(preset, [f'iterations={n}'] if n else [])
   run = cfg.run
-  # The best checkpoint picked on each evaluation's own seeds (select_episodes=0), as when these records were
-  # made: training is the same either way, and at one evaluation per iteration confirming each costs more.
-  agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}', 'select_episodes=0']
+  if equal:  # the preset's own evaluation cadence and selection, which every peer gets too
+    agent_args = ['--preset', preset, f'iterations={run.iterations}']
+  else:
+    # The best checkpoint picked on each evaluation's own seeds (select_episodes=0), as when these records were
+    # made: training is the same either way, and at one evaluation per iteration confirming each costs more.
+    agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}', 'select_episodes=0']
   budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
+  every = run.eval_every * run.env_steps_per_iter * cfg.world.action_repeat if equal else budget // 20
+  eval_limit = run.eval_time_limit if equal and run.eval_time_limit else cfg.world.time_limit
   sb3_args = [
     '--env-steps',
     str(budget),
     '--eval-every',
-    str(budget if a.quick else budget // 20),
+    str(budget if a.quick else every),
     '--eval-time-limit',
-    str(cfg.world.time_limit),
+    str(eval_limit),
   ]
   # The final evaluation's episodes end where the agent's do (the world's limit): an argument only where
   # that is not the default 200 s, so the full comparison's commands, and its records, stay as they were.
@@ -84,6 +112,7 @@ def plan(a):
   oracle_evals = '24' if a.quick else '600'
   d = lambda *p: os.path.join(a.root, *p)
   p1, p2 = [], []
+  settings = peer_settings(a) if equal else {}
   limit_args = ['--candidates', '16', '--rounds', '2'] if a.quick else []
   quick_evals = ['--evals', oracle_evals] if a.quick else []  # the oracle the fixed-gait baselines are put against
   quick_evals += world_limit
@@ -152,17 +181,19 @@ def plan(a):
           python('train.py', '--logdir', '{run}', '--seed', str(s), '--xml', xml, *agent_args),
         )
       )
-      if body == 'default' or a.sb3_on_variants:
-        for algo in ('sac', 'ppo'):
-          p1.append(
-            Trial(
-              f'{algo}/{body}/{s}',
-              d(algo, body, f'seed{s}'),
-              python(
-                '-m', 'baselines.sb3', '--algo', algo, '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args
-              ),
-            )
+      if body == 'default' or a.sb3_on_variants or equal:
+        for algo in SB3_PEERS if equal else ('sac', 'ppo'):
+          cmd = ['-m', 'baselines.sb3', '--algo', algo, '--logdir', '{run}', '--xml', xml, '--seed', str(s)]
+          cmd += [*sb3_args, *settings.get(algo, [])]
+          p1.append(Trial(f'{algo}/{body}/{s}', d(algo, body, f'seed{s}'), python(*cmd)))
+      if equal:
+        p1.append(
+          Trial(
+            f'dreamerv3/{body}/{s}',
+            d('dreamerv3', body, f'seed{s}'),
+            python('-m', 'baselines.dreamerv3', '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args),
           )
+        )
       if body != 'default':
         src = dict(src=d('agent', 'default', f'seed{s}'))
         p2.append(
@@ -214,7 +245,7 @@ def table(recs, names):
         continue
       near = [r['progress'].get('first_near_oracle') for r in runs]
       within = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
-      learner = m in ('agent', 'adapt', 'sac', 'ppo')  # the trials with evaluations during training
+      learner = m in LEARNERS
       rows.append(
         dict(
           method=m,
@@ -240,7 +271,7 @@ def cost(recs):
   )
 
 
-def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
+def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), records='docs/results/trials'):
   lines = [
     '| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | robust (s) | '
     f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | grad steps / s |',
@@ -264,7 +295,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
   with open(out_md, 'w') as f:
     f.write(
       '# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` from the trial records '
-      'in `docs/results/trials/` (each made on this 2-core machine; a record is reused while its command and '
+      f'in `{records}/` (each made on this 2-core machine; a record is reused while its command and '
       f'body are unchanged). Env-step budget per learning trial: {budget:,} control steps '
       '(the box centre needs none; random gaits spend the same budget one 20 s episode each). '
       + MEDIAN_NOTE
@@ -290,7 +321,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=()):
   )
   for body in names:
     curves, oracle, limit = {}, collect(recs, 'oracle', body), collect(recs, 'limit', body)
-    for m in ('agent', 'adapt', 'sac', 'ppo'):
+    for m in LEARNERS:
       c = [as_curve(r) for r in collect(recs, m, body)]
       if any(len(x) for x, _ in c):
         curves[m] = c
@@ -330,11 +361,14 @@ def main(argv=None):
   )
   p.add_argument('--bodies', help='comma-separated body names (default: default and the hard bodies)')
   p.add_argument('--sb3-on-variants', action='store_true')
+  p.add_argument(
+    '--equal', action='store_true', help='peers on equal terms: the cpu agent, every peer at its best on every body'
+  )
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
   p.add_argument('--address', help='Ray cluster address (default: a local Ray)')
   # One thread per trial: two trials side by side on two cores do 1.5x the work of one on both.
   p.add_argument('--cpus-per-trial', type=int, default=1)
-  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-compare.md'))
+  p.add_argument('--out', help='the page (default docs/results-compare.md; --equal: docs/results-compare-equal.md)')
   p.add_argument(
     '--table-only',
     action='store_true',
@@ -344,17 +378,21 @@ def main(argv=None):
   if a.quick:
     a.seeds = a.variant_seeds = 1
   records = a.records or (
-    os.path.join(a.root, 'records') if a.quick else os.path.join(ROOT, 'docs', 'results', 'trials')
+    os.path.join(a.root, 'records')
+    if a.quick
+    else os.path.join(ROOT, 'docs', 'results', 'compare-equal' if a.equal else 'trials')
   )
+  a.out = a.out or os.path.join(ROOT, 'docs', 'results-compare-equal.md' if a.equal else 'results-compare.md')
   p1, p2, budget = plan(a)
-  figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare')
+  figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare-equal' if a.equal else 'compare')
+  shown = os.path.relpath(records, ROOT) if os.path.abspath(records).startswith(ROOT + os.sep) else records
   os.makedirs(figdir, exist_ok=True)
   names = list(bodies(a))
   if a.table_only:
     recs = read_records(records, p1 + p2)
     missing = [t.name for t in p1 + p2 if t.name not in recs]
     print(f'records {len(recs)} of {len(p1) + len(p2)} trials; missing: {", ".join(missing) or "none"}', flush=True)
-    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, missing))
+    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, missing, shown))
     return
   # An adaptation or zero-shot trial still to run needs its source agent's checkpoint on this disk.
   need = {
@@ -372,7 +410,7 @@ def main(argv=None):
     recs.update(run_phase(p2, records, a.engine, a.address, a.cpus_per_trial))
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
-  print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names))
+  print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, records=shown))
 
 
 if __name__ == '__main__':

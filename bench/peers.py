@@ -23,6 +23,7 @@ from bench.records import reached, read_records, robust_cell, run_phase, seed_ce
 from bench.runner import Trial, python
 
 BUDGET, EVERY, EVAL_LIMIT = 49_990, 2_500, 20.0
+RECORDS = os.path.join(ROOT, 'docs', 'results', 'peers')
 AGENT_RATIO = dict(train_freq=8, gradient_steps=5, batch_size=512)
 SWEEP = dict(
   sac=dict(defaults=dict(batch_size=256), agent_ratio=AGENT_RATIO, utd4=dict(gradient_steps=4, batch_size=256)),
@@ -88,6 +89,23 @@ def table(recs, trials):
   return rows
 
 
+def best_settings(records=RECORDS, seeds=1):
+  """{peer: its best setting's constructor arguments} over the peers whose every setting has records:
+  the lowest median time to goal (a failure ranks last), then the fewest env steps to 1.5x the limit."""
+  a = argparse.Namespace(algos=','.join(SWEEP), root=os.path.join(ROOT, 'runs', 'peers'), seeds=seeds)
+  trials = plan(a)
+  rows = table(read_records(records, trials), trials)
+  out = {}
+  for algo in SWEEP:
+    mine = [r for r in rows if r['algo'] == algo]
+    if len(mine) < len(SWEEP[algo]):
+      continue
+    inf = float('inf')
+    key = lambda r: (r['time_to_goal_s'] or inf, r['env_steps_to_1_5x'] or inf)
+    out[algo] = SWEEP[algo][min(mine, key=key)['setting']]
+  return out
+
+
 def write(rows, recs, out, argv):
   head = ['peer', 'setting', 'median (s)', 'seeds (s)', '/ limit', 'robust (s)', 'env steps to 1.5x', 'wall-clock']
   lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
@@ -115,7 +133,7 @@ def main(argv=None):
   p.add_argument('--seeds', type=int, default=1)
   p.add_argument('--algos', default=','.join(SWEEP))
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'peers'))
-  p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'peers'))
+  p.add_argument('--records', default=RECORDS)
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-peers.md'))
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
   p.add_argument('--address')

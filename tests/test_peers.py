@@ -99,3 +99,58 @@ def test_the_sweep_plans_three_settings_per_peer_and_tables_their_records(tmp_pa
   assert '| sac | agent_ratio (train_freq=8, gradient_steps=5, batch_size=512) | fails | 2.00, fails |' in text
   with pytest.raises(SystemExit, match='unknown peer'):
     peers.plan(argparse.Namespace(seeds=1, algos='ddpg', root='r'))
+
+
+def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(tmp_path, monkeypatch):
+  import argparse
+  import json
+
+  from bench import compare, peers
+  from bench.records import record_path, trial_key
+
+  a = argparse.Namespace(
+    quick=False,
+    equal=True,
+    root=str(tmp_path),
+    seeds=5,
+    variant_seeds=3,
+    iterations=0,
+    bodies=None,
+    sb3_on_variants=False,
+    peer_records=str(tmp_path / 'sweep'),
+  )
+  with pytest.raises(SystemExit, match='run `python benchmarks/peers.py` first'):
+    compare.plan(a)
+  # A finished sweep: the fastest setting wins, a failure ranks last, a tie goes to fewer env steps.
+  times = {'sac': (3.0, None, 2.0), 'crossq': (1.6, 1.6, 1.7), 'tqc': (None, None, 4.0)}
+  (tmp_path / 'sweep').mkdir()
+  for t in peers.plan(argparse.Namespace(seeds=1, algos=','.join(peers.SWEEP), root=str(tmp_path / 'r'))):
+    algo, setting, _ = t.name.split('/')
+    i = list(peers.SWEEP[algo]).index(setting)
+    within = dict(env_steps=30_000 - 10_000 * i, wall_s=100.0)
+    rec = dict(
+      name=t.name,
+      key=trial_key(t),
+      eval=dict(time_to_goal_s=times[algo][i]),
+      progress={'limit_time_to_goal_s': 1.33, 'first_within_1.5x_limit': within},
+    )
+    open(record_path(str(tmp_path / 'sweep'), t.name), 'w').write(json.dumps(rec))
+  assert peers.best_settings(str(tmp_path / 'sweep')) == {
+    'sac': peers.SWEEP['sac']['utd4'],
+    'crossq': peers.SWEEP['crossq']['agent_ratio'],
+    'tqc': peers.SWEEP['tqc']['utd4'],
+  }
+  p1, p2, budget = compare.plan(a)
+  names = {t.name for t in p1 + p2}
+  for m in ('sac', 'ppo', 'crossq', 'tqc', 'dreamerv3', 'agent', 'random'):
+    assert {f'{m}/default/{s}' for s in range(5)} <= names and {f'{m}/stiff_body/{s}' for s in range(3)} <= names, m
+  assert len(p1) + len(p2) == 3 + 5 * 7 + 4 * (3 + 3 * 9)  # references, 7 learners a seed, zero-shot, adapted
+  cmd = {t.name: ' '.join(t.cmd) for t in p1 + p2}
+  # One budget and one evaluation cadence for every learner: the cpu agent's (an evaluation every 5 iterations).
+  assert budget == 50_000 and '--preset cpu iterations=120' in cmd['agent/default/0']
+  assert 'eval_every' not in cmd['agent/default/0'] and 'select_episodes' not in cmd['agent/default/0']
+  for m in ('sac', 'ppo', 'crossq', 'tqc', 'dreamerv3'):
+    assert '--env-steps 50000 --eval-every 2000 --eval-time-limit 20.0' in cmd[f'{m}/heavy_body/2'], m
+  assert '--set gradient_steps=4 --set batch_size=256' in cmd['sac/default/0']
+  assert '--set train_freq=8 --set gradient_steps=5 --set batch_size=512' in cmd['crossq/soft_body/1']
+  assert '--set' not in cmd['ppo/default/0'] and '--set' not in cmd['dreamerv3/default/0']
