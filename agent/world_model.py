@@ -113,7 +113,8 @@ class WorldModel(nn.Module):
     self.gru = nn.GRUCell(cfg.recurrent_in, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
     L = self.links
-    self.f1 = mlp(1 + L, h, 2, 1)
+    # Grounded, F1 sees what F2 sees (but s1): a 0.1 s step's mean friction depends on the step's motion.
+    self.f1 = mlp(1 + 2 * L + act_dim + cfg.free_latent if self.grounded else 1 + L, h, 2, 1)
     self.f2 = mlp(1 + 2 * L + act_dim + cfg.free_latent, h, 2, L)
     self.prior_net = mlp(cfg.deter, h, 2)
     self.prior_head = GaussianHead(h, self.latent, cfg.min_std)
@@ -143,11 +144,11 @@ class WorldModel(nn.Module):
     mean, std = self.posterior(h, a_emb, z_emb)
     return h, mean, std, mean + std * eps
 
-  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, start):
+  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, start, reset):
     h = self.gru(self._rnn(s, a), h)
     kin = self.kinematics(s, a)
     z_mean, z_std = self.enc_tof_head(self.enc_tof(tof - self.dec_tof(kin)))
-    mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin)
+    mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin, reset)
     mean = self.pin(mean, start)
     return h, mean, std, mean + std * eps
 
@@ -199,8 +200,9 @@ class WorldModel(nn.Module):
     s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
     s2, w2 = s_prev[..., 2 : 2 + L], s_prev[..., 2 + L : P]
     free = s_prev[..., P:]
-    w1n = w1 + self.f1(torch.cat([w1, w2], -1)) * self.dt
-    w2n = w2 + self.f2(torch.cat([s2, w1, w2, action, free], -1)) * self.dt
+    rest = torch.cat([s2, w1, w2, action, free], -1)
+    w1n = w1 + self.f1(rest if self.grounded else torch.cat([w1, w2], -1)) * self.dt
+    w2n = w2 + self.f2(rest) * self.dt
     v1, v2 = (w1n, w2n) if self.grounded else (w1, w2)
     return torch.cat([s1 + v1 * self.dt, w1n, s2 + v2 * self.dt, w2n], -1)
 
@@ -209,12 +211,19 @@ class WorldModel(nn.Module):
     mean, std = self.prior_head(self.prior_net(h))
     return torch.cat([self.kinematics(s_prev, action), mean[..., self.phys :]], -1), std
 
-  def posterior(self, h, a_emb, z_emb, kin=None):
-    """p(S_t | h_t, A_t, Z_t); grounded, its physical mean is the prior's kinematics kin plus a correction."""
+  def posterior(self, h, a_emb, z_emb, kin=None, reset=None):
+    """p(S_t | h_t, A_t, Z_t). Grounded, its physical mean is the prior's kinematics kin plus a correction of
+    the velocities, which moves the positions by dt times as much (so w stays the step's mean velocity);
+    only where the carry was reset (reset: (B, 1) of 0/1) are the positions corrected on their own."""
     mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
-    if kin is not None:
-      mean = torch.cat([kin + mean[..., : self.phys], mean[..., self.phys :]], -1)
-    return mean, std
+    if kin is None:
+      return mean, std
+    L, P = self.links, self.phys
+    d = mean[..., :P]
+    dw1, dw2 = d[..., 1:2], d[..., 2 + L : P]
+    tied = lambda free, dw: dw * self.dt if reset is None else reset * free + (1.0 - reset) * dw * self.dt
+    corr = torch.cat([tied(d[..., 0:1], dw1), dw1, tied(d[..., 2 : 2 + L], dw2), dw2], -1)
+    return torch.cat([kin + corr, mean[..., P:]], -1), std
 
   def img_step(self, state, action, sample=True):
     """One prior step: h_t = f(h_{t-1}, S_{t-1}, u_{t-1}), S_t ~ q(S_t | h_t)."""
@@ -234,7 +243,7 @@ class WorldModel(nn.Module):
     prior_state, prior = self.img_step(state, action, sample=False)
     kin = prior[0][..., : self.phys] if self.grounded else None
     a_emb, z_emb = self.encode(imu, tof if kin is None else tof - self.dec_tof(kin), sample, noise)
-    mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin)
+    mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None])
     if kin is not None:
       mean = self.pin(mean, (is_first if is_start is None else is_start).float()[:, None])
     if not sample:
@@ -319,7 +328,7 @@ class WorldModel(nn.Module):
       acts.append(a)
       if self.grounded:
         z_eps, eps = noise[t, :, e : 2 * e], noise[t, :, 2 * e :]
-        h, mean, std, s = self._obs_cell_ground(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps, start[:, t, None])
+        h, mean, std, s = self._obs_cell_ground(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps, start[:, t, None], 1 - k)
       else:
         h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e :])
       hs.append(h)

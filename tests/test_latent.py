@@ -225,3 +225,18 @@ def test_an_episode_start_pins_s1_and_sets_the_offsets():
       state, torch.zeros(B, 6), torch.zeros(B, 20), tof[:, 0], is_first[:, 0], False, None, is_start[:, 0]
     )
   assert mean[0, 0] == 0 and mean[1, 0] != 0
+
+
+def test_the_posterior_moves_positions_only_through_velocities_except_at_a_reset():
+  """Away from a reset, s - kinematics = dt (w - kinematics): w stays the step's mean velocity."""
+  wm = _model()
+  wm.dec_tof.set_norm(np.full(20, 1.5), np.full(20, 0.2))
+  g = torch.Generator().manual_seed(3)
+  state = dict(h=torch.randn(2, wm.cfg.deter, generator=g), s=torch.randn(2, wm.latent, generator=g))
+  a, imu, tof = torch.zeros(2, 6), torch.randn(2, 20, generator=g), torch.randn(2, 20, generator=g)
+  with torch.no_grad():
+    _, prior, (mean, _) = wm.obs_step(state, a, imu, tof, torch.tensor([0.0, 1.0]), sample=False)
+    kin = prior[0][:, : wm.phys]
+  d = mean[:, : wm.phys] - kin
+  torch.testing.assert_close(d[0, [0, 2]], 0.1 * d[0, [1, 3]])
+  assert not torch.allclose(d[1, [0, 2]], 0.1 * d[1, [1, 3]])  # a reset: the positions are set from the TOF
