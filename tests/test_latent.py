@@ -150,7 +150,7 @@ def test_a_start_past_the_episode_is_clamped_and_said():
 def grounded_run(tmp_path_factory):
   run = str(tmp_path_factory.mktemp('grounded') / 'run')
   cmd = [sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', run, '--preset', 'smoke', 'ground=True', 'seed=2']
-  out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, cwd=ROOT)
+  out = subprocess.run(cmd + ['--no-eval'], capture_output=True, text=True, timeout=600, cwd=ROOT)
   assert out.returncode == 0, out.stderr[-2000:]
   return run
 
@@ -184,14 +184,11 @@ def test_forecast_video_figure_and_errors_against_the_simulator(grounded_run, tm
   assert one['forecast_com_error_m']['1'] == pytest.approx(by_hand, rel=1e-6)
 
 
-def test_an_ungrounded_run_has_no_forecast_crawler(tmp_path):
-  """One clear error before any episode runs; the fit and forecast figures still work without grounding."""
+def test_an_ungrounded_run_has_no_forecast_crawler(smoke_run, tmp_path):
+  """One clear error before any episode runs, from the function and from the command."""
   from pipeline.evaluation import evaluate_run
 
-  run = str(tmp_path / 'plain')
-  cmd = [sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', run, '--preset', 'smoke', 'iterations=2']
-  cmd.append('--no-eval')
-  assert subprocess.run(cmd, capture_output=True, timeout=600, cwd=ROOT).returncode == 0
+  run = smoke_run
   with pytest.raises(ValueError, match=r'no grounded physical block \(ground=False\).*ground=True'):
     evaluate_run(run, episodes=2, out_dir=str(tmp_path / 'e'), forecast_video=True)
   assert not os.path.exists(tmp_path / 'e' / 'eval.json')

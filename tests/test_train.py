@@ -26,16 +26,6 @@ def _rows(run):
     return list(csv.DictReader(f))
 
 
-@pytest.fixture(scope='module')
-def smoke_run(tmp_path_factory):
-  run = str(tmp_path_factory.mktemp('smoke') / 'run')
-  t = time.time()
-  out = _train('--logdir', run, '--preset', 'smoke', 'seed=3')
-  assert out.returncode == 0, out.stderr[-2000:]
-  assert time.time() - t < 180
-  return run
-
-
 def test_smoke_run_writes_every_artifact(smoke_run):
   run = smoke_run
   for name in (
