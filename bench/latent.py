@@ -48,6 +48,7 @@ def row(name, runs):
   out['strain_residual_of_range'] = _median([x['strain_residual_of_range'] for x in lat])[0]
   for h in HORIZONS:
     out[f'com_error_{h}s_m'] = _median([x['forecast_com_error_m'].get(h) for x in lat])[0]
+    out[f'com_drift_{h}s_m'] = _median([x.get('forecast_com_drift_m', {}).get(h) for x in lat])[0]
   sensors = sorted({s for x in lat for s in x['forecast_sensor_error']})
   out['sensor_error_1s'] = {s: _median([x['forecast_sensor_error'][s].get('1') for x in lat])[0] for s in sensors}
   out['train_wall_s'] = median_time([r['progress']['counters']['wall_s'] for r in runs]) if runs else None
@@ -68,6 +69,7 @@ def write(rows, recs, out, argv):
     's1 residual (cm)',
     's2 residual (% of range)',
     *[f'COM forecast {h} s (cm)' for h in HORIZONS],
+    *[f'COM drift {h} s (cm)' for h in HORIZONS[1:]],
     'sensors at 1 s (RMS)',
     'training (s)',
   ]
@@ -84,6 +86,7 @@ def write(rows, recs, out, argv):
       _cm(r['com_residual_m']),
       fmt(100 * s2, 0) if s2 is not None else '–',
       *[_cm(r[f'com_error_{h}s_m']) for h in HORIZONS],
+      *[_cm(r[f'com_drift_{h}s_m']) for h in HORIZONS[1:]],
       sens,
       fmt(r['train_wall_s'], 0),
     ]
@@ -101,7 +104,9 @@ def write(rows, recs, out, argv):
       + ' The latent columns are eval.json\'s `latent` (docs/agent.md, "The grounded physical block"): RMS '
       'residual of the affine fit of the true centre of mass on the filtered s1 over an episode, of the strain '
       'on s2 as a fraction of its range, the open-loop centre-of-mass forecast error from a posterior at 0.5 s '
-      "(grounded: the model's own 0.1 m x s1; plain: s1 through the fit of the filtered episode), and the "
+      "(grounded: the model's own 0.1 m x s1; plain: s1 through the fit of the filtered episode), its drift (the "
+      "error in the distance travelled since the forecast's start, whatever the filter's error there; records "
+      'made before it have none), and the '
       "sensors' RMS forecast error at 1 s against the noisy readings (0.2 is the sensors' noise). \"latent "
       'seeds" counts the records that carry these figures (plain records made before them have none). '
       'Targets: s1 residual <= 1 cm, s2 <= 10%, forecast <= 1 cm at 1 s and <= 3 cm at 2 s, the gait no slower.'

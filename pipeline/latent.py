@@ -77,12 +77,15 @@ def episode_measures(agent, ep, k, i0, horizons, names):
   com_f = POSITION_UNIT * lat_f[0, :, 0] if wm.grounded else coef[0] * lat_f[0, :, 0] + coef[1]
   n = ep.trace.x.shape[1]
   dec = {kind: readings(pred[kind][0], [s['obs'][kind] for s in steps], n) for kind in ('imu', 'tof')}
-  out = dict(com_residual_m=com_res, strain_residual_of_range=strain_res, com_error_m={}, sensor_error={})
+  out = dict(com_residual_m=com_res, strain_residual_of_range=strain_res)
+  out.update(com_error_m={}, com_drift_m={}, sensor_error={})
   for h in horizons:
     i = i0 + h
     if i >= T:
       continue
     out['com_error_m'][h] = float(abs(com_f[i] - com[i]))
+    # The forecast's own drift: the distance travelled since its start, whatever the filter's error there.
+    out['com_drift_m'][h] = float(abs((com_f[i] - com_f[i0]) - (com[i] - com[i0])))
     for kind, (p, o) in dec.items():
       for m, name in enumerate(names):
         rms = float(np.sqrt(np.mean((p[i, :, m] - o[i, :, m]) ** 2)))
@@ -119,6 +122,7 @@ def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=Non
     forecast_start_s=i0 * dt,
     com_decoded='s1 x POSITION_UNIT' if agent.wm.grounded else 'affine fit of s1 on the filtered episode',
     forecast_com_error_m={key(h): _median([p['com_error_m'].get(h) for p in per]) for h in hs},
+    forecast_com_drift_m={key(h): _median([p['com_drift_m'].get(h) for p in per]) for h in hs},
     forecast_sensor_error={
       s: {key(h): _median([p['sensor_error'][s].get(h) for p in per]) for h in hs} for s in sensors
     },

@@ -182,6 +182,9 @@ def test_forecast_video_figure_and_errors_against_the_simulator(grounded_run, tm
   by_hand = abs(POSITION_UNIT * lat_f[0, 13, 0] - com_true)
   one = latent.measure(agent, cfg, [123], start_s=0.3, horizons_s=(1.0,))
   assert one['forecast_com_error_m']['1'] == pytest.approx(by_hand, rel=1e-6)
+  com_start = ep.trace.s1[3 * view.K] - ep.trace.s1[0]
+  drift = abs(POSITION_UNIT * (lat_f[0, 13, 0] - lat_f[0, 3, 0]) - (com_true - com_start))
+  assert one['forecast_com_drift_m']['1'] == pytest.approx(drift, rel=1e-6)
 
 
 def test_an_ungrounded_run_has_no_forecast_crawler(smoke_run, tmp_path):
