@@ -61,22 +61,21 @@ def readings(preds, obs, n):
   return preds.reshape(T, -1, n), np.stack(obs).reshape(T, -1, n)
 
 
-def episode_measures(agent, ep, k, i0, horizons, names):
-  """One episode's latent fit (whole episode filtered) and forecast errors (filtered to step i0, then
-  open loop) at each horizon (agent steps after i0)."""
-  steps, wm = ep.steps, agent.wm
-  T = len(steps)
+def episode_measures(agent, ep, k, i0, horizons, names, lat, lat_f, pred):
+  """One episode's latent fit (lat: its T steps filtered) and forecast errors (lat_f, pred: filtered to step
+  i0, then open loop) at each horizon (agent steps after i0)."""
+  wm = agent.wm
+  T = len(lat)
+  steps = ep.steps[:T]
   com, strain, _ = truth(ep.trace, T, k)
-  lat, _, _, _ = open_loop(agent, [steps], T)
-  s1, s2 = lat[0, :, 0], lat[0, :, 2 : 2 + wm.links]
+  s1, s2 = lat[:, 0], lat[:, 2 : 2 + wm.links]
   com_res, coef = affine_residual(com, s1)
   span = np.ptp(strain, 0)
   strain_res = max(affine_residual(strain[:, j], s2[:, j])[0] / span[j] for j in range(wm.links) if span[j] > 0)
-  lat_f, _, _, pred = open_loop(agent, [steps], i0 + 1)
   # Grounded, the centre of mass is the model's own s1; otherwise the fit above maps s1 to metres.
-  com_f = POSITION_UNIT * lat_f[0, :, 0] if wm.grounded else coef[0] * lat_f[0, :, 0] + coef[1]
+  com_f = POSITION_UNIT * lat_f[:, 0] if wm.grounded else coef[0] * lat_f[:, 0] + coef[1]
   n = ep.trace.x.shape[1]
-  dec = {kind: readings(pred[kind][0], [s['obs'][kind] for s in steps], n) for kind in ('imu', 'tof')}
+  dec = {kind: readings(pred[kind], [s['obs'][kind] for s in steps], n) for kind in ('imu', 'tof')}
   out = dict(com_residual_m=com_res, strain_residual_of_range=strain_res)
   out.update(com_error_m={}, com_drift_m={}, sensor_error={})
   for h in horizons:
@@ -110,7 +109,16 @@ def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=Non
   i0 = int(round(start_s / dt))
   episodes = run_batch(agent, views[: len(seeds)], seeds, max_agent_steps=i0 + max(hs) + 1)
   i0 = start_step(start_s, dt, min(len(e.steps) for e in episodes), say)
-  per = [episode_measures(agent, ep, k, i0, hs, views[0].segment_names) for ep in episodes]
+  # Every episode filtered, then forecast, in one batch each (cut to the shortest episode).
+  steps = [e.steps for e in episodes]
+  T = min(len(x) for x in steps)
+  lat, _, _, _ = open_loop(agent, steps, T)
+  lat_f, _, _, pred = open_loop(agent, steps, i0 + 1)
+  names = views[0].segment_names
+  per = [
+    episode_measures(agent, ep, k, i0, hs, names, lat[b], lat_f[b], {kd: v[b] for kd, v in pred.items()})
+    for b, ep in enumerate(episodes)
+  ]
   key = lambda h: f'{h * dt:g}'
   sensors = sorted({s for p in per for s in p['sensor_error']})
   return dict(
