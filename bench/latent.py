@@ -34,7 +34,7 @@ def plan(a, grounded=True):
 
 def _median(values):
   values = [v for v in values if v is not None]
-  return (median_time(values), len(values)) if values else (None, 0)
+  return median_time(values) if values else None
 
 
 def row(name, runs):
@@ -44,13 +44,13 @@ def row(name, runs):
   lat = [r['eval'].get('latent') for r in runs]
   lat = [x for x in lat if x]
   out['latent_seeds'] = len(lat)
-  out['com_residual_m'] = _median([x['com_residual_m'] for x in lat])[0]
-  out['strain_residual_of_range'] = _median([x['strain_residual_of_range'] for x in lat])[0]
+  out['com_residual_m'] = _median([x['com_residual_m'] for x in lat])
+  out['strain_residual_of_range'] = _median([x['strain_residual_of_range'] for x in lat])
   for h in HORIZONS:
-    out[f'com_error_{h}s_m'] = _median([x['forecast_com_error_m'].get(h) for x in lat])[0]
-    out[f'com_drift_{h}s_m'] = _median([x.get('forecast_com_drift_m', {}).get(h) for x in lat])[0]
+    out[f'com_error_{h}s_m'] = _median([x['forecast_com_error_m'].get(h) for x in lat])
+    out[f'com_drift_{h}s_m'] = _median([x.get('forecast_com_drift_m', {}).get(h) for x in lat])
   sensors = sorted({s for x in lat for s in x['forecast_sensor_error']})
-  out['sensor_error_1s'] = {s: _median([x['forecast_sensor_error'][s].get('1') for x in lat])[0] for s in sensors}
+  out['sensor_error_1s'] = {s: _median([x['forecast_sensor_error'][s].get('1') for x in lat]) for s in sensors}
   out['train_wall_s'] = median_time([r['progress']['counters']['wall_s'] for r in runs]) if runs else None
   return out
 

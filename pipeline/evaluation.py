@@ -227,7 +227,7 @@ def _forecast_figure(agent, cfg, seed, out_dir, start_s=latent.START_S):
   i0 = int(round(start_s / dt))
   (ep,) = run_batch(agent, [view], [seed + 1], max_agent_steps=i0 + int(round(3.0 / dt)) + 1)
   i0 = latent.start_step(start_s, dt, len(ep.steps))
-  lat, x, _, preds = forecast.open_loop(agent, [ep.steps], i0 + 1)
+  lat, _, _, preds = forecast.open_loop(agent, [ep.steps], i0 + 1)
   ft, T = ep.trace, len(ep.steps)
   sensors = np.concatenate([ft.imu, ft.tof], 1)
   actual = sensors[1 : 1 + K * (T - 1)]
@@ -236,7 +236,8 @@ def _forecast_figure(agent, cfg, seed, out_dir, start_s=latent.START_S):
   tt = ft.t[1 : 1 + len(actual)]
   com = latent.truth(ft, T, K)[0]
   # Grounded: the model's own centre of mass; otherwise s1 mapped by an affine fit on the filtered part.
-  model_com = latent.POSITION_UNIT * lat[0, :, 0] if x is not None else lat[0, :, 0]
+  grounded = agent.wm.grounded
+  model_com = latent.POSITION_UNIT * lat[0, :, 0] if grounded else lat[0, :, 0]
   plots.forecast(
     os.path.join(out_dir, 'forecast.png'),
     tt,
@@ -247,5 +248,5 @@ def _forecast_figure(agent, cfg, seed, out_dir, start_s=latent.START_S):
     t0=i0 * dt,
     horizon_t=cfg.learner.horizon * dt,
     names=[f'{k} {m}' for k in ('IMU', 'TOF') for m in view.segment_names],
-    grounded=x is not None,
+    grounded=grounded,
   )
