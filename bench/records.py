@@ -22,8 +22,7 @@ from pipeline.config import make_config
 
 # Config fields added after records were made, at the value that reproduces the earlier behaviour: at
 # that value they are left out of a key's command and config, so those records stay valid.
-# Config fields added after records were made, at the value that reproduces those records' work.
-NEUTRAL = dict(select_episodes=0, prefill_gaits='uniform', ground=False)
+NEUTRAL = dict(select_episodes=0, prefill_gaits='uniform', ground=False, bodies='')
 WITHIN = 1.5  # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
 
 
@@ -36,12 +35,8 @@ def trial_key(trial):
   """What makes a record reusable: the trial's command (preset, budget, seed, body path), the compiled
   body it ran on and, for a training trial, the config its preset and overrides resolve to (so a
   preset whose values change is not reused under its old name)."""
-  xml = trial.cmd[trial.cmd.index('--xml') + 1]
-  xml = xml if os.path.isabs(xml) else os.path.join(ROOT, xml)
   neutral = {f'{k}={v}' for k, v in NEUTRAL.items()}
-  key = dict(
-    cmd=' '.join(c for c in trial.cmd[1:] if c not in neutral), body_hash=cache.model_hash(rollout.physics_for(xml))
-  )
+  key = dict(cmd=' '.join(c for c in trial.cmd[1:] if c not in neutral), body_hash=_body_hash(trial.cmd))
   if '--preset' in trial.cmd:
     preset = trial.cmd[trial.cmd.index('--preset') + 1]
     overrides = [c for c in trial.cmd if '=' in c and not c.startswith('-') and '{' not in c]
@@ -52,6 +47,16 @@ def trial_key(trial):
     text = json.dumps(cfg, sort_keys=True)
     key['config_hash'] = hashlib.sha256(text.encode()).hexdigest()[:16]
   return key
+
+
+def _body_hash(cmd):
+  """The compiled body a command names (--xml), or the text of its body family (bodies=FILE)."""
+  path = lambda p: p if os.path.isabs(p) else os.path.join(ROOT, p)
+  if '--xml' in cmd:
+    return cache.model_hash(rollout.physics_for(path(cmd[cmd.index('--xml') + 1])))
+  family = next(c.split('=', 1)[1] for c in cmd if c.startswith('bodies='))
+  with open(path(family), 'rb') as f:
+    return 'family-' + hashlib.sha256(f.read()).hexdigest()[:16]
 
 
 def same_work(a, b):
@@ -101,7 +106,7 @@ def make_record(trial, method):
   traces), milestones and counters, its evaluation curve, and how long the trial ran."""
   ev = dict(rundir.read_json(trial.run_dir, rundir.EVAL))
   ev.pop('schedule', None)
-  if 'xml' in ev:  # the body as the command names it: a worker's own copy of the repository is gone
+  if 'xml' in ev and '--xml' in trial.cmd:  # the body as the command names it: a worker's copy is gone
     ev['xml'] = trial.cmd[trial.cmd.index('--xml') + 1]
   if 'all_episodes' in ev:
     ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]

@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from crawler_env import crawler, gait
+from crawler_env import crawler, family, gait
 
 ACTION_REPEAT = 10  # the gait may change every 10 control steps (0.1 s)
 TRAIN_TIME_LIMIT = 20.0  # s: training episodes; a gait that needs longer is already bad
@@ -32,6 +32,7 @@ class WorldConfig:
   gait_phase: str = 'continuous'  # or 'absolute': sin(k omega t) in episode time, as the paper writes it
   goal: float = crawler.GOAL_DISTANCE  # m of centre-of-mass travel; time limits scale with it
   train_goal: float = 0.0  # training episodes' goal (0: the same as goal)
+  bodies: str = ''  # a body family's JSON file (crawler_env/family.py): a body drawn per episode, xml unused
 
 
 @dataclasses.dataclass
@@ -74,16 +75,23 @@ class AgentView:
     scale = goal / crawler.GOAL_DISTANCE
     if robust:  # the robustness evaluation: a randomised start and the training process noise
       task_kwargs = dict(task_kwargs, random_start=True)
-    self.env = crawler.load(
-      world.xml or None,
+    self._load = dict(
       sensor_noise=sensor_noise,
       process_noise=world.process_noise if train or robust else None,
       time_limit=(world.train_time_limit if train else world.time_limit) * scale,
-      seed=seed,
       gait_phase=world.gait_phase,
       goal_distance=goal,
       **task_kwargs,
     )
+    # A family draws a body per episode: training from its own stream, an evaluation from its seed alone.
+    self.family = family.Family.load(world.bodies) if world.bodies else None
+    self.train, self.body_params, self._body_seed = bool(train), None, seed
+    if self.family:
+      self._body_rng = family.rng(family.TRAIN_STREAM, seed)
+      self.body_params, self._drawn = self._next_body(), True
+      self.env = crawler.load(physics=self.family.physics(self.body_params), seed=seed, **self._load)
+    else:
+      self.env = crawler.load(world.xml or None, seed=seed, **self._load)
     spec = self.env.action_spec()
     self.low, self.high = spec.minimum, spec.maximum
     self.K = int(world.action_repeat)
@@ -161,8 +169,27 @@ class AgentView:
     return obs
 
   def reseed(self, seed):
-    """A fresh sensor- and process-noise generator from seed; it takes effect from the next reset."""
+    """A fresh sensor- and process-noise generator from seed (and a family's body stream); it takes effect
+    from the next reset."""
     self.env.task.reseed(seed)
+    self._body_seed = seed
+    if self.family:
+      self._body_rng = family.rng(family.TRAIN_STREAM, seed)
+
+  def _next_body(self):
+    """A family's next body: the training stream's next draw, or the one an evaluation seed names."""
+    if self.train:
+      return self.family.draw(self._body_rng)
+    return self.family.draw(family.rng(family.EVAL_STREAM, self._body_seed))
+
+  def set_body(self, params):
+    """Puts the family's body `params` in place of the current one (the noise generator carries over)."""
+    state = self.env.task.random.get_state()
+    self.env = crawler.load(physics=self.family.physics(params), **self._load)
+    self.env.task.random.set_state(state)
+    self.body_params = params
+    b = self.env.physics.body
+    self.rest_length, self.masses = b.rest_length, list(b.mass_list)
 
   def noise_state(self):
     """The noise generator's state (numpy's legacy RandomState tuple), for a checkpoint."""
@@ -172,14 +199,27 @@ class AgentView:
     self.env.task.random.set_state(state)
 
   def episode_state(self):
-    """The episode in progress (physics, task, oscillator) as plain numbers; see `load_episode_state`."""
-    return self.env.episode_state()
+    """The episode in progress (physics, task, oscillator; a family's body and body stream) as plain
+    numbers; see `load_episode_state`."""
+    out = self.env.episode_state()
+    if self.family:
+      out['family'] = dict(body=self.body_params, stream=self._body_rng.bit_generator.state)
+    return out
 
   def load_episode_state(self, state):
+    if self.family and 'family' in state:
+      self.set_body(state['family']['body'])
+      self._body_rng.bit_generator.state = state['family']['stream']
+      self._drawn = False
     self.env.load_episode_state(state)
 
   def reset(self):
     self.frames, self._rows = [], []
+    if self.family:
+      params = self.body_params if self._drawn else self._next_body()
+      if params != self.body_params:
+        self.set_body(params)
+      self._drawn = False
     ts = self.env.reset()
     self._record(ts)
     return self._stack([ts] * self.K, [[0.0] * self.n_act] * self.K)
@@ -265,21 +305,23 @@ def flat_obs(obs):
 class AgentViewEnv(gym.Env):
   """`AgentView` as a gymnasium env: Box(-1, 1) actions, flat (imu, tof) observations.
 
-  Registered as `crawler_env/CrawlerGait-v0`: gym.make(id, xml=..., action_repeat=..., train=...).
+  Registered as `crawler_env/CrawlerGait-v0`: gym.make(id, xml=..., action_repeat=..., train=..., bodies=...);
+  bodies: a family file, a body drawn per episode (its parameters in the info's 'body').
   train: training noise and 20 s episodes; otherwise the evaluation world (200 s, no process noise).
   """
 
   metadata = {'render_modes': ['rgb_array']}
 
-  def __init__(self, world=None, seed=0, train=True, xml=None, action_repeat=None, render_mode=None):
+  def __init__(self, world=None, seed=0, train=True, xml=None, action_repeat=None, render_mode=None, bodies=None):
     if render_mode not in (None, 'rgb_array'):
       raise ValueError(f'render_mode must be None or "rgb_array", got {render_mode!r}')
     world = world or WorldConfig()
-    if xml is not None or action_repeat is not None:
+    if xml is not None or action_repeat is not None or bodies is not None:
       world = dataclasses.replace(
         world,
         xml=world.xml if xml is None else str(xml),
         action_repeat=world.action_repeat if action_repeat is None else int(action_repeat),
+        bodies=world.bodies if bodies is None else str(bodies),
       )
     self.render_mode = render_mode
     self.view = AgentView(world, seed=seed, train=train, record=False)
@@ -293,7 +335,14 @@ class AgentViewEnv(gym.Env):
     super().reset(seed=seed)
     if seed is not None:
       self.view.reseed(seed)
-    return flat_obs(self.view.reset()), {}
+    obs = flat_obs(self.view.reset())
+    return obs, self._body_info({})
+
+  def _body_info(self, info):
+    """info with a family's drawn body (its generator parameters) under 'body'."""
+    if self.view.family:
+      info['body'] = self.view.body_params
+    return info
 
   def step(self, action):
     before = self.view.env.physics.data.time
@@ -301,7 +350,7 @@ class AgentViewEnv(gym.Env):
     ph = self.view.env.physics
     self.control_steps += int(round((ph.data.time - before) / self.view.env.control_timestep()))
     info = dict(time=float(ph.data.time), com_position=float(ph.center_of_mass()[0]), is_success=bool(success))
-    return flat_obs(obs), float(reward), bool(done and success), bool(done and not success), info
+    return flat_obs(obs), float(reward), bool(done and success), bool(done and not success), self._body_info(info)
 
   def render(self):
     if self.render_mode == 'rgb_array':

@@ -77,6 +77,7 @@ def get_model_and_assets(xml_file=None):
 def load(
   xml_file=None,
   *,
+  physics=None,
   action_mode='gait',
   sensor_noise=True,
   process_noise=None,
@@ -89,8 +90,9 @@ def load(
   """The crawler as a `control.Environment` with a 0.01 s control step.
 
   numerics: `<custom><numeric>` values to replace, e.g. dict(friction_anisotropy=2.0).
+  physics: a checked Physics to use instead of xml_file's (e.g. a family's drawn body).
   """
-  physics = Physics.from_crawler_xml(get_model_and_assets(xml_file), numerics)
+  physics = physics or physics_from_xml(get_model_and_assets(xml_file), numerics)
   task = Crawler(
     action_mode=action_mode,
     sensor_noise=sensor_noise,
@@ -243,6 +245,7 @@ class CrawlerBody:
     self.mass_list = self.masses.tolist()
     _require(np.all(self.masses > 0), path, f'bodies {self.names} need mass > 0')
     x0 = np.array([model.body_pos[b, 0] for b in self.body_ids])
+    self.rest_x = x0.tolist()  # world x of each mass at rest (qpos 0)
     # Distances between neighbours' origins at rest (positions() are displacements from them).
     self.rest_lengths = np.diff(x0).tolist()
     self.rest_length = float(x0[-1] - x0[0])  # head ahead of base
@@ -281,6 +284,12 @@ class CrawlerBody:
       self.gait_amplitude, self.gait_omega_max = amp, omega_max
     else:
       self.gait_amplitude, self.gait_omega_max = gait.AMPLITUDE_BOUND, gait.OMEGA_MAX
+    # Optional, from a scene: the ground's grip changes at world x (m) by a factor, for every mass past it.
+    self.grip_change = None
+    if mujoco.mj_name2id(model, obj.mjOBJ_NUMERIC, 'grip_change') >= 0:
+      x, factor = _numeric(model, 'grip_change', 2, path).tolist()
+      _require(factor > 0, path, 'numeric "grip_change" (x in m, factor) needs a factor > 0')
+      self.grip_change = (x, factor)
     try:
       self.sigma_v = friction.scalar_sigma(self.anisotropy, self.smoothing)
     except ValueError as e:
@@ -453,6 +462,41 @@ class Physics(dm_mujoco.Physics):
     """Friction forces F_sigma_i sigma(v_i) on each mass, N."""
     b = self.body
     return b.friction_amplitude * friction.sigma(self.velocities(), b.anisotropy, b.smoothing)
+
+
+class GroundChangePhysics(Physics):
+  """A ground whose grip changes along the way (a scene's `grip_change` numeric: world x in m, factor): each
+  mass's F_sigma is set from where it stands at the start of every control step (it moves < 1 mm in one)."""
+
+  def _set_grip(self):
+    b, q = self.body, self._d.qpos
+    x, factor = b.grip_change
+    b.friction_pairs = [
+      (i, j, a * factor if x0 + q.item(k) >= x else a)
+      for (i, j, _), a, x0, k in zip(b.friction_pairs, b.friction_amplitude.tolist(), b.rest_x, b.qpos_adr)
+    ]
+
+  def step(self, nstep=1):
+    self._set_grip()
+    super().step(nstep)
+
+  def after_reset(self):
+    if hasattr(self, 'body'):
+      self._set_grip()
+    super().after_reset()
+
+  def ground_force(self):
+    b = self.body
+    return np.array([a for _, _, a in b.friction_pairs]) * friction.sigma(self.velocities(), b.anisotropy, b.smoothing)
+
+
+def physics_from_xml(path, numerics=None):
+  """The checked Physics of a crawler MJCF (`Physics.from_crawler_xml`), of the changing-ground kind where its
+  scene states a `grip_change`."""
+  physics = Physics.from_crawler_xml(path, numerics)
+  if physics.body.grip_change is not None:
+    physics = GroundChangePhysics.from_crawler_model(physics.model.ptr, path)
+  return physics
 
 
 class Crawler(base.Task):

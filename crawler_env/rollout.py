@@ -18,7 +18,7 @@ def physics_for(xml_file=None, **numerics):
 
   numerics replace `<custom><numeric>` values, e.g. friction_anisotropy=2.0, gait_bounds=(0.5, 40).
   """
-  return crawler.Physics.from_crawler_xml(crawler.get_model_and_assets(xml_file), numerics)
+  return crawler.physics_from_xml(crawler.get_model_and_assets(xml_file), numerics)
 
 
 def time_to_goal(physics, params, time_limit=TRAIN_TIME_LIMIT, goal=crawler.GOAL_DISTANCE, bounds=None):

@@ -13,7 +13,7 @@ from crawler_env import gait, protocol
 from crawler_env.agent_view import time_ratio
 from crawler_env.crawler import check_goal
 from crawler_env.stats import median_index
-from pipeline import latent, references
+from pipeline import adaptation, latent, references
 from pipeline.config import load_config
 from pipeline.episodes import EVAL_BATCH, load_weights, make_agent, make_view, run_batch, run_seeded
 from pipeline.profiling import Stopwatch
@@ -72,8 +72,8 @@ class Shown:
 def _load(logdir, xml, goal, overrides, checkpoint, seed):
   """(config, view, agent with the chosen checkpoint's weights, which checkpoint, its counters)."""
   cfg = load_config(logdir, overrides)
-  if xml:
-    cfg.world.xml = os.path.abspath(xml)
+  if xml:  # one body, also for an agent trained on a family
+    cfg.world.xml, cfg.world.bodies = os.path.abspath(xml), ''
   if goal is not None:
     cfg.world.goal = check_goal(goal)
   which = checkpoint or cfg.run.final
@@ -128,6 +128,12 @@ def evaluate_run(
     robust = protocol.robustness(run_robust, seeds, refs.limit_s)
   with watch('final_latent_s'):
     lat = latent.measure(agent, cfg, seeds, forecast_start)
+  with watch('final_adaptation_s'):
+    lim_curve = None
+    if refs.limit_s is not None:
+      lt = limit.replay(refs.limit, cfg.world).trace
+      lim_curve = (lt.t, lt.s1)
+    adapt = adaptation.measure(curves, view.dt, cfg.world.goal, refs.limit_s, lim_curve)
   mi = median_index(results)
   with watch('video_s'):
     shown = _show(agent, cfg, view, refs, seeds[mi], out_dir)
@@ -142,6 +148,7 @@ def evaluate_run(
     **stats,
     method='agent',
     xml=cfg.world.xml or 'default',
+    bodies=cfg.world.bodies or None,
     goal_m=cfg.world.goal,
     reached_goal=med is not None,
     mean_speed_mps=stats['median_speed_mps'],
@@ -152,6 +159,7 @@ def evaluate_run(
     seeds=seeds,
     **robust,
     latent=lat,
+    adaptation=adapt,
     act=cfg.learner.act,
     act_latent=cfg.learner.act_latent,
     shown_episode_seed=shown.seed,

@@ -1,7 +1,7 @@
 """The yardsticks a learned gait is measured against: the speed oracle (the best fixed gait) and the
 schedule limit (the best gait schedule at the agent's interface). Both are for the body's training
-goal (0.5 m); a run evaluated at another goal has neither (its ratios are None). Both are cached on
-disk by `baselines`, so asking again costs a file read."""
+goal (0.5 m); a run evaluated at another goal, or on a body family, has neither (its ratios are None).
+Both are cached on disk by `baselines`, so asking again costs a file read."""
 
 import dataclasses
 
@@ -37,7 +37,7 @@ def _limit_args(cfg):
 
 def for_run(cfg):
   """The References of a run's body, interface and budgets (run.oracle_evals, run.limit_candidates)."""
-  if not at_goal(cfg):
+  if not at_goal(cfg) or cfg.world.bodies:  # a family has no one body to measure against
     return References()
   run = cfg.run
   oracle_s = oracle.reference(cfg.world.xml or None, run.oracle_evals)['time_to_goal_s'] if run.oracle_evals else None
@@ -51,6 +51,8 @@ def for_run(cfg):
 def cache_keys(cfg):
   """(kind, key) of the cache entries for_run(cfg) reads, in its order."""
   out = []
+  if cfg.world.bodies:
+    return out
   if cfg.run.oracle_evals:
     physics = rollout.physics_for(cfg.world.xml or None)
     out.append(('oracle', oracle.body_key(physics, cfg.run.oracle_evals, 0)))

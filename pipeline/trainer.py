@@ -19,6 +19,7 @@ import rundir
 from agent.replay import Replay
 from crawler_env import protocol
 from crawler_env.agent_view import MILESTONES, note_milestones, time_ratio
+from crawler_env.family import Family
 from pipeline import latent, references
 from pipeline.config import load_config, make_config
 from pipeline.episodes import load_weights, make_agent, make_view, seed_all
@@ -118,7 +119,7 @@ class Trainer:
     self.pretrained = bool(init_from)
     # On --resume, overrides (e.g. more iterations) become the run's config.
     rundir.write_config(logdir, cfg.to_dict())
-    rundir.write_episodes(logdir, self.episodes)
+    rundir.write_episodes(logdir, self.episodes, self.view.family.fields() if self.view.family else ())
     from torch.utils.tensorboard import SummaryWriter
 
     self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
@@ -238,7 +239,10 @@ class Trainer:
       self._add(self.obs, action, r, False, success)
       if done:
         c['episodes'] += 1
-        self.episodes.append((c['env_steps'], self._wall(), self.ep_ret, self.view.physics.data.time, bool(success)))
+        body = self.view.family.flat(self.view.body_params) if self.view.family else []
+        self.episodes.append(
+          (c['env_steps'], self._wall(), self.ep_ret, self.view.physics.data.time, bool(success), *body)
+        )
         rundir.append_episode(self.logdir, self.episodes[-1])
         self._start_episode()
 
@@ -370,6 +374,11 @@ def train(
     if cfg.world.xml:
       cfg.world.xml = os.path.abspath(cfg.world.xml)
       crawler_env.load(cfg.world.xml)  # fail fast on a broken body, before any work
+    if cfg.world.bodies:
+      cfg.world.bodies = os.path.abspath(cfg.world.bodies)
+      Family.load(cfg.world.bodies)  # fail fast on a broken family, naming the field
+      if cfg.learner.ground:
+        raise ValueError("ground=True reads one body's masses; a family's masses vary (train it with ground=False)")
     if init_from:
       rundir.load_checkpoint(init_from)  # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():

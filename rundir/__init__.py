@@ -182,8 +182,10 @@ class MetricsLog:
       w.writerow(row)
 
 
-def write_episodes(run_dir, episodes):
-  write_csv(os.path.join(run_dir, EPISODES), EPISODE_FIELDS, [dict(zip(EPISODE_FIELDS, e)) for e in episodes])
+def write_episodes(run_dir, episodes, extra_fields=()):
+  """episodes.csv: EPISODE_FIELDS per episode, then extra_fields (e.g. a family's drawn body)."""
+  fields = EPISODE_FIELDS + list(extra_fields)
+  write_csv(os.path.join(run_dir, EPISODES), fields, [dict(zip(fields, e)) for e in episodes])
 
 
 def append_episode(run_dir, episode):

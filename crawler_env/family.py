@@ -1,0 +1,204 @@
+"""A family of crawler bodies: ranges of the generator's parameters in one JSON file, a body drawn per episode.
+
+  {"segments": 2, "mass": [0.15, 0.7], "stiffness": {"log": [5, 500]}, "damping": [0.05, 0.2],
+   "rest_length": 0.1, "friction_amplitude": [0.7, 2.5], "friction_anisotropy": 2.0}
+
+A number is fixed, [lo, hi] is uniform, {"log": [lo, hi]} log-uniform. Per-mass fields (mass,
+friction_amplitude) draw each mass on its own, per-link fields (stiffness, damping, rest_length) each link.
+Fields left out keep the generator's defaults (`crawler_env.bodies.generate`). The segment count and the
+gait box are one value each: every member has the same action size and the same map from [-1, 1]^d to
+forces. Bodies are built through the generator and compiled in memory (about 30 ms each).
+"""
+
+import inspect
+import json
+import math
+import os
+
+import mujoco
+import numpy as np
+
+from crawler_env import bodies
+from crawler_env.crawler import ASSETS_DIR, CrawlerModelError, Physics
+
+PER_MASS = ('mass', 'friction_amplitude')
+PER_LINK = ('stiffness', 'damping', 'rest_length')
+SCALAR = ('friction_anisotropy',)
+RANGED = PER_MASS + PER_LINK + SCALAR
+FIXED = ('segments', 'gait_bounds')
+# Independent random streams, so training, evaluation and the held-out set never share a draw.
+TRAIN_STREAM, EVAL_STREAM, HELD_OUT_STREAM = 1, 2, 3
+
+
+class FamilyError(ValueError):
+  """A family file that cannot describe crawler bodies; the message names the field."""
+
+
+def _range(path, name, spec):
+  """(kind, lo, hi) of one field: 'fixed', 'uniform' or 'log'."""
+  kind, v = 'fixed', spec
+  if isinstance(spec, dict):
+    if set(spec) != {'log'}:
+      raise FamilyError(f'{path}: {name}: a dict range must be {{"log": [lo, hi]}}, got {spec!r}')
+    kind, v = 'log', spec['log']
+  if isinstance(v, (list, tuple)):
+    if len(v) != 2:
+      raise FamilyError(f'{path}: {name}: a range is [lo, hi], got {v!r}')
+    kind = 'uniform' if kind == 'fixed' else kind
+    lo, hi = v
+  else:
+    lo = hi = v
+  try:
+    lo, hi = float(lo), float(hi)
+  except (TypeError, ValueError):
+    raise FamilyError(f'{path}: {name}: needs numbers, got {spec!r}') from None
+  if not (math.isfinite(lo) and math.isfinite(hi)):
+    raise FamilyError(f'{path}: {name}: needs finite numbers, got {spec!r}')
+  if lo > hi:
+    raise FamilyError(f'{path}: {name}: the range [{lo:g}, {hi:g}] is empty (lo > hi)')
+  least = 0.0 if name == 'damping' else None  # damping may be 0; every other field must be > 0
+  if (least is None and lo <= 0) or (least is not None and lo < least):
+    raise FamilyError(f'{path}: {name}: must be {">= 0" if least is not None else "> 0"}, got {lo:g}')
+  if kind == 'log' and lo <= 0:
+    raise FamilyError(f'{path}: {name}: a log range needs lo > 0, got {lo:g}')
+  return kind, lo, hi
+
+
+class Family:
+  """The ranges of one family file; `draw(rng)` -> a body's parameters, `physics(params)` -> its Physics."""
+
+  def __init__(self, spec, path='family'):
+    if not isinstance(spec, dict):
+      raise FamilyError(f'{path}: a family is a JSON object of field ranges, got {type(spec).__name__}')
+    self.path = path
+    unknown = sorted(set(spec) - set(RANGED) - set(FIXED))
+    if unknown:
+      raise FamilyError(f'{path}: unknown field(s) {unknown}; a family may set {sorted(RANGED + FIXED)}')
+    seg = spec.get('segments', 2)
+    if isinstance(seg, dict):
+      seg = seg.get('log', seg)
+    if isinstance(seg, (list, tuple)):
+      if len(set(seg)) != 1:
+        raise FamilyError(
+          f'{path}: segments: {seg!r} mixes bodies with different segment counts, whose action sizes would '
+          'differ (one agent acts on one size); train one family per segment count'
+        )
+      seg = seg[0]
+    if not (isinstance(seg, int) and seg >= 2):
+      raise FamilyError(f'{path}: segments must be an integer >= 2, got {seg!r}')
+    self.segments = seg
+    gb = spec.get('gait_bounds', [0.6, 40.0])
+    if not (isinstance(gb, (list, tuple)) and len(gb) == 2 and all(isinstance(x, (int, float)) for x in gb)):
+      raise FamilyError(
+        f'{path}: gait_bounds is one (amplitude N, omega_max rad/s) pair for the whole family (the agent maps '
+        f'[-1, 1]^d to one gait box), got {gb!r}'
+      )
+    self.gait_bounds = [float(x) for x in gb]
+    self.ranges = {k: _range(path, k, spec[k]) for k in RANGED if k in spec}
+    self.spec = dict(spec)
+    self._scene = None
+    self._check_corners()
+
+  @classmethod
+  def load(cls, path):
+    """The family in a JSON file (FamilyError naming the file and the problem)."""
+    path = os.path.abspath(os.path.expanduser(path))
+    try:
+      with open(path) as f:
+        spec = json.load(f)
+    except OSError as e:
+      raise FamilyError(f'family file {path}: cannot read it ({e.strerror or e})') from None
+    except ValueError as e:
+      raise FamilyError(f'family file {path}: not JSON ({e})') from None
+    return cls(spec, path)
+
+  def count(self, name):
+    return self.segments if name in PER_MASS else (self.segments - 1 if name in PER_LINK else 1)
+
+  def fields(self):
+    """The flat names of a drawn body's parameters (episodes.csv's columns): mass_1 .. mass_N, stiffness_1 .."""
+    out = []
+    for name in RANGED:
+      n = self.count(name)
+      out += [name] if name in SCALAR else [f'{name}_{i}' for i in range(1, n + 1)]
+    return out
+
+  def draw(self, rng):
+    """One body's parameters from a numpy Generator: {field: value or list}; every field in RANGED."""
+    out = {}
+    for name in RANGED:
+      kind, lo, hi = self.ranges.get(name, ('fixed', _DEFAULTS[name], _DEFAULTS[name]))
+      n = self.count(name)
+      if kind == 'fixed':
+        vals = [lo] * n
+      elif kind == 'uniform':
+        vals = rng.uniform(lo, hi, n).tolist()
+      else:
+        vals = np.exp(rng.uniform(math.log(lo), math.log(hi), n)).tolist()
+      out[name] = [round(v, 6) for v in vals] if name not in SCALAR else round(vals[0], 6)
+    return out
+
+  def flat(self, params):
+    """params as a list in fields() order."""
+    out = []
+    for name in RANGED:
+      v = params[name]
+      out += v if isinstance(v, list) else [v]
+    return out
+
+  def xml(self, params, scene='scene.xml'):
+    """The generator's MJCF text of a drawn body."""
+    return bodies.generate(self.segments, gait_bounds=self.gait_bounds, scene=scene, model='crawler_family', **params)
+
+  def physics(self, params):
+    """A checked Physics of a drawn body, compiled in memory."""
+    if self._scene is None:
+      with open(os.path.join(ASSETS_DIR, 'scene.xml'), 'rb') as f:
+        self._scene = f.read()
+    text = self.xml(params)
+    try:
+      model = mujoco.MjModel.from_xml_string(text, {'scene.xml': self._scene})
+    except ValueError as e:
+      raise CrawlerModelError(f'{self.path}: a drawn body does not compile: {e}') from None
+    return Physics.from_crawler_model(model, f'{self.path} (drawn body {params})')
+
+  def write(self, params, path, note='a body drawn'):
+    """A drawn body as an MJCF file (including the shipped scene), for tools that take a path; its first
+    comment names the family and the parameters."""
+    bodies.write(path, self.segments, gait_bounds=self.gait_bounds, model='crawler_family', **params)
+    with open(path) as f:
+      text = f.read()
+    drawn = ', '.join(f'{k} = {v}' for k, v in params.items())
+    head = f'<!-- {note} from the family {os.path.basename(self.path)}, by crawler_env/family.py:\n     {drawn}. -->'
+    with open(path, 'w') as f:
+      f.write(head + text[text.index('-->') + 3 :])
+    return path
+
+  def _check_corners(self):
+    """Each field at each end of its range (the others at their lower ends) builds a crawler, else one
+    FamilyError naming the field."""
+    at = lambda name, v: v if name in SCALAR else [v] * self.count(name)
+    low = {k: at(k, lo) for k, (_, lo, _) in self.ranges.items()}
+    for name, (_, lo, hi) in self.ranges.items():
+      for end in (lo, hi):
+        params = dict(_DEFAULTS, **low)
+        params[name] = at(name, end)
+        try:
+          self.physics(params)
+        except (ValueError, CrawlerModelError) as e:
+          raise FamilyError(f'{self.path}: {name} = {end:g} gives no crawler: {e}') from None
+
+
+# A field a family leaves out keeps the generator's default.
+_DEFAULTS = {k: inspect.signature(bodies.generate).parameters[k].default for k in RANGED}
+
+
+def rng(stream, seed):
+  """The Generator of one stream (TRAIN_STREAM, EVAL_STREAM, HELD_OUT_STREAM) and seed."""
+  return np.random.default_rng([int(stream), int(seed)])
+
+
+def held_out(family, n, seed=0):
+  """n bodies drawn on the held-out stream: the family's test set, never drawn in training or selection."""
+  g = rng(HELD_OUT_STREAM, seed)
+  return [family.draw(g) for _ in range(n)]
