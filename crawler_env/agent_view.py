@@ -174,7 +174,7 @@ class AgentView:
     self.env.task.reseed(seed)
     self._body_seed = seed
     if self.family:
-      self._body_rng = family.rng(family.TRAIN_STREAM, seed)
+      self._body_rng, self._drawn = family.rng(family.TRAIN_STREAM, seed), False
 
   def _next_body(self):
     """A family's next body: the training stream's next draw, or the one an evaluation seed names."""
@@ -340,8 +340,8 @@ class AgentViewEnv(gym.Env):
 
   def _body_info(self, info):
     """info with a family's drawn body (its generator parameters) under 'body'."""
-    if self.view.family:
-      info['body'] = self.view.body_params
+    if self.view.family:  # a copy: a caller may keep or change an info
+      info['body'] = {k: list(v) if isinstance(v, list) else v for k, v in self.view.body_params.items()}
     return info
 
   def step(self, action):

@@ -175,18 +175,21 @@ class Family:
     return path
 
   def _check_corners(self):
-    """Each field at each end of its range (the others at their lower ends) builds a crawler, else one
-    FamilyError naming the field."""
+    """Each field at each end of its range (the others at the generator's defaults), then every field at its
+    lower and at its upper end, builds a crawler; else one FamilyError naming the field or the corner."""
     at = lambda name, v: v if name in SCALAR else [v] * self.count(name)
-    low = {k: at(k, lo) for k, (_, lo, _) in self.ranges.items()}
+
+    def build(params, what):
+      try:
+        self.physics(dict(_DEFAULTS, **params))
+      except (ValueError, CrawlerModelError) as e:
+        raise FamilyError(f'{self.path}: {what} gives no crawler: {e}') from None
+
     for name, (_, lo, hi) in self.ranges.items():
       for end in (lo, hi):
-        params = dict(_DEFAULTS, **low)
-        params[name] = at(name, end)
-        try:
-          self.physics(params)
-        except (ValueError, CrawlerModelError) as e:
-          raise FamilyError(f'{self.path}: {name} = {end:g} gives no crawler: {e}') from None
+        build({name: at(name, end)}, f'{name} = {end:g}')
+    for end, which in ((1, 'lower'), (2, 'upper')):
+      build({k: at(k, r[end]) for k, r in self.ranges.items()}, f'every field at its {which} end')
 
 
 # A field a family leaves out keeps the generator's default.
