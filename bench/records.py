@@ -108,6 +108,9 @@ def make_record(trial, method):
   ev.pop('schedule', None)
   if 'xml' in ev and '--xml' in trial.cmd:  # the body as the command names it: a worker's copy is gone
     ev['xml'] = trial.cmd[trial.cmd.index('--xml') + 1]
+  family = next((c.split('=', 1)[1] for c in trial.cmd if c.startswith('bodies=')), None)
+  if ev.get('bodies') and family:  # likewise the family file
+    ev['bodies'] = family
   if 'all_episodes' in ev:
     ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]
   progress = dict(rundir.read_json(trial.run_dir, rundir.PROGRESS) or {})

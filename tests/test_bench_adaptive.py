@@ -1,0 +1,55 @@
+"""benchmarks/adaptive.py: the family trials, the held-out set, and its table and targets from hand-made records."""
+
+import argparse
+import os
+
+from bench import adaptive
+from bench.common import ROOT
+
+
+def _args(tmp_path):
+  return argparse.Namespace(seeds=3, preset='cpu', family=adaptive.FAMILY, root=str(tmp_path), overrides=[])
+
+
+def test_the_held_out_set_and_the_trials(tmp_path):
+  bodies = adaptive.held_out(adaptive.FAMILY, 8)
+  assert list(bodies)[:5] == [*adaptive.HARD, 'grip_change'] and list(bodies)[-1] == 'default'
+  drawn = [b for b in bodies if b.startswith('drawn')]
+  assert len(drawn) == 8 and all(os.path.isfile(bodies[b]) for b in drawn)
+  train = adaptive.training_trials(_args(tmp_path))
+  assert [t.name for t in train] == ['family/cpu/0', 'family/cpu/1', 'family/cpu/2']
+  assert 'bodies=assets/families/crawler2.json' in train[0].cmd and '--xml' not in train[0].cmd
+  evals = {t.name: t for t in adaptive.evaluation_trials(_args(tmp_path), bodies)}
+  t = evals['heldout/drawn3/cpu/2']
+  assert t.cmd[t.cmd.index('--xml') + 1] == 'assets/families/crawler2_held_out/drawn3.xml'
+  assert t.inputs['src'].endswith(os.path.join('family', 'cpu', 'seed2'))
+  assert 'zeroshot/default/0' not in evals and evals['zeroshot/stiff_body/1'].inputs['src'].endswith('seed1')
+  assert len(evals) == 14 * 3 + 13 * 3
+  assert os.path.commonpath([bodies['drawn0'], ROOT]) == ROOT
+
+
+def _rec(t, limit_s, steps=None, wall=800.0):
+  ev = dict(time_to_goal_s=t, limit_time_to_goal_s=limit_s, adaptation=dict(steps_to_adapt_median=steps))
+  return dict(eval=ev, progress=dict(counters=dict(env_steps=34_000, wall_s=wall)))
+
+
+def test_the_table_scores_the_hard_and_drawn_bodies_and_ranks_failures_last():
+  recs = {}
+  for s, (a, b, c) in enumerate([(2.0, 3.0, 1.5), (2.4, None, 1.6), (2.2, 3.3, 1.7)]):
+    recs[f'heldout/stiff_body/cpu/{s}'] = _rec(a, 2.0, steps=10 + s)
+    recs[f'heldout/drawn0/cpu/{s}'] = _rec(b, 2.5, steps=None)
+    recs[f'heldout/default/cpu/{s}'] = _rec(c, 1.33)
+    recs[f'family/cpu/{s}'] = dict(progress=dict(counters=dict(env_steps=34_000, wall_s=800.0 + s)))
+  recs['zeroshot/stiff_body/0'] = _rec(None, 2.0)
+  rows = adaptive.table(recs, ['stiff_body', 'drawn0', 'default', 'grip_change'], 'cpu', 3)
+  by = {r['body']: r for r in rows}
+  assert set(by) == {'stiff_body', 'drawn0', 'default'}  # no records, no row
+  assert by['stiff_body']['limit_ratio'] == 2.2 / 2.0 and by['stiff_body']['worst_limit_ratio'] == 2.4 / 2.0
+  assert by['stiff_body']['steps_to_adapt'] == 11 and by['stiff_body']['zeroshot_seeds'] == 1
+  assert by['stiff_body']['zeroshot_limit_ratio'] is None  # it failed
+  assert by['drawn0']['time_to_goal_s'] == 3.3 and by['drawn0']['worst_limit_ratio'] is None  # a seed failed
+  train = [recs[f'family/cpu/{s}'] for s in range(3)]
+  summ = adaptive.summary(rows, train)
+  assert summ['bodies'] == 2 and summ['median_limit_ratio'] == (1.1 + 3.3 / 2.5) / 2
+  assert summ['worst_limit_ratio'] == 3.3 / 2.5 and summ['default_limit_ratio'] == 1.6 / 1.33
+  assert summ['train_wall_s'] == 801.0 and summ['train_env_steps'] == 34_000
