@@ -135,6 +135,9 @@ def test_the_gym_env_gives_the_drawn_body_in_its_info():
   assert info2['body'] == info['body']
   _, info3 = env.reset()
   assert info3['body'] != info['body']
+  from gymnasium.utils.env_checker import check_env
+
+  check_env(env.unwrapped, skip_render_check=True)
 
 
 def test_episodes_csv_has_each_episodes_body(tmp_path):
