@@ -94,20 +94,18 @@ def training_trials(a):
 
 
 def evaluation_trials(a, bodies):
-  """Each family agent and each default-body specialist on this disk, on each held-out body."""
-  out = []
+  """Each family agent on each held-out body, then each default-body specialist on this disk on each."""
+  cmd = lambda xml: python('evaluate.py', '{in:src}', '--xml', repo_path(xml), '--out', '{run}')
+  ours, theirs = [], []
   for body, xml in bodies.items():
     for s in range(a.seeds):
       src = os.path.join(a.root, 'family', a.preset, f'seed{s}')
-      cmd = python('evaluate.py', '{in:src}', '--xml', repo_path(xml), '--out', '{run}')
-      out.append(
-        Trial(f'heldout/{body}/{a.preset}/{s}', os.path.join(a.root, 'heldout', body, f'seed{s}'), cmd, dict(src=src))
-      )
-      spec = os.path.join(SPECIALISTS, f'seed{s}')
+      run_dir = os.path.join(a.root, 'heldout', body, f'seed{s}')
+      ours.append(Trial(f'heldout/{body}/{a.preset}/{s}', run_dir, cmd(xml), dict(src=src)))
       if body != 'default':
         run_dir = os.path.join(a.root, 'zeroshot', body, f'seed{s}')
-        out.append(Trial(f'zeroshot/{body}/{s}', run_dir, cmd, dict(src=spec)))
-  return out
+        theirs.append(Trial(f'zeroshot/{body}/{s}', run_dir, cmd(xml), dict(src=os.path.join(SPECIALISTS, f'seed{s}'))))
+  return ours + theirs
 
 
 def _references(xml, preset):

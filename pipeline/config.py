@@ -148,7 +148,8 @@ PRESETS = {
   # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
   # paper's KL direction; the paper's sizes and schedule.
   'literal': dict(action_repeat=1, gait_phase='absolute', model_input='force', free_latent=0, kl='paper'),
-  # Tiny end-to-end run for tests: well under 3 minutes on 2 cores.
+  # Tiny end-to-end run for tests: well under a minute on one core. No video and 5 final episodes: the tests
+  # that check those ask for them (`tests/conftest.py`'s smoke_run).
   'smoke': dict(
     deter=32,
     hidden=32,
@@ -172,6 +173,8 @@ PRESETS = {
     oracle_evals=24,
     limit_candidates=16,
     limit_rounds=2,
+    video=False,
+    final_episodes=5,
   ),
 }
 

@@ -22,6 +22,7 @@ def smoke_run(tmp_path_factory):
   run = str(tmp_path_factory.mktemp('smoke') / 'run')
   t = time.time()
   cmd = [sys.executable, os.path.join(root, 'train.py'), '--logdir', run, '--preset', 'smoke', 'seed=3']
+  cmd += ['video=true', 'final_episodes=20']  # every artifact, as a user's run has them
   out = subprocess.run(cmd, cwd=root, timeout=600, capture_output=True, text=True)
   assert out.returncode == 0, out.stderr[-2000:]
   assert time.time() - t < 180

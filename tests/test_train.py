@@ -90,13 +90,16 @@ def test_smoke_run_writes_every_artifact(smoke_run):
 def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   from pipeline.evaluation import evaluate_run
 
-  a = evaluate_run(smoke_run, episodes=3, seed=7, out_dir=str(tmp_path / 'a'))
-  b = evaluate_run(smoke_run, episodes=3, seed=7, out_dir=str(tmp_path / 'b'))
+  quiet = ['video=false']  # the video is tested on the run itself
+  a = evaluate_run(smoke_run, episodes=3, seed=7, out_dir=str(tmp_path / 'a'), overrides=quiet)
+  b = evaluate_run(smoke_run, episodes=3, seed=7, out_dir=str(tmp_path / 'b'), overrides=quiet)
   assert a['all_episodes'] == b['all_episodes'] and a['seeds'] == [7, 8, 9]
   assert a['time_to_goal_s'] == b['time_to_goal_s'] and a['mean_speed_mps'] == b['mean_speed_mps']
-  c = evaluate_run(smoke_run, episodes=3, seed=8, out_dir=str(tmp_path / 'c'))
+  c = evaluate_run(smoke_run, episodes=3, seed=8, out_dir=str(tmp_path / 'c'), overrides=quiet)
   assert c['all_episodes'][:2] == a['all_episodes'][1:]  # an episode's numbers depend on its seed only
-  last = evaluate_run(smoke_run, episodes=2, seed=7, out_dir=str(tmp_path / 'd'), checkpoint='last', goal=1.0)
+  last = evaluate_run(
+    smoke_run, episodes=2, seed=7, out_dir=str(tmp_path / 'd'), checkpoint='last', goal=1.0, overrides=quiet
+  )
   assert last['checkpoint'] == 'last' and last['checkpoint_iteration'] == 4 and last['goal_m'] == 1.0
   # The smoke world's 3 s limit scales to 6 s at twice the goal; no references at a goal they were not made for.
   assert all(e['episode_time_s'] <= 6.0 + 1e-9 for e in last['all_episodes'])
@@ -209,9 +212,12 @@ LITERAL_SMOKE = [
   'checkpoint_every=1',
   'train_time_limit=1.0',
   'time_limit=1.5',
-  'oracle_evals=24',
-  'limit_candidates=16',
-  'limit_rounds=2',
+  # No references (the repeat-1 limit search is baselines' test), no video, 3 final episodes: the pipeline at
+  # action repeat 1 is what this test is about.
+  'oracle_evals=0',
+  'limit_candidates=0',
+  'video=false',
+  'final_episodes=3',
 ]
 
 
