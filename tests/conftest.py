@@ -17,7 +17,8 @@ atexit.register(shutil.rmtree, os.environ['CRAWLER_CACHE'], ignore_errors=True)
 
 @pytest.fixture(scope='session')
 def smoke_run(tmp_path_factory):
-  """One `--preset smoke` run with its final evaluation, shared by the tests that only read it."""
+  """One `--preset smoke` run with its final evaluation, shared by the tests that only read it (they share an
+  xdist group, so under `-n 2 --dist loadgroup` one worker builds it)."""
   root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
   run = str(tmp_path_factory.mktemp('smoke') / 'run')
   t = time.time()

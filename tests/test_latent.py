@@ -187,6 +187,7 @@ def test_forecast_video_figure_and_errors_against_the_simulator(grounded_run, tm
   assert one['forecast_com_drift_m']['1'] == pytest.approx(drift, rel=1e-6)
 
 
+@pytest.mark.xdist_group('smoke_run')  # one worker builds the shared run
 def test_an_ungrounded_run_has_no_forecast_crawler(smoke_run, tmp_path):
   """One clear error before any episode runs, from the function and from the command."""
   from pipeline.evaluation import evaluate_run

@@ -26,6 +26,7 @@ def _rows(run):
     return list(csv.DictReader(f))
 
 
+@pytest.mark.xdist_group('smoke_run')  # one worker builds the shared run
 def test_smoke_run_writes_every_artifact(smoke_run):
   run = smoke_run
   for name in (
@@ -87,6 +88,7 @@ def test_smoke_run_writes_every_artifact(smoke_run):
   assert best['counters']['iteration'] in (2, 4) and ev['checkpoint_iteration'] == best['counters']['iteration']
 
 
+@pytest.mark.xdist_group('smoke_run')  # one worker builds the shared run
 def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   from pipeline.evaluation import evaluate_run
 
