@@ -10,6 +10,7 @@ gait box are one value each: every member has the same action size and the same 
 forces. Bodies are built through the generator and compiled in memory (about 30 ms each).
 """
 
+import functools
 import inspect
 import json
 import math
@@ -101,16 +102,15 @@ class Family:
 
   @classmethod
   def load(cls, path):
-    """The family in a JSON file (FamilyError naming the file and the problem)."""
+    """The family in a JSON file (FamilyError naming the file and the problem); the checked family is kept
+    per file and content, so the many views of one run check it once."""
     path = os.path.abspath(os.path.expanduser(path))
     try:
       with open(path) as f:
-        spec = json.load(f)
+        text = f.read()
     except OSError as e:
       raise FamilyError(f'family file {path}: cannot read it ({e.strerror or e})') from None
-    except ValueError as e:
-      raise FamilyError(f'family file {path}: not JSON ({e})') from None
-    return cls(spec, path)
+    return _parsed(cls, path, text)
 
   def count(self, name):
     return self.segments if name in PER_MASS else (self.segments - 1 if name in PER_LINK else 1)
@@ -194,6 +194,15 @@ class Family:
 
 # A field a family leaves out keeps the generator's default.
 _DEFAULTS = {k: inspect.signature(bodies.generate).parameters[k].default for k in RANGED}
+
+
+@functools.lru_cache(maxsize=16)
+def _parsed(cls, path, text):
+  try:
+    spec = json.loads(text)
+  except ValueError as e:
+    raise FamilyError(f'family file {path}: not JSON ({e})') from None
+  return cls(spec, path)
 
 
 def rng(stream, seed):
