@@ -117,7 +117,8 @@ def _references(xml, preset):
   cfg = make_config(preset, [f'xml={xml}'])
   refs = references.for_run(cfg)
   for kind, key in references.cache_keys(cfg):
-    cache.ship(kind, key, repo_path(xml))
+    if not os.path.isfile(os.path.join(cache.SHIPPED_DIR, kind, key + '.json')):  # a shipped body's already is
+      cache.ship(kind, key, repo_path(xml))
   return refs.limit_s
 
 
