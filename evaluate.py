@@ -2,7 +2,7 @@
 
   python evaluate.py RUN_DIR [RUN_DIR ...] [--xml FILE] [--episodes 20] [--seed 123] [--goal 0.5]
                      [--final best|last] [--act actor|plan] [--act-latent sample|mean] [--out DIR]
-                     [--forecast] [--forecast-start 0.5]
+                     [--no-video] [--forecast] [--forecast-start 0.5]
 eval.json reports the median time to goal over the seeds with its 10th and 90th percentiles and the
 fraction that arrives, against the speed oracle and the schedule limit; the same seed gives the same
 numbers on every call. Several run dirs: the first is evaluated, the return figure shows mean and
@@ -34,10 +34,12 @@ def main(argv=None):
   )
   p.add_argument('--act-latent', choices=['sample', 'mean'], help='filter with a posterior sample or its mean')
   p.add_argument('--out', help='write the results here instead of into the run directory')
+  p.add_argument('--no-video', action='store_true', help='skip gait.mp4 (the figures and eval.json are written)')
   p.add_argument('--forecast', action='store_true', help='write forecast.mp4 (needs a model trained with ground=True)')
   p.add_argument('--forecast-start', type=float, default=0.5, help='s of filtering before the forecast (default 0.5)')
   a = p.parse_args(argv)
   overrides = [f'{k}={v}' for k, v in (('act', a.act), ('act_latent', a.act_latent)) if v]
+  overrides += ['video=false'] if a.no_video else []
   try:
     out = evaluate_run(
       a.run_dirs[0],

@@ -95,7 +95,7 @@ def training_trials(a):
 
 def evaluation_trials(a, bodies):
   """Each family agent on each held-out body, then each default-body specialist on this disk on each."""
-  cmd = lambda xml: python('evaluate.py', '{in:src}', '--xml', repo_path(xml), '--out', '{run}')
+  cmd = lambda xml: python('evaluate.py', '{in:src}', '--xml', repo_path(xml), '--out', '{run}', '--no-video')
   ours, theirs = [], []
   for body, xml in bodies.items():
     for s in range(a.seeds):
