@@ -107,6 +107,11 @@ def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   assert all(e['episode_time_s'] <= 6.0 + 1e-9 for e in last['all_episodes'])
   assert max(e['episode_time_s'] for e in last['all_episodes']) > 3.0 or last['reached_goal_fraction'] > 0
   assert last['limit_ratio'] is None and last['limit_time_to_goal_s'] is None
+  assert not os.path.exists(tmp_path / 'a' / 'gait.mp4') and os.path.isfile(tmp_path / 'a' / 'locomotion.png')
+  import evaluate
+
+  evaluate.main([smoke_run, '--no-video', '--episodes', '1', '--out', str(tmp_path / 'f')])
+  assert not os.path.exists(tmp_path / 'f' / 'gait.mp4') and os.path.isfile(tmp_path / 'f' / 'eval.json')
   for bad in ('-1', 'nan', 'far'):
     r = subprocess.run(
       [sys.executable, os.path.join(ROOT, 'evaluate.py'), smoke_run, '--goal', bad, '--out', str(tmp_path / 'e')],
