@@ -108,9 +108,9 @@ def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   assert max(e['episode_time_s'] for e in last['all_episodes']) > 3.0 or last['reached_goal_fraction'] > 0
   assert last['limit_ratio'] is None and last['limit_time_to_goal_s'] is None
   assert not os.path.exists(tmp_path / 'a' / 'gait.mp4') and os.path.isfile(tmp_path / 'a' / 'locomotion.png')
-  import evaluate
-
-  evaluate.main([smoke_run, '--no-video', '--episodes', '1', '--out', str(tmp_path / 'f')])
+  cmd = [sys.executable, os.path.join(ROOT, 'evaluate.py'), smoke_run, '--no-video', '--episodes', '1']
+  r = subprocess.run(cmd + ['--out', str(tmp_path / 'f')], cwd=ROOT, capture_output=True, text=True, timeout=300)
+  assert r.returncode == 0, r.stderr[-2000:]
   assert not os.path.exists(tmp_path / 'f' / 'gait.mp4') and os.path.isfile(tmp_path / 'f' / 'eval.json')
   for bad in ('-1', 'nan', 'far'):
     r = subprocess.run(
