@@ -18,6 +18,7 @@ finished trial leaves a record in --records; a rerun runs only what is missing. 
 
 import argparse
 import concurrent.futures
+import fnmatch
 import os
 import sys
 
@@ -317,6 +318,9 @@ def main(argv=None):
   p.add_argument('--address')
   p.add_argument('--cpus-per-trial', type=int, default=1)
   p.add_argument('--table-only', action='store_true', help='write the table from the records, run nothing')
+  p.add_argument(
+    '--only', help="comma-separated trial-name patterns to run (e.g. 'heldout/*/cpu/2'); the table shows all"
+  )
   p.add_argument('overrides', nargs='*', help='field=value for every training trial')
   a = p.parse_args(argv)
   try:
@@ -326,11 +330,12 @@ def main(argv=None):
   train = training_trials(a)
   bodies = held_out(a.family, a.drawn)
   evals = evaluation_trials(a, bodies)
+  pick = lambda ts: [t for t in ts if not a.only or any(fnmatch.fnmatch(t.name, p) for p in a.only.split(','))]
   try:
     if not a.table_only:
-      run_phase(train, a.records, a.engine, a.address, a.cpus_per_trial, method='agent')
+      run_phase(pick(train), a.records, a.engine, a.address, a.cpus_per_trial, method='agent')
       if a.phase == 'all':
-        todo = _runnable(evals, a.records)
+        todo = _runnable(pick(evals), a.records)
         if todo:
           for body, lim in ship_references(bodies, a.preset).items():
             print(f'limit   {body}: {fmt(lim)} s', flush=True)
