@@ -282,8 +282,8 @@ def figure(rows, path):
   cols = 4
   fig, axes = plt.subplots((n + cols - 1) // cols, cols, figsize=(3.2 * cols, 2.4 * ((n + cols - 1) // cols)))
   for ax, r in zip(np.ravel(axes), rows):
-    for t, v in r['curves']:
-      ax.plot(t, v, lw=1)
+    for s, (t, v) in enumerate(r['curves']):
+      ax.plot(t, v, lw=1, label=f'seed {s}')
     if r['reference_speed_mps']:
       ref = r['reference_speed_mps']
       ax.axhline(ref, color='k', ls='--', lw=1, label='limit mean')
@@ -291,11 +291,15 @@ def figure(rows, path):
     ax.set_title(f'{r["body"]} ({fmt(r["limit_ratio"])}x)', fontsize=9)
     ax.set_xlim(0, 6)
     ax.grid(alpha=0.3)
+  np.ravel(axes)[0].legend(fontsize=7, loc='lower right')
   for ax in np.ravel(axes)[n:]:
     ax.axis('off')
   for ax in np.ravel(axes)[::cols]:
     ax.set_ylabel('speed (m/s)')
-  fig.supxlabel('time in the episode (s); speed over the last 0.5 s, median over 20 noise seeds, one line per agent')
+  fig.supxlabel(
+    "time in the episode (s); speed over the last 0.5 s, median over the 20 noise seeds' episodes still running; "
+    "dashed: the limit's mean speed, grey: within 20% of it"
+  )
   fig.tight_layout()
   os.makedirs(os.path.dirname(path), exist_ok=True)
   fig.savefig(path, dpi=110)
