@@ -191,6 +191,7 @@ def summary(rows, train):
   return dict(
     bodies=len(scored),
     median_limit_ratio=median_time(ratios),
+    zeroshot_median_limit_ratio=median_time([r['zeroshot_limit_ratio'] for r in scored if r['zeroshot_seeds']]),
     worst_limit_ratio=None if None in ratios or not ratios else max(ratios),
     default_limit_ratio=default['limit_ratio'] if default else None,
     train_env_steps=median_time([r['progress']['counters']['env_steps'] for r in train]) if train else None,
@@ -243,6 +244,8 @@ def write(rows, summ, recs, out, argv, preset):
     f'- Held-out bodies scored ({s["bodies"]}: the 4 hard, the drawn): median / limit {fmt(s["median_limit_ratio"])} '
     f'(target <= {TARGET_MEDIAN}: {_met(s["median_limit_ratio"], TARGET_MEDIAN)}), worst {fmt(s["worst_limit_ratio"])} '
     f'(target every body <= {TARGET_EACH}: {_met(s["worst_limit_ratio"], TARGET_EACH)}).',
+    f"- Beside it, the default body's specialists zero-shot on the same bodies: median / limit "
+    f'{fmt(s["zeroshot_median_limit_ratio"])}.',
     f'- The default body: {fmt(s["default_limit_ratio"])} (target <= {TARGET_DEFAULT}: '
     f'{_met(s["default_limit_ratio"], TARGET_DEFAULT)}).',
     f'- Training ({s["train_seeds"]} seeds, median): {fmt(s["train_env_steps"], 0)} env steps, '
