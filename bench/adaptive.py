@@ -300,8 +300,8 @@ def figure(rows, path):
   for ax in np.ravel(axes)[::cols]:
     ax.set_ylabel('speed (m/s)')
   fig.supxlabel(
-    "time in the episode (s); speed over the last 0.5 s, median over the 20 noise seeds' episodes still running; "
-    "dashed: the limit's mean speed, grey: within 20% of it"
+    "time in the episode (s); speed over the last 0.5 s, median over the 20 noise seeds' episodes still running\n"
+    "dashed: the limit's mean speed; grey: within 20% of it"
   )
   fig.tight_layout()
   os.makedirs(os.path.dirname(path), exist_ok=True)
