@@ -112,15 +112,17 @@ def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   r = subprocess.run(cmd + ['--out', str(tmp_path / 'f')], cwd=ROOT, capture_output=True, text=True, timeout=300)
   assert r.returncode == 0, r.stderr[-2000:]
   assert not os.path.exists(tmp_path / 'f' / 'gait.mp4') and os.path.isfile(tmp_path / 'f' / 'eval.json')
-  for bad in ('-1', 'nan', 'far'):
-    r = subprocess.run(
-      [sys.executable, os.path.join(ROOT, 'evaluate.py'), smoke_run, '--goal', bad, '--out', str(tmp_path / 'e')],
-      cwd=ROOT,
-      capture_output=True,
-      text=True,
-      timeout=120,
-    )
-    assert r.returncode != 0 and 'goal must be a positive' in r.stderr and 'Traceback' not in r.stderr
+  for bad in ('-1', 'nan'):
+    with pytest.raises(ValueError, match='goal must be a positive'):
+      evaluate_run(smoke_run, episodes=1, out_dir=str(tmp_path / 'e'), goal=bad)
+  r = subprocess.run(  # the command says it in one line
+    [sys.executable, os.path.join(ROOT, 'evaluate.py'), smoke_run, '--goal', 'far', '--out', str(tmp_path / 'e')],
+    cwd=ROOT,
+    capture_output=True,
+    text=True,
+    timeout=120,
+  )
+  assert r.returncode != 0 and 'goal must be a positive' in r.stderr and 'Traceback' not in r.stderr
 
 
 def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
