@@ -225,6 +225,8 @@ def plan(a):
             inputs=src,
           )
         )
+  if a.quick:  # the hard body gets its limit and the default agent zero-shot and adapted, no more
+    p1 = [t for t in p1 if t.name.split('/')[1] == 'default' or t.name.startswith('limit/')]
   return p1, p2, budget
 
 
@@ -348,7 +350,9 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
 def main(argv=None):
   argv = sys.argv[1:] if argv is None else argv
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--quick', action='store_true', help='tiny budgets, one hard body, one seed: minutes')
+  p.add_argument(
+    '--quick', action='store_true', help='tiny budgets, one seed; a hard body gets its limit, zero-shot, adapted'
+  )
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'compare'))
   p.add_argument('--records', help='trial records (default docs/results/trials; with --quick ROOT/records)')
   p.add_argument('--seeds', type=int, default=5)
