@@ -28,7 +28,7 @@ import rundir
 from bench import records as rec_mod
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import read_records, run_phase, write_page
-from bench.runner import Trial, python
+from bench.runner import Trial, python, train_command
 from crawler_env import family as fam
 from crawler_env.agent_view import time_ratio
 from crawler_env.stats import MEDIAN_NOTE, median_time
@@ -77,18 +77,7 @@ def training_trials(a):
     Trial(
       f'family/{a.preset}/{s}',
       os.path.join(a.root, 'family', a.preset, f'seed{s}'),
-      python(
-        'train.py',
-        '--logdir',
-        '{run}',
-        '--preset',
-        a.preset,
-        '--seed',
-        str(s),
-        f'bodies={fam_arg}',
-        'threads=1',
-        *a.overrides,
-      ),
+      train_command(a.preset, s, [f'bodies={fam_arg}'], a.overrides),
     )
     for s in range(a.seeds)
   ]

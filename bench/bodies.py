@@ -21,7 +21,7 @@ import sys
 import crawler_env
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import reached, read_records, robust_cell, run_phase, seed_cells, seed_times, write_page
-from bench.runner import Trial, python
+from bench.runner import Trial, train_command
 from crawler_env.agent_view import time_ratio
 from crawler_env.stats import MEDIAN_NOTE, median_time, percentile_time
 
@@ -48,19 +48,7 @@ def plan(a):
         Trial(
           f'{body}/{a.preset}/{s}',
           os.path.join(a.root, body, a.preset, f'seed{s}'),
-          python(
-            'train.py',
-            '--logdir',
-            '{run}',
-            '--preset',
-            a.preset,
-            '--seed',
-            str(s),
-            '--xml',
-            repo_path(xml),
-            'threads=1',
-            *a.overrides,
-          ),
+          train_command(a.preset, s, ['--xml', repo_path(xml)], a.overrides),
         )
       )
   return trials

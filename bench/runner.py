@@ -67,6 +67,12 @@ def python(*args):
   return ['{python}', *args]
 
 
+def train_command(preset, seed, body, overrides=()):
+  """`train.py` of a training trial on one thread: body is ['--xml', XML] or ['bodies=FILE']."""
+  args = ['--logdir', '{run}', '--preset', preset, '--seed', str(seed), *body, 'threads=1', *overrides]
+  return python('train.py', *args)
+
+
 def pack(run_dir, names):
   """{file name: bytes} of the named files that exist in run_dir."""
   out = {}

@@ -44,11 +44,11 @@ def adapted_at(t, s1, reference_mps, agent_dt, window=WINDOW_S, within=WITHIN):
 def speed_curve(curves, window=WINDOW_S, step=CURVE_STEP_S, end=CURVE_END_S):
   """(sample times, median windowed speed over the episodes still running at each); curves: (t, s1) each."""
   grid = np.round(np.arange(window, end + 1e-9, step), 6)
+  speeds = [windowed_speed(t, s1, window) for t, s1 in curves]
   med = []
   for g in grid:
     vals = []
-    for t, s1 in curves:
-      tw, v = windowed_speed(t, s1, window)
+    for tw, v in speeds:
       i = np.searchsorted(np.round(tw, 6), g)
       if i < len(tw) and abs(tw[i] - g) < 1e-6:
         vals.append(v[i])
