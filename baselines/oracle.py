@@ -24,6 +24,7 @@ from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, run_episo
 from crawler_env.stats import median_index
 
 SEARCH_TIME_LIMIT = rollout.TRAIN_TIME_LIMIT
+RESTARTS = 3  # search's default (its source is in the cache key, so it keeps its literal)
 OBJECTIVES = ('time', 'return')
 
 
@@ -202,7 +203,7 @@ def main(argv=None):
   p.add_argument('--logdir')
   p.add_argument('--objective', choices=OBJECTIVES, default='time')
   p.add_argument('--evals', type=int, default=600, help='search budget (--baseline: of the oracle it is put against)')
-  p.add_argument('--restarts', type=int, default=3)
+  p.add_argument('--restarts', type=int, default=RESTARTS)
   p.add_argument('--seed', type=int, default=0)
   p.add_argument(
     '--baseline',
@@ -221,6 +222,8 @@ def main(argv=None):
       out, progress = fixed_gait_baselines(
         a.xml, a.baseline, a.env_steps, a.seed, oracle_s, a.limit_s, a.eval_every, final_time_limit=a.final_time_limit
       )
+    elif a.objective == 'time' and a.restarts == RESTARTS:  # the reference search: cached, as every yardstick is
+      out = reference(a.xml, a.evals, a.seed)
     else:
       out = search(a.xml, a.evals, a.seed, a.objective, a.restarts)
   except crawler_env.CrawlerModelError as e:

@@ -1,11 +1,12 @@
 """How hard is a body? Box centre, random gaits and the speed oracle, one fixed gait per episode.
 
   python benchmarks/landscape.py [XML ...] [--random 200] [--seed 0] [--oracle-evals 600] [--jobs 2]
+                                 [--limit-candidates 96] [--limit-rounds 4]
   python benchmarks/landscape.py --sweep [--out docs/model.md] [--root runs/landscape]
 Clean sensors, no process noise, the 20 s training episode. Per body: the box centre's time to goal,
 the fraction of N seeded uniform random gaits that reach the goal, their median and 10th-percentile
 time (failures count as slower than 20 s, so a median beyond 20 s prints "> 20"), the speed
-oracle's time and gait, and the schedule limit (the best gait re-picked every agent step, cached).
+oracle's time and gait, and the schedule limit (the best gait re-picked every agent step), both cached.
 With no XML: the default body and every shipped variant, and the zero-shot ratio (the default
 body's oracle gait run unchanged, over the body's own oracle time).
 --sweep runs the default body over N_f x eps_f x amplitude bound, keeps each cell's result under
@@ -42,15 +43,25 @@ SWEEP_NOTE = (
 )
 
 
-def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, reference_gait=None, with_limit=False):
+def landscape(
+  xml=None,
+  n_random=200,
+  seed=0,
+  oracle_evals=600,
+  numerics=None,
+  reference_gait=None,
+  with_limit=False,
+  limit_opts=None,
+):
   """One body's landscape row (dict); times in s, None where the goal is not reached within 20 s.
-  with_limit adds the schedule limit (baselines/limit.py, cached), the best gait schedule."""
+  with_limit adds the schedule limit (baselines/limit.py, cached), the best gait schedule; limit_opts: its
+  search budget (candidates, rounds; default the limit's own)."""
   numerics = numerics or {}
   physics = rollout.physics_for(xml, **numerics)
   bounds = physics.body.gait_bounds()
   centre, _ = rollout.time_to_goal(physics, rollout.box_centre(bounds), bounds=bounds)
   times = [rollout.time_to_goal(physics, g, bounds=bounds)[0] for g in rollout.random_gaits(n_random, bounds, seed)]
-  best = oracle.search(xml, evals=oracle_evals, seed=seed, numerics=numerics) if oracle_evals else None
+  best = oracle.reference(xml, evals=oracle_evals, seed=seed, numerics=numerics) if oracle_evals else None  # cached
   b = physics.body
   row = dict(
     body=os.path.basename(xml or crawler_env.DEFAULT_XML)[:-4],
@@ -68,7 +79,8 @@ def landscape(xml=None, n_random=200, seed=0, oracle_evals=600, numerics=None, r
     oracle_gait=best['gait_params_first'] if best else None,
   )
   if with_limit:
-    row['limit_s'] = limit.reference(xml, oracle_evals=oracle_evals, numerics=numerics or None)['time_to_goal_s']
+    lim = limit.reference(xml, oracle_evals=oracle_evals, numerics=numerics or None, **(limit_opts or {}))
+    row['limit_s'] = lim['time_to_goal_s']
   if reference_gait is not None and len(reference_gait) != len(bounds[0]):
     row['zero_shot_s'] = row['zero_shot_ratio'] = None
     row['zero_shot_na'] = True  # another number of actuators: the default gait does not apply
@@ -130,8 +142,8 @@ def table(rows, zero_shot=False):
 
 
 def _row_job(args):
-  xml, n, seed, evals, ref = args
-  return landscape(xml, n, seed, evals, reference_gait=ref, with_limit=evals > 0)
+  xml, n, seed, evals, ref, limit_opts = args
+  return landscape(xml, n, seed, evals, reference_gait=ref, with_limit=evals > 0, limit_opts=limit_opts)
 
 
 def _sweep_job(args):
@@ -186,6 +198,8 @@ def main(argv=None):
   p.add_argument('--seed', type=int, default=0)
   p.add_argument('--oracle-evals', type=int, default=600)
   p.add_argument('--jobs', type=int, default=2)
+  p.add_argument('--limit-candidates', type=int, default=limit.CANDIDATES, help="the schedule limit's search budget")
+  p.add_argument('--limit-rounds', type=int, default=limit.ROUNDS)
   p.add_argument('--json', help='also write the rows here')
   p.add_argument('--sweep', action='store_true')
   p.add_argument('--write-docs', action='store_true', help='write the body rows into --out (docs/model.md)')
@@ -205,7 +219,8 @@ def main(argv=None):
     if not a.xml or len(xmls) > 1:
       ref = landscape(xmls[0], 0, a.seed, a.oracle_evals)['oracle_gait']
     with Pool(a.jobs) as pool:
-      rows = pool.map(_row_job, [(x, a.random, a.seed, a.oracle_evals, ref) for x in xmls])
+      opts = dict(candidates=a.limit_candidates, rounds=a.limit_rounds)
+      rows = pool.map(_row_job, [(x, a.random, a.seed, a.oracle_evals, ref, opts) for x in xmls])
   except crawler_env.CrawlerModelError as e:
     raise SystemExit(f'error: {e}') from None
   print(table(rows, zero_shot=ref is not None))

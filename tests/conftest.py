@@ -9,10 +9,18 @@ import time
 import pytest
 
 os.environ.setdefault('MUJOCO_GL', 'egl')
+# One torch/OpenMP thread per test process (subprocesses inherit it): two xdist workers, each with its own
+# subprocesses, on two cores. With more threads than cores, OpenMP's waiting threads stall every small
+# parallel op (a layer norm of a 32-wide policy took 1 ms), and the suite ran at less than half its speed.
+os.environ.setdefault('OMP_NUM_THREADS', '1')
 # One cache of references for the whole test session, never the user's: a fresh clone's tests neither read
-# entries an older search wrote nor leave theirs behind (subprocesses inherit it).
-os.environ['CRAWLER_CACHE'] = tempfile.mkdtemp(prefix='crawler-test-cache-')
-atexit.register(shutil.rmtree, os.environ['CRAWLER_CACHE'], ignore_errors=True)
+# entries an older search wrote nor leave theirs behind. The first process (xdist's controller, or plain pytest)
+# makes it and removes it at exit; its xdist workers and every subprocess inherit it, so a reference is searched
+# once per session (entries are written atomically, so workers may share them).
+if 'CRAWLER_TEST_CACHE' not in os.environ:
+  os.environ['CRAWLER_TEST_CACHE'] = tempfile.mkdtemp(prefix='crawler-test-cache-')
+  atexit.register(shutil.rmtree, os.environ['CRAWLER_TEST_CACHE'], ignore_errors=True)
+os.environ['CRAWLER_CACHE'] = os.environ['CRAWLER_TEST_CACHE']
 
 
 @pytest.fixture(scope='session')

@@ -43,12 +43,25 @@ def _start(*args):
   )
 
 
-def _stop(proc):
-  try:
-    os.killpg(proc.pid, signal.SIGTERM)
-    proc.wait(timeout=30)
-  except (ProcessLookupError, subprocess.TimeoutExpired):
-    os.killpg(proc.pid, signal.SIGKILL)
+def _stop(procs, grace=5.0):
+  """SIGTERM to every node's session at once, SIGKILL to what is left after `grace` seconds (a worker node
+  waits out its lost head for ~30 s otherwise, and the test's temp dirs go with it anyway)."""
+  for p in procs:
+    try:
+      os.killpg(p.pid, signal.SIGTERM)
+    except ProcessLookupError:
+      pass
+  deadline = time.time() + grace
+  for p in procs:
+    try:
+      p.wait(timeout=max(deadline - time.time(), 0.1))
+    except subprocess.TimeoutExpired:
+      pass
+    try:
+      os.killpg(p.pid, signal.SIGKILL)
+    except ProcessLookupError:
+      pass
+    p.wait()
 
 
 def _wait_for_nodes(address, n, timeout=90):
@@ -76,8 +89,7 @@ def cluster():
     _wait_for_nodes(address, 2)
     yield address, head, node
   finally:
-    for p in reversed(procs):
-      _stop(p)
+    _stop(list(reversed(procs)))
     shutil.rmtree(head, ignore_errors=True)
     shutil.rmtree(node, ignore_errors=True)
 

@@ -112,6 +112,10 @@ def test_landscape_cli_row_and_bad_xml(tmp_path):
       '24',
       '--jobs',
       '1',
+      '--limit-candidates',  # the smoke preset's limit budget: one search per test session
+      '16',
+      '--limit-rounds',
+      '2',
       '--json',
       str(out),
     ],

@@ -60,7 +60,7 @@ def test_dynamics_match_independent_ode_over_10s(xml):
   for i in range(1000):  # 10 s, held per control step
     u = forcing(i, n - 1)
     env.step(u)
-    state = rk4(state, u, p, 1e-4, 100)
+    state = rk4(state, u, p, 5e-4, 20)  # RK4's own error here is < 1e-7 m (the same worst as at 1e-4 s)
     worst = max(worst, np.abs(ph.positions() - state[:n]).max())
     strains.append(ph.strain()[: n - 1])
   lo = -np.array(ph.body.rest_lengths) + 0.03  # the tendons' range (the ODE has no limit)
