@@ -232,7 +232,7 @@ LITERAL_SMOKE = [
 
 def test_literal_preset_trains_resumes_and_evaluates(tmp_path):
   run = str(tmp_path / 'lit')
-  out = _train('--logdir', run, '--preset', 'literal', *LITERAL_SMOKE)
+  out = _train('--logdir', run, '--preset', 'literal', *LITERAL_SMOKE, '--no-eval')  # evaluate.py runs it below
   assert out.returncode == 0, out.stderr[-2000:]
   cfg = json.load(open(os.path.join(run, 'config.json')))
   assert cfg['world']['action_repeat'] == 1 and cfg['world']['gait_phase'] == 'absolute'
