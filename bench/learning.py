@@ -28,51 +28,57 @@ import rundir
 from bench.common import ROOT
 
 
-def synthetic_batch(cfg, obs_dim=20, act_dim=6, seed=0):
-  """A replay-shaped (batch, seq_len) batch of random readings, actions and rewards."""
-  import numpy as np
-
+def synthetic_batch(cfg, view, seed=0):
+  """A replay-shaped (batch, seq_len) batch of random readings, actions and rewards, with the view's own
+  actuator readings (forces, gait clock and phase) where the preset feeds the model forces."""
   r = np.random.default_rng(seed)
   B, T = cfg.batch, cfg.seq_len
   f = lambda *s: r.normal(size=s).astype(np.float32)
+  own = view.own_dims if view.own else {}
   return dict(
-    imu=f(B, T, obs_dim),
-    tof=f(B, T, obs_dim),
-    prev_action=r.uniform(-1, 1, (B, T, act_dim)).astype(np.float32),
+    imu=f(B, T, view.obs_dims['imu']),
+    tof=f(B, T, view.obs_dims['tof']),
+    prev_action=r.uniform(-1, 1, (B, T, view.act_dim)).astype(np.float32),
     reward=f(B, T),
     is_first=(r.uniform(size=(B, T)) < 0.02).astype(np.float32),
     is_terminal=np.zeros((B, T), np.float32),
+    **{k: np.abs(f(B, T, d)) for k, d in own.items()},
   )
 
 
 def make_agent(preset, overrides, seed=0):
-  import numpy as np
+  """(agent, learner config, view) of a preset on the default body, as train.py builds them."""
   import torch
 
-  from agent.agent import Agent
   from pipeline.config import make_config
+  from pipeline.episodes import make_agent as build
+  from pipeline.episodes import make_view
 
   cfg = make_config(preset, ['ac_warmup=0', *overrides])
+  view = make_view(cfg, seed, train=True, record=False)
   torch.manual_seed(seed)
-  agent = Agent(cfg.learner, 20, 20, 6, 0.1, device=cfg.run.device)
+  agent = build(cfg, view)
   for k in agent.norm:
-    agent.norm[k].update(np.zeros(20))
-    agent.norm[k].update(np.ones(20))
-  return agent, cfg.learner
+    agent.norm[k].update(np.zeros(agent.norm[k].mean.shape))
+    agent.norm[k].update(np.ones(agent.norm[k].mean.shape))
+  return agent, cfg.learner, view
 
 
 def throughput(preset, overrides, steps):
-  """(first step s, gradient steps / s after it) of Agent.train on a fixed synthetic batch."""
-  agent, cfg = make_agent(preset, overrides)
-  batch = synthetic_batch(cfg)
+  """(first step s, gradient steps / s after it, ms per step of the world model's and the actor-critic's
+  part) of Agent.train on a fixed synthetic batch."""
+  agent, cfg, view = make_agent(preset, overrides)
+  batch = synthetic_batch(cfg, view)
   t = time.perf_counter()
   agent.train(batch)
   first = time.perf_counter() - t
   agent.train(batch)
   t = time.perf_counter()
+  agent.timing = dict.fromkeys(agent.timing, 0.0)
   for _ in range(steps):
     agent.train(batch)
-  return first, steps / (time.perf_counter() - t)
+  rate = steps / (time.perf_counter() - t)
+  return first, rate, {k: 1000 * v / steps for k, v in agent.timing.items()}
 
 
 def main_throughput(a):
@@ -81,15 +87,16 @@ def main_throughput(a):
   if a.threads:
     torch.set_num_threads(a.threads)
   print(f'torch {torch.__version__}, {torch.get_num_threads()} threads')
-  print('| preset | step | first step (s) | gradient steps / s | speed-up |')
-  print('|---|---|---|---|---|')
+  print('| preset | step | first step (s) | gradient steps / s | speed-up | world model (ms) | actor-critic (ms) |')
+  print('|---|---|---|---|---|---|---|')
   for preset in ('cpu', 'paper'):
     n = a.steps if preset == 'cpu' else max(a.steps // 4, 3)
     base = None
     for name, ov in (('plain (fused=False)', ['fused=False']), ('optimised (default)', [])):
-      first, rate = throughput(preset, ov + a.overrides, n)
+      first, rate, ms = throughput(preset, ov + a.overrides, n)
       base = base or rate
-      print(f'| {preset} | {name} | {first:.2f} | {rate:.2f} | {rate / base:.2f}x |', flush=True)
+      parts = f'{ms["world_model_s"]:.0f} | {ms["actor_critic_s"]:.0f}'
+      print(f'| {preset} | {name} | {first:.2f} | {rate:.2f} | {rate / base:.2f}x | {parts} |', flush=True)
 
 
 def main_run(a):

@@ -129,17 +129,16 @@ def evaluate_run(
   with watch('final_latent_s'):
     lat = latent.measure(agent, cfg, seeds, forecast_start)
   with watch('final_adaptation_s'):
-    lim_curve = None
-    if refs.limit_s is not None:
-      lt = limit.replay(refs.limit, cfg.world).trace
-      lim_curve = (lt.t, lt.s1)
+    # The limit's schedule replayed once, for the adaptation's yardstick and the figures.
+    lim = limit.replay(refs.limit, cfg.world) if refs.limit_s is not None else None
+    lim_curve = None if lim is None else (lim.trace.t, lim.trace.s1)
     adapt = adaptation.measure(curves, view.dt, cfg.world.goal, refs.limit_s, lim_curve)
   mi = median_index(results)
   with watch('video_s'):
     shown = _show(agent, cfg, view, refs, seeds[mi], out_dir)
   shown.others, shown.n_seeds = [c for i, c in enumerate(curves) if i != mi], len(seeds)
   with watch('figures_s'):
-    _figures(agent, cfg, view, shown, refs, runs or [logdir], seed, out_dir, forecast_start)
+    _figures(agent, cfg, view, shown, refs, lim, runs or [logdir], seed, out_dir, forecast_start)
     if forecast_video:
       lat['video'] = latent.forecast_video(os.path.join(out_dir, 'forecast.mp4'), agent, cfg, seed + 1, forecast_start)
   med = stats['time_to_goal_s']
@@ -191,14 +190,14 @@ def _show(agent, cfg, view, refs, seed, out_dir):
   return Shown(seed, summary, steps, trace, [], 1)
 
 
-def _figures(agent, cfg, view, shown, refs, run_list, seed, out_dir, forecast_start=latent.START_S):
-  """locomotion, gait_vs_limit, observations, returns and forecast figures."""
+def _figures(agent, cfg, view, shown, refs, lim, run_list, seed, out_dir, forecast_start=latent.START_S):
+  """locomotion, gait_vs_limit, observations, returns and forecast figures; lim: the limit's schedule replayed
+  (an Episode), or None."""
   trace, dt, goal = shown.trace, view.dt, cfg.world.goal
   gaits = [view.gait(st['prev_action']) for st in shown.steps[1:]]
   runs = [(trace.t, trace.s1, trace.u[:, 0], np.arange(len(gaits)) * dt, gaits)]
   names, ref = [f'agent (median of {shown.n_seeds} seeds)'], None
-  if refs.limit_s is not None:
-    lim = limit.replay(refs.limit, cfg.world)
+  if lim is not None:
     lt, lg = lim.trace, lim.gaits
     ref = (lt.t, lt.s1, f'schedule limit {refs.limit_s:.2f} s')
     runs.append((lt.t, lt.s1, lt.u[:, 0], np.arange(len(lg)) * dt, lg))

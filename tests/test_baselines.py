@@ -215,6 +215,16 @@ def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
   assert config_hash('smoke', []) != a
 
 
+def test_throughput_times_the_force_fed_step_and_its_parts():
+  from bench.learning import throughput
+
+  # The cpu preset feeds the model forces, which needs the interface's gait; the benchmark builds the agent as
+  # train.py does, so it times that preset's step.
+  first, rate, ms = throughput('smoke', ['model_input=force'], 3)
+  assert first > 0 and rate > 0 and ms['world_model_s'] > 0 and ms['actor_critic_s'] > 0
+  assert (ms['world_model_s'] + ms['actor_critic_s']) / 1000 <= 1.0 / rate  # both parts lie inside a step
+
+
 def test_a_wall_entry_carries_its_own_overrides():
   import argparse
 
