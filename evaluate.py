@@ -13,6 +13,12 @@ translucent one at the (grounded) model's forecast positions. The work is done b
 `pipeline.evaluation.evaluate_run`.
 """
 
+import os
+
+# One BLAS thread for numpy, set before it loads: its arrays here are small, and a spare BLAS thread spinning
+# beside torch's made training ~20% slower on 2 cores.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
 import argparse
 import json
 

@@ -8,6 +8,12 @@ best checkpoint over 20 sensor-noise seeds; `final=last` for the last), gait.mp4
 figures. The work is done by `pipeline.trainer.train`.
 """
 
+import os
+
+# One BLAS thread for numpy, set before it loads: its arrays here are small, and a spare BLAS thread spinning
+# beside torch's made training ~20% slower on 2 cores.
+os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
+
 import argparse
 import json
 import sys

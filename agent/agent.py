@@ -1,5 +1,6 @@
 """The Dreamer-style crawler agent: world model + actor-critic, acting from IMU and TOF only."""
 
+import concurrent.futures
 import math
 import time
 
@@ -116,7 +117,9 @@ class Agent:
       self.gait = GaitForces(gait_spec, self.device)
     self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
     model_in = self.gait.size if self.force_input else act_dim
-    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses).to(self.device)
+    self._wm_args = (cfg, imu_dim, tof_dim, model_in, dt, links, masses)
+    self.wm = WorldModel(*self._wm_args).to(self.device)
+    self._snapshot = self._pool = None  # train_many(overlap=True)'s model copy and thread
     feat = self.wm.latent + cfg.deter
     self.ac = ActorCritic(cfg, feat, act_dim).to(self.device)
     self.model_opt = torch.optim.Adam(self.wm.parameters(), lr=cfg.model_lr, eps=1e-6)
@@ -205,6 +208,35 @@ class Agent:
 
   def train(self, seq):
     """One world-model step then one actor-critic step on a replayed (B, T) batch."""
+    return self.train_many([seq])[0]
+
+  def train_many(self, seqs, overlap=False, threads=1):
+    """train() on each batch in turn; a metrics dict per batch.
+
+    overlap: step t's actor-critic update runs on a second thread beside step t + 1's world-model update,
+    imagining with a copy of the model as update t left it (the two updates share no tensor). Its random
+    numbers are drawn on this thread where train() draws them, so the numbers are train()'s whenever each
+    stream's ops run as train()'s did (threads: intra-op threads per stream; the caller sets this thread's).
+    """
+    out, pending = [], None
+    for seq in seqs:
+      metrics, inputs = self._model_step(seq)
+      if pending is not None:
+        out[-1].update(pending.result())
+        pending = None
+      out.append(metrics)
+      if inputs is None:
+        metrics.update({k: float('nan') for k in ActorCritic.METRICS})
+      elif overlap:
+        pending = self._overlap_pool(threads).submit(self._ac_step, self._imagination_model(), inputs)
+      else:
+        metrics.update(self._ac_step(self.wm, inputs))
+    if pending is not None:
+      out[-1].update(pending.result())
+    return out
+
+  def _model_step(self, seq):
+    """The world model's update on one batch; (its metrics, the actor-critic's inputs or None in warm-up)."""
     cfg = self.cfg
     t0 = time.perf_counter()
     batch = self.to_batch(seq)
@@ -214,25 +246,44 @@ class Agent:
     metrics['model_grad_norm'] = float(torch.nn.utils.clip_grad_norm_(self.wm.parameters(), cfg.grad_clip))
     self.model_opt.step()
     self.updates += 1
-    t1 = time.perf_counter()
-    self.timing['world_model_s'] += t1 - t0
-    if self.updates <= cfg.ac_warmup:  # let the model learn before the actor can exploit its errors
-      metrics.update({k: float('nan') for k in ActorCritic.METRICS})
-      return metrics
+    inputs = None
+    if self.updates > cfg.ac_warmup:  # let the model learn before the actor can exploit its errors
+      inputs = self._ac_inputs(batch, states)
+    self.timing['world_model_s'] += time.perf_counter() - t0
+    return metrics, inputs
 
+  def _ac_inputs(self, batch, states):
+    """The imagination's start states and its random numbers (the starts' subsample, then per step the
+    action's and the prior's normals), drawn from torch's generator in the order imagination used them."""
+    cfg = self.cfg
     start = {k: v.detach().reshape(-1, v.shape[-1]) for k, v in states.items()}
     n, idx = start['h'].shape[0], None
     if n > cfg.imag_starts:
       idx = torch.randperm(n, device=self.device)[: cfg.imag_starts]
       start = {k: v[idx] for k, v in start.items()}
-    self.wm.requires_grad_(False)
-    imagine = self.wm.imagine_fused if cfg.fused else self.wm.imagine
-    traj = imagine(self._imagination_policy(batch, idx), start, cfg.horizon)
+    m, dev = start['h'].shape[0], self.device
+    noise = [
+      (torch.randn(m, self.act_dim, device=dev), torch.randn(m, self.wm.latent, device=dev)) for _ in range(cfg.horizon)
+    ]
+    return batch, idx, start, noise
+
+  def _ac_step(self, wm, inputs):
+    """The actor-critic's update in imagination under world model wm; its metrics."""
+    cfg = self.cfg
+    batch, idx, start, noise = inputs
+    t1 = time.perf_counter()
+    live = wm is self.wm
+    if live:
+      wm.requires_grad_(False)
+    imagine = wm.imagine_fused if cfg.fused else wm.imagine
+    policy = self._imagination_policy(batch, idx, iter([a for a, _ in noise]))
+    traj = imagine(policy, start, cfg.horizon, noise=[z for _, z in noise])
     ret, weight = imagined_returns(self.ac.target, traj, cfg.gamma, cfg.lam)
     scale = self.ac.norm.update(ret)
     losses, ac_metrics = actor_critic_loss(self.ac, traj, ret, weight, self.ac.norm.divisor(), cfg.entropy)
     ac_metrics['ret_scale'] = scale
-    self.wm.requires_grad_(True)
+    if live:
+      wm.requires_grad_(True)
     self.actor_opt.zero_grad(set_to_none=True)
     self.critic_opt.zero_grad(set_to_none=True)
     (losses['actor'] + losses['critic']).backward()
@@ -241,21 +292,36 @@ class Agent:
     self.actor_opt.step()
     self.critic_opt.step()
     self.ac.update_target()
-    metrics.update(ac_metrics)
     self.timing['actor_critic_s'] += time.perf_counter() - t1
-    return metrics
+    return ac_metrics
 
-  def _imagination_policy(self, batch, idx):
-    """policy(feat) -> (model input, pre-squash sample): the actor's action, or the forces its gait
-    applies from each start state's gait clock and phase."""
-    sample = self.ac.actor.sample
+  def _imagination_model(self):
+    """A copy of the world model as it is now, for an actor-critic step beside the next model update."""
+    if self._snapshot is None:
+      with torch.random.fork_rng(devices=[]):  # its initialisation must not move torch's generator
+        self._snapshot = WorldModel(*self._wm_args).to(self.device).requires_grad_(False)
+    with torch.no_grad():
+      for mine, live in zip(self._snapshot.state_dict().values(), self.wm.state_dict().values()):
+        mine.copy_(live)
+    return self._snapshot
+
+  def _overlap_pool(self, threads):
+    """The actor-critic's thread, its intra-op thread count set there (OpenMP keeps one per thread)."""
+    if self._pool is None:
+      self._pool = concurrent.futures.ThreadPoolExecutor(1, initializer=torch.set_num_threads, initargs=(threads,))
+    return self._pool
+
+  def _imagination_policy(self, batch, idx, noise):
+    """policy(feat) -> (model input, pre-squash sample): the actor's action (drawn with the next standard
+    normals of the noise iterator), or the forces its gait applies from each start state's gait clock and phase."""
+    draw = lambda feat: self.ac.actor.sample(feat, next(noise))
     if not self.force_input:
-      return sample
+      return draw
     pick = lambda x: x.reshape(-1, 1) if idx is None else x.reshape(-1, 1)[idx]
     gait = dict(clock=pick(batch['clock']), phase=pick(batch['phase']))
 
     def policy(feat):
-      action, pre = sample(feat)
+      action, pre = draw(feat)
       u, gait['clock'], gait['phase'] = self.gait(action, gait['clock'], gait['phase'])
       return u, pre
 

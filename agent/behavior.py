@@ -67,9 +67,15 @@ class Actor(nn.Module):
     """log pi of the squashed sample, with the tanh change of variables."""
     return (dist.log_prob(pre) - 2 * (math.log(2) - pre - nn.functional.softplus(-2 * pre))).sum(-1)
 
-  def sample(self, feat):
+  def sample(self, feat, noise=None):
+    """A squashed draw and its pre-squash value; noise: (N, d) standard normals to use instead of a fresh
+    draw (mean + std * noise is what dist.sample() computes from the numbers it takes)."""
     dist = self.dist(feat)
-    pre = dist.sample()
+    if noise is None:
+      pre = dist.sample()
+    else:
+      with torch.no_grad():
+        pre = dist.loc + dist.scale * noise
     return self.squash(pre), pre
 
   def mode(self, feat):

@@ -225,11 +225,12 @@ class WorldModel(nn.Module):
     corr = torch.cat([tied(d[..., 0:1], dw1), dw1, tied(d[..., 2 : 2 + L], dw2), dw2], -1)
     return torch.cat([kin + corr, mean[..., P:]], -1), std
 
-  def img_step(self, state, action, sample=True):
-    """One prior step: h_t = f(h_{t-1}, S_{t-1}, u_{t-1}), S_t ~ q(S_t | h_t)."""
+  def img_step(self, state, action, sample=True, eps=None):
+    """One prior step: h_t = f(h_{t-1}, S_{t-1}, u_{t-1}), S_t ~ q(S_t | h_t); eps: the draw's standard
+    normals (default: fresh from torch's generator)."""
     h = self.gru(self._rnn(state['s'], action), state['h'])
     mean, std = self.prior(h, state['s'], action)
-    s = mean + std * torch.randn_like(std) if sample else mean
+    s = mean + std * (torch.randn_like(std) if eps is None else eps) if sample else mean
     return dict(h=h, s=s), (mean, std)
 
   def obs_step(self, state, action, imu, tof, is_first, sample=True, noise=None, is_start=None):
@@ -273,11 +274,12 @@ class WorldModel(nn.Module):
     states = {k: torch.stack([s[k] for s in states], 1) for k in ('h', 's')}
     return states, (stack(priors, 0), stack(priors, 1)), (stack(posts, 0), stack(posts, 1)), state
 
-  def imagine(self, policy, start, horizon):
+  def imagine(self, policy, start, horizon, noise=None):
     """Rolls the prior `horizon` steps from (N, .) start states with policy(feat) -> (action, pre_squash).
 
     Returns feat (H + 1, N, F) of states 0..H, pre (H, N, A) the actions' pre-squash samples, and the
     decoded reward and continuation probability (H, N) of states 1..H. No gradients reach the model.
+    noise: each step's (N, latent) standard normals for the prior's draw (default: fresh ones).
     """
     assert start['h'].ndim == 2 and start['s'].shape == (start['h'].shape[0], self.latent), (
       start['h'].shape,
@@ -286,10 +288,10 @@ class WorldModel(nn.Module):
     feats, pres, rewards, conts = [self.feat(start)], [], [], []
     state = start
     with torch.no_grad():
-      for _ in range(horizon):
+      for i in range(horizon):
         action, pre = policy(feats[-1])
         assert action.shape == (start['h'].shape[0], self.act_dim), action.shape
-        state, _ = self.img_step(state, action)
+        state, _ = self.img_step(state, action, eps=None if noise is None else noise[i])
         f = self.feat(state)
         feats.append(f)
         pres.append(pre)
@@ -340,14 +342,14 @@ class WorldModel(nn.Module):
     states = dict(h=stack(hs), s=stack(ss))
     return states, prior, (stack(post_m), stack(post_s)), dict(h=h, s=s)
 
-  def imagine_fused(self, policy, start, horizon):
+  def imagine_fused(self, policy, start, horizon, noise=None):
     """`imagine` with the reward and continuation decoders run once on all imagined states."""
     feats, pres = [self.feat(start)], []
     h, s = start['h'], start['s']
     with torch.no_grad():
-      for _ in range(horizon):
+      for i in range(horizon):
         action, pre = policy(feats[-1])
-        h, s = self._img_cell(h, s, action, torch.randn_like(s))
+        h, s = self._img_cell(h, s, action, torch.randn_like(s) if noise is None else noise[i])
         feats.append(torch.cat([s, h], -1))
         pres.append(pre)
       feat = torch.stack(feats)

@@ -81,8 +81,12 @@ class Trainer:
     # Where the wall-clock goes (seconds, this process; a resumed run starts from the checkpoint's).
     self.watch = watch or Stopwatch(*PROFILE)
     os.makedirs(logdir, exist_ok=True)
-    if run.threads:
-      torch.set_num_threads(run.threads)
+    # run.threads cores (0: torch's default). With two or more on the CPU, each gradient step's actor-critic
+    # update runs beside the next world-model update, each on half of them: the same numbers in less time.
+    cores = run.threads or torch.get_num_threads()
+    self.overlap = cores >= 2 and torch.device(run.device).type == 'cpu'
+    self.stream_threads = max(1, cores // 2) if self.overlap else cores
+    torch.set_num_threads(self.stream_threads)
     seed_all(run.seed)
     self.view = make_view(cfg, run.seed, train=True, record=False)
     self.agent = make_agent(cfg, self.view)
@@ -263,11 +267,9 @@ class Trainer:
     )
     while c['iteration'] < run.iterations:
       self.collect(max(run.prefill - len(self.replay), 0) + run.env_steps_per_iter)
-      ms = []
-      for _ in range(run.grad_steps_per_iter):
-        with self.watch('replay_s'):
-          batch = self.replay.sample(learner.batch, learner.seq_len, self.rng)
-        ms.append(self.agent.train(batch))
+      with self.watch('replay_s'):
+        batches = [self.replay.sample(learner.batch, learner.seq_len, self.rng) for _ in range(run.grad_steps_per_iter)]
+      ms = self.agent.train_many(batches, self.overlap, self.stream_threads)
       c['grad_steps'] += run.grad_steps_per_iter
       c['iteration'] += 1
       c['wall_s'] = self._wall()

@@ -365,3 +365,37 @@ def test_corner_actions_are_bang_bang_amplitudes_at_any_phase():
   assert float(ph.abs().max()) < 1 and ph.std(0).tolist() == pytest.approx([1 / np.sqrt(3)] * 2, abs=0.02)
   u = random_actions('random', 4000, 3, generator=torch.Generator().manual_seed(0))
   assert float(u.abs().max()) < 1 and float(u.std()) == pytest.approx(1 / np.sqrt(3), abs=0.02)
+
+
+def _numpy_batch(cfg, seed):
+  rng = np.random.default_rng(seed)
+  B, T = cfg.batch, cfg.seq_len
+  return dict(
+    imu=rng.normal(size=(B, T, IMU)).astype(np.float32),
+    tof=rng.normal(size=(B, T, TOF)).astype(np.float32),
+    prev_action=rng.uniform(-1, 1, (B, T, ACT)).astype(np.float32),
+    reward=rng.normal(size=(B, T)).astype(np.float32),
+    is_first=np.eye(B, T, 3, dtype=np.float32),
+    is_terminal=np.zeros((B, T), np.float32),
+  )
+
+
+def test_overlapped_updates_give_the_sequential_steps_numbers():
+  """Step t's actor-critic update beside step t + 1's model update (train_many(overlap=True)) gives the
+  metrics and weights of one step after another, bit for bit, warm-up included, and leaves torch's generator
+  where they leave it."""
+  cfg = small_cfg(ac_warmup=1)
+
+  def run(overlap):
+    torch.manual_seed(3)
+    agent = Agent(cfg, IMU, TOF, ACT, DT)
+    metrics = agent.train_many([_numpy_batch(cfg, s) for s in range(4)], overlap=overlap)
+    return metrics, agent, torch.rand(1).item()
+
+  (seq, a, ra), (ovl, b, rb) = run(False), run(True)
+  assert ra == rb and np.isnan(seq[0]['actor_loss']) and np.isnan(ovl[0]['actor_loss'])
+  model_only = lambda m: {k: v for k, v in m.items() if np.isfinite(v)}
+  assert model_only(seq[0]) == model_only(ovl[0]) and seq[1:] == ovl[1:]
+  assert len(seq[1]) > len(model_only(seq[0]))  # the later steps carry the actor-critic's metrics too
+  for (n, p), q in zip([*a.wm.named_parameters(), *a.ac.named_parameters()], [*b.wm.parameters(), *b.ac.parameters()]):
+    assert torch.equal(p, q), n
