@@ -8,8 +8,9 @@ preset may carry its own overrides after colons: --presets cpu60,cpu60:model_inp
 The first trains one run and prints when its evaluation first reached the goal and first came within
 1.25x of the speed oracle, the final time to goal and its oracle ratio, and gradient steps per second.
 --throughput times `Agent.train` on synthetic batches at the `cpu` and `paper` sizes, the plain
-per-step loops (fused=False, the reference maths) against the optimised step, and prints gradient
-steps per second and the first step's time (where compilation happens). --wall trains N seeds of each
+per-step loops (fused=False, the reference maths) against the optimised step, alone and overlapped as the
+trainer runs it on 2+ cores, and prints gradient steps per second, the first step's time (where compilation
+happens) and each part's ms. --wall trains N seeds of each
 preset side by side in one run (trials on the sweep runner, one core each; finished ones are reused)
 and prints, per seed and as the median, the wall-clock and env steps until the deterministic
 evaluation (median over its seeds) is first within 1.5x of the schedule limit, the final evaluation's
@@ -64,20 +65,26 @@ def make_agent(preset, overrides, seed=0):
   return agent, cfg.learner, view
 
 
-def throughput(preset, overrides, steps):
+def throughput(preset, overrides, steps, overlap=False):
   """(first step s, gradient steps / s after it, ms per step of the world model's and the actor-critic's
-  part) of Agent.train on a fixed synthetic batch."""
+  part) of Agent.train on a fixed synthetic batch; overlap: the steps as the trainer runs them on 2+ cores
+  (each actor-critic update beside the next model update, one intra-op thread each; the parts then overlap)."""
+  import torch
+
   agent, cfg, view = make_agent(preset, overrides)
   batch = synthetic_batch(cfg, view)
   t = time.perf_counter()
   agent.train(batch)
   first = time.perf_counter() - t
   agent.train(batch)
+  threads = torch.get_num_threads()
+  if overlap:
+    torch.set_num_threads(1)
   t = time.perf_counter()
   agent.timing = dict.fromkeys(agent.timing, 0.0)
-  for _ in range(steps):
-    agent.train(batch)
+  agent.train_many([batch] * steps, overlap=overlap, threads=1)
   rate = steps / (time.perf_counter() - t)
+  torch.set_num_threads(threads)
   return first, rate, {k: 1000 * v / steps for k, v in agent.timing.items()}
 
 
@@ -92,8 +99,10 @@ def main_throughput(a):
   for preset in ('cpu', 'paper'):
     n = a.steps if preset == 'cpu' else max(a.steps // 4, 3)
     base = None
-    for name, ov in (('plain (fused=False)', ['fused=False']), ('optimised (default)', [])):
-      first, rate, ms = throughput(preset, ov + a.overrides, n)
+    rows = [('plain (fused=False)', ['fused=False'], False), ('optimised (default)', [], False)]
+    rows.append(('optimised, overlapped (2+ cores)', [], True))
+    for name, ov, overlap in rows:
+      first, rate, ms = throughput(preset, ov + a.overrides, n, overlap)
       base = base or rate
       parts = f'{ms["world_model_s"]:.0f} | {ms["actor_critic_s"]:.0f}'
       print(f'| {preset} | {name} | {first:.2f} | {rate:.2f} | {rate / base:.2f}x | {parts} |', flush=True)
