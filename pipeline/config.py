@@ -29,7 +29,10 @@ class RunConfig:
   final_episodes: int = 20  # seeds of the final evaluation
   final: str = 'best'  # checkpoint the final evaluation uses: 'best' (evaluation) or 'last'
   checkpoint_every: int = 10  # iterations
-  threads: int = 0  # cores the learner uses (0: torch's default); >= 2 overlaps its two updates (trainer.py)
+  threads: int = 0  # cores the learner uses (0: torch's default)
+  # On 2+ cores, each gradient step's actor-critic update beside the next model update, half the cores each
+  # (same numbers; faster at the cpu preset's sizes, slower at the paper's on 2 cores: docs/agent.md).
+  overlap: bool = True
   video: bool = True
   oracle_evals: int = 600  # speed-oracle search budget for eval_oracle_ratio (cached); 0 = off
   limit_candidates: int = 96  # schedule-limit search (baselines/limit.py, cached); 0 = off

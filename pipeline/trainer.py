@@ -81,10 +81,10 @@ class Trainer:
     # Where the wall-clock goes (seconds, this process; a resumed run starts from the checkpoint's).
     self.watch = watch or Stopwatch(*PROFILE)
     os.makedirs(logdir, exist_ok=True)
-    # run.threads cores (0: torch's default). With two or more on the CPU, each gradient step's actor-critic
-    # update runs beside the next world-model update, each on half of them: the same numbers in less time.
+    # run.threads cores (0: torch's default). With two or more on the CPU (and run.overlap), each gradient
+    # step's actor-critic update runs beside the next world-model update, each on half of them: the same numbers.
     cores = run.threads or torch.get_num_threads()
-    self.overlap = cores >= 2 and torch.device(run.device).type == 'cpu'
+    self.overlap = run.overlap and cores >= 2 and torch.device(run.device).type == 'cpu'
     self.stream_threads = max(1, cores // 2) if self.overlap else cores
     torch.set_num_threads(self.stream_threads)
     seed_all(run.seed)
