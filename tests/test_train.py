@@ -125,18 +125,6 @@ def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   assert r.returncode != 0 and 'goal must be a positive' in r.stderr and 'Traceback' not in r.stderr
 
 
-def test_two_cores_overlap_the_updates_and_write_the_one_core_numbers(tmp_path):
-  """threads=2 runs each actor-critic update beside the next model update; the run's metrics and episodes are
-  the threads=1 run's (one intra-op thread per stream either way), wall-clock aside."""
-  runs = {n: str(tmp_path / f't{n}') for n in (1, 2)}
-  for n, run in runs.items():
-    out = _train('--logdir', run, '--preset', 'smoke', 'seed=2', 'iterations=2', f'threads={n}', '--no-eval')
-    assert out.returncode == 0, out.stderr[-2000:]
-  one, two = (_table(os.path.join(runs[n], 'metrics.csv')) for n in (1, 2))
-  assert len(one) == 2 and one == two and float(one[-1]['actor_loss']) == float(one[-1]['actor_loss'])  # not NaN
-  assert _table(os.path.join(runs[1], 'episodes.csv')) == _table(os.path.join(runs[2], 'episodes.csv'))
-
-
 def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
   run = str(tmp_path / 'run')
   args = ['--logdir', run, '--preset', 'smoke', 'iterations=400', 'eval_every=1000', '--no-eval']
@@ -275,10 +263,12 @@ def _table(path, drop=('wall_s',)):
 
 def test_resume_is_exact_and_episode_stamps_follow_the_metrics_clock(tmp_path):
   """Stopped after 2 iterations and resumed to 4, a run writes the uninterrupted run's metrics and
-  episodes (the episode in progress at the checkpoint goes on where it stopped)."""
+  episodes (the episode in progress at the checkpoint goes on where it stopped). The uninterrupted run has
+  two cores (threads=2: each actor-critic update beside the next model update), the cut one one: the same
+  numbers either way."""
   full, cut = str(tmp_path / 'full'), str(tmp_path / 'cut')
   args = ['--preset', 'smoke', 'seed=5', '--no-eval']
-  assert _train('--logdir', full, *args).returncode == 0
+  assert _train('--logdir', full, *args, 'threads=2').returncode == 0
   out = _train('--logdir', cut, *args, 'iterations=2')
   assert out.returncode == 0, out.stderr[-2000:]
   ckpt = __import__('torch').load(os.path.join(cut, 'checkpoint.pt'), weights_only=True)
