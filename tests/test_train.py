@@ -343,3 +343,26 @@ def test_the_trainer_evaluates_on_the_protocols_selection_seeds(tmp_path):
     tr.Trainer(make_config('smoke', ['select_episodes=2', 'eval_episodes=2']), str(tmp_path / 'bad'))
   with pytest.raises(ValueError, match='overlap the selection seeds'):
     tr.Trainer(make_config('smoke', ['final_episodes=10000']), str(tmp_path / 'bad2'))
+
+
+def test_two_cores_overlap_the_updates_and_one_does_not(tmp_path):
+  import torch
+
+  from pipeline.config import make_config
+  from pipeline.trainer import Trainer
+
+  before = torch.get_num_threads()
+  try:
+    for over, (overlap, streams) in {
+      ('threads=1',): (False, 1),
+      ('threads=2',): (True, 1),
+      ('threads=4',): (True, 2),
+    }.items():
+      t = Trainer(make_config('smoke', list(over)), str(tmp_path / over[0]))
+      t.tb.close()
+      assert (t.overlap, t.stream_threads, torch.get_num_threads()) == (overlap, streams, streams), over
+    t = Trainer(make_config('smoke', ['threads=2', 'overlap=false']), str(tmp_path / 'off'))
+    t.tb.close()
+    assert (t.overlap, t.stream_threads) == (False, 2)
+  finally:
+    torch.set_num_threads(before)
