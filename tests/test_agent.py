@@ -216,13 +216,10 @@ def test_forecast_rows_survive_an_episode_ending_inside_an_agent_step():
   np.testing.assert_array_equal(step_rows(5, 10, 35), [0, 10, 20, 30, 34])
 
 
-def _train_metrics(fused, steps=2):
-  cfg = small_cfg(fused=fused, ac_warmup=0)
-  torch.manual_seed(0)
-  agent = Agent(cfg, IMU, TOF, ACT, DT)
-  rng = np.random.default_rng(0)
+def _numpy_batch(cfg, seed):
+  rng = np.random.default_rng(seed)
   B, T = cfg.batch, cfg.seq_len
-  batch = dict(
+  return dict(
     imu=rng.normal(size=(B, T, IMU)).astype(np.float32),
     tof=rng.normal(size=(B, T, TOF)).astype(np.float32),
     prev_action=rng.uniform(-1, 1, (B, T, ACT)).astype(np.float32),
@@ -230,6 +227,13 @@ def _train_metrics(fused, steps=2):
     is_first=np.eye(B, T, 3, dtype=np.float32),
     is_terminal=np.zeros((B, T), np.float32),
   )
+
+
+def _train_metrics(fused, steps=2):
+  cfg = small_cfg(fused=fused, ac_warmup=0)
+  torch.manual_seed(0)
+  agent = Agent(cfg, IMU, TOF, ACT, DT)
+  batch = _numpy_batch(cfg, 0)
   torch.manual_seed(1)
   return [agent.train(batch) for _ in range(steps)], agent
 
@@ -365,19 +369,6 @@ def test_corner_actions_are_bang_bang_amplitudes_at_any_phase():
   assert float(ph.abs().max()) < 1 and ph.std(0).tolist() == pytest.approx([1 / np.sqrt(3)] * 2, abs=0.02)
   u = random_actions('random', 4000, 3, generator=torch.Generator().manual_seed(0))
   assert float(u.abs().max()) < 1 and float(u.std()) == pytest.approx(1 / np.sqrt(3), abs=0.02)
-
-
-def _numpy_batch(cfg, seed):
-  rng = np.random.default_rng(seed)
-  B, T = cfg.batch, cfg.seq_len
-  return dict(
-    imu=rng.normal(size=(B, T, IMU)).astype(np.float32),
-    tof=rng.normal(size=(B, T, TOF)).astype(np.float32),
-    prev_action=rng.uniform(-1, 1, (B, T, ACT)).astype(np.float32),
-    reward=rng.normal(size=(B, T)).astype(np.float32),
-    is_first=np.eye(B, T, 3, dtype=np.float32),
-    is_terminal=np.zeros((B, T), np.float32),
-  )
 
 
 def test_overlapped_updates_give_the_sequential_steps_numbers():
