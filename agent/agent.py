@@ -1,12 +1,12 @@
 """The Dreamer-style crawler agent: world model + actor-critic, acting from IMU and TOF only."""
 
-import concurrent.futures
 import math
 import time
 
 import numpy as np
 import torch
 
+from agent.ac_worker import ACWorker
 from agent.behavior import ActorCritic, actor_critic_loss, imagined_returns
 from agent.planner import LatentPlanner
 from agent.world_model import WorldModel
@@ -34,6 +34,21 @@ class RunningNorm:
 
   def denormalize(self, z):
     return z * self.std + self.mean
+
+  def ac_state(self):
+    """The actor-critic's part of state_dict: what its update changes."""
+    return dict(
+      ac=self.ac.state_dict(),
+      ret_norm=self.ac.norm.state_dict(),
+      actor_opt=self.actor_opt.state_dict(),
+      critic_opt=self.critic_opt.state_dict(),
+    )
+
+  def load_ac_state(self, d):
+    self.ac.load_state_dict(d['ac'])
+    self.ac.norm.load_state_dict(d['ret_norm'])
+    self.actor_opt.load_state_dict(d['actor_opt'])
+    self.critic_opt.load_state_dict(d['critic_opt'])
 
   def state_dict(self):
     return dict(n=self.n, mean=self.mean, m2=self.m2)
@@ -100,6 +115,7 @@ class Agent:
 
   def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu', gait_spec=None, links=1, masses=None):
     self.cfg = cfg
+    self._init_args = (cfg, imu_dim, tof_dim, act_dim, dt, str(device), gait_spec, links, masses)
     self.device = torch.device(device)
     self.act_dim = act_dim
     if cfg.model_input not in ('action', 'force'):
@@ -117,9 +133,8 @@ class Agent:
       self.gait = GaitForces(gait_spec, self.device)
     self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
     model_in = self.gait.size if self.force_input else act_dim
-    self._wm_args = (cfg, imu_dim, tof_dim, model_in, dt, links, masses)
-    self.wm = WorldModel(*self._wm_args).to(self.device)
-    self._snapshot = self._pool = None  # train_many(overlap=True)'s model copy and thread
+    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses).to(self.device)
+    self._worker = None  # train_many(overlap=True)'s actor-critic process
     feat = self.wm.latent + cfg.deter
     self.ac = ActorCritic(cfg, feat, act_dim).to(self.device)
     self.model_opt = torch.optim.Adam(self.wm.parameters(), lr=cfg.model_lr, eps=1e-6)
@@ -213,27 +228,50 @@ class Agent:
   def train_many(self, seqs, overlap=False, threads=1):
     """train() on each batch in turn; a metrics dict per batch.
 
-    overlap: step t's actor-critic update runs on a second thread beside step t + 1's world-model update,
-    imagining with a copy of the model as update t left it (the two updates share no tensor). Its random
-    numbers are drawn on this thread where train() draws them, so the numbers are train()'s whenever each
-    stream's ops run as train()'s did (threads: intra-op threads per stream; the caller sets this thread's).
+    overlap: step t's actor-critic update runs in a second process beside step t + 1's world-model update,
+    imagining with the model as update t left it (`agent/ac_worker.py`). Its random numbers are drawn here
+    where train() draws them, so the numbers are train()'s whenever each stream's ops run as train()'s did
+    (threads: the worker's intra-op threads; the caller sets this process's).
     """
-    out, pending = [], None
+    out, worker, sent = [], None, False
+    if overlap:
+      worker = self._ac_worker(threads)
     for seq in seqs:
       metrics, inputs = self._model_step(seq)
-      if pending is not None:
-        out[-1].update(pending.result())
-        pending = None
+      if worker is not None and worker.busy:
+        out[-1].update(self._ac_result(worker))
       out.append(metrics)
       if inputs is None:
         metrics.update({k: float('nan') for k in ActorCritic.METRICS})
-      elif overlap:
-        pending = self._overlap_pool(threads).submit(self._ac_step, self._imagination_model(), inputs)
+      elif worker is not None:
+        if not sent:  # the worker continues from this agent's actor-critic, whatever happened to it since
+          worker.load(self.ac_state())
+          sent = True
+        worker.step(self.wm, inputs)
       else:
         metrics.update(self._ac_step(self.wm, inputs))
-    if pending is not None:
-      out[-1].update(pending.result())
+    if worker is not None and worker.busy:
+      out[-1].update(self._ac_result(worker))
+    if sent:
+      self.load_ac_state(worker.state())
     return out
+
+  def _ac_worker(self, threads):
+    if self._worker is None or self._worker.threads != threads:
+      self.close()
+      self._worker = ACWorker(self._init_args, self.wm, threads)
+    return self._worker
+
+  def _ac_result(self, worker):
+    metrics, seconds = worker.result()
+    self.timing['actor_critic_s'] += seconds
+    return metrics
+
+  def close(self):
+    """Stops the actor-critic process, if train_many(overlap=True) started one."""
+    if self._worker is not None:
+      self._worker.close()
+      self._worker = None
 
   def _model_step(self, seq):
     """The world model's update on one batch; (its metrics, the actor-critic's inputs or None in warm-up)."""
@@ -295,22 +333,6 @@ class Agent:
     self.timing['actor_critic_s'] += time.perf_counter() - t1
     return ac_metrics
 
-  def _imagination_model(self):
-    """A copy of the world model as it is now, for an actor-critic step beside the next model update."""
-    if self._snapshot is None:
-      with torch.random.fork_rng(devices=[]):  # its initialisation must not move torch's generator
-        self._snapshot = WorldModel(*self._wm_args).to(self.device).requires_grad_(False)
-    with torch.no_grad():
-      for mine, live in zip(self._snapshot.state_dict().values(), self.wm.state_dict().values()):
-        mine.copy_(live)
-    return self._snapshot
-
-  def _overlap_pool(self, threads):
-    """The actor-critic's thread, its intra-op thread count set there (OpenMP keeps one per thread)."""
-    if self._pool is None:
-      self._pool = concurrent.futures.ThreadPoolExecutor(1, initializer=torch.set_num_threads, initargs=(threads,))
-    return self._pool
-
   def _imagination_policy(self, batch, idx, noise):
     """policy(feat) -> (model input, pre-squash sample): the actor's action (drawn with the next standard
     normals of the noise iterator), or the forces its gait applies from each start state's gait clock and phase."""
@@ -326,6 +348,21 @@ class Agent:
       return u, pre
 
     return policy
+
+  def ac_state(self):
+    """The actor-critic's part of state_dict: what its update changes."""
+    return dict(
+      ac=self.ac.state_dict(),
+      ret_norm=self.ac.norm.state_dict(),
+      actor_opt=self.actor_opt.state_dict(),
+      critic_opt=self.critic_opt.state_dict(),
+    )
+
+  def load_ac_state(self, d):
+    self.ac.load_state_dict(d['ac'])
+    self.ac.norm.load_state_dict(d['ret_norm'])
+    self.actor_opt.load_state_dict(d['actor_opt'])
+    self.critic_opt.load_state_dict(d['critic_opt'])
 
   def state_dict(self):
     return dict(

@@ -68,7 +68,8 @@ def make_agent(preset, overrides, seed=0):
 def throughput(preset, overrides, steps, overlap=False):
   """(first step s, gradient steps / s after it, ms per step of the world model's and the actor-critic's
   part) of Agent.train on a fixed synthetic batch; overlap: the steps as the trainer runs them on 2+ cores
-  (each actor-critic update beside the next model update, one intra-op thread each; the parts then overlap)."""
+  (each actor-critic update in a second process beside the next model update, one intra-op thread each;
+  the parts then overlap)."""
   import torch
 
   agent, cfg, view = make_agent(preset, overrides)
@@ -80,10 +81,12 @@ def throughput(preset, overrides, steps, overlap=False):
   threads = torch.get_num_threads()
   if overlap:
     torch.set_num_threads(1)
+    agent.train_many([batch] * 2, overlap=True, threads=1)  # starts the actor-critic's process
   t = time.perf_counter()
   agent.timing = dict.fromkeys(agent.timing, 0.0)
   agent.train_many([batch] * steps, overlap=overlap, threads=1)
   rate = steps / (time.perf_counter() - t)
+  agent.close()
   torch.set_num_threads(threads)
   return first, rate, {k: 1000 * v / steps for k, v in agent.timing.items()}
 

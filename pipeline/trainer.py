@@ -304,6 +304,7 @@ class Trainer:
           self.save()
     bar.close()
     self.tb.close()
+    self.agent.close()
 
   def _progress_bar(self, bar, row):
     c, le = self.counters, self.last_eval

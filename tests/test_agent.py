@@ -1,5 +1,7 @@
 """The learner's maths: shapes, gradients, KL terms, lambda-returns, normaliser, kinematic prior."""
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -390,3 +392,23 @@ def test_overlapped_updates_give_the_sequential_steps_numbers():
   assert len(seq[1]) > len(model_only(seq[0]))  # the later steps carry the actor-critic's metrics too
   for (n, p), q in zip([*a.wm.named_parameters(), *a.ac.named_parameters()], [*b.wm.parameters(), *b.ac.parameters()]):
     assert torch.equal(p, q), n
+  # The optimisers' moments and the return scale came back from the worker as the sequential steps left them.
+  sa, sb = a.ac_state(), b.ac_state()
+  assert sa['ret_norm'] == sb['ret_norm'] and sa['ret_norm']['scale'] is not None
+  for k in ('actor_opt', 'critic_opt'):
+    for i, st in sa[k]['state'].items():
+      assert all(torch.equal(v, sb[k]['state'][i][n]) for n, v in st.items()), (k, i)
+  b.close()
+
+
+def test_a_dead_actor_critic_process_is_one_clear_error_and_leaves_no_file():
+  cfg = small_cfg(ac_warmup=0)
+  agent = Agent(cfg, IMU, TOF, ACT, DT)
+  agent.train_many([_numpy_batch(cfg, 0)], overlap=True)
+  proc = agent._worker.proc
+  assert not [f for f in os.listdir('/dev/shm') if f.startswith('crawler-wm-')]  # unlinked once both mapped it
+  proc.kill()
+  proc.wait()
+  with pytest.raises(RuntimeError, match='actor-critic worker process'):
+    agent.train_many([_numpy_batch(cfg, 1)], overlap=True)
+  agent.close()
