@@ -193,3 +193,38 @@ def test_a_cache_key_names_the_search_code(monkeypatch):
   monkeypatch.setattr(oracle, 'search', other_search)
   assert oracle.body_key(oracle.rollout.physics_for(None), 600, 0) != okey
   assert limit.reference_key() != key  # the limit rests on the oracle's code too
+
+
+def test_the_limits_table_marks_a_check_more_than_2_percent_faster_as_missed(tmp_path):
+  from bench import limits
+
+  def rec(body, strong, check):
+    return dict(
+      body=body,
+      action_repeat=10,
+      gait_phase='continuous',
+      yardstick_s=1.40,
+      budgets=[dict(candidates=c, time_to_goal_s=t) for c, t in zip(limits.BUDGETS, (1.5, 1.4, 1.38))],
+      strong_s=strong,
+      searches=[
+        dict(name='receding seed 0', time_to_goal_s=1.37),
+        dict(name='receding seed 1', time_to_goal_s=None),
+        dict(name='whole-schedule polish of the best', time_to_goal_s=strong),
+      ],
+      check_s=check,
+      check_over_strong=check / strong,
+      trial_s=100.0,
+    )
+
+  page = limits.table([rec('stiff_body', 1.30, 1.25), rec('default', 1.30, 1.28)], ['--bodies', 'default'])
+  rows = {r.split('|')[1].strip(): r for r in page.splitlines() if r.startswith('| ') and not r.startswith('| body')}
+  assert list(rows) == ['default', 'stiff_body']  # the shipped bodies' order
+  assert '0.985 (met)' in rows['default'] and '0.962 (**missed**)' in rows['stiff_body']
+  assert '| 1.50 / 1.40 / 1.38 | 1.37 |' in rows['default'] and '| 0.929 |' in rows['default']  # 1.30 / 1.40
+  assert limits.plan(['default', 'stiff_body'], ['k10-continuous', 'k1-absolute']) == [
+    ('default', 'k10-continuous'),
+    ('stiff_body', 'k10-continuous'),
+    ('default', 'k1-absolute'),
+  ]
+  with pytest.raises(SystemExit, match='k10-continuous or k1-absolute'):
+    limits.interface('k0-sideways')
