@@ -19,6 +19,9 @@ class LearnerConfig:
   reward_hidden: int = 200
   embed: int = 16  # size of each of A_t (IMU) and Z_t (TOF)
   ground: bool = False  # s1, s2 the centre of mass and strains: a physical TOF decoder, a Kalman-style posterior
+  # Grounded: initial gain (0-1, learned) of a direct correction of s1 by the TOF's centre-of-mass innovation;
+  # 0: s1 moves by the corrected velocities only.
+  position_gain: float = 0.0
   free_latent: int = 12  # latent dims beside (s1, w1, s2, w2): gait phase and what physics misses
   free_bits: float = 2.0  # I, nats
   beta_dyn: float = 0.5  # beta1 on the dynamics term (trains the prior)

@@ -57,6 +57,8 @@ class PhysicalTOF(nn.Module):
     k = tof_dim // n
     self.n, self.k, self.links = n, k, n - 1
     self.register_buffer('C', com_offsets(masses))
+    m = torch.as_tensor(masses, dtype=torch.float32)
+    self.register_buffer('weight', m / m.sum())  # each mass's share of the centre of mass
     lag = (k - 1 - torch.arange(k, dtype=torch.float32)) * (dt / k)
     self.register_buffer('lag', lag.repeat_interleave(n))  # readings are reading-major: k * n + i
     self.register_buffer('mass', torch.arange(tof_dim) % n)
@@ -84,6 +86,12 @@ class PhysicalTOF(nn.Module):
 
   def forward(self, s):
     return (self.raw(s) - self.mean) / self.std
+
+  def com_innovation(self, innov):
+    """The centre of mass's displacement (POSITION_UNITs, (..., 1)) that a normalised TOF innovation (reading
+    minus prediction, (..., D)) says the prediction missed: each mass's mean over its readings, mass-weighted."""
+    dx = -(innov * self.std).reshape(*innov.shape[:-1], self.k, self.n).mean(-2)
+    return (dx @ self.weight)[..., None] / POSITION_UNIT
 
   @torch.no_grad()
   def start(self, tof, is_start):
@@ -121,6 +129,12 @@ class WorldModel(nn.Module):
     # Posterior ("state transition (obs)", 1 x 100).
     self.post_net = mlp(cfg.deter + 2 * e, h, 1)
     self.post_head = GaussianHead(h, self.latent, cfg.min_std)
+    self.position_gain = None
+    if self.grounded and cfg.position_gain > 0:
+      if not cfg.position_gain < 1:
+        raise ValueError(f'position_gain must be in [0, 1), got {cfg.position_gain}')
+      g = torch.tensor(float(cfg.position_gain))
+      self.position_gain = nn.Parameter(torch.log(g / (1 - g)))  # a logit: the gain stays in (0, 1)
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     if self.grounded:
@@ -147,8 +161,9 @@ class WorldModel(nn.Module):
   def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, start, reset):
     h = self.gru(self._rnn(s, a), h)
     kin = self.kinematics(s, a)
-    z_mean, z_std = self.enc_tof_head(self.enc_tof(tof - self.dec_tof(kin)))
-    mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin, reset)
+    innov = tof - self.dec_tof(kin)
+    z_mean, z_std = self.enc_tof_head(self.enc_tof(innov))
+    mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin, reset, innov)
     mean = self.pin(mean, start)
     return h, mean, std, mean + std * eps
 
@@ -211,10 +226,12 @@ class WorldModel(nn.Module):
     mean, std = self.prior_head(self.prior_net(h))
     return torch.cat([self.kinematics(s_prev, action), mean[..., self.phys :]], -1), std
 
-  def posterior(self, h, a_emb, z_emb, kin=None, reset=None):
+  def posterior(self, h, a_emb, z_emb, kin=None, reset=None, innov=None):
     """p(S_t | h_t, A_t, Z_t). Grounded, its physical mean is the prior's kinematics kin plus a correction of
     the velocities, which moves the positions by dt times as much (so w stays the step's mean velocity);
-    only where the carry was reset (reset: (B, 1) of 0/1) are the positions corrected on their own."""
+    only where the carry was reset (reset: (B, 1) of 0/1) are the positions corrected on their own. With a
+    position gain, s1 also moves by gain x the TOF innovation's centre of mass (innov: the normalised
+    innovation), a Kalman filter's position update: what the velocities alone cannot undo once it is off."""
     mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
     if kin is None:
       return mean, std
@@ -222,7 +239,11 @@ class WorldModel(nn.Module):
     d = mean[..., :P]
     dw1, dw2 = d[..., 1:2], d[..., 2 + L : P]
     tied = lambda free, dw: dw * self.dt if reset is None else reset * free + (1.0 - reset) * dw * self.dt
-    corr = torch.cat([tied(d[..., 0:1], dw1), dw1, tied(d[..., 2 : 2 + L], dw2), dw2], -1)
+    ds1 = tied(d[..., 0:1], dw1)
+    if self.position_gain is not None and innov is not None:
+      keep = 1.0 if reset is None else 1.0 - reset
+      ds1 = ds1 + keep * torch.sigmoid(self.position_gain) * self.dec_tof.com_innovation(innov)
+    corr = torch.cat([ds1, dw1, tied(d[..., 2 : 2 + L], dw2), dw2], -1)
     return torch.cat([kin + corr, mean[..., P:]], -1), std
 
   def img_step(self, state, action, sample=True, eps=None):
@@ -243,8 +264,9 @@ class WorldModel(nn.Module):
     action = action * keep
     prior_state, prior = self.img_step(state, action, sample=False)
     kin = prior[0][..., : self.phys] if self.grounded else None
-    a_emb, z_emb = self.encode(imu, tof if kin is None else tof - self.dec_tof(kin), sample, noise)
-    mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None])
+    innov = None if kin is None else tof - self.dec_tof(kin)
+    a_emb, z_emb = self.encode(imu, tof if kin is None else innov, sample, noise)
+    mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov)
     if kin is not None:
       mean = self.pin(mean, (is_first if is_start is None else is_start).float()[:, None])
     if not sample:

@@ -26,10 +26,24 @@ from crawler_env.stats import MEDIAN_NOTE, median_time
 HORIZONS = ('0.5', '1', '2')
 
 
-def plan(a, grounded=True):
-  extra = ['ground=True'] if grounded else []
+# The grounded variants, each a table row: (name, overrides beside ground=True).
+# The grounded variants, each a table row: (name, overrides beside ground=True, tag in trial names and run dirs).
+VARIANTS = (
+  ('grounded (`cpu ground=True`)', [], ''),
+  ('grounded, position gain (`cpu ground=True position_gain=0.1`)', ['position_gain=0.1'], 'pg0.1'),
+)
+
+
+def plan(a, grounded=True, variant=(), tag=''):
+  extra = ['ground=True', *variant] if grounded else []
   ns = argparse.Namespace(bodies=a.body, seeds=a.seeds, preset='cpu', root=a.root, overrides=extra + a.overrides)
-  return bodies.plan(ns)
+  trials = bodies.plan(ns)
+  if tag:  # cpu-TAG: its own records and run directories
+    for t in trials:
+      body, preset, seed = t.name.split('/')
+      t.name = f'{body}/{preset}-{tag}/{seed}'
+      t.run_dir = os.path.join(a.root, body, f'{preset}-{tag}', f'seed{seed}')
+  return trials
 
 
 def _median(values):
@@ -133,16 +147,19 @@ def main(argv=None):
   p.add_argument('--table-only', action='store_true')
   p.add_argument('overrides', nargs='*')
   a = p.parse_args(argv)
-  trials = plan(a)
+  variants = [(name, plan(a, variant=v, tag=tag)) for name, v, tag in VARIANTS]
   try:
     if not a.table_only:
-      run_phase(trials, a.records, a.engine, a.address, method='agent')
+      run_phase([t for _, ts in variants for t in ts], a.records, a.engine, a.address, method='agent')
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
-  grounded = read_records(a.records, trials)
   plain = read_records(a.plain, plan(argparse.Namespace(**dict(vars(a), seeds=a.plain_seeds)), grounded=False))
-  rows = [row('plain (`cpu`)', list(plain.values())), row('grounded (`cpu ground=True`)', list(grounded.values()))]
-  print(write(rows, {**{f'plain/{k}': v for k, v in plain.items()}, **grounded}, a.out, argv))
+  rows, recs = [row('plain (`cpu`)', list(plain.values()))], {f'plain/{k}': v for k, v in plain.items()}
+  for name, trials in variants:
+    grounded = read_records(a.records, trials)
+    rows.append(row(name, list(grounded.values())))
+    recs.update(grounded)
+  print(write(rows, recs, a.out, argv))
 
 
 if __name__ == '__main__':

@@ -241,3 +241,37 @@ def test_the_posterior_moves_positions_only_through_velocities_except_at_a_reset
   d = mean[:, : wm.phys] - kin
   torch.testing.assert_close(d[0, [0, 2]], 0.1 * d[0, [1, 3]])
   assert not torch.allclose(d[1, [0, 2]], 0.1 * d[1, [1, 3]])  # a reset: the positions are set from the TOF
+
+
+def test_the_position_gain_moves_s1_by_the_gain_times_the_tof_centre_of_mass_innovation():
+  """A reading made by a state whose centre of mass is 0.3 units ahead of the prediction is an innovation of
+  +0.3 units (strains alone move no centre of mass: 0); the posterior's s1 then moves by gain x 0.3 beyond
+  what the velocity correction moves it, and not at a reset."""
+  dec = PhysicalTOF([1.0, 3.0], 20, 0.1)
+  dec.set_norm(np.full(20, 1.5), np.full(20, 0.2))
+  pred = torch.tensor([[1.0, 2.0, 0.5, -1.0]])
+  ahead, strained = pred.clone(), pred.clone()
+  ahead[0, 0] += 0.3
+  strained[0, 2] += 0.7
+  torch.testing.assert_close(dec.com_innovation(dec(ahead) - dec(pred)), torch.tensor([[0.3]]))
+  torch.testing.assert_close(dec.com_innovation(dec(strained) - dec(pred)), torch.tensor([[0.0]]), atol=1e-6, rtol=0)
+
+  on, off = _model(position_gain=0.25), _model()
+  off.load_state_dict({k: v for k, v in on.state_dict().items() if k != 'position_gain'})
+  g = torch.Generator().manual_seed(3)
+  h, a_emb, z_emb = (
+    torch.randn(2, on.cfg.deter, generator=g),
+    torch.randn(2, 4, generator=g),
+    torch.randn(2, 4, generator=g),
+  )
+  kin, innov = torch.randn(2, on.phys, generator=g), torch.randn(2, 20, generator=g)
+  reset = torch.tensor([[0.0], [1.0]])
+  with torch.no_grad():
+    m_on, _ = on.posterior(h, a_emb, z_emb, kin, reset, innov)
+    m_off, _ = off.posterior(h, a_emb, z_emb, kin, reset, innov)
+  shift = 0.25 * on.dec_tof.com_innovation(innov)
+  torch.testing.assert_close(m_on[0, 0], m_off[0, 0] + shift[0, 0])
+  torch.testing.assert_close(m_on[1], m_off[1])  # a reset sets the positions on their own
+  torch.testing.assert_close(m_on[:, 1:], m_off[:, 1:])
+  with pytest.raises(ValueError, match='position_gain must be in'):
+    _model(position_gain=1.0)
