@@ -67,6 +67,11 @@ class PhysicalTOF(nn.Module):
     self.register_buffer('std', torch.ones(tof_dim))
     self.register_buffer('ready', torch.tensor(False))
 
+  def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+    # Checkpoints made before `weight` lack it; it comes from the body's masses, as C does.
+    state_dict.setdefault(prefix + 'weight', self.weight.clone())
+    super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
   def set_norm(self, mean, std):
     self.mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
     self.std.copy_(torch.as_tensor(std, dtype=torch.float32))

@@ -275,3 +275,11 @@ def test_the_position_gain_moves_s1_by_the_gain_times_the_tof_centre_of_mass_inn
   torch.testing.assert_close(m_on[:, 1:], m_off[:, 1:])
   with pytest.raises(ValueError, match='position_gain must be in'):
     _model(position_gain=1.0)
+
+
+def test_a_grounded_checkpoint_from_before_the_mass_shares_still_loads():
+  wm = _model()
+  old = {k: v for k, v in wm.state_dict().items() if k != 'dec_tof.weight'}
+  fresh = _model()
+  fresh.load_state_dict(old)  # strict: a missing key would be an error
+  torch.testing.assert_close(fresh.dec_tof.weight, torch.tensor([1 / 3, 2 / 3]))
