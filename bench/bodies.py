@@ -61,8 +61,12 @@ def _distance(ev):
   return ev['mean_speed_mps'] * ev['episode_time_s'] if ev.get('episode_time_s') else None
 
 
-def table(recs, names, preset, seeds):
-  """One row per body with at least one record."""
+def table(recs, names, preset, seeds, strong=None):
+  """One row per body with at least one record; strong: {body: the strong limit (s)}
+  (`bench.limits.strong_limits`, read from its records by default)."""
+  from bench.limits import strong_limits
+
+  strong = strong_limits() if strong is None else strong
   rows = []
   for body in names:
     runs = [recs[n] for n in (f'{body}/{preset}/{s}' for s in range(seeds)) if n in recs]
@@ -76,6 +80,8 @@ def table(recs, names, preset, seeds):
       p10_s=percentile_time(episodes, 0.1),
       p90_s=percentile_time(episodes, 0.9),
       limit_s=lim,
+      strong_limit_s=strong.get(body),
+      strong_ratio=time_ratio(row['time_to_goal_s'], strong.get(body)),
       worst_limit_ratio=time_ratio(None if None in times else max(times), lim),
       distance_m=median_time([_distance(r['eval']) for r in runs]) if row['time_to_goal_s'] is None else None,
       train_wall_s=median_time([r['progress']['counters']['wall_s'] for r in runs]),
@@ -103,6 +109,8 @@ def write(rows, recs, out, argv, preset):
     'limit (s)',
     '/ limit',
     'worst seed / limit',
+    'strong limit (s)',
+    '/ strong limit',
     'robust (s)',
     'env steps to 1.5x (seeds)',
     'wall-clock to 1.5x (s)',
@@ -122,6 +130,8 @@ def write(rows, recs, out, argv, preset):
       fmt(r['limit_s']) if r['limit_s'] else 'none',
       fmt(r['limit_ratio']),
       fmt(r['worst_limit_ratio']),
+      fmt(r.get('strong_limit_s')),
+      fmt(r.get('strong_ratio')),
       robust_cell(r),
     ]
     for x in MILESTONES:
@@ -144,7 +154,8 @@ def write(rows, recs, out, argv, preset):
       'evaluation (5 seeds) within that ratio of the limit, a seed that never got there ranked last. "robust" is '
       "the median of the seeds' robustness figures: the same 20 held-out seeds from a randomised start "
       '(strains within 10% of rest, speeds within 0.05 m/s) with the training process noise on ("–": records '
-      'made before the figure).'
+      'made before the figure). "strong limit": the best of the stronger searches of `benchmarks/limits.py` '
+      '(`docs/results-limits.md`; "–" where not yet run), the yardstick the limit is to become.'
     ),
     text,
     rows,

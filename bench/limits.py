@@ -106,6 +106,13 @@ def load(records):
   return out
 
 
+def strong_limits(records=RECORDS, iface='k10-continuous'):
+  """{body: the strong limit's time (s)} at an interface, from the committed records (a body without one is
+  absent)."""
+  k, phase = interface(iface)
+  return {r['body']: r['strong_s'] for r in load(records) if (r['action_repeat'], r['gait_phase']) == (k, phase)}
+
+
 def _search(rec, prefix):
   times = [s['time_to_goal_s'] for s in rec['searches'] if s['name'].startswith(prefix)]
   times = [x for x in times if x is not None]

@@ -39,8 +39,9 @@ def test_table_ranks_failures_last_and_reports_the_worst_seed():
     'stiff_body/cpu/1': _rec(None, [None] * 20, 1.6, wall=500.0),
     'stiff_body/cpu/2': _rec(3.2, [3.2] * 20, 1.6, dict(env_steps=12_000, wall_s=150.0), wall=400.0),
   }
-  [row] = bodies.table(recs, ['stiff_body', 'default'], 'cpu', 3)
+  [row] = bodies.table(recs, ['stiff_body', 'default'], 'cpu', 3, strong=dict(stiff_body=1.28))
   assert row['time_to_goal_s'] == 3.2 and row['limit_ratio'] == pytest.approx(2.0)
+  assert row['strong_limit_s'] == 1.28 and row['strong_ratio'] == pytest.approx(2.5)  # 3.2 / 1.28
   assert row['worst_limit_ratio'] is None and row['seeds_reaching'] == 2  # one seed never arrives
   # 60 episodes: 10 at 1.8 s, 10 at 2.0, 20 at 3.2, 20 failures.
   assert row['p10_s'] == 1.8 and row['p90_s'] is None
@@ -51,8 +52,13 @@ def test_table_ranks_failures_last_and_reports_the_worst_seed():
 
 def test_a_body_with_no_limit_and_no_arrival_shows_the_distance(tmp_path):
   recs = {f'crawler4/cpu/{s}': _rec(None, [None] * 20, None, speed=0.001 * (s + 1), length=200.0) for s in range(3)}
-  [row] = bodies.table(recs, ['crawler4'], 'cpu', 3)
-  assert row['limit_s'] is None and row['limit_ratio'] is None and row['distance_m'] == pytest.approx(0.4)
+  [row] = bodies.table(recs, ['crawler4'], 'cpu', 3, strong={})
+  assert (
+    row['limit_s'] is None
+    and row['strong_ratio'] is None
+    and row['limit_ratio'] is None
+    and row['distance_m'] == pytest.approx(0.4)
+  )
   text = bodies.write([row], recs, str(tmp_path / 'b.md'), ['--bodies', 'crawler4'], 'cpu')
   assert '| crawler4 | fails (0.40 m) |' in text and '| none |' in text
 

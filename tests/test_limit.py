@@ -228,3 +228,12 @@ def test_the_limits_table_marks_a_check_more_than_2_percent_faster_as_missed(tmp
   ]
   with pytest.raises(SystemExit, match='k10-continuous or k1-absolute'):
     limits.interface('k0-sideways')
+  # The bodies table's strong limits: the agent's interface only.
+  for name, r in (
+    ('default__k10-continuous', rec('default', 1.30, 1.28)),
+    ('default__k1-absolute', rec('default', 1.2, 1.2)),
+  ):
+    if name.endswith('absolute'):
+      r.update(action_repeat=1, gait_phase='absolute')
+    (tmp_path / f'{name}.json').write_text(json.dumps(r))
+  assert limits.strong_limits(str(tmp_path)) == {'default': 1.30}
