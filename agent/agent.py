@@ -159,11 +159,14 @@ class Agent:
     """The carry of n episodes at their start."""
     return dict(state=self.wm.initial(n), action=torch.zeros(n, self.wm.act_dim, device=self.device))
 
-  def observe_stats(self, obs):
+  def observe_stats(self, obs, start=False):
+    """A collected observation into the running norms; start: the first of an episode (the crawler at rest)."""
     for k in self.norm:
       self.norm[k].update(obs[k])
     if self.wm.grounded:  # the physical TOF decoder predicts in the observations' normalised units
       self.wm.dec_tof.set_norm(self.norm['tof'].mean, self.norm['tof'].std)
+      if start and self.cfg.start_offsets:
+        self.wm.dec_tof.observe_start(obs['tof'])
 
   def _tensor(self, x):
     return torch.as_tensor(np.asarray(x, np.float32), device=self.device)

@@ -22,6 +22,8 @@ class LearnerConfig:
   # Grounded: initial gain (0-1, learned) of a direct correction of s1 by the TOF's centre-of-mass innovation;
   # 0: s1 moves by the corrected velocities only.
   position_gain: float = 0.0
+  # Grounded: the TOF offsets are the mean reading at episode starts (the crawler at rest, x = 0), not learned.
+  start_offsets: bool = False
   free_latent: int = 12  # latent dims beside (s1, w1, s2, w2): gait phase and what physics misses
   free_bits: float = 2.0  # I, nats
   beta_dyn: float = 0.5  # beta1 on the dynamics term (trains the prior)

@@ -46,10 +46,11 @@ class PhysicalTOF(nn.Module):
 
   Reading k of mass i in an agent step (K of them, k = K - 1 the newest) is offset_i - x_i(t - lag_k), with
   x_i = POSITION_UNIT s1 + STRAIN_UNIT (C s2)_i and, over the step, x_i(t - lag) = x_i - lag v_i, v_i the
-  same map of (w1, w2). Only the offsets are learned (set from the first readings of the first batch).
+  same map of (w1, w2). Only the offsets are learned (set from the first readings of the first batch), or
+  with learned=False they are the running mean of the readings at episode starts (`observe_start`).
   """
 
-  def __init__(self, masses, tof_dim, dt):
+  def __init__(self, masses, tof_dim, dt, learned=True):
     super().__init__()
     n = len(masses)
     if tof_dim % n:
@@ -62,14 +63,20 @@ class PhysicalTOF(nn.Module):
     lag = (k - 1 - torch.arange(k, dtype=torch.float32)) * (dt / k)
     self.register_buffer('lag', lag.repeat_interleave(n))  # readings are reading-major: k * n + i
     self.register_buffer('mass', torch.arange(tof_dim) % n)
-    self.offset = nn.Parameter(torch.zeros(n))
+    if learned:
+      self.offset = nn.Parameter(torch.zeros(n))
+    else:
+      self.register_buffer('offset', torch.zeros(n))
+    self.register_buffer('starts', torch.tensor(0.0))  # episode starts averaged into the offsets
     self.register_buffer('mean', torch.zeros(tof_dim))
     self.register_buffer('std', torch.ones(tof_dim))
     self.register_buffer('ready', torch.tensor(False))
 
   def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
-    # Checkpoints made before `weight` lack it; it comes from the body's masses, as C does.
+    # Checkpoints made before `weight` and `starts` lack them: the first comes from the body's masses, as C
+    # does; the second counts nothing there.
     state_dict.setdefault(prefix + 'weight', self.weight.clone())
+    state_dict.setdefault(prefix + 'starts', torch.tensor(0.0))
     super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
   def set_norm(self, mean, std):
@@ -97,6 +104,14 @@ class PhysicalTOF(nn.Module):
     minus prediction, (..., D)) says the prediction missed: each mass's mean over its readings, mass-weighted."""
     dx = -(innov * self.std).reshape(*innov.shape[:-1], self.k, self.n).mean(-2)
     return (dx @ self.weight)[..., None] / POSITION_UNIT
+
+  @torch.no_grad()
+  def observe_start(self, tof):
+    """One episode start's raw readings (D,) (the crawler at rest, x = 0) into the offsets' running mean."""
+    self.starts += 1
+    mean = torch.as_tensor(tof, dtype=torch.float32).reshape(self.k, self.n).mean(0)
+    self.offset += (mean - self.offset) / self.starts
+    self.ready.fill_(True)
 
   @torch.no_grad()
   def start(self, tof, is_start):
@@ -143,7 +158,7 @@ class WorldModel(nn.Module):
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     if self.grounded:
-      self.dec_tof = PhysicalTOF(masses or [1.0] * (self.links + 1), tof_dim, dt)
+      self.dec_tof = PhysicalTOF(masses or [1.0] * (self.links + 1), tof_dim, dt, learned=not cfg.start_offsets)
     else:
       self.dec_tof = mlp(feat, h, 2, tof_dim)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)

@@ -3,7 +3,7 @@ by side with the bodies benchmark's `cpu` trials of that body.
 
   python benchmarks/latent.py [--seeds 3] [--body default] [--root runs/latent] [--records docs/results/latent]
                               [--plain docs/results/bodies] [--out docs/results-latent.md]
-                              [--engine auto|ray|serial] [--table-only] [field=value ...]
+                              [--engine auto|ray|serial] [--variants pg0.1,so-pg0.1] [--table-only] [field=value ...]
 Each grounded trial is a bodies-benchmark trial with ground=True (one thread, 20 held-out seeds), its record
 in --records. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
 medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit residual of
@@ -31,6 +31,11 @@ HORIZONS = ('0.5', '1', '2')
 VARIANTS = (
   ('grounded (`cpu ground=True`)', [], ''),
   ('grounded, position gain (`cpu ground=True position_gain=0.1`)', ['position_gain=0.1'], 'pg0.1'),
+  (
+    'grounded, start offsets, position gain (`cpu ground=True start_offsets=True position_gain=0.1`)',
+    ['start_offsets=True', 'position_gain=0.1'],
+    'so-pg0.1',
+  ),
 )
 
 
@@ -145,12 +150,18 @@ def main(argv=None):
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
   p.add_argument('--address')
   p.add_argument('--table-only', action='store_true')
+  p.add_argument(
+    '--variants',
+    type=lambda x: x.split(','),
+    help=f'comma-separated tags of the grounded variants to run (default all: {[t for *_, t in VARIANTS]}; "" the plain grounded one)',
+  )
   p.add_argument('overrides', nargs='*')
   a = p.parse_args(argv)
   variants = [(name, plan(a, variant=v, tag=tag)) for name, v, tag in VARIANTS]
+  run = [t for (_, _, tag), (_, ts) in zip(VARIANTS, variants) if a.variants is None or tag in a.variants for t in ts]
   try:
     if not a.table_only:
-      run_phase([t for _, ts in variants for t in ts], a.records, a.engine, a.address, method='agent')
+      run_phase(run, a.records, a.engine, a.address, method='agent')
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   plain = read_records(a.plain, plan(argparse.Namespace(**dict(vars(a), seeds=a.plain_seeds)), grounded=False))

@@ -22,7 +22,15 @@ from pipeline.config import make_config
 
 # Config fields added after records were made, at the value that reproduces the earlier behaviour: at
 # that value they are left out of a key's command and config, so those records stay valid.
-NEUTRAL = dict(select_episodes=0, prefill_gaits='uniform', ground=False, bodies='', overlap=True, position_gain=0.0)
+NEUTRAL = dict(
+  select_episodes=0,
+  prefill_gaits='uniform',
+  ground=False,
+  bodies='',
+  overlap=True,
+  position_gain=0.0,
+  start_offsets=False,
+)
 # (overlap changes how a step runs, not its numbers: trials run at threads=1, where it never applies.)
 WITHIN = 1.5  # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
 

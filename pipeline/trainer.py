@@ -214,7 +214,7 @@ class Trainer:
 
   # Data collection.
   def _add(self, obs, prev_action, reward, first, terminal):
-    self.agent.observe_stats(obs)
+    self.agent.observe_stats(obs, start=first)
     self.replay.add(
       dict(obs, prev_action=prev_action, reward=reward, is_first=float(first), is_terminal=float(terminal))
     )

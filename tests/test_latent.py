@@ -283,3 +283,25 @@ def test_a_grounded_checkpoint_from_before_the_mass_shares_still_loads():
   fresh = _model()
   fresh.load_state_dict(old)  # strict: a missing key would be an error
   torch.testing.assert_close(fresh.dec_tof.weight, torch.tensor([1 / 3, 2 / 3]))
+
+
+def test_start_offsets_are_the_mean_reading_at_episode_starts_and_not_learned(tmp_path):
+  from pipeline.trainer import Trainer
+
+  wm = _model(start_offsets=True)
+  assert not any(p is wm.dec_tof.offset for p in wm.parameters())
+  rng = np.random.default_rng(0)
+  starts = [rng.normal(1.9, 0.2, 20) for _ in range(3)]  # reading-major: k * 2 + mass
+  for tof in starts:
+    wm.dec_tof.observe_start(tof)
+  want = np.mean([t.reshape(10, 2).mean(0) for t in starts], 0)
+  np.testing.assert_allclose(wm.dec_tof.offset.numpy(), want, rtol=1e-6)
+  assert float(wm.dec_tof.starts) == 3
+
+  # The trainer hands the agent each episode's first reading as a start, and only that.
+  t = Trainer(make_config('smoke', ['ground=True', 'start_offsets=True']), str(tmp_path / 'r'))
+  dec = t.agent.wm.dec_tof
+  first = t.obs['tof'].reshape(-1, 2).mean(0)
+  np.testing.assert_allclose(dec.offset.numpy(), first, rtol=1e-6)
+  t.collect(3)
+  assert float(dec.starts) == 1
