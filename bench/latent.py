@@ -153,7 +153,7 @@ def main(argv=None):
   p.add_argument(
     '--variants',
     type=lambda x: x.split(','),
-    help=f'comma-separated tags of the grounded variants to run (default all: {[t for *_, t in VARIANTS]}; "" the plain grounded one)',
+    help=f'tags of the grounded variants to run, comma-separated (default all: {[t for *_, t in VARIANTS]})',
   )
   p.add_argument('overrides', nargs='*')
   a = p.parse_args(argv)
