@@ -64,10 +64,9 @@ def _views(buf, layout):
 
 
 def _serve(conn):
-  """The worker's loop: ('init', agent args, threads, weights file, layout), then ('load', state),
-  ('step', inputs), ('state',) or ('close',)."""
-  from agent.agent import Agent
-
+  """The worker's loop: ('init', agent class, its args, threads, weights file, layout), then ('load', state),
+  ('step', inputs), ('state',) or ('close',). The class arrives pickled by name, so this module imports
+  no learner."""
   agent = weights = None
   while True:
     try:
@@ -78,11 +77,12 @@ def _serve(conn):
       return
     try:
       if op == 'init':
-        torch.set_num_threads(args[1])
-        agent = Agent(*args[0])
+        cls, init_args, threads, path, layout = args
+        torch.set_num_threads(threads)
+        agent = cls(*init_args)
         agent.wm.requires_grad_(False)
-        with open(args[2], 'r+b') as f:
-          weights = _views(mmap.mmap(f.fileno(), 0), args[3])
+        with open(path, 'r+b') as f:
+          weights = _views(mmap.mmap(f.fileno(), 0), layout)
         conn.send(('ok', None))
       elif op == 'load':
         agent.load_ac_state(_tensors(args[0], agent.device))
@@ -92,7 +92,7 @@ def _serve(conn):
           for mine, w in zip(agent.wm.state_dict().values(), weights):
             mine.copy_(w)
         seconds = agent.timing['actor_critic_s']
-        metrics = agent._ac_step(agent.wm, _tensors(args[0], agent.device))
+        metrics = agent.ac_step(agent.wm, _tensors(args[0], agent.device))
         conn.send(('ok', (metrics, agent.timing['actor_critic_s'] - seconds)))
       elif op == 'state':
         conn.send(('ok', _arrays(agent.ac_state())))
@@ -101,13 +101,13 @@ def _serve(conn):
 
 
 class ACWorker:
-  """A process that runs Agent._ac_step for an agent built from init_args (Agent's own arguments), at
-  `threads` intra-op threads. step() returns once its inputs are sent; result() waits for the step.
+  """A process that runs ac_step for an agent built as cls(*init_args) (the Agent class and its own
+  arguments), at `threads` intra-op threads. step() returns once its inputs are sent; result() waits for the step.
 
   A plain subprocess (`python -m agent.ac_worker`), not multiprocessing's spawn, which would run the
   caller's main script again in the child unless the script guards itself."""
 
-  def __init__(self, init_args, wm, threads):
+  def __init__(self, cls, init_args, wm, threads):
     self.threads, self.device = threads, torch.device(init_args[5])
     # The model's weights: a file both processes map (in memory where /dev/shm exists), gone once both hold it.
     layout, size = _layout(wm.state_dict().values())
@@ -125,7 +125,7 @@ class ACWorker:
     self.busy = False
     self._finalizer = weakref.finalize(self, ACWorker._stop, self.conn, self.proc)
     try:
-      self._call('init', init_args, threads, path, layout)
+      self._call('init', cls, init_args, threads, path, layout)
     finally:
       os.unlink(path)
 

@@ -252,7 +252,7 @@ class Agent:
           sent = True
         worker.step(self.wm, inputs)
       else:
-        metrics.update(self._ac_step(self.wm, inputs))
+        metrics.update(self.ac_step(self.wm, inputs))
     if worker is not None and worker.busy:
       out[-1].update(self._ac_result(worker))
     if sent:
@@ -262,7 +262,7 @@ class Agent:
   def _ac_worker(self, threads):
     if self._worker is None or self._worker.threads != threads:
       self.close()
-      self._worker = ACWorker(self._init_args, self.wm, threads)
+      self._worker = ACWorker(type(self), self._init_args, self.wm, threads)
     return self._worker
 
   def _ac_result(self, worker):
@@ -308,7 +308,7 @@ class Agent:
     ]
     return batch, idx, start, noise
 
-  def _ac_step(self, wm, inputs):
+  def ac_step(self, wm, inputs):
     """The actor-critic's update in imagination under world model wm; its metrics."""
     cfg = self.cfg
     batch, idx, start, noise = inputs

@@ -19,7 +19,7 @@ import os
 import sys
 
 import crawler_env
-from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
+from bench.common import ROOT, command, fmt, limit_records, repo_path, shipped_bodies
 from bench.records import reached, read_records, robust_cell, run_phase, seed_cells, seed_times, write_page
 from bench.runner import Trial, train_command
 from crawler_env.agent_view import time_ratio
@@ -63,10 +63,8 @@ def _distance(ev):
 
 def table(recs, names, preset, seeds, strong=None):
   """One row per body with at least one record; strong: {body: the strong limit (s)}
-  (`bench.limits.strong_limits`, read from its records by default)."""
-  from bench.limits import strong_limits
-
-  strong = strong_limits() if strong is None else strong
+  (benchmarks/limits.py's records by default)."""
+  strong = limit_records() if strong is None else strong
   rows = []
   for body in names:
     runs = [recs[n] for n in (f'{body}/{preset}/{s}' for s in range(seeds)) if n in recs]

@@ -24,10 +24,10 @@ import os
 import sys
 import time
 
-from bench.common import ROOT, command, fmt
+from bench.common import LIMITS_RECORDS, ROOT, command, fmt, limit_records, load_limit_records
 from bench.records import code_version
 
-RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits')
+RECORDS = LIMITS_RECORDS
 OUT = os.path.join(ROOT, 'docs', 'results-limits.md')
 BUDGETS = (48, 96, 192)
 CHECK = dict(seed=1000, sigma0=0.2)
@@ -97,20 +97,10 @@ def trial(body, xml, iface, path):
   return rec
 
 
-def load(records):
-  out = []
-  for f in sorted(os.listdir(records)) if os.path.isdir(records) else []:
-    if f.endswith('.json'):
-      with open(os.path.join(records, f)) as fh:
-        out.append(json.load(fh))
-  return out
-
-
 def strong_limits(records=RECORDS, iface='k10-continuous'):
-  """{body: the strong limit's time (s)} at an interface, from the committed records (a body without one is
-  absent)."""
+  """{body: the strong limit's time (s)} at an interface, from the committed records."""
   k, phase = interface(iface)
-  return {r['body']: r['strong_s'] for r in load(records) if (r['action_repeat'], r['gait_phase']) == (k, phase)}
+  return limit_records(records, k, phase)
 
 
 def _search(rec, prefix):
@@ -184,7 +174,7 @@ def main(argv=None):
         b, i = jobs[job]
         r = job.result()
         print(f'{b} {i}: yardstick {r["yardstick_s"]} strong {r["strong_s"]} check {r.get("check_s")}', flush=True)
-  recs = load(a.records)
+  recs = load_limit_records(a.records)
   with open(a.out, 'w') as f:
     f.write(table(recs, [x for x in argv if x != '--table-only']))
   print(f'wrote {a.out} ({len(recs)} records)')
