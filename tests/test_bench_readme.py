@@ -23,7 +23,9 @@ def test_the_readme_line_splits_into_install_and_training(tmp_path):
 
 def test_the_shipped_readme_has_its_line():
   install, training, _ = readme_command()
-  assert 'pip install torch==2.13.0' in install and training.startswith('MUJOCO_GL=egl python train.py')
+  # The pinned CPU torch first (a bare torch requirement would fetch a CUDA build), without byte-compiling.
+  assert install.index('pip install --no-compile torch==2.13.0') < install.index('pip install --no-compile -e .')
+  assert training.startswith('MUJOCO_GL=egl python train.py')
 
 
 def test_the_table_gives_each_records_parts_and_ratios(tmp_path):
