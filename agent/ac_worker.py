@@ -111,7 +111,10 @@ class ACWorker:
     self.threads, self.device = threads, torch.device(init_args[5])
     # The model's weights: a file both processes map (in memory where /dev/shm exists), gone once both hold it.
     layout, size = _layout(wm.state_dict().values())
-    fd, path = tempfile.mkstemp(prefix='crawler-wm-', dir='/dev/shm' if os.path.isdir('/dev/shm') else None)
+    try:
+      fd, path = tempfile.mkstemp(prefix='crawler-wm-', dir='/dev/shm')
+    except OSError:  # no shared-memory folder: a file in the temporary folder, in the page cache all the same
+      fd, path = tempfile.mkstemp(prefix='crawler-wm-')
     os.ftruncate(fd, size)
     self.weights = _views(mmap.mmap(fd, size), layout)
     os.close(fd)
