@@ -115,6 +115,7 @@ class ACWorker:
       fd, path = tempfile.mkstemp(prefix='crawler-wm-', dir='/dev/shm')
     except OSError:  # no shared-memory folder: a file in the temporary folder, in the page cache all the same
       fd, path = tempfile.mkstemp(prefix='crawler-wm-')
+    self.weights_path = path  # unlinked once the worker maps it
     os.ftruncate(fd, size)
     self.weights = _views(mmap.mmap(fd, size), layout)
     os.close(fd)

@@ -35,21 +35,6 @@ class RunningNorm:
   def denormalize(self, z):
     return z * self.std + self.mean
 
-  def ac_state(self):
-    """The actor-critic's part of state_dict: what its update changes."""
-    return dict(
-      ac=self.ac.state_dict(),
-      ret_norm=self.ac.norm.state_dict(),
-      actor_opt=self.actor_opt.state_dict(),
-      critic_opt=self.critic_opt.state_dict(),
-    )
-
-  def load_ac_state(self, d):
-    self.ac.load_state_dict(d['ac'])
-    self.ac.norm.load_state_dict(d['ret_norm'])
-    self.actor_opt.load_state_dict(d['actor_opt'])
-    self.critic_opt.load_state_dict(d['critic_opt'])
-
   def state_dict(self):
     return dict(n=self.n, mean=self.mean, m2=self.m2)
 
@@ -370,11 +355,8 @@ class Agent:
   def state_dict(self):
     return dict(
       wm=self.wm.state_dict(),
-      ac=self.ac.state_dict(),
-      ret_norm=self.ac.norm.state_dict(),
+      **self.ac_state(),
       model_opt=self.model_opt.state_dict(),
-      actor_opt=self.actor_opt.state_dict(),
-      critic_opt=self.critic_opt.state_dict(),
       obs_norm={k: v.state_dict() for k, v in self.norm.items()},
       updates=self.updates,
     )

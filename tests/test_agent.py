@@ -406,7 +406,7 @@ def test_a_dead_actor_critic_process_is_one_clear_error_and_leaves_no_file():
   agent = Agent(cfg, IMU, TOF, ACT, DT)
   agent.train_many([_numpy_batch(cfg, 0)], overlap=True)
   proc = agent._worker.proc
-  assert not [f for f in os.listdir('/dev/shm') if f.startswith('crawler-wm-')]  # unlinked once both mapped it
+  assert not os.path.exists(agent._worker.weights_path)  # unlinked once both mapped it (other tests' may exist)
   proc.kill()
   proc.wait()
   with pytest.raises(RuntimeError, match='actor-critic worker process'):
