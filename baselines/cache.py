@@ -57,16 +57,23 @@ def _write(path, out, indent=None):
   os.replace(tmp, path)
 
 
-def cached(kind, key, compute):
-  """compute()'s JSON result, stored under cache_dir()/kind/key.json (or shipped with the package); a
-  broken entry is recomputed."""
-  path = os.path.join(cache_dir(), kind, key + '.json')
-  for p in (path, os.path.join(SHIPPED_DIR, kind, key + '.json')):
+def lookup(kind, key):
+  """The stored entry (the user's cache, then the shipped one), or None: reads, never computes."""
+  for p in (os.path.join(cache_dir(), kind, key + '.json'), os.path.join(SHIPPED_DIR, kind, key + '.json')):
     out = _read(p) if os.path.isfile(p) else None
     if out is not None:
       return out
+  return None
+
+
+def cached(kind, key, compute):
+  """compute()'s JSON result, stored under cache_dir()/kind/key.json (or shipped with the package); a
+  broken entry is recomputed."""
+  out = lookup(kind, key)
+  if out is not None:
+    return out
   out = compute()
-  _write(path, out)
+  _write(os.path.join(cache_dir(), kind, key + '.json'), out)
   return out
 
 

@@ -1,6 +1,7 @@
 """The schedule limit: the fastest a body reaches the goal through the agent's own interface.
 
-  python -m baselines.limit [--xml FILE] [--out FILE] [--candidates 96] [--rounds 4] [--lookahead 0.3] [--strong]
+  python -m baselines.limit [--xml FILE] [--out FILE] [--candidates 96] [--rounds 4] [--lookahead 0.3]
+                           [--restarts 3] [--polish-evals 3000] [--receding]
 Receding-horizon search on the true simulator from the true state (clean sensors, no process noise):
 at every agent step (action_repeat control steps) a cross-entropy search over plans of the look-ahead
 (one gait of the body's gait box per agent step) picks the gait to apply for that step; the gait's
@@ -9,10 +10,13 @@ then by the distance travelled. The search starts from the previous step's plan 
 warm start) and tries the speed oracle's gait held throughout; a schedule slower than the oracle's fixed
 gait is replaced by that gait held throughout (a fixed gait is a schedule too), so the limit is never
 slower than the oracle. Evaluation has no process noise, so the schedule replayed open loop through
-`AgentView` from a reset gives the same time to the control step. Prints the time to goal and writes
-the schedule (actions in [-1, 1]^d, one per agent step) as JSON. --strong: the best of several stated
-searches (`strong`: restarts at twice the budget, a terminal value, the repeat-10 schedule at repeat 1, a
-whole-schedule CMA-ES polish of the best), each search's time printed.
+`AgentView` from a reset gives the same time to the control step.
+
+The limit a run is measured against (`reference`, cached) is `strong`: the best of several stated
+searches (the receding search from several seeds at twice the budget, once with a terminal value, the
+repeat-10 schedule at repeat 1 with the absolute phase, then a whole-schedule CMA-ES polish of the best);
+`--receding` runs the one receding-horizon search alone (uncached). Prints the time to goal and each
+search's, and writes the schedule (actions in [-1, 1]^d, one per agent step) as JSON.
 """
 
 import argparse
@@ -31,6 +35,7 @@ from crawler_env.agent_view import ACTION_REPEAT, TRAIN_TIME_LIMIT, AgentView, W
 
 CANDIDATES, ROUNDS, ELITES, LOOKAHEAD_S = 96, 4, 8, 0.3
 POLISH_EVALS = 3000
+RESTARTS = 3  # the strong limit's receding searches (seeds)
 
 
 class Sim:
@@ -215,7 +220,7 @@ def strong(
   xml=None,
   action_repeat=ACTION_REPEAT,
   gait_phase='continuous',
-  restarts=3,
+  restarts=RESTARTS,
   polish_evals=POLISH_EVALS,
   oracle_evals=600,
   numerics=None,
@@ -253,26 +258,46 @@ def _options(kwargs):
   return dict(dict(candidates=CANDIDATES, rounds=ROUNDS, lookahead=LOOKAHEAD_S, seed=0), **kwargs)
 
 
-def reference_key(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', oracle_evals=600, **kwargs):
-  """The cache key of reference(): the compiled model, the interface, the search and its code."""
+def reference_key(
+  xml=None,
+  action_repeat=ACTION_REPEAT,
+  gait_phase='continuous',
+  oracle_evals=600,
+  restarts=RESTARTS,
+  polish_evals=POLISH_EVALS,
+  **kwargs,
+):
+  """The cache key of reference(): the compiled model, the interface, the searches and their code."""
   physics = rollout.physics_for(xml, **(kwargs.get('numerics') or {}))
   opts = _options(kwargs)
   return (
     f'{cache.model_hash(physics)}-k{action_repeat}-{gait_phase}-c{opts["candidates"]}-r{opts["rounds"]}'
-    f'-h{opts["lookahead"]}-s{opts["seed"]}-o{oracle_evals}-v{search_code()}'
+    f'-h{opts["lookahead"]}-s{opts["seed"]}-o{oracle_evals}-x{restarts}-p{polish_evals}-v{search_code()}'
   )
 
 
 def search_code():
   """The version of the limit's search code (cache.code_version, the oracle's included), in its cache key."""
-  return cache.code_version(search, Sim, *cache.physics_code()) + oracle.search_code()[:4]
+  return cache.code_version(search, polish, play, strong, Sim, *cache.physics_code()) + oracle.search_code()[:4]
 
 
-def reference(xml=None, action_repeat=ACTION_REPEAT, gait_phase='continuous', oracle_evals=600, **kwargs):
-  """The limit's dict for a body and interface, cached on disk by the compiled model and the search."""
-  key = reference_key(xml, action_repeat, gait_phase, oracle_evals, **kwargs)
-  opts = _options(kwargs)
-  return cache.cached('limit', key, lambda: search(xml, action_repeat, gait_phase, oracle_evals=oracle_evals, **opts))
+def reference(
+  xml=None,
+  action_repeat=ACTION_REPEAT,
+  gait_phase='continuous',
+  oracle_evals=600,
+  restarts=RESTARTS,
+  polish_evals=POLISH_EVALS,
+  compute=True,
+  **kwargs,
+):
+  """The limit's dict for a body and interface (`strong` at the given budgets), cached on disk by the
+  compiled model and the searches; compute=False: None where nothing is cached (no search)."""
+  key = reference_key(xml, action_repeat, gait_phase, oracle_evals, restarts, polish_evals, **kwargs)
+  opts = dict(_options(kwargs), oracle_evals=oracle_evals, restarts=restarts, polish_evals=polish_evals)
+  if not compute:
+    return cache.lookup('limit', key)
+  return cache.cached('limit', key, lambda: strong(xml, action_repeat, gait_phase, **opts))
 
 
 def replay(result, world=None):
@@ -323,18 +348,18 @@ def main(argv=None):
   p.add_argument('--oracle-evals', type=int, default=600)
   p.add_argument('--out', help='schedule JSON (default: runs/limit/BODY.json)')
   p.add_argument('--logdir', help='also write eval.json (the fields of every method) here')
-  p.add_argument(
-    '--strong', action='store_true', help='the best of several stated searches and a whole-schedule polish (uncached)'
-  )
+  p.add_argument('--restarts', type=int, default=RESTARTS, help="the receding searches' seeds")
+  p.add_argument('--polish-evals', type=int, default=POLISH_EVALS, help='whole-schedule CMA-ES evaluations')
+  p.add_argument('--receding', action='store_true', help='the one receding-horizon search alone (uncached)')
   a = p.parse_args(argv)
   opts = dict(candidates=a.candidates, rounds=a.rounds, lookahead=a.lookahead)
   try:
-    if a.strong:
-      out = strong(a.xml, a.action_repeat, a.gait_phase, oracle_evals=a.oracle_evals, **opts)
+    if a.receding:
+      out = search(a.xml, a.action_repeat, a.gait_phase, oracle_evals=a.oracle_evals, **opts)
+    else:
+      out = reference(a.xml, a.action_repeat, a.gait_phase, a.oracle_evals, a.restarts, a.polish_evals, **opts)
       for s in out['searches']:
         print(f'  {s["name"]}: {s["time_to_goal_s"]} s')
-    else:
-      out = reference(a.xml, a.action_repeat, a.gait_phase, a.oracle_evals, **opts)
   except crawler_env.CrawlerModelError as e:
     raise SystemExit(f'error: {e}') from None
   body = os.path.basename(a.xml or crawler_env.DEFAULT_XML)[:-4]

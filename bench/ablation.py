@@ -20,7 +20,17 @@ import os
 import sys
 
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
-from bench.records import WITHIN, reached, read_records, run_phase, seed_cells, seed_times, write_page
+from bench.records import (
+  WITHIN,
+  limit_of,
+  milestone,
+  reached,
+  read_records,
+  run_phase,
+  seed_cells,
+  seed_times,
+  write_page,
+)
 from bench.runner import Trial, python
 from crawler_env.stats import MEDIAN_NOTE, median_time
 from pipeline.config import make_config
@@ -102,8 +112,8 @@ def table(recs, seeds):
       if not runs:
         continue
       o = runs[0]['progress'].get('oracle_time_to_goal_s')
-      lim = runs[0]['progress'].get('limit_time_to_goal_s')
-      near = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
+      lim = limit_of(runs[0])
+      near = [milestone(r, lim, WITHIN) for r in runs]
       rows.append(
         dict(
           body=body,

@@ -27,7 +27,7 @@ import numpy as np
 import rundir
 from bench import records as rec_mod
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
-from bench.records import read_records, run_phase, write_page
+from bench.records import limit_of, read_records, run_phase, write_page
 from bench.runner import Trial, python, train_command
 from crawler_env import family as fam
 from crawler_env.agent_view import time_ratio
@@ -138,13 +138,14 @@ def specialist(body, preset, seeds):
   return median_time(times) if times else None
 
 
-def table(recs, bodies, preset, seeds):
+def table(recs, bodies, preset, seeds, limits=None):
+  """One row per held-out body with records, against the body's current limit (`limit_of`; limits: {body: s})."""
   rows = []
   for body in bodies:
     runs = [recs[n] for n in (f'heldout/{body}/{preset}/{s}' for s in range(seeds)) if n in recs]
     if not runs:
       continue
-    lim = runs[0]['eval'].get('limit_time_to_goal_s')
+    lim = limits.get(body) if limits is not None else limit_of(runs[0])
     times = [r['eval']['time_to_goal_s'] for r in runs]
     med = median_time(times)
     adapt = [r['eval'].get('adaptation', {}) for r in runs]

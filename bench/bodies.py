@@ -19,14 +19,24 @@ import os
 import sys
 
 import crawler_env
-from bench.common import ROOT, command, fmt, limit_records, repo_path, shipped_bodies
-from bench.records import reached, read_records, robust_cell, run_phase, seed_cells, seed_times, write_page
+from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
+from bench.records import (
+  limit_of,
+  milestone,
+  reached,
+  read_records,
+  robust_cell,
+  run_phase,
+  seed_cells,
+  seed_times,
+  write_page,
+)
 from bench.runner import Trial, train_command
 from crawler_env.agent_view import time_ratio
 from crawler_env.stats import MEDIAN_NOTE, median_time, percentile_time
 
 BODIES = ('default', 'easy_grip', 'soft_body', 'heavy_body', 'sticky_ground', 'stiff_body', 'crawler3', 'crawler4')
-MILESTONES = {'1.5': 'first_within_1.5x_limit', '1.25': 'first_near_limit'}
+MILESTONES = (1.5, 1.25)  # the first evaluation within these ratios of the limit
 
 
 def bodies(names=None):
@@ -61,16 +71,15 @@ def _distance(ev):
   return ev['mean_speed_mps'] * ev['episode_time_s'] if ev.get('episode_time_s') else None
 
 
-def table(recs, names, preset, seeds, strong=None):
-  """One row per body with at least one record; strong: {body: the strong limit (s)}
-  (benchmarks/limits.py's records by default)."""
-  strong = limit_records() if strong is None else strong
+def table(recs, names, preset, seeds, limits=None):
+  """One row per body with at least one record, measured against the body's current limit (`limit_of`;
+  limits: {body: s} instead); "receding" is the limit the trials themselves were measured against."""
   rows = []
   for body in names:
     runs = [recs[n] for n in (f'{body}/{preset}/{s}' for s in range(seeds)) if n in recs]
     if not runs:
       continue
-    lim = runs[0]['progress'].get('limit_time_to_goal_s')
+    lim = limits.get(body) if limits is not None else limit_of(runs[0])
     row = dict(body=body, **seed_cells(runs, limit_s=lim))
     times = row['seed_times_s']
     episodes = [t for r in runs for t in r['eval'].get('episode_times_s', [r['eval']['time_to_goal_s']])]
@@ -78,15 +87,14 @@ def table(recs, names, preset, seeds, strong=None):
       p10_s=percentile_time(episodes, 0.1),
       p90_s=percentile_time(episodes, 0.9),
       limit_s=lim,
-      strong_limit_s=strong.get(body),
-      strong_ratio=time_ratio(row['time_to_goal_s'], strong.get(body)),
+      receding_limit_s=runs[0]['progress'].get('limit_time_to_goal_s'),
       worst_limit_ratio=time_ratio(None if None in times else max(times), lim),
       distance_m=median_time([_distance(r['eval']) for r in runs]) if row['time_to_goal_s'] is None else None,
       train_wall_s=median_time([r['progress']['counters']['wall_s'] for r in runs]),
       env_steps=median_time([r['progress']['counters']['env_steps'] for r in runs]),
     )
-    for x, key in MILESTONES.items():
-      at = [r['progress'].get(key) for r in runs]
+    for x in MILESTONES:
+      at = [milestone(r, lim, x) for r in runs]
       row.update(
         {
           f'env_steps_to_{x}x': reached(at, 'env_steps'),
@@ -107,8 +115,7 @@ def write(rows, recs, out, argv, preset):
     'limit (s)',
     '/ limit',
     'worst seed / limit',
-    'strong limit (s)',
-    '/ strong limit',
+    'receding limit (s)',
     'robust (s)',
     'env steps to 1.5x (seeds)',
     'wall-clock to 1.5x (s)',
@@ -128,8 +135,7 @@ def write(rows, recs, out, argv, preset):
       fmt(r['limit_s']) if r['limit_s'] else 'none',
       fmt(r['limit_ratio']),
       fmt(r['worst_limit_ratio']),
-      fmt(r.get('strong_limit_s')),
-      fmt(r.get('strong_ratio')),
+      fmt(r.get('receding_limit_s')),
       robust_cell(r),
     ]
     for x in MILESTONES:
@@ -148,12 +154,14 @@ def write(rows, recs, out, argv, preset):
       "is the median of the seeds' 20-episode medians, p10-p90 the spread of all their episodes. "
       + MEDIAN_NOTE
       + ' "/ limit" divides by the body\'s schedule limit (its best gait schedule at the agent\'s interface, '
-      "clean sensors); the milestones are the median seed's env steps and training wall-clock at its first "
+      'clean sensors: the best of several searches, `docs/results-limits.md`); '
+      "the milestones are the median seed's env steps and training wall-clock at its first "
       'evaluation (5 seeds) within that ratio of the limit, a seed that never got there ranked last. "robust" is '
       "the median of the seeds' robustness figures: the same 20 held-out seeds from a randomised start "
       '(strains within 10% of rest, speeds within 0.05 m/s) with the training process noise on ("–": records '
-      'made before the figure). "strong limit": the best of the stronger searches of `benchmarks/limits.py` '
-      '(`docs/results-limits.md`; "–" where not yet run), the yardstick the limit is to become.'
+      'made before the figure). "receding limit": the one receding-horizon search the limit was before, which '
+      'these trials were measured against during training ("–" in a wall-clock column: a record made before its '
+      'curve kept the wall-clock, whose first evaluation within the ratio is another than its own milestone).'
     ),
     text,
     rows,

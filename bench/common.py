@@ -1,7 +1,6 @@
 """What the benchmark scripts share: the repository root, table cells, and their command lines as a
 reader of docs/ can run them (paths relative to the repository)."""
 
-import json
 import os
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -12,28 +11,6 @@ def shipped_bodies():
   import crawler_env
 
   return dict(default=crawler_env.DEFAULT_XML, **crawler_env.variants())
-
-
-LIMITS_RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits')  # benchmarks/limits.py's records
-
-
-def load_limit_records(records=LIMITS_RECORDS):
-  """Every record of benchmarks/limits.py in a folder (none if it does not exist)."""
-  out = []
-  for f in sorted(os.listdir(records)) if os.path.isdir(records) else []:
-    if f.endswith('.json'):
-      with open(os.path.join(records, f)) as fh:
-        out.append(json.load(fh))
-  return out
-
-
-def limit_records(records=LIMITS_RECORDS, action_repeat=10, gait_phase='continuous'):
-  """{body: the strong limit's time (s)} at one interface (a body without a record is absent)."""
-  return {
-    r['body']: r['strong_s']
-    for r in load_limit_records(records)
-    if (r['action_repeat'], r['gait_phase']) == (action_repeat, gait_phase)
-  }
 
 
 def fmt(x, nd=2):

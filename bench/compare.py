@@ -31,6 +31,7 @@ from agent import plots
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import (
   WITHIN,
+  milestone,
   reached,
   read_record,
   read_records,
@@ -113,7 +114,13 @@ def plan(a):
   d = lambda *p: os.path.join(a.root, *p)
   p1, p2 = [], []
   settings = peer_settings(a) if equal else {}
-  limit_args = ['--candidates', '16', '--rounds', '2'] if a.quick else []
+  # The smoke agent's limit budgets in --quick; named in full otherwise, so a limit record made by the one
+  # receding search (before the limit was the best of several) is not reused.
+  limit_args = (
+    ['--candidates', '16', '--rounds', '2', '--restarts', '1', '--polish-evals', '40']
+    if a.quick
+    else ['--restarts', '3', '--polish-evals', '3000']
+  )
   quick_evals = ['--evals', oracle_evals] if a.quick else []  # the oracle the fixed-gait baselines are put against
   quick_evals += world_limit
   for body, xml in bodies(a).items():
@@ -240,13 +247,13 @@ def table(recs, names):
   for body in names:
     oracle, limit = collect(recs, 'oracle', body), collect(recs, 'limit', body)
     o = oracle[0]['eval']['time_to_goal_s'] if oracle else None
-    lim = limit[0]['eval']['time_to_goal_s'] if limit else None
+    lim = limit[0]['eval']['time_to_goal_s'] if limit else None  # the comparison's own limit trial
     for m in METHODS:
       runs = collect(recs, m, body)
       if not runs:
         continue
       near = [r['progress'].get('first_near_oracle') for r in runs]
-      within = [r['progress'].get(f'first_within_{WITHIN}x_limit') for r in runs]
+      within = [milestone(r, lim, WITHIN) for r in runs]
       learner = m in LEARNERS
       rows.append(
         dict(

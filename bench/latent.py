@@ -20,7 +20,7 @@ import sys
 
 from bench import bodies
 from bench.common import ROOT, command, fmt
-from bench.records import read_records, run_phase, seed_cells, write_page
+from bench.records import limit_of, read_records, run_phase, seed_cells, write_page
 from crawler_env.stats import MEDIAN_NOTE, median_time
 
 HORIZONS = ('0.5', '1', '2')
@@ -58,7 +58,7 @@ def _median(values):
 
 def row(name, runs):
   """A table row from a model's records."""
-  lim = runs[0]['progress'].get('limit_time_to_goal_s') if runs else None
+  lim = limit_of(runs[0]) if runs else None
   out = dict(model=name, **seed_cells(runs, limit_s=lim), limit_s=lim)
   lat = [r['eval'].get('latent') for r in runs]
   lat = [x for x in lat if x]

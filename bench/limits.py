@@ -5,11 +5,11 @@
 
 For each body and interface (action repeat and gait phase; the agent's `k10-continuous` on every body by
 default, the literal preset's `k1-absolute` and its repeat-10 counterpart on the default body), one trial:
-- the yardstick the tables use today (`limit.reference`, cached; its own search's time);
-- the receding-horizon search's convergence with budget: 48, 96 and 192 candidates (4 rounds, seed 0);
-- `limit.strong`: the best of the receding search at twice the budget from 3 seeds, once with a terminal
-  value, at repeat 1 with the absolute phase the repeat-10 schedule replayed, then the whole-schedule
-  polish of the best (each search's time in the record);
+- the receding-horizon search's convergence with budget: 48, 96 and 192 candidates (4 rounds, seed 0), 96
+  being the limit before (`yardstick_s`);
+- the limit (`limit.reference`, cached: `limit.strong`): the best of the receding search at twice the
+  budget from 3 seeds, once with a terminal value, at repeat 1 with the absolute phase the repeat-10
+  schedule replayed, then the whole-schedule polish of the best (each search's time in the record);
 - an independent check: a second whole-schedule CMA-ES started from the strong limit's own schedule, with
   another seed and twice the step size. Target: it finds nothing more than 2% faster on every body.
 Each trial writes a small record (--records, committed) and is skipped when its record exists, so a stop
@@ -24,15 +24,25 @@ import os
 import sys
 import time
 
-from bench.common import LIMITS_RECORDS, ROOT, command, fmt, limit_records, load_limit_records
+from bench.common import ROOT, command, fmt
 from bench.records import code_version
 
-RECORDS = LIMITS_RECORDS
+RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits')
 OUT = os.path.join(ROOT, 'docs', 'results-limits.md')
 BUDGETS = (48, 96, 192)
 CHECK = dict(seed=1000, sigma0=0.2)
 INTERFACES = ('k10-continuous', 'k1-absolute', 'k10-absolute')
 TARGET = 0.98  # the check may be at most 2% faster than the limit
+
+
+def load_limit_records(records=RECORDS):
+  """Every record in a folder (none if it does not exist)."""
+  out = []
+  for f in sorted(os.listdir(records)) if os.path.isdir(records) else []:
+    if f.endswith('.json'):
+      with open(os.path.join(records, f)) as fh:
+        out.append(json.load(fh))
+  return out
 
 
 def interface(name):
@@ -64,7 +74,6 @@ def trial(body, xml, iface, path):
   k, phase = interface(iface)
   src = None if body == 'default' else xml
   t = time.time()
-  ref = limit.reference(src, k, phase)
   rec = dict(
     name=f'{body}/{iface}',
     body=body,
@@ -73,15 +82,15 @@ def trial(body, xml, iface, path):
     gait_phase=phase,
     code=code_version(),
     made=time.strftime('%Y-%m-%d %H:%M'),
-    yardstick_s=ref['time_to_goal_s'],
-    yardstick_search_wall_s=ref.get('wall_s'),
     budgets=[],
   )
   for c in BUDGETS:
     t0 = time.time()
     r = limit.search(src, k, phase, candidates=c)
     rec['budgets'].append(dict(candidates=c, time_to_goal_s=r['time_to_goal_s'], wall_s=time.time() - t0))
-  st = limit.strong(src, k, phase)
+  # The receding search the limit was before: its default budget, one seed.
+  rec['yardstick_s'] = next(b['time_to_goal_s'] for b in rec['budgets'] if b['candidates'] == limit.CANDIDATES)
+  st = limit.reference(src, k, phase)  # the limit: `strong`, cached (benchmarks/references.py ships it)
   rec.update(strong_s=st['time_to_goal_s'], searches=st['searches'], strong_wall_s=st['strong_wall_s'])
   if st['time_to_goal_s'] is not None:
     t0 = time.time()
@@ -97,12 +106,6 @@ def trial(body, xml, iface, path):
   return rec
 
 
-def strong_limits(records=RECORDS, iface='k10-continuous'):
-  """{body: the strong limit's time (s)} at an interface, from the committed records."""
-  k, phase = interface(iface)
-  return limit_records(records, k, phase)
-
-
 def _search(rec, prefix):
   times = [s['time_to_goal_s'] for s in rec['searches'] if s['name'].startswith(prefix)]
   times = [x for x in times if x is not None]
@@ -116,16 +119,17 @@ def table(recs, argv):
     '# The schedule limit against stronger and independent searches\n',
     f'Made by `{command("benchmarks/limits.py", argv)}` from the records in `docs/results/limits/` (one per body '
     'and interface; `python benchmarks/limits.py --table-only` rebuilds this page). Times to the 0.5 m goal in '
-    's, each search on the true simulator from rest (`baselines/limit.py`). "yardstick": the limit every '
-    '`/ limit` in the tables uses today (the receding-horizon search, 96 candidates, 4 rounds, one seed, '
-    'cached). "48 / 96 / 192": that search at each budget. "strong": `limit.strong`, the best of the receding '
+    's, each search on the true simulator from rest (`baselines/limit.py`). "receding": the limit before, one '
+    'receding-horizon search (96 candidates, 4 rounds, one seed). "48 / 96 / 192": that search at each budget. '
+    '"strong": the limit every `/ limit` in the tables divides by (`limit.reference`, `limit.strong`), the '
+    'best of the receding '
     'search at 192 candidates from 3 seeds, once with a terminal value, at repeat 1 with the absolute phase '
     'the repeat-10 schedule replayed, then a whole-schedule CMA-ES polish of the best. "check": an independent '
     f"whole-schedule CMA-ES started from the strong limit's schedule (seed {CHECK['seed']}, step size "
     f"{CHECK['sigma0']} against the polish's 0.1); target: check / strong >= {TARGET} on every body (nothing "
     'more than 2% faster).\n',
-    '| body | interface | yardstick | 48 / 96 / 192 candidates | receding x3 seeds (best) | terminal value | '
-    'repeat-10 replayed | polish | strong | check | check / strong | strong / yardstick | wall (s) |',
+    '| body | interface | receding | 48 / 96 / 192 candidates | receding x3 seeds (best) | terminal value | '
+    'repeat-10 replayed | polish | strong | check | check / strong | strong / receding | wall (s) |',
     '|---|---|---|---|---|---|---|---|---|---|---|---|---|',
   ]
   for r in recs:
@@ -173,7 +177,7 @@ def main(argv=None):
       for job in concurrent.futures.as_completed(jobs):
         b, i = jobs[job]
         r = job.result()
-        print(f'{b} {i}: yardstick {r["yardstick_s"]} strong {r["strong_s"]} check {r.get("check_s")}', flush=True)
+        print(f'{b} {i}: receding {r["yardstick_s"]} strong {r["strong_s"]} check {r.get("check_s")}', flush=True)
   recs = load_limit_records(a.records)
   with open(a.out, 'w') as f:
     f.write(table(recs, [x for x in argv if x != '--table-only']))

@@ -19,7 +19,17 @@ import os
 import sys
 
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
-from bench.records import reached, read_records, robust_cell, run_phase, seed_cells, seed_times, write_page
+from bench.records import (
+  limit_of,
+  milestone,
+  reached,
+  read_records,
+  robust_cell,
+  run_phase,
+  seed_cells,
+  seed_times,
+  write_page,
+)
 from bench.runner import Trial, python
 
 BUDGET, EVERY, EVAL_LIMIT = 49_990, 2_500, 20.0
@@ -81,8 +91,8 @@ def table(recs, trials):
     runs = [r for n, r in sorted(recs.items()) if tuple(n.split('/')[:2]) == (algo, name)]
     if not runs:
       continue
-    lim = runs[0]['progress'].get('limit_time_to_goal_s')
-    within = [r['progress'].get('first_within_1.5x_limit') for r in runs]
+    lim = limit_of(runs[0])
+    within = [milestone(r, lim) for r in runs]
     row = dict(algo=algo, setting=name, settings=SWEEP[algo][name], **seed_cells(runs, limit_s=lim))
     row.update(env_steps_to_1_5x=reached(within, 'env_steps'), wall_s_to_1_5x=reached(within, 'wall_s'))
     rows.append(row)

@@ -16,7 +16,7 @@ from baselines import cache
 from bench.common import ROOT
 from bench.runner import TRIAL_INFO, iter_trials
 from crawler_env import rollout
-from crawler_env.agent_view import time_ratio
+from crawler_env.agent_view import LIMIT_MILESTONES, time_ratio
 from crawler_env.stats import median_time
 from pipeline.config import make_config
 
@@ -30,8 +30,11 @@ NEUTRAL = dict(
   overlap=True,
   position_gain=0.0,
   start_offsets=False,
+  limit_restarts=3,
+  limit_polish=3000,
 )
-# (overlap changes how a step runs, not its numbers: trials run at threads=1, where it never applies.)
+# (overlap changes how a step runs, not its numbers: trials run at threads=1, where it never applies. The
+# limit's budgets change the yardstick, not the trial: the tables divide by the current limit, `limit_of`.)
 WITHIN = 1.5  # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
 
 
@@ -86,15 +89,62 @@ def record_path(records, name):
 
 
 def curve(method, run):
-  """(env steps, time to goal or nan) of a trial's evaluations during training: the agent's metrics.csv,
-  every other learner's progress.json (empty for a method that does not train)."""
+  """(env steps, time to goal or nan, wall-clock s) of a trial's evaluations during training: the agent's
+  metrics.csv, every other learner's progress.json (empty for a method that does not train)."""
   if method in ('agent', 'adapt'):
-    return rundir.eval_times(run)
+    rows = [
+      r for r in rundir.read_csv(os.path.join(run, rundir.METRICS)) if r.get('eval_success') not in (None, '', 'nan')
+    ]
+    x, y = rundir.eval_times(run)
+    return x, y, np.array([float(r['wall_s']) for r in rows], float)
   ev = (rundir.read_json(run, rundir.PROGRESS) or {}).get('evaluations', [])
   return (
     np.array([e['env_steps'] for e in ev], float),
     np.array([np.nan if e['time_to_goal_s'] is None else e['time_to_goal_s'] for e in ev], float),
+    np.array([e.get('wall_s', np.nan) for e in ev], float),
   )
+
+
+def limit_of(rec):
+  """The current schedule limit's time (s) for the body, interface and limit budgets a record's trial ran
+  at (the shipped or cached `limit.reference`; None where it is not stored: nothing is searched here). The
+  tables divide by it, not by the limit the trial itself was measured against, so every row of every table
+  shares one yardstick however old its record."""
+  from pipeline import references
+
+  cmd = rec['key']['cmd'].split()
+  # train.py's field=value overrides: bare, not a flag's value (a peer's `--set name=value` is its own)
+  over = [c for i, c in enumerate(cmd) if '=' in c and not c.startswith('-') and not cmd[i - 1].startswith('-')]
+  if any(c.startswith('bodies=') for c in cmd):
+    return None  # a family has no one body
+  xml = cmd[cmd.index('--xml') + 1] if '--xml' in cmd else ''
+  if '--gait-phase' in cmd:  # baselines.limit, baselines.oracle: their interface flags
+    over += [f'gait_phase={cmd[cmd.index("--gait-phase") + 1]}']
+  if '--action-repeat' in cmd:
+    over += [f'action_repeat={cmd[cmd.index("--action-repeat") + 1]}']
+  preset = cmd[cmd.index('--preset') + 1] if '--preset' in cmd else 'cpu'  # peers: the agent's interface
+  try:
+    cfg = make_config(preset, [*over, f'xml={xml}'])
+  except (ValueError, KeyError, TypeError):
+    return None
+  return references.limit_s(cfg, compute=False)
+
+
+def milestone(rec, limit_s, factor=WITHIN):
+  """The record's first evaluation within factor x limit_s, from its curve: {env_steps, wall_s} (wall_s
+  None where the record's curve has no wall-clock and its own milestone is not that evaluation), or None."""
+  c = rec.get('curve') or {}
+  if not limit_s:
+    return None
+  walls = c.get('wall_s') or [None] * len(c.get('env_steps', []))
+  for x, t, w in zip(c.get('env_steps', []), c.get('time_to_goal_s', []), walls):
+    if t is not None and t <= factor * limit_s + 1e-9:
+      if w is None:
+        name = next((k for k, v in LIMIT_MILESTONES.items() if v == factor), None)
+        own = rec.get('progress', {}).get(name) or {}
+        w = own.get('wall_s') if own.get('env_steps') == x else None
+      return dict(env_steps=x, wall_s=w)
+  return None
 
 
 @functools.lru_cache(maxsize=1)
@@ -124,7 +174,7 @@ def make_record(trial, method):
     ev['episode_times_s'] = [e['time_to_goal_s'] for e in ev.pop('all_episodes')]
   progress = dict(rundir.read_json(trial.run_dir, rundir.PROGRESS) or {})
   progress.pop('evaluations', None)
-  x, y = curve(method, trial.run_dir)
+  x, y, w = curve(method, trial.run_dir)
   info = rundir.read_json(trial.run_dir, TRIAL_INFO) or {}
   return dict(
     name=trial.name,
@@ -133,7 +183,11 @@ def make_record(trial, method):
     eval=ev,
     progress=progress,
     trial_s=info.get('seconds'),
-    curve=dict(env_steps=x.tolist(), time_to_goal_s=[None if not np.isfinite(v) else float(v) for v in y]),
+    curve=dict(
+      env_steps=x.tolist(),
+      time_to_goal_s=[None if not np.isfinite(v) else float(v) for v in y],
+      wall_s=[None if not np.isfinite(v) else float(v) for v in w],
+    ),
   )
 
 
@@ -238,7 +292,9 @@ def robust_cell(row):
 
 def reached(milestones, field):
   """The median seed's counter at a milestone, a seed that never got there ranked last (None: the median
-  seed never did)."""
+  seed never did, or a seed's counter is unknown: a record made before its curve kept the wall-clock)."""
+  if any(m and m.get(field) is None for m in milestones):
+    return None
   return median_time([m[field] if m else None for m in milestones])
 
 

@@ -1,7 +1,8 @@
 """The shipped bodies' references written into the package, so a fresh clone does not search for them.
 
-  python benchmarks/references.py [--preset cpu] [--bodies default,stiff_body,...]
-For every shipped body: the speed oracle and the schedule limit at the preset's interface and budgets
+  python benchmarks/references.py [--preset cpu] [--bodies default,stiff_body,...] [--xml FILE ...]
+For every shipped body (and each --xml, e.g. the body family's held-out bodies): the speed oracle and the
+schedule limit at the preset's interface and budgets
 (`pipeline.references.for_run`, searched now unless the user's cache has them), copied into
 baselines/shipped/ under the same keys the cache uses. Rerun it when a body, the search or a preset's
 budget changes (tests/test_limit.py checks that every shipped body has its entries and that each replays
@@ -19,12 +20,13 @@ from pipeline.config import make_config
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--preset', default='cpu')
-  p.add_argument('--bodies', help='comma-separated names (default: every shipped body)')
+  p.add_argument('--bodies', help='comma-separated names (default: every shipped body; "none": only --xml)')
+  p.add_argument('--xml', action='append', default=[], help='another body (a repository path); repeatable')
   a = p.parse_args(argv)
   known = shipped_bodies()
-  names = a.bodies.split(',') if a.bodies else sorted(known)
-  for name in names:
-    xml = known[name]
+  names = [] if a.bodies == 'none' else a.bodies.split(',') if a.bodies else sorted(known)
+  todo = [(n, known[n]) for n in names] + [(repo_path(x), repo_path(x)) for x in a.xml]
+  for name, xml in todo:
     cfg = make_config(a.preset, [f'xml={xml}'])
     refs = references.for_run(cfg)
     for kind, key in references.cache_keys(cfg):

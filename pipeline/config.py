@@ -37,6 +37,8 @@ class RunConfig:
   oracle_evals: int = 600  # speed-oracle search budget for eval_oracle_ratio (cached); 0 = off
   limit_candidates: int = 96  # schedule-limit search (baselines/limit.py, cached); 0 = off
   limit_rounds: int = 4
+  limit_restarts: int = 3  # the strong limit's receding searches (seeds)
+  limit_polish: int = 3000  # its whole-schedule CMA-ES evaluations
 
 
 def field_owner(parts):
@@ -176,6 +178,8 @@ PRESETS = {
     oracle_evals=24,
     limit_candidates=16,
     limit_rounds=2,
+    limit_restarts=1,
+    limit_polish=40,
     video=False,
     final_episodes=5,
   ),

@@ -30,7 +30,7 @@ def at_goal(cfg):
 def _limit_args(cfg):
   """The body, interface and search budget of a run's limit: the arguments of limit.reference."""
   w, run = cfg.world, cfg.run
-  return (w.xml or None, w.action_repeat, w.gait_phase, run.oracle_evals), dict(
+  return (w.xml or None, w.action_repeat, w.gait_phase, run.oracle_evals, run.limit_restarts, run.limit_polish), dict(
     candidates=run.limit_candidates, rounds=run.limit_rounds
   )
 
@@ -46,6 +46,16 @@ def for_run(cfg):
     args, kwargs = _limit_args(cfg)
     result = limit.reference(*args, **kwargs)
   return References(oracle_s, result)
+
+
+def limit_s(cfg, compute=True):
+  """The schedule limit's time for a run's body and interface (None: off, a family, another goal, no
+  schedule arrives, or with compute=False nothing stored)."""
+  if not at_goal(cfg) or cfg.world.bodies or not cfg.run.limit_candidates:
+    return None
+  args, kwargs = _limit_args(cfg)
+  r = limit.reference(*args, compute=compute, **kwargs)
+  return r['time_to_goal_s'] if r else None
 
 
 def cache_keys(cfg):

@@ -58,14 +58,20 @@ def _record(trial, t, env_steps_to_limit=None):
 
   progress = dict(
     oracle_time_to_goal_s=4.0,
-    limit_time_to_goal_s=2.0,
+    limit_time_to_goal_s=2.2,  # the limit during training; the tables divide by the current one
     counters=dict(env_steps=26_000, wall_s=60.0 + int(trial.name[-1])),
-    **{'first_within_1.5x_limit': dict(env_steps=env_steps_to_limit) if env_steps_to_limit else None},
   )
-  return dict(name=trial.name, key=trial_key(trial), eval=dict(time_to_goal_s=t), progress=progress, trial_s=100.0)
+  # Its evaluations during training: within 1.5 x the 2.0 s limit at env_steps_to_limit, if ever.
+  x, y = ([5_000, env_steps_to_limit], [3.5, 2.9]) if env_steps_to_limit else ([5_000], [3.5])
+  curve = dict(env_steps=x, time_to_goal_s=y, wall_s=[10.0] * len(x))
+  rec = dict(name=trial.name, key=trial_key(trial), eval=dict(time_to_goal_s=t), progress=progress, trial_s=100.0)
+  return dict(rec, curve=curve)
 
 
-def test_table_from_records_counts_failures_as_slow(tmp_path, capsys):
+def test_table_from_records_counts_failures_as_slow(tmp_path, capsys, monkeypatch):
+  from pipeline import references
+
+  monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 2.0)  # the body's current limit
   a = argparse.Namespace(root=str(tmp_path / 'runs'), seeds=3, quick=False)
   records = tmp_path / 'records'
   trials = {t.name: t for t in ablation.plan(a)}

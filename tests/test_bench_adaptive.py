@@ -36,12 +36,13 @@ def _rec(t, limit_s, steps=None, wall=800.0):
 def test_the_table_scores_the_hard_and_drawn_bodies_and_ranks_failures_last():
   recs = {}
   for s, (a, b, c) in enumerate([(2.0, 3.0, 1.5), (2.4, None, 1.6), (2.2, 3.3, 1.7)]):
-    recs[f'heldout/stiff_body/cpu/{s}'] = _rec(a, 2.0, steps=10 + s)
-    recs[f'heldout/drawn0/cpu/{s}'] = _rec(b, 2.5, steps=None)
-    recs[f'heldout/default/cpu/{s}'] = _rec(c, 1.33)
+    recs[f'heldout/stiff_body/cpu/{s}'] = _rec(a, 2.1, steps=10 + s)
+    recs[f'heldout/drawn0/cpu/{s}'] = _rec(b, 2.6, steps=None)
+    recs[f'heldout/default/cpu/{s}'] = _rec(c, 1.4)
     recs[f'family/cpu/{s}'] = dict(progress=dict(counters=dict(env_steps=34_000, wall_s=800.0 + s)))
   recs['zeroshot/stiff_body/0'] = _rec(None, 2.0)
-  rows = adaptive.table(recs, ['stiff_body', 'drawn0', 'default', 'grip_change'], 'cpu', 3)
+  limits = dict(stiff_body=2.0, drawn0=2.5, default=1.33)  # the records' own limits above: 2.1, 2.6, 1.4
+  rows = adaptive.table(recs, ['stiff_body', 'drawn0', 'default', 'grip_change'], 'cpu', 3, limits)
   by = {r['body']: r for r in rows}
   assert set(by) == {'stiff_body', 'drawn0', 'default'}  # no records, no row
   assert by['stiff_body']['limit_ratio'] == 2.2 / 2.0 and by['stiff_body']['worst_limit_ratio'] == 2.4 / 2.0

@@ -23,42 +23,48 @@ def test_plan_has_every_shipped_body_and_seed(tmp_path):
     bodies.plan(_args(tmp_path, bodies='default,no_such_body'))
 
 
-def _rec(t, episodes, limit_s, within=None, wall=300.0, speed=0.2, length=1.0):
-  progress = dict(
-    limit_time_to_goal_s=limit_s,
-    counters=dict(env_steps=26_000, wall_s=wall),
-    **{'first_within_1.5x_limit': within, 'first_near_limit': None},
-  )
+def _rec(t, episodes, limit_s, curve=(), wall=300.0, speed=0.2, length=1.0):
+  """A record whose evaluations during training were curve: (env steps, time or None, wall s)."""
+  progress = dict(limit_time_to_goal_s=limit_s, counters=dict(env_steps=26_000, wall_s=wall))
   ev = dict(time_to_goal_s=t, episode_times_s=episodes, mean_speed_mps=speed, episode_time_s=length)
-  return dict(eval=ev, progress=progress)
+  x, y, w = zip(*curve) if curve else ((), (), ())
+  return dict(eval=ev, progress=progress, curve=dict(env_steps=list(x), time_to_goal_s=list(y), wall_s=list(w)))
 
 
 def test_table_ranks_failures_last_and_reports_the_worst_seed():
   recs = {
-    'stiff_body/cpu/0': _rec(2.0, [2.0] * 10 + [1.8] * 10, 1.6, dict(env_steps=8_000, wall_s=90.0)),
-    'stiff_body/cpu/1': _rec(None, [None] * 20, 1.6, wall=500.0),
-    'stiff_body/cpu/2': _rec(3.2, [3.2] * 20, 1.6, dict(env_steps=12_000, wall_s=150.0), wall=400.0),
+    'stiff_body/cpu/0': _rec(2.0, [2.0] * 10 + [1.8] * 10, 1.7, [(4_000, None, 40.0), (8_000, 2.2, 90.0)]),
+    'stiff_body/cpu/1': _rec(None, [None] * 20, 1.7, [(4_000, 3.0, 40.0)], wall=500.0),
+    'stiff_body/cpu/2': _rec(3.2, [3.2] * 20, 1.7, [(12_000, 2.3, 150.0)], wall=400.0),
   }
-  [row] = bodies.table(recs, ['stiff_body', 'default'], 'cpu', 3, strong=dict(stiff_body=1.28))
-  assert row['time_to_goal_s'] == 3.2 and row['limit_ratio'] == pytest.approx(2.0)
-  assert row['strong_limit_s'] == 1.28 and row['strong_ratio'] == pytest.approx(2.5)  # 3.2 / 1.28
+  # Against the current limit (1.6 s), not the one each trial was measured against during training (1.7 s).
+  [row] = bodies.table(recs, ['stiff_body', 'default'], 'cpu', 3, limits=dict(stiff_body=1.6))
+  assert row['time_to_goal_s'] == 3.2 and row['limit_ratio'] == pytest.approx(2.0) and row['limit_s'] == 1.6
+  assert row['receding_limit_s'] == 1.7
   assert row['worst_limit_ratio'] is None and row['seeds_reaching'] == 2  # one seed never arrives
   # 60 episodes: 10 at 1.8 s, 10 at 2.0, 20 at 3.2, 20 failures.
   assert row['p10_s'] == 1.8 and row['p90_s'] is None
+  # Within 1.5 x 1.6 = 2.4 s: seed 0 at 8,000 env steps, seed 2 at 12,000, seed 1 never (3.0 s): the median 12,000.
   assert row['env_steps_to_1.5x'] == 12_000 and row['wall_s_to_1.5x'] == 150.0 and row['seeds_to_1.5x'] == 2
-  assert row['env_steps_to_1.25x'] is None and row['seeds_to_1.25x'] == 0
+  assert row['env_steps_to_1.25x'] is None and row['seeds_to_1.25x'] == 0  # 2.0 s: none
   assert row['train_wall_s'] == 400.0 and row['distance_m'] is None
+
+
+def test_a_record_without_the_wall_clock_in_its_curve_keeps_its_own_milestones_only():
+  from bench.records import milestone
+
+  old = _rec(2.0, [2.0] * 20, 1.7, [(4_000, 2.5, 40.0), (8_000, 2.2, 90.0)])
+  old['curve'].pop('wall_s')
+  old['progress']['first_within_1.5x_limit'] = dict(env_steps=4_000, wall_s=40.0)  # 2.5 <= 1.5 x 1.7
+  assert milestone(old, 1.7) == dict(env_steps=4_000, wall_s=40.0)
+  assert milestone(old, 1.6) == dict(env_steps=8_000, wall_s=None)  # 2.5 > 2.4: another evaluation, its time unknown
+  assert milestone(old, None) is None and milestone(old, 1.0) is None
 
 
 def test_a_body_with_no_limit_and_no_arrival_shows_the_distance(tmp_path):
   recs = {f'crawler4/cpu/{s}': _rec(None, [None] * 20, None, speed=0.001 * (s + 1), length=200.0) for s in range(3)}
-  [row] = bodies.table(recs, ['crawler4'], 'cpu', 3, strong={})
-  assert (
-    row['limit_s'] is None
-    and row['strong_ratio'] is None
-    and row['limit_ratio'] is None
-    and row['distance_m'] == pytest.approx(0.4)
-  )
+  [row] = bodies.table(recs, ['crawler4'], 'cpu', 3, limits={})
+  assert row['limit_s'] is None and row['limit_ratio'] is None and row['distance_m'] == pytest.approx(0.4)
   text = bodies.write([row], recs, str(tmp_path / 'b.md'), ['--bodies', 'crawler4'], 'cpu')
   assert '| crawler4 | fails (0.40 m) |' in text and '| none |' in text
 
@@ -66,6 +72,8 @@ def test_a_body_with_no_limit_and_no_arrival_shows_the_distance(tmp_path):
 def test_table_only_reads_the_records_and_runs_nothing(tmp_path, capsys):
   import json
 
+  from baselines import limit
+  from bench.common import repo_path, shipped_bodies
   from bench.records import record_path, trial_key
 
   records, out = tmp_path / 'records', tmp_path / 'bodies.md'
@@ -75,7 +83,9 @@ def test_table_only_reads_the_records_and_runs_nothing(tmp_path, capsys):
   open(record_path(str(records), trial.name), 'w').write(json.dumps(rec))
   bodies.main(['--bodies', 'crawler3', '--table-only', '--records', str(records), '--out', str(out)])
   text = out.read_text()
-  assert '| crawler3 | 1.90 | 1.90 | 1.90-1.90 | 1.00 | 1.90 | 1.90 |' in text  # one seed of three recorded
+  # One seed of three recorded, against crawler3's shipped limit (read, not searched), not the record's 1.0 s.
+  lim = limit.reference(repo_path(shipped_bodies()['crawler3']), compute=False)['time_to_goal_s']
+  assert f'| crawler3 | 1.90 | 1.90 | 1.90-1.90 | {lim:.2f} | {1.9 / lim:.2f} | {1.9 / lim:.2f} | 1.00 |' in text
   assert 'Trial time: 1 min summed' in text and 'ok ' not in capsys.readouterr().out
 
 

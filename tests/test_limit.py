@@ -228,12 +228,19 @@ def test_the_limits_table_marks_a_check_more_than_2_percent_faster_as_missed(tmp
   ]
   with pytest.raises(SystemExit, match='k10-continuous or k1-absolute'):
     limits.interface('k0-sideways')
-  # The bodies table's strong limits: the agent's interface only.
-  for name, r in (
-    ('default__k10-continuous', rec('default', 1.30, 1.28)),
-    ('default__k1-absolute', rec('default', 1.2, 1.2)),
-  ):
-    if name.endswith('absolute'):
-      r.update(action_repeat=1, gait_phase='absolute')
-    (tmp_path / f'{name}.json').write_text(json.dumps(r))
-  assert limits.strong_limits(str(tmp_path)) == {'default': 1.30}
+
+
+def test_the_limit_a_run_reads_is_the_best_of_its_stated_searches_and_is_cached():
+  budgets = dict(oracle_evals=24, restarts=1, polish_evals=40, candidates=8, rounds=1)
+  assert limit.reference(None, 10, 'continuous', compute=False, **budgets) is None  # nothing stored: no search
+  r = limit.reference(None, 10, 'continuous', **budgets)
+  names = [s['name'] for s in r['searches']]
+  assert names == ['receding seed 0', 'receding, terminal value', 'whole-schedule polish of the best']
+  assert r['time_to_goal_s'] == min(s['time_to_goal_s'] for s in r['searches'] if s['time_to_goal_s'] is not None)
+  assert (
+    r['time_to_goal_s']
+    <= limit.search(None, 10, 'continuous', candidates=16, rounds=1, oracle_evals=24)['time_to_goal_s']
+  )
+  assert replay_time(r, WorldConfig()) == pytest.approx(r['time_to_goal_s'], abs=1e-9)
+  assert limit.reference(None, 10, 'continuous', compute=False, **budgets) == r  # read back, not searched again
+  assert limit.reference(None, 10, 'continuous', compute=False, **dict(budgets, restarts=2)) is None  # another key

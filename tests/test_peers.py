@@ -78,7 +78,11 @@ def test_a_peer_named_wrong_is_one_error():
     sb3.algo_class('ddpg-ish')
 
 
-def test_the_sweep_plans_three_settings_per_peer_and_tables_their_records(tmp_path):
+def test_the_sweep_plans_three_settings_per_peer_and_tables_their_records(tmp_path, monkeypatch):
+  from bench.records import trial_key
+  from pipeline import references
+
+  monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.25)  # the current limit, not the record's
   import argparse
 
   from bench import peers
@@ -89,8 +93,11 @@ def test_the_sweep_plans_three_settings_per_peer_and_tables_their_records(tmp_pa
   cmd = ' '.join(trials[2].cmd)
   assert '--set train_freq=8 --set gradient_steps=5 --set batch_size=512' in cmd and '--env-steps 49990' in cmd
   assert '--eval-every 2500 --eval-time-limit 20.0' in cmd
-  ev = lambda t: dict(eval=dict(time_to_goal_s=t), progress=dict(limit_time_to_goal_s=1.25))
-  recs = {'sac/agent_ratio/0': ev(2.0), 'sac/agent_ratio/1': ev(None), 'crossq/utd4/0': ev(1.5)}
+  by_name = {t.name: t for t in trials}
+  ev = lambda n, t: dict(
+    key=trial_key(by_name[n]), eval=dict(time_to_goal_s=t), progress=dict(limit_time_to_goal_s=1.3)
+  )
+  recs = {n: ev(n, t) for n, t in (('sac/agent_ratio/0', 2.0), ('sac/agent_ratio/1', None), ('crossq/utd4/0', 1.5))}
   rows = peers.table(recs, trials)
   assert [(r['algo'], r['setting']) for r in rows] == [('sac', 'agent_ratio'), ('crossq', 'utd4')]
   assert rows[0]['time_to_goal_s'] is None and rows[0]['seeds_reaching'] == 1  # a failing seed ranks last
@@ -104,6 +111,10 @@ def test_the_sweep_plans_three_settings_per_peer_and_tables_their_records(tmp_pa
 def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(tmp_path, monkeypatch):
   import argparse
   import json
+
+  from pipeline import references
+
+  monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.33)
 
   from bench import compare, peers
   from bench.records import record_path, trial_key
@@ -127,12 +138,12 @@ def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(t
   for t in peers.plan(argparse.Namespace(seeds=1, algos=','.join(peers.SWEEP), root=str(tmp_path / 'r'))):
     algo, setting, _ = t.name.split('/')
     i = list(peers.SWEEP[algo]).index(setting)
-    within = dict(env_steps=30_000 - 10_000 * i, wall_s=100.0)
     rec = dict(
       name=t.name,
       key=trial_key(t),
       eval=dict(time_to_goal_s=times[algo][i]),
-      progress={'limit_time_to_goal_s': 1.33, 'first_within_1.5x_limit': within},
+      progress={'limit_time_to_goal_s': 1.33},
+      curve=dict(env_steps=[30_000 - 10_000 * i], time_to_goal_s=[1.9], wall_s=[100.0]),  # within 1.5 x 1.33
     )
     open(record_path(str(tmp_path / 'sweep'), t.name), 'w').write(json.dumps(rec))
   assert peers.best_settings(str(tmp_path / 'sweep')) == {
