@@ -110,6 +110,10 @@ def test_the_cache_reads_the_users_entry_then_the_shipped_one_then_computes(tmp_
   cache.ship('limit', 'k', 'assets/x.xml')
   os.remove(tmp_path / 'user' / 'limit' / 'k.json')
   assert cache.cached('limit', 'k', compute(3)) == dict(v=1, xml='assets/x.xml') and calls == [1]
+  assert cache.ship('limit', 'k', 'assets/x.xml') == dict(v=1, xml='assets/x.xml')  # shipped already: kept
+  assert cache.lookup('limit', 'other') is None
+  with pytest.raises(FileNotFoundError, match='no cached limit entry other'):
+    cache.ship('limit', 'other', 'assets/x.xml')
   (tmp_path / 'shipped' / 'limit' / 'k.json').write_text('{broken')
   assert cache.cached('limit', 'k', compute(4)) == dict(v=4) and calls == [1, 4]
 
