@@ -148,10 +148,12 @@ class Agent:
     """A collected observation into the running norms; start: the first of an episode (the crawler at rest)."""
     for k in self.norm:
       self.norm[k].update(obs[k])
+    self._since_start = 0 if start else getattr(self, '_since_start', self.cfg.start_steps) + 1
     if self.wm.grounded:  # the physical TOF decoder predicts in the observations' normalised units
       self.wm.dec_tof.set_norm(self.norm['tof'].mean, self.norm['tof'].std)
-      if start and self.cfg.start_offsets:
-        self.wm.dec_tof.observe_start(obs['tof'])
+      if self.cfg.start_offsets and self._since_start <= self.cfg.start_steps:
+        # The reset repeats one reading per mass; a step after it holds K distinct ones.
+        self.wm.dec_tof.observe_start(obs['tof'], 1 if start else self.wm.dec_tof.k)
 
   def _tensor(self, x):
     return torch.as_tensor(np.asarray(x, np.float32), device=self.device)

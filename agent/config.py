@@ -24,6 +24,9 @@ class LearnerConfig:
   position_gain: float = 0.0
   # Grounded: the TOF offsets are the mean reading at episode starts (the crawler at rest, x = 0), not learned.
   start_offsets: bool = False
+  # With start_offsets: the readings of this many agent steps after a start join the mean (0: the reset's
+  # only; it repeats one reading K times). The crawler moves millimetres in the first step.
+  start_steps: int = 0
   free_latent: int = 12  # latent dims beside (s1, w1, s2, w2): gait phase and what physics misses
   free_bits: float = 2.0  # I, nats
   beta_dyn: float = 0.5  # beta1 on the dynamics term (trains the prior)

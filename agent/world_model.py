@@ -106,11 +106,13 @@ class PhysicalTOF(nn.Module):
     return (dx @ self.weight)[..., None] / POSITION_UNIT
 
   @torch.no_grad()
-  def observe_start(self, tof):
-    """One episode start's raw readings (D,) (the crawler at rest, x = 0) into the offsets' running mean."""
-    self.starts += 1
+  def observe_start(self, tof, distinct=1):
+    """Raw readings (D,) of the crawler at (or within millimetres of) rest, x = 0, into the offsets' running
+    mean, weighted by how many distinct readings per mass they hold: a reset repeats one reading K times
+    (distinct=1), a step's K readings are K."""
+    self.starts += distinct  # readings per mass averaged so far
     mean = torch.as_tensor(tof, dtype=torch.float32).reshape(self.k, self.n).mean(0)
-    self.offset += (mean - self.offset) / self.starts
+    self.offset += (mean - self.offset) * (distinct / self.starts)
     self.ready.fill_(True)
 
   @torch.no_grad()

@@ -2,6 +2,7 @@
 
   python benchmarks/landscape.py [XML ...] [--random 200] [--seed 0] [--oracle-evals 600] [--jobs 2]
                                  [--limit-candidates 96] [--limit-rounds 4]
+                                 [--limit-restarts 3] [--limit-polish 3000]
   python benchmarks/landscape.py --sweep [--out docs/model.md] [--root runs/landscape]
 Clean sensors, no process noise, the 20 s training episode. Per body: the box centre's time to goal,
 the fraction of N seeded uniform random gaits that reach the goal, their median and 10th-percentile
@@ -200,6 +201,8 @@ def main(argv=None):
   p.add_argument('--jobs', type=int, default=2)
   p.add_argument('--limit-candidates', type=int, default=limit.CANDIDATES, help="the schedule limit's search budget")
   p.add_argument('--limit-rounds', type=int, default=limit.ROUNDS)
+  p.add_argument('--limit-restarts', type=int, default=limit.RESTARTS)
+  p.add_argument('--limit-polish', type=int, default=limit.POLISH_EVALS)
   p.add_argument('--json', help='also write the rows here')
   p.add_argument('--sweep', action='store_true')
   p.add_argument('--write-docs', action='store_true', help='write the body rows into --out (docs/model.md)')
@@ -219,7 +222,9 @@ def main(argv=None):
     if not a.xml or len(xmls) > 1:
       ref = landscape(xmls[0], 0, a.seed, a.oracle_evals)['oracle_gait']
     with Pool(a.jobs) as pool:
-      opts = dict(candidates=a.limit_candidates, rounds=a.limit_rounds)
+      opts = dict(
+        candidates=a.limit_candidates, rounds=a.limit_rounds, restarts=a.limit_restarts, polish_evals=a.limit_polish
+      )
       rows = pool.map(_row_job, [(x, a.random, a.seed, a.oracle_evals, ref, opts) for x in xmls])
   except crawler_env.CrawlerModelError as e:
     raise SystemExit(f'error: {e}') from None

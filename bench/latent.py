@@ -3,7 +3,7 @@ by side with the bodies benchmark's `cpu` trials of that body.
 
   python benchmarks/latent.py [--seeds 3] [--body default] [--root runs/latent] [--records docs/results/latent]
                               [--plain docs/results/bodies] [--out docs/results-latent.md]
-                              [--engine auto|ray|serial] [--variants pg0.1,so-pg0.1] [--table-only] [field=value ...]
+                              [--engine auto|ray|serial] [--variants pg0.1,so-pg0.1,so1-pg0.1] [--table-only] [field=value ...]
 Each grounded trial is a bodies-benchmark trial with ground=True (one thread, 20 held-out seeds), its record
 in --records. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
 medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit residual of
@@ -26,7 +26,6 @@ from crawler_env.stats import MEDIAN_NOTE, median_time
 HORIZONS = ('0.5', '1', '2')
 
 
-# The grounded variants, each a table row: (name, overrides beside ground=True).
 # The grounded variants, each a table row: (name, overrides beside ground=True, tag in trial names and run dirs).
 VARIANTS = (
   ('grounded (`cpu ground=True`)', [], ''),
@@ -35,6 +34,12 @@ VARIANTS = (
     'grounded, start offsets, position gain (`cpu ground=True start_offsets=True position_gain=0.1`)',
     ['start_offsets=True', 'position_gain=0.1'],
     'so-pg0.1',
+  ),
+  (
+    'grounded, start offsets over the first step too, position gain (`... start_offsets=True start_steps=1 '
+    'position_gain=0.1`)',
+    ['start_offsets=True', 'start_steps=1', 'position_gain=0.1'],
+    'so1-pg0.1',
   ),
 )
 

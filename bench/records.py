@@ -30,6 +30,7 @@ NEUTRAL = dict(
   overlap=True,
   position_gain=0.0,
   start_offsets=False,
+  start_steps=0,
   limit_restarts=3,
   limit_polish=3000,
 )

@@ -305,3 +305,24 @@ def test_start_offsets_are_the_mean_reading_at_episode_starts_and_not_learned(tm
   np.testing.assert_allclose(dec.offset.numpy(), first, rtol=1e-6)
   t.collect(3)
   assert float(dec.starts) == 1
+
+
+def test_start_steps_add_the_first_steps_readings_to_the_offsets_weighted_by_distinct_readings(tmp_path):
+  from pipeline.trainer import Trainer
+
+  wm = _model(start_offsets=True)
+  wm.dec_tof.observe_start(np.full(20, 2.0))  # a reset: one reading per mass, repeated
+  step = np.tile([1.0, 1.5], 10) + np.repeat(np.linspace(-0.1, 0.1, 10), 2)  # ten distinct readings per mass
+  wm.dec_tof.observe_start(step, 10)
+  np.testing.assert_allclose(wm.dec_tof.offset.numpy(), [(2.0 + 10 * 1.0) / 11, (2.0 + 10 * 1.5) / 11], rtol=1e-6)
+  assert float(wm.dec_tof.starts) == 11
+
+  t = Trainer(make_config('smoke', ['ground=True', 'start_offsets=True', 'start_steps=1']), str(tmp_path / 'r'))
+  dec, k = t.agent.wm.dec_tof, t.agent.wm.dec_tof.k
+  seen = [t.obs['tof']]
+  add = t._add
+  t._add = lambda obs, *a: seen.append(obs['tof']) or add(obs, *a)
+  t.collect(3)
+  reset, first_step = (np.asarray(x).reshape(k, 2).mean(0) for x in seen[:2])
+  np.testing.assert_allclose(dec.offset.numpy(), (reset + k * first_step) / (1 + k), rtol=1e-5)
+  assert float(dec.starts) == 1 + k  # the second step and later are not at rest

@@ -71,6 +71,10 @@ def test_cli_writes_the_schedule_and_names_a_broken_body(tmp_path):
       '2',
       '--oracle-evals',
       '24',
+      '--restarts',
+      '1',
+      '--polish-evals',
+      '40',
       '--out',
       str(out),
       '--logdir',
@@ -84,6 +88,9 @@ def test_cli_writes_the_schedule_and_names_a_broken_body(tmp_path):
   assert r.returncode == 0, r.stderr[-2000:]
   d = json.loads(out.read_text())
   assert 'schedule limit' in r.stdout and f'{d["time_to_goal_s"]:.2f} s' in r.stdout
+  assert [s['name'] for s in d['searches']][
+    -1
+  ] == 'whole-schedule polish of the best' and 'receding seed 0: ' in r.stdout
   ev = json.loads((tmp_path / 'run' / 'eval.json').read_text())
   assert ev['method'] == 'limit' and ev['time_to_goal_s'] == pytest.approx(d['time_to_goal_s'], abs=1e-9)
   assert ev['limit_ratio'] == pytest.approx(1.0)
