@@ -3,7 +3,8 @@ by side with the bodies benchmark's `cpu` trials of that body.
 
   python benchmarks/latent.py [--seeds 3] [--body default] [--root runs/latent] [--records docs/results/latent]
                               [--plain docs/results/bodies] [--out docs/results-latent.md]
-                              [--engine auto|ray|serial] [--variants pg0.1,so-pg0.1,so1-pg0.1] [--table-only] [field=value ...]
+                              [--engine auto|ray|serial] [--variants pg0.1,so-pg0.1,so1-pg0.1] [--table-only]
+                              [field=value ...]
 Each grounded trial is a bodies-benchmark trial with ground=True (one thread, 20 held-out seeds), its record
 in --records. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
 medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit residual of
