@@ -25,6 +25,9 @@ import mujoco
 import crawler_env
 import rundir
 from bench.common import ROOT, fmt
+from crawler_env.agent_view import time_ratio
+from pipeline import references
+from pipeline.config import make_config
 
 TRAIN_MARK = 'python train.py'
 
@@ -66,6 +69,7 @@ def table(records):
     with open(path) as f:
       recs.append(json.load(f))
   recs.sort(key=lambda r: r.get('made', ''))
+  now = references.limit_s(make_config('cpu'), compute=False)  # every record is the default body's cpu run
   head = (
     "# The README's main command from a fresh clone\n\n"
     'Made by `python benchmarks/readme.py --table-only` from the records in `docs/results/readme/` (each made by '
@@ -73,10 +77,11 @@ def table(records):
     'venv, an empty reference cache, the README line verbatim). "install" is the line up to `train.py`; '
     '"references" the speed oracle and schedule limit (searched, or read from `baselines/shipped/`); the times '
     'to goal are the 20 held-out noise seeds of the final evaluation; "mj_step/s" is this machine\'s raw physics '
-    'rate when the record was made (a slow day shows as a low one). Targets: <= 10 min in all, <= 1.15x the '
-    'limit, p90 <= 1.2x the median.\n\n'
+    'rate when the record was made (a slow day shows as a low one); "/ limit" divides by the limit the run '
+    f'measured against, "/ limit now" by the current one ({fmt(now)} s, the best of several searches, '
+    '`docs/results-limits.md`). Targets: <= 10 min in all, <= 1.15x the limit, p90 <= 1.2x the median.\n\n'
     '| commit | made | total (min) | install (s) | references (s) | training (s) | final evaluation (s) | median (s) '
-    '| / limit | p90 / median | mj_step/s |\n|---|---|---|---|---|---|---|---|---|---|---|\n'
+    '| / limit | / limit now | p90 / median | mj_step/s |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n'
   )
   rows = []
   for r in recs:
@@ -84,7 +89,7 @@ def table(records):
     rows.append(
       f'| {r["commit"][:7]} | {r.get("made", "–")} | {fmt(r["total_s"] / 60, 1)} | {fmt(r["install_s"], 0)} '
       f'| {fmt(p["references_s"], 0)} | {fmt(p["training_total_s"] - p["references_s"], 0)} '
-      f'| {fmt(p["final_evaluation_total_s"], 0)} | {fmt(med)} | {fmt(r["limit_ratio"])} '
+      f'| {fmt(p["final_evaluation_total_s"], 0)} | {fmt(med)} | {fmt(r["limit_ratio"])} | {fmt(time_ratio(med, now))} '
       f'| {fmt(r["time_to_goal_p90_s"] / med if med else None)} | {fmt(r["mj_steps_per_s"], 0)} |'
     )
   return head + '\n'.join(rows) + '\n'

@@ -28,10 +28,11 @@ def test_the_shipped_readme_has_its_line():
   assert training.startswith('MUJOCO_GL=egl python train.py')
 
 
-def test_the_table_gives_each_records_parts_and_ratios(tmp_path):
+def test_the_table_gives_each_records_parts_and_ratios(tmp_path, monkeypatch):
   import json
 
   from bench.readme import table
+  from pipeline import references
 
   rec = dict(
     commit='abcdef1234567',
@@ -45,5 +46,6 @@ def test_the_table_gives_each_records_parts_and_ratios(tmp_path):
     mj_steps_per_s=200000.0,
   )
   (tmp_path / 'a.json').write_text(json.dumps(rec))
+  monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.25)  # the current limit
   row = table(str(tmp_path)).splitlines()[-1]
-  assert row == '| abcdef1 | 2026-12-16 13:00 | 9.0 | 150 | 10 | 360 | 20 | 1.50 | 1.13 | 1.02 | 200,000 |'
+  assert row == '| abcdef1 | 2026-12-16 13:00 | 9.0 | 150 | 10 | 360 | 20 | 1.50 | 1.13 | 1.20 | 1.02 | 200,000 |'
