@@ -62,9 +62,9 @@ def _median(values):
   return median_time(values) if values else None
 
 
-def row(name, runs):
-  """A table row from a model's records."""
-  lim = limit_of(runs[0]) if runs else None
+def row(name, runs, limit_s=None):
+  """A table row from a model's records, against limit_s (default: the body's current limit, `limit_of`)."""
+  lim = limit_s if limit_s is not None else limit_of(runs[0]) if runs else None
   out = dict(model=name, **seed_cells(runs, limit_s=lim), limit_s=lim)
   lat = [r['eval'].get('latent') for r in runs]
   lat = [x for x in lat if x]

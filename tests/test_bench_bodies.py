@@ -102,9 +102,31 @@ def test_the_latent_table_takes_medians_over_the_records_that_measured_it():
 
   runs = [_rec(1.5, [1.5] * 20, 1.33), _rec(1.6, [1.6] * 20, 1.33), _rec(1.4, [1.4] * 20, 1.33)]
   runs[0]['eval']['latent'], runs[1]['eval']['latent'] = lat(0.004, 0.01), lat(0.008, 0.03)
-  row = bench_latent.row('grounded', runs)
-  assert row['seeds'] == 3 and row['time_to_goal_s'] == 1.5 and row['latent_seeds'] == 2
+  row = bench_latent.row('grounded', runs, limit_s=1.25)
+  assert row['seeds'] == 3 and row['time_to_goal_s'] == 1.5 and row['latent_seeds'] == 2 and row['limit_ratio'] == 1.2
   assert row['com_residual_m'] == pytest.approx(0.006) and row['com_error_1s_m'] == pytest.approx(0.02)
   assert row['com_error_2s_m'] == pytest.approx(0.04) and row['sensor_error_1s'] == {'tof_base': 0.3}
-  empty = bench_latent.row('plain', runs[2:])
+  empty = bench_latent.row('plain', runs[2:], limit_s=1.25)
   assert empty['latent_seeds'] == 0 and empty['com_residual_m'] is None and empty['sensor_error_1s'] == {}
+
+
+def test_limit_of_reads_the_current_limit_of_a_records_body_and_interface():
+  from baselines import limit
+  from bench.records import limit_of
+
+  rec = lambda cmd: dict(key=dict(cmd=cmd))
+  stiff = limit.reference('assets/variants/stiff_body.xml', compute=False)['time_to_goal_s']
+  assert (
+    limit_of(rec('train.py --logdir {run} --preset cpu --seed 1 --xml assets/variants/stiff_body.xml threads=1'))
+    == stiff
+  )
+  # A peer's own flags and `--set name=value` are not the run config's; it ran at the agent's interface.
+  peer = '-m baselines.sb3 --algo sac --xml assets/variants/stiff_body.xml --set gradient_steps=4 --env-steps 10'
+  assert limit_of(rec(peer)) == stiff
+  assert limit_of(rec('train.py --logdir {run} --preset cpu bodies=assets/families/crawler2.json')) is None
+  # The literal preset's interface (repeat 1, absolute phase) has a limit of its own; None until it is stored.
+  lit = limit.reference(None, 1, 'absolute', compute=False)
+  assert limit_of(rec('train.py --logdir {run} --preset literal --xml assets/crawler.xml')) == (
+    lit['time_to_goal_s'] if lit else None
+  )
+  assert limit_of(rec('train.py --logdir {run} --preset no_such_preset')) is None
