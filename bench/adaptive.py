@@ -194,7 +194,7 @@ def _met(x, target):
   return 'not measured' if x is None else ('met' if x <= target else 'missed')
 
 
-def write(rows, summ, recs, out, argv, preset):
+def write(rows, summ, recs, out, argv, preset, records=os.path.join(ROOT, 'docs', 'results', 'adaptive')):
   head = [
     'held-out body',
     'limit (s)',
@@ -247,7 +247,8 @@ def write(rows, summ, recs, out, argv, preset):
     (
       f'# One agent for a family of bodies (`--preset {preset}`), zero-shot on held-out bodies\n\nMade by `'
       + command('benchmarks/adaptive.py', argv)
-      + '` from the trial records in `docs/results/adaptive/`. Each family agent trains from scratch on '
+      + f'` from the trial records in `{repo_path(os.path.abspath(records))}/`. Each family agent trains from '
+      'scratch on '
       '`assets/families/crawler2.json` (a body drawn per training episode), then its best checkpoint (chosen on '
       'bodies drawn by the selection seeds) is evaluated on each held-out body with no fine-tuning: 20 held-out '
       "sensor-noise seeds, the median of the seeds' medians against that body's own schedule limit. "
@@ -344,4 +345,4 @@ def main(argv=None):
   summ = summary(rows, [recs[t.name] for t in train if t.name in recs])
   if rows:
     figure(rows, a.figure)
-  print(write(rows, summ, recs, a.out, argv, a.preset))
+  print(write(rows, summ, recs, a.out, argv, a.preset, a.records))
