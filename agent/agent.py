@@ -126,6 +126,7 @@ class Agent:
     self.actor_opt = torch.optim.Adam(self.ac.actor.parameters(), lr=cfg.actor_lr, eps=1e-6)
     self.critic_opt = torch.optim.Adam(self.ac.critic.parameters(), lr=cfg.critic_lr, eps=1e-6)
     self.norm = dict(imu=RunningNorm(imu_dim), tof=RunningNorm(tof_dim))
+    self._since_start = cfg.start_steps  # agent steps since an episode start (none seen yet: past the window)
     self.updates = 0
     self.timing = dict(world_model_s=0.0, actor_critic_s=0.0)  # seconds spent in train(), by part
     self.planner = LatentPlanner(
@@ -148,7 +149,7 @@ class Agent:
     """A collected observation into the running norms; start: the first of an episode (the crawler at rest)."""
     for k in self.norm:
       self.norm[k].update(obs[k])
-    self._since_start = 0 if start else getattr(self, '_since_start', self.cfg.start_steps) + 1
+    self._since_start = 0 if start else self._since_start + 1
     if self.wm.grounded:  # the physical TOF decoder predicts in the observations' normalised units
       self.wm.dec_tof.set_norm(self.norm['tof'].mean, self.norm['tof'].std)
       if self.cfg.start_offsets and self._since_start <= self.cfg.start_steps:

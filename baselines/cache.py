@@ -80,8 +80,9 @@ def cached(kind, key, compute):
 def ship(kind, key, xml):
   """Copies a cached entry into SHIPPED_DIR, its body named by xml (a repository path, or 'default')."""
   out = _read(os.path.join(cache_dir(), kind, key + '.json'))
-  if out is None and os.path.isfile(os.path.join(SHIPPED_DIR, kind, key + '.json')):
-    return _read(os.path.join(SHIPPED_DIR, kind, key + '.json'))  # shipped already
+  shipped = _read(os.path.join(SHIPPED_DIR, kind, key + '.json')) if out is None else None
+  if shipped is not None:
+    return shipped  # shipped already
   if out is None:
     raise FileNotFoundError(f'no cached {kind} entry {key}')
   _write(os.path.join(SHIPPED_DIR, kind, key + '.json'), dict(out, xml=xml), indent=1)

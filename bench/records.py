@@ -93,10 +93,8 @@ def curve(method, run):
   """(env steps, time to goal or nan, wall-clock s) of a trial's evaluations during training: the agent's
   metrics.csv, every other learner's progress.json (empty for a method that does not train)."""
   if method in ('agent', 'adapt'):
-    rows = [
-      r for r in rundir.read_csv(os.path.join(run, rundir.METRICS)) if r.get('eval_success') not in (None, '', 'nan')
-    ]
-    x, y = rundir.eval_times(run)
+    rows = rundir.eval_rows(run)
+    x, y = rundir.eval_times(run, rows)
     return x, y, np.array([float(r['wall_s']) for r in rows], float)
   ev = (rundir.read_json(run, rundir.PROGRESS) or {}).get('evaluations', [])
   return (

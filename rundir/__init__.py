@@ -199,9 +199,14 @@ def episode_returns(run_dir):
   return np.arange(1, len(rows) + 1), np.array([float(r['return']) for r in rows])
 
 
-def eval_times(run_dir):
-  """(env_steps, time to goal, nan where it failed) of the evaluations in metrics.csv."""
-  rows = [r for r in read_csv(os.path.join(run_dir, METRICS)) if r.get('eval_success') not in (None, '', 'nan')]
+def eval_rows(run_dir):
+  """The rows of metrics.csv that hold an evaluation."""
+  return [r for r in read_csv(os.path.join(run_dir, METRICS)) if r.get('eval_success') not in (None, '', 'nan')]
+
+
+def eval_times(run_dir, rows=None):
+  """(env_steps, time to goal, nan where it failed) of the evaluations in metrics.csv (or of its eval_rows)."""
+  rows = eval_rows(run_dir) if rows is None else rows
   return (
     np.array([float(r['step']) for r in rows]),
     np.array([float(r['eval_time_to_goal']) if r.get('eval_time_to_goal') not in (None, '') else np.nan for r in rows]),
