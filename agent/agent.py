@@ -152,6 +152,8 @@ class Agent:
     self._since_start = 0 if start else self._since_start + 1
     if self.wm.grounded:  # the physical TOF decoder predicts in the observations' normalised units
       self.wm.dec_tof.set_norm(self.norm['tof'].mean, self.norm['tof'].std)
+      if self.wm.imu_physics is not None:
+        self.wm.imu_physics.set_norm(self.norm['imu'].mean, self.norm['imu'].std)
       if self.cfg.start_offsets and self._since_start <= self.cfg.start_steps:
         # The reset repeats one reading per mass; a step after it holds K distinct ones.
         self.wm.dec_tof.observe_start(obs['tof'], 1 if start else self.wm.dec_tof.k)

@@ -27,6 +27,13 @@ class LearnerConfig:
   # With start_offsets: the readings of this many agent steps after a start join the mean (0: the reset's
   # only; it repeats one reading K times). The crawler moves millimetres in the first step.
   start_steps: int = 0
+  # Grounded, force-fed: weight of a physical IMU term (PhysicalIMU: each mass's mean reading from the strains,
+  # their rates, the forces and friction, coefficients learned) beside the MLP decoder; 0: none.
+  imu_physics: float = 0.0
+  # Grounded: metres per unit of s2 (the strain; m/s per unit of w2) and the scale of F2's output (units of w2
+  # per s^2 per unit): a strain that swings centimetres each agent step needs both to be followed.
+  strain_unit: float = 0.01
+  f2_scale: float = 1.0
   free_latent: int = 12  # latent dims beside (s1, w1, s2, w2): gait phase and what physics misses
   free_bits: float = 2.0  # I, nats
   beta_dyn: float = 0.5  # beta1 on the dynamics term (trains the prior)

@@ -50,9 +50,10 @@ class PhysicalTOF(nn.Module):
   with learned=False they are the running mean of the readings at episode starts (`observe_start`).
   """
 
-  def __init__(self, masses, tof_dim, dt, learned=True):
+  def __init__(self, masses, tof_dim, dt, learned=True, strain_unit=STRAIN_UNIT):
     super().__init__()
     n = len(masses)
+    self.strain_unit = float(strain_unit)
     if tof_dim % n:
       raise ValueError(f'tof_dim {tof_dim} is not a multiple of the {n} masses')
     k = tof_dim // n
@@ -88,8 +89,8 @@ class PhysicalTOF(nn.Module):
     L = self.links
     s1, w1 = s[..., 0:1], s[..., 1:2]
     s2, w2 = s[..., 2 : 2 + L], s[..., 2 + L : 2 + 2 * L]
-    x = POSITION_UNIT * s1 + STRAIN_UNIT * s2 @ self.C.T
-    v = POSITION_UNIT * w1 + STRAIN_UNIT * w2 @ self.C.T
+    x = POSITION_UNIT * s1 + self.strain_unit * s2 @ self.C.T
+    v = POSITION_UNIT * w1 + self.strain_unit * w2 @ self.C.T
     return x, v
 
   def raw(self, s):
@@ -126,6 +127,60 @@ class PhysicalTOF(nn.Module):
     self.ready.fill_(True)
 
 
+ACC_UNIT = 100.0  # m/s^2 per unit of a physical IMU coefficient: Adam's steps (~lr each) reach B_u / m in a few hundred
+FRICTION_UNIT = 10.0  # m/s^2 per unit of the friction network's output (F_sigma / m is 5 on the default body)
+
+
+class PhysicalIMU(nn.Module):
+  """Each mass's mean accelerometer reading over an agent step as the physics makes it (m_i a_i = the links'
+  spring and damper forces + the actuators' + friction): a learned linear map of the step-mean strains
+  (s2 - dt w2 / 2 under the grounded model's semi-implicit step), their rates and the step's mean forces,
+  plus a bias and each mass's friction, a network of the masses' velocities only. No coefficient is
+  given: the spring's pull per unit strain is learned, so s2 must carry the strain the IMU reads.
+  """
+
+  def __init__(self, masses, imu_dim, force_dim, dt, hidden, strain_unit=STRAIN_UNIT):
+    super().__init__()
+    n = len(masses)
+    self.strain_unit = float(strain_unit)
+    if imu_dim % n:
+      raise ValueError(f'imu_dim {imu_dim} is not a multiple of the {n} masses')
+    self.n, self.k, self.links, self.dt = n, imu_dim // n, n - 1, dt
+    if force_dim % self.k:
+      raise ValueError(f'force_dim {force_dim} is not a multiple of the {self.k} readings per step')
+    self.actuators = force_dim // self.k
+    self.register_buffer('C', com_offsets(masses))
+    self.strain = nn.Parameter(torch.zeros(n, self.links))
+    self.rate = nn.Parameter(torch.zeros(n, self.links))
+    self.force = nn.Parameter(torch.zeros(n, self.actuators))
+    self.bias = nn.Parameter(torch.zeros(n))
+    self.friction = mlp(n, hidden, 2, n)
+    self.register_buffer('mean', torch.zeros(imu_dim))
+    self.register_buffer('std', torch.ones(imu_dim))
+
+  def set_norm(self, mean, std):
+    self.mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+    self.std.copy_(torch.as_tensor(std, dtype=torch.float32))
+
+  def forward(self, s, u):
+    """Mean reading (m/s^2) of each mass over the step, (..., N); s the latent, u the step's forces (N),
+    time-major (reading k, actuator j at k * actuators + j)."""
+    L = self.links
+    s2, w1, w2 = s[..., 2 : 2 + L], s[..., 1:2], s[..., 2 + L : 2 + 2 * L]
+    strain = s2 - 0.5 * self.dt * w2  # in s2's units: the step's mean, positions advanced by the new rates
+    v = POSITION_UNIT * w1 + self.strain_unit * w2 @ self.C.T  # each mass's step-mean velocity, m/s
+    ubar = u.reshape(*u.shape[:-1], self.k, self.actuators).mean(-2)
+    lin = strain @ self.strain.T + w2 @ self.rate.T + ubar @ self.force.T + self.bias
+    return ACC_UNIT * lin + FRICTION_UNIT * self.friction(v)
+
+  def loss(self, s, u, imu):
+    """0.5 sum over masses of the squared error of the step's mean reading, in the readings' normalised
+    units and weighted K-fold (the mean holds K readings); imu normalised (..., D)."""
+    raw = (imu * self.std + self.mean).reshape(*imu.shape[:-1], self.k, self.n).mean(-2)
+    scale = self.std.reshape(self.k, self.n).mean(0)
+    return 0.5 * self.k * ((self(s, u) - raw) / scale).pow(2).sum(-1).mean()
+
+
 class WorldModel(nn.Module):
   def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None):
     super().__init__()
@@ -160,9 +215,16 @@ class WorldModel(nn.Module):
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     if self.grounded:
-      self.dec_tof = PhysicalTOF(masses or [1.0] * (self.links + 1), tof_dim, dt, learned=not cfg.start_offsets)
+      self.dec_tof = PhysicalTOF(
+        masses or [1.0] * (self.links + 1), tof_dim, dt, learned=not cfg.start_offsets, strain_unit=cfg.strain_unit
+      )
     else:
       self.dec_tof = mlp(feat, h, 2, tof_dim)
+    self.imu_physics = None
+    if cfg.imu_physics:
+      if not (self.grounded and cfg.model_input == 'force'):
+        raise ValueError("imu_physics needs ground=True and model_input='force' (the decoder reads the forces)")
+      self.imu_physics = PhysicalIMU(masses or [1.0] * (self.links + 1), imu_dim, act_dim, dt, h, cfg.strain_unit)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
 
@@ -239,7 +301,7 @@ class WorldModel(nn.Module):
     free = s_prev[..., P:]
     rest = torch.cat([s2, w1, w2, action, free], -1)
     w1n = w1 + self.f1(rest if self.grounded else torch.cat([w1, w2], -1)) * self.dt
-    w2n = w2 + self.f2(rest) * self.dt
+    w2n = w2 + self.f2(rest) * (self.dt * self.cfg.f2_scale)
     v1, v2 = (w1n, w2n) if self.grounded else (w1, w2)
     return torch.cat([s1 + v1 * self.dt, w1n, s2 + v2 * self.dt, w2n], -1)
 
@@ -424,6 +486,9 @@ class WorldModel(nn.Module):
     rew = 0.5 * (self.dec_reward(feat)[..., 0] - batch['reward']).pow(2).mean()
     cont = F.binary_cross_entropy_with_logits(self.dec_cont(feat)[..., 0], 1.0 - batch['is_terminal'])
     pred = rec_imu + rec_tof + rew + cont
+    phys = self.imu_physics.loss(states['s'], inputs, batch['imu']) if self.imu_physics is not None else None
+    if phys is not None:
+      pred = pred + cfg.imu_physics * phys
     total = cfg.beta_dyn * loss_dyn + cfg.beta_rep * loss_rep + cfg.beta_pred * pred
     metrics = dict(
       kl_dyn=kl_dyn.mean(),
@@ -438,6 +503,8 @@ class WorldModel(nn.Module):
       post_std=post[1].mean(),
       model_loss=total,
     )
+    if phys is not None:
+      metrics['recon_imu_physics'] = phys
     return total, states, {k: float(v.detach()) for k, v in metrics.items()}, last
 
 

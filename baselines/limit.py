@@ -229,7 +229,7 @@ def strong(
 ):
   """The best of several stated searches: the receding-horizon search from `restarts` seeds at twice the
   budget, once with a terminal value (the centre of mass's speed carried past the look-ahead), the
-  repeat-10 absolute-phase schedule replayed where the interface is repeat 1 with the absolute phase, then
+  repeat-10 absolute-phase limit's schedule replayed where the interface is repeat 1 with the absolute phase, then
   the whole-schedule polish of the best. Returns the best result with `searches`: each one's time."""
   t0, found = time.time(), []
   kw = dict(_options(opts), numerics=numerics, oracle_evals=oracle_evals, time_limit=time_limit)
@@ -238,7 +238,8 @@ def strong(
     found.append((f'receding seed {s}', search(xml, action_repeat, gait_phase, **dict(kw, seed=s))))
   found.append(('receding, terminal value', search(xml, action_repeat, gait_phase, **dict(kw, terminal=True))))
   if action_repeat == 1 and gait_phase == 'absolute':
-    r10 = search(xml, ACTION_REPEAT, gait_phase, **kw)
+    # The repeat-10 limit itself (polished, cached), so this limit is never above it.
+    r10 = reference(xml, ACTION_REPEAT, gait_phase, oracle_evals, restarts, polish_evals, numerics=numerics, **opts)
     if r10['time_to_goal_s'] is not None:
       rep = dict(r10, action_repeat=1, schedule=[a for a in r10['schedule'] for _ in range(ACTION_REPEAT)])
       found.append(('repeat-10 schedule replayed', dict(rep, source='repeat-10')))

@@ -4,6 +4,7 @@ per body, and on the hard bodies the default-body agent zero-shot and adapted (`
   python benchmarks/compare.py [--quick] [--equal] [--root runs/compare] [--seeds 5] [--variant-seeds 3]
                                [--iterations 60] [--bodies default,soft_body,...] [--engine auto|ray|serial]
                                [--address HOST:PORT] [--records docs/results/trials] [--table-only]
+                               [--methods limit,oracle,agent,sac,...]
 --equal is the comparison on equal terms (every learner through the one protocol at the same env-step budget
 and evaluation cadence): the `cpu` agent, every peer on every body (SAC, CrossQ and TQC at their sweep's best
 setting, `benchmarks/peers.py`; PPO at the library's; sheeprl's DreamerV3), records in
@@ -234,7 +235,21 @@ def plan(a):
         )
   if a.quick:  # the hard body gets its limit and the default agent zero-shot and adapted, no more
     p1 = [t for t in p1 if t.name.split('/')[1] == 'default' or t.name.startswith('limit/')]
+  only = methods(a)
+  if only is not None:  # a part of the comparison, e.g. the CPU's share while DreamerV3 waits for a GPU
+    p1, p2 = [t for t in p1 if t.name.split('/')[0] in only], [t for t in p2 if t.name.split('/')[0] in only]
   return p1, p2, budget
+
+
+def methods(a):
+  """The --methods named (None: all); one clear error for a name the comparison does not have."""
+  if not getattr(a, 'methods', None):
+    return None
+  names = a.methods.split(',')
+  unknown = [n for n in names if n not in METHODS]
+  if unknown:
+    raise SystemExit(f'error: unknown methods {unknown}; the comparison has {list(METHODS)}')
+  return set(names)
 
 
 def collect(recs, method, body):
@@ -373,6 +388,10 @@ def main(argv=None):
   p.add_argument('--bodies', help='comma-separated body names (default: default and the hard bodies)')
   p.add_argument('--sb3-on-variants', action='store_true')
   p.add_argument(
+    '--methods',
+    help=f'comma-separated rows to run (default all: {",".join(METHODS)}); the table shows every record',
+  )
+  p.add_argument(
     '--equal', action='store_true', help='peers on equal terms: the cpu agent, every peer at its best on every body'
   )
   p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
@@ -395,14 +414,17 @@ def main(argv=None):
   )
   a.out = a.out or os.path.join(ROOT, 'docs', 'results-compare-equal.md' if a.equal else 'results-compare.md')
   p1, p2, budget = plan(a)
+  # The table shows every trial's record, whichever --methods this call runs.
+  every = plan(argparse.Namespace(**dict(vars(a), methods=None))) if a.methods else (p1, p2, budget)
   figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare-equal' if a.equal else 'compare')
   shown = os.path.relpath(records, ROOT) if os.path.abspath(records).startswith(ROOT + os.sep) else records
   os.makedirs(figdir, exist_ok=True)
   names = list(bodies(a))
   if a.table_only:
-    recs = read_records(records, p1 + p2)
-    missing = [t.name for t in p1 + p2 if t.name not in recs]
-    print(f'records {len(recs)} of {len(p1) + len(p2)} trials; missing: {", ".join(missing) or "none"}', flush=True)
+    trials = every[0] + every[1]
+    recs = read_records(records, trials)
+    missing = [t.name for t in trials if t.name not in recs]
+    print(f'records {len(recs)} of {len(trials)} trials; missing: {", ".join(missing) or "none"}', flush=True)
     print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, missing, shown))
     return
   # An adaptation or zero-shot trial still to run needs its source agent's checkpoint on this disk.
@@ -411,6 +433,10 @@ def main(argv=None):
     for t in p2
     if read_record(records, t) is None and not os.path.isfile(os.path.join(t.inputs['src'], rundir.CHECKPOINT))
   }
+  ran = {t.run_dir for t in p1}
+  lost = sorted(src for src in need if src not in ran)
+  if lost:
+    raise SystemExit(f'error: zero-shot and adapted trials need the agents of {lost}; add agent to --methods')
   for t in p1:
     path = record_path(records, t.name)
     if t.run_dir in need and os.path.isfile(path):
@@ -421,6 +447,8 @@ def main(argv=None):
     recs.update(run_phase(p2, records, a.engine, a.address, a.cpus_per_trial))
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
+  if a.methods:
+    recs = read_records(records, every[0] + every[1])
   print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, records=shown))
 
 

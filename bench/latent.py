@@ -42,6 +42,16 @@ VARIANTS = (
     ['start_offsets=True', 'start_steps=1', 'position_gain=0.1'],
     'so1-pg0.1',
   ),
+  (
+    'and the physical IMU term (`... imu_physics=1`)',
+    ['start_offsets=True', 'start_steps=1', 'position_gain=0.1', 'imu_physics=1'],
+    'so1-pg0.1-ip1',
+  ),
+  (
+    'and s2 in decimetres with F2 scaled (`... imu_physics=1 strain_unit=0.1 f2_scale=100`)',
+    ['start_offsets=True', 'start_steps=1', 'position_gain=0.1', 'imu_physics=1', 'strain_unit=0.1', 'f2_scale=100'],
+    'so1-pg0.1-ip1-su0.1-f100',
+  ),
 )
 
 

@@ -33,6 +33,9 @@ NEUTRAL = dict(
   start_steps=0,
   limit_restarts=3,
   limit_polish=3000,
+  imu_physics=0.0,
+  strain_unit=0.01,
+  f2_scale=1.0,
 )
 # (overlap changes how a step runs, not its numbers: trials run at threads=1, where it never applies. The
 # limit's budgets change the yardstick, not the trial: the tables divide by the current limit, `limit_of`.)

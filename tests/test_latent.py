@@ -326,3 +326,104 @@ def test_start_steps_add_the_first_steps_readings_to_the_offsets_weighted_by_dis
   reset, first_step = (np.asarray(x).reshape(k, 2).mean(0) for x in seen[:2])
   np.testing.assert_allclose(dec.offset.numpy(), (reset + k * first_step) / (1 + k), rtol=1e-5)
   assert float(dec.starts) == 1 + k  # the second step and later are not at rest
+
+
+def _imu_decoder(masses, imu_dim, force_dim):
+  from agent.world_model import PhysicalIMU
+
+  dec = PhysicalIMU(masses, imu_dim, force_dim, 0.1, 8)
+  dec.friction = torch.nn.Identity()  # friction(v) = v: shows the velocities it is handed
+  return dec
+
+
+def test_physical_imu_by_hand():
+  from agent.world_model import ACC_UNIT, FRICTION_UNIT
+
+  # Masses 1 and 3 kg, K = 2 readings a step, one actuator.
+  dec = _imu_decoder([1.0, 3.0], 4, 2)
+  with torch.no_grad():
+    dec.strain.copy_(torch.tensor([[2.0], [-1.0]]))
+    dec.rate.copy_(torch.tensor([[0.5], [0.0]]))
+    dec.force.copy_(torch.tensor([[1.0], [-1.0]]))
+    dec.bias.copy_(torch.tensor([0.1, 0.2]))
+  s = torch.tensor([[5.0, 1.0, 3.0, 2.0]])  # s1, w1, s2, w2
+  u = torch.tensor([[1.0, 3.0]])
+  # Step-mean strain 3 - 0.1 / 2 * 2 = 2.9, mean force 2; velocities 0.1 w1 + 0.01 C w2 = 0.085, 0.105 m/s.
+  want = ACC_UNIT * torch.tensor([[2 * 2.9 + 0.5 * 2 + 2 + 0.1, -2.9 - 2 + 0.2]])
+  want = want + FRICTION_UNIT * torch.tensor([[0.085, 0.105]])
+  torch.testing.assert_close(dec(s, u), want)
+  torch.testing.assert_close(dec(s + torch.tensor([[7.0, 0, 0, 0]]), u), want)  # s1 plays no part
+  # The loss: readings (reading-major) base 800, 1000 and head -400, -600 m/s^2, stds 100 and 200 per mass.
+  dec.set_norm(torch.zeros(4), torch.tensor([100.0, 200.0, 100.0, 200.0]))
+  imu = torch.tensor([[8.0, -2.0, 10.0, -3.0]])
+  err = ((want[0] - torch.tensor([900.0, -500.0])) / torch.tensor([100.0, 200.0])).pow(2).sum()
+  torch.testing.assert_close(dec.loss(s, u, imu), 0.5 * 2 * err)
+
+
+def test_physical_imu_with_the_bodys_physics_reads_what_the_accelerometers_read():
+  """Given the MJCF's own coefficients (k / m, b / m, B_u / m per mass, the IMU bias), the decoder fed the
+  simulator's step-mean strain and rates reproduces each mass's mean clean reading over a step, once the
+  step's mean friction (computed here from the simulator's velocities) is taken out: the map's signs, units
+  and the readings' timing are the physics'. Its one approximation, the step-mean strain as the mean of the
+  step's end points, is measured beside it."""
+  from agent.world_model import ACC_UNIT
+  from crawler_env import friction
+
+  view = AgentView(WorldConfig(), seed=0, sensor_noise=False)
+  obs = [view.reset()]
+  for _ in range(30):
+    obs.append(view.step(GAIT)[0])
+  tr, K, n, dt = view.trace(), view.K, view.n_masses, view.dt
+  body = view.env.physics.body
+  m = np.array(view.masses)
+  k, b = 50.0, 0.1  # assets/crawler.xml's tendon
+  dec = _imu_decoder(list(m), n * K, K)
+  dec.friction = torch.nn.Module()
+  dec.friction.forward = lambda v: torch.zeros_like(v)
+  sign = np.array([1.0, -1.0])  # a stretched link pulls the base forward and the head back; u likewise
+  with torch.no_grad():
+    dec.strain.copy_(torch.as_tensor(sign * k / m * STRAIN_UNIT / ACC_UNIT)[:, None])
+    dec.rate.copy_(torch.as_tensor(sign * b / m * STRAIN_UNIT / ACC_UNIT)[:, None])
+    dec.force.copy_(torch.as_tensor(sign / m / ACC_UNIT)[:, None])
+    dec.bias.fill_(body.imu_bias / ACC_UNIT)
+  rows = [np.arange((i - 1) * K + 1, i * K + 1) for i in range(1, len(obs))]
+  strain = tr.x[:, 1] - tr.x[:, 0]
+  w2 = np.array([strain[r[-1]] - strain[r[0] - 1] for r in rows]) / dt
+  u = np.stack([tr.u[r].ravel() for r in rows])
+  v = np.diff(tr.x, axis=0) / (dt / K)  # each control step's mean velocity
+  fric = friction.sigma(v, body.anisotropy, body.smoothing) * body.friction_amplitude / m
+  got = np.stack([tr.imu[r].mean(0) - fric[r - 1].mean(0) for r in rows])
+  scale = np.sqrt(np.mean(got**2))
+  assert scale > 1.0  # the readings carry metres per second squared
+
+  def rms(mean_strain):
+    s = np.zeros((len(rows), 4), np.float32)
+    s[:, 2] = (mean_strain + 0.5 * dt * w2) / STRAIN_UNIT  # so that s2 - dt w2 / 2 is that mean
+    s[:, 3] = w2 / STRAIN_UNIT
+    with torch.no_grad():
+      pred = dec(torch.as_tensor(s), torch.as_tensor(u, dtype=torch.float32)).numpy()
+    return np.sqrt(np.mean((pred - got) ** 2))
+
+  exact = rms(np.array([strain[r].mean() for r in rows]))
+  assert exact < 0.12 * scale, (exact, scale)  # left: the friction's finite-difference velocities
+  ends = rms(np.array([0.5 * (strain[r[-1]] + strain[r[0] - 1]) for r in rows]))
+  assert exact < ends < 0.35 * scale, (exact, ends, scale)  # the decoder's approximation: about 0.3
+  dec.strain.data.neg_()
+  assert rms(np.array([strain[r].mean() for r in rows])) > 2 * ends  # a wrong sign would show
+
+
+def test_strain_unit_and_f2_scale_set_the_strains_metres_and_its_rates_steps():
+  s = torch.tensor([[2.0, 1.0, 3.0, -4.0]])  # s1, w1, s2, w2 on masses 1 and 3 kg: C = (-0.75, 0.25)
+  for unit in (0.01, 0.1):
+    x, v = PhysicalTOF([1.0, 3.0], 4, 0.1, strain_unit=unit).kinematics(s)
+    torch.testing.assert_close(x, torch.tensor([[0.2 - 0.75 * 3 * unit, 0.2 + 0.25 * 3 * unit]]))
+    torch.testing.assert_close(v, torch.tensor([[0.1 + 0.75 * 4 * unit, 0.1 - 0.25 * 4 * unit]]))
+  steps = []
+  for scale in (1.0, 100.0):
+    wm = _model(f2_scale=scale, strain_unit=0.1)
+    assert wm.dec_tof.strain_unit == 0.1
+    s = torch.zeros(1, wm.latent)
+    with torch.no_grad():
+      steps.append(wm.kinematics(s, torch.zeros(1, 6))[0, 3])  # w2 after one step from rest
+  torch.testing.assert_close(steps[1], 100.0 * steps[0])
+  assert abs(float(steps[0])) > 0

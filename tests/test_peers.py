@@ -165,3 +165,9 @@ def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(t
   assert '--set gradient_steps=4 --set batch_size=256' in cmd['sac/default/0']
   assert '--set train_freq=8 --set gradient_steps=5 --set batch_size=512' in cmd['crossq/soft_body/1']
   assert '--set' not in cmd['ppo/default/0'] and '--set' not in cmd['dreamerv3/default/0']
+  # --methods runs a part (the CPU's share while DreamerV3 waits for a GPU); an unknown name is one error.
+  part, _, _ = compare.plan(argparse.Namespace(**dict(vars(a), methods='limit,sac,tqc')))
+  assert {t.name.split('/')[0] for t in part} == {'limit', 'sac', 'tqc'}
+  assert len(part) == 5 + 2 * (5 + 4 * 3)  # a limit per body, two learners' seeds
+  with pytest.raises(SystemExit, match=r"unknown methods \['dreamer'\]"):
+    compare.plan(argparse.Namespace(**dict(vars(a), methods='sac,dreamer')))
