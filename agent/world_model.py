@@ -41,6 +41,13 @@ def com_offsets(masses):
   return ((j < i).double() - behind[None, :]).float()
 
 
+def mass_kinematics(s, links, C, strain_unit=STRAIN_UNIT):
+  """Each mass's displacement (m) and step-mean velocity (m/s), (..., N) each, from a grounded latent s."""
+  s1, w1 = s[..., 0:1], s[..., 1:2]
+  s2, w2 = s[..., 2 : 2 + links], s[..., 2 + links : 2 + 2 * links]
+  return POSITION_UNIT * s1 + strain_unit * s2 @ C.T, POSITION_UNIT * w1 + strain_unit * w2 @ C.T
+
+
 class PhysicalTOF(nn.Module):
   """The TOF readings as the physics makes them, normalised like the observations.
 
@@ -86,12 +93,7 @@ class PhysicalTOF(nn.Module):
 
   def kinematics(self, s):
     """Each mass's displacement (m) and mean velocity over the step (m/s), (..., N) each."""
-    L = self.links
-    s1, w1 = s[..., 0:1], s[..., 1:2]
-    s2, w2 = s[..., 2 : 2 + L], s[..., 2 + L : 2 + 2 * L]
-    x = POSITION_UNIT * s1 + self.strain_unit * s2 @ self.C.T
-    v = POSITION_UNIT * w1 + self.strain_unit * w2 @ self.C.T
-    return x, v
+    return mass_kinematics(s, self.links, self.C, self.strain_unit)
 
   def raw(self, s):
     x, v = self.kinematics(s)
@@ -166,9 +168,9 @@ class PhysicalIMU(nn.Module):
     """Mean reading (m/s^2) of each mass over the step, (..., N); s the latent, u the step's forces (N),
     time-major (reading k, actuator j at k * actuators + j)."""
     L = self.links
-    s2, w1, w2 = s[..., 2 : 2 + L], s[..., 1:2], s[..., 2 + L : 2 + 2 * L]
+    s2, w2 = s[..., 2 : 2 + L], s[..., 2 + L : 2 + 2 * L]
     strain = s2 - 0.5 * self.dt * w2  # in s2's units: the step's mean, positions advanced by the new rates
-    v = POSITION_UNIT * w1 + self.strain_unit * w2 @ self.C.T  # each mass's step-mean velocity, m/s
+    _, v = mass_kinematics(s, L, self.C, self.strain_unit)
     ubar = u.reshape(*u.shape[:-1], self.k, self.actuators).mean(-2)
     lin = strain @ self.strain.T + w2 @ self.rate.T + ubar @ self.force.T + self.bias
     return ACC_UNIT * lin + FRICTION_UNIT * self.friction(v)
@@ -214,17 +216,16 @@ class WorldModel(nn.Module):
       self.position_gain = nn.Parameter(torch.log(g / (1 - g)))  # a logit: the gain stays in (0, 1)
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
+    masses = masses or [1.0] * (self.links + 1)
     if self.grounded:
-      self.dec_tof = PhysicalTOF(
-        masses or [1.0] * (self.links + 1), tof_dim, dt, learned=not cfg.start_offsets, strain_unit=cfg.strain_unit
-      )
+      self.dec_tof = PhysicalTOF(masses, tof_dim, dt, learned=not cfg.start_offsets, strain_unit=cfg.strain_unit)
     else:
       self.dec_tof = mlp(feat, h, 2, tof_dim)
     self.imu_physics = None
     if cfg.imu_physics:
       if not (self.grounded and cfg.model_input == 'force'):
         raise ValueError("imu_physics needs ground=True and model_input='force' (the decoder reads the forces)")
-      self.imu_physics = PhysicalIMU(masses or [1.0] * (self.links + 1), imu_dim, act_dim, dt, h, cfg.strain_unit)
+      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, cfg.strain_unit)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
 
@@ -486,8 +487,9 @@ class WorldModel(nn.Module):
     rew = 0.5 * (self.dec_reward(feat)[..., 0] - batch['reward']).pow(2).mean()
     cont = F.binary_cross_entropy_with_logits(self.dec_cont(feat)[..., 0], 1.0 - batch['is_terminal'])
     pred = rec_imu + rec_tof + rew + cont
-    phys = self.imu_physics.loss(states['s'], inputs, batch['imu']) if self.imu_physics is not None else None
-    if phys is not None:
+    phys = None
+    if self.imu_physics is not None:
+      phys = self.imu_physics.loss(states['s'], inputs, batch['imu'])
       pred = pred + cfg.imu_physics * phys
     total = cfg.beta_dyn * loss_dyn + cfg.beta_rep * loss_rep + cfg.beta_pred * pred
     metrics = dict(
