@@ -30,6 +30,9 @@ class LearnerConfig:
   # Grounded, force-fed: weight of a physical IMU term (PhysicalIMU: each mass's mean reading from the strains,
   # their rates, the forces and friction, coefficients learned) beside the MLP decoder; 0: none.
   imu_physics: float = 0.0
+  # Its form: 'free' (a linear map per mass, friction of all velocities) or 'newton' (equal and opposite link
+  # and motor pulls over the body's masses; friction of each mass's own velocity).
+  imu_form: str = 'free'
   # Grounded: metres per unit of s2 (the strain; m/s per unit of w2) and the scale of F2's output (units of w2
   # per s^2 per unit): a strain that swings centimetres each agent step needs both to be followed.
   strain_unit: float = 0.01

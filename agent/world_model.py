@@ -131,32 +131,63 @@ class PhysicalTOF(nn.Module):
 
 ACC_UNIT = 100.0  # m/s^2 per unit of a physical IMU coefficient: Adam's steps (~lr each) reach B_u / m in a few hundred
 FRICTION_UNIT = 10.0  # m/s^2 per unit of the friction network's output (F_sigma / m is 5 on the default body)
+# The Newton form's link coefficients: Adam's steps of ~lr = 1e-4 move a spring by ~1 N/m (50 on the paper's
+# body, 400 on the stiffest shipped one) and a damper by ~0.01 N s/m.
+SPRING_UNIT = 1e4  # N/m per unit
+DAMPER_UNIT = 100.0  # N s/m per unit
+
+
+def incidence(n):
+  """D (N, N - 1): link j (and motor j) pushes its rear mass j by +1 and its front mass j + 1 by -1 per unit
+  of its pull (a stretched spring's, or the motor's +B_u u)."""
+  D = torch.zeros(n, n - 1)
+  j = torch.arange(n - 1)
+  D[j, j], D[j + 1, j] = 1.0, -1.0
+  return D
 
 
 class PhysicalIMU(nn.Module):
   """Each mass's mean accelerometer reading over an agent step as the physics makes it (m_i a_i = the links'
-  spring and damper forces + the actuators' + friction): a learned linear map of the step-mean strains
-  (s2 - dt w2 / 2 under the grounded model's semi-implicit step), their rates and the step's mean forces,
-  plus a bias and each mass's friction, a network of the masses' velocities only. No coefficient is
-  given: the spring's pull per unit strain is learned, so s2 must carry the strain the IMU reads.
+  spring and damper forces + the actuators' + friction), from the step-mean strains (s2 - dt w2 / 2 under the
+  grounded model's semi-implicit step), their rates and the step's mean forces, plus a bias and friction.
+
+  form='free': a learned linear map of those (a coefficient per mass and input) and a friction network of
+  all the masses' velocities. form='newton': Newton's third law and the body's masses: each link pulls
+  its two masses equally and oppositely (K_j strain_j + B_j rate_j, incidence D), each motor likewise
+  (gain x its force, started at 1: the model is fed the force), divided by each mass; friction a network of
+  each mass's own velocity (and which mass it is). Only K, B, the gains and the biases are learned, and no
+  network sees the strain, so s2 must carry the strain that the spring's share of the readings shows.
   """
 
-  def __init__(self, masses, imu_dim, force_dim, dt, hidden, strain_unit=STRAIN_UNIT):
+  def __init__(self, masses, imu_dim, force_dim, dt, hidden, strain_unit=STRAIN_UNIT, form='free'):
     super().__init__()
     n = len(masses)
     self.strain_unit = float(strain_unit)
+    if form not in ('free', 'newton'):
+      raise ValueError(f"imu_form must be 'free' or 'newton', got {form!r}")
     if imu_dim % n:
       raise ValueError(f'imu_dim {imu_dim} is not a multiple of the {n} masses')
-    self.n, self.k, self.links, self.dt = n, imu_dim // n, n - 1, dt
+    self.n, self.k, self.links, self.dt, self.form = n, imu_dim // n, n - 1, dt, form
     if force_dim % self.k:
       raise ValueError(f'force_dim {force_dim} is not a multiple of the {self.k} readings per step')
     self.actuators = force_dim // self.k
     self.register_buffer('C', com_offsets(masses))
-    self.strain = nn.Parameter(torch.zeros(n, self.links))
-    self.rate = nn.Parameter(torch.zeros(n, self.links))
-    self.force = nn.Parameter(torch.zeros(n, self.actuators))
     self.bias = nn.Parameter(torch.zeros(n))
-    self.friction = mlp(n, hidden, 2, n)
+    if form == 'newton':
+      if self.actuators != self.links:
+        raise ValueError(f'the Newton form needs a motor per link: {self.actuators} motors, {self.links} links')
+      self.register_buffer('D', incidence(n))
+      self.register_buffer('inv_mass', 1.0 / torch.as_tensor(masses, dtype=torch.float32))
+      self.register_buffer('which', torch.eye(n))
+      self.spring = nn.Parameter(torch.zeros(self.links))
+      self.damper = nn.Parameter(torch.zeros(self.links))
+      self.gain = nn.Parameter(torch.ones(self.links))
+      self.friction = mlp(1 + n, hidden, 2, 1)
+    else:
+      self.strain = nn.Parameter(torch.zeros(n, self.links))
+      self.rate = nn.Parameter(torch.zeros(n, self.links))
+      self.force = nn.Parameter(torch.zeros(n, self.actuators))
+      self.friction = mlp(n, hidden, 2, n)
     self.register_buffer('mean', torch.zeros(imu_dim))
     self.register_buffer('std', torch.ones(imu_dim))
 
@@ -172,6 +203,12 @@ class PhysicalIMU(nn.Module):
     strain = s2 - 0.5 * self.dt * w2  # in s2's units: the step's mean, positions advanced by the new rates
     _, v = mass_kinematics(s, L, self.C, self.strain_unit)
     ubar = u.reshape(*u.shape[:-1], self.k, self.actuators).mean(-2)
+    if self.form == 'newton':
+      su = self.strain_unit  # the links' pulls (N) from metres and m/s
+      pull = SPRING_UNIT * self.spring * su * strain + DAMPER_UNIT * self.damper * su * w2 + self.gain * ubar
+      own = torch.cat([v[..., None], self.which.expand(*v.shape, self.n)], -1)  # each mass's velocity, its id
+      fric = self.friction(own)[..., 0]
+      return (pull @ self.D.T) * self.inv_mass + ACC_UNIT * self.bias + FRICTION_UNIT * fric
     lin = strain @ self.strain.T + w2 @ self.rate.T + ubar @ self.force.T + self.bias
     return ACC_UNIT * lin + FRICTION_UNIT * self.friction(v)
 
@@ -225,7 +262,7 @@ class WorldModel(nn.Module):
     if cfg.imu_physics:
       if not (self.grounded and cfg.model_input == 'force'):
         raise ValueError("imu_physics needs ground=True and model_input='force' (the decoder reads the forces)")
-      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, cfg.strain_unit)
+      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, cfg.strain_unit, cfg.imu_form)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
 

@@ -52,6 +52,19 @@ VARIANTS = (
     ['start_offsets=True', 'start_steps=1', 'position_gain=0.1', 'imu_physics=1', 'strain_unit=0.1', 'f2_scale=100'],
     'so1-pg0.1-ip1-su0.1-f100',
   ),
+  (
+    "and the IMU term in Newton's form (`... imu_physics=1 imu_form=newton strain_unit=0.1 f2_scale=100`)",
+    [
+      'start_offsets=True',
+      'start_steps=1',
+      'position_gain=0.1',
+      'imu_physics=1',
+      'imu_form=newton',
+      'strain_unit=0.1',
+      'f2_scale=100',
+    ],
+    'so1-pg0.1-ipn1-su0.1-f100',
+  ),
 )
 
 

@@ -34,6 +34,7 @@ NEUTRAL = dict(
   limit_restarts=3,
   limit_polish=3000,
   imu_physics=0.0,
+  imu_form='free',
   strain_unit=0.01,
   f2_scale=1.0,
 )

@@ -328,12 +328,61 @@ def test_start_steps_add_the_first_steps_readings_to_the_offsets_weighted_by_dis
   assert float(dec.starts) == 1 + k  # the second step and later are not at rest
 
 
-def _imu_decoder(masses, imu_dim, force_dim):
+def _imu_decoder(masses, imu_dim, force_dim, form='free'):
   from agent.world_model import PhysicalIMU
 
-  dec = PhysicalIMU(masses, imu_dim, force_dim, 0.1, 8)
+  dec = PhysicalIMU(masses, imu_dim, force_dim, 0.1, 8, form=form)
   dec.friction = torch.nn.Identity()  # friction(v) = v: shows the velocities it is handed
   return dec
+
+
+class _OwnFriction(torch.nn.Module):
+  """The Newton form's friction given (v_i, one-hot i): v_i times (2 for the base, 1 for the head)."""
+
+  def forward(self, own):
+    return own[..., 0:1] * (1.0 + own[..., 1:2])
+
+
+def test_physical_imu_newton_form_by_hand():
+  from agent.world_model import ACC_UNIT, FRICTION_UNIT
+
+  dec = _imu_decoder([1.0, 3.0], 4, 2, form='newton')
+  dec.friction = _OwnFriction()
+  with torch.no_grad():
+    dec.spring.fill_(0.002)  # 20 N/m
+    dec.damper.fill_(0.01)  # 1 N s/m
+    dec.gain.fill_(0.5)
+    dec.bias.copy_(torch.tensor([0.001, 0.002]))
+  s = torch.tensor([[5.0, 1.0, 3.0, 2.0]])  # s1, w1, s2, w2
+  u = torch.tensor([[1.0, 3.0]])
+  # Step-mean strain 3 - 0.1 / 2 * 2 = 2.9 units = 0.029 m, rate 0.02 m/s, mean force 2 N: the link pulls
+  # 20 * 0.029 + 1 * 0.02 + 0.5 * 2 = 1.6 N, the base (1 kg) forward, the head (3 kg) back. Velocities
+  # 0.085 and 0.105 m/s (as in the free form's case), friction 2 * 0.085 and 1 * 0.105.
+  base = 1.6 / 1 + ACC_UNIT * 0.001 + FRICTION_UNIT * 0.17
+  head = -1.6 / 3 + ACC_UNIT * 0.002 + FRICTION_UNIT * 0.105
+  want = torch.tensor([[base, head]])
+  torch.testing.assert_close(dec(s, u), want)
+  # Internal pulls cancel: sum_i m_i (a_i - bias_i - friction_i) = 0 for any latent, force and coefficients.
+  with torch.no_grad():
+    dec.spring.fill_(0.037)
+    dec.damper.fill_(-0.2)
+    dec.gain.fill_(1.3)
+    dec.bias.zero_()
+  dec.friction = torch.nn.Module()
+  dec.friction.forward = lambda own: torch.zeros_like(own[..., :1])
+  g = torch.Generator().manual_seed(0)
+  a = dec(torch.randn(64, 4, generator=g), torch.randn(64, 2, generator=g))
+  torch.testing.assert_close(a @ torch.tensor([1.0, 3.0]), torch.zeros(64), atol=1e-5, rtol=0)
+  assert a.abs().min() > 0
+
+
+def test_physical_imu_newton_form_refuses_a_body_without_a_motor_per_link():
+  from agent.world_model import PhysicalIMU
+
+  with pytest.raises(ValueError, match='a motor per link: 2 motors, 1 links'):
+    PhysicalIMU([1.0, 1.0], 4, 4, 0.1, 8, form='newton')
+  with pytest.raises(ValueError, match="imu_form must be 'free' or 'newton'"):
+    PhysicalIMU([1.0, 1.0], 4, 2, 0.1, 8, form='hooke')
 
 
 def test_physical_imu_by_hand():
@@ -360,13 +409,14 @@ def test_physical_imu_by_hand():
   torch.testing.assert_close(dec.loss(s, u, imu), 0.5 * 2 * err)
 
 
-def test_physical_imu_with_the_bodys_physics_reads_what_the_accelerometers_read():
+@pytest.mark.parametrize('form', ['free', 'newton'])
+def test_physical_imu_with_the_bodys_physics_reads_what_the_accelerometers_read(form):
   """Given the MJCF's own coefficients (k / m, b / m, B_u / m per mass, the IMU bias), the decoder fed the
   simulator's step-mean strain and rates reproduces each mass's mean clean reading over a step, once the
   step's mean friction (computed here from the simulator's velocities) is taken out: the map's signs, units
   and the readings' timing are the physics'. Its one approximation, the step-mean strain as the mean of the
   step's end points, is measured beside it."""
-  from agent.world_model import ACC_UNIT
+  from agent.world_model import ACC_UNIT, DAMPER_UNIT, SPRING_UNIT
   from crawler_env import friction
 
   view = AgentView(WorldConfig(), seed=0, sensor_noise=False)
@@ -377,15 +427,19 @@ def test_physical_imu_with_the_bodys_physics_reads_what_the_accelerometers_read(
   body = view.env.physics.body
   m = np.array(view.masses)
   k, b = 50.0, 0.1  # assets/crawler.xml's tendon
-  dec = _imu_decoder(list(m), n * K, K)
+  dec = _imu_decoder(list(m), n * K, K, form)
   dec.friction = torch.nn.Module()
-  dec.friction.forward = lambda v: torch.zeros_like(v)
+  dec.friction.forward = lambda v: torch.zeros_like(v[..., : 1 if form == 'newton' else None])
   sign = np.array([1.0, -1.0])  # a stretched link pulls the base forward and the head back; u likewise
   with torch.no_grad():
-    dec.strain.copy_(torch.as_tensor(sign * k / m * STRAIN_UNIT / ACC_UNIT)[:, None])
-    dec.rate.copy_(torch.as_tensor(sign * b / m * STRAIN_UNIT / ACC_UNIT)[:, None])
-    dec.force.copy_(torch.as_tensor(sign / m / ACC_UNIT)[:, None])
     dec.bias.fill_(body.imu_bias / ACC_UNIT)
+    if form == 'newton':  # the MJCF's k and b; the force enters at gain 1, as the model starts it
+      dec.spring.fill_(k / SPRING_UNIT)
+      dec.damper.fill_(b / DAMPER_UNIT)
+    else:
+      dec.strain.copy_(torch.as_tensor(sign * k / m * STRAIN_UNIT / ACC_UNIT)[:, None])
+      dec.rate.copy_(torch.as_tensor(sign * b / m * STRAIN_UNIT / ACC_UNIT)[:, None])
+      dec.force.copy_(torch.as_tensor(sign / m / ACC_UNIT)[:, None])
   rows = [np.arange((i - 1) * K + 1, i * K + 1) for i in range(1, len(obs))]
   strain = tr.x[:, 1] - tr.x[:, 0]
   w2 = np.array([strain[r[-1]] - strain[r[0] - 1] for r in rows]) / dt
@@ -408,7 +462,7 @@ def test_physical_imu_with_the_bodys_physics_reads_what_the_accelerometers_read(
   assert exact < 0.12 * scale, (exact, scale)  # left: the friction's finite-difference velocities
   ends = rms(np.array([0.5 * (strain[r[-1]] + strain[r[0] - 1]) for r in rows]))
   assert exact < ends < 0.35 * scale, (exact, ends, scale)  # the decoder's approximation: about 0.3
-  dec.strain.data.neg_()
+  (dec.spring if form == 'newton' else dec.strain).data.neg_()
   assert rms(np.array([strain[r].mean() for r in rows])) > 2 * ends  # a wrong sign would show
 
 
