@@ -64,7 +64,13 @@ def main(argv=None):
     raise SystemExit(f'error: {e}') from None
   print(json.dumps({k: out[k] for k in SHOWN}, indent=2))
   lat = out['latent']
-  keys = ('com_residual_m', 'strain_residual_of_range', 'forecast_com_error_m', 'forecast_com_drift_m')
+  keys = (
+    'com_residual_m',
+    'strain_residual_of_range',
+    'step_mean_strain_residual_of_range',
+    'forecast_com_error_m',
+    'forecast_com_drift_m',
+  )
   print(json.dumps(dict(latent={k: lat[k] for k in keys}), indent=2))
 
 

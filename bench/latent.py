@@ -94,6 +94,7 @@ def row(name, runs, limit_s=None):
   out['latent_seeds'] = len(lat)
   out['com_residual_m'] = _median([x['com_residual_m'] for x in lat])
   out['strain_residual_of_range'] = _median([x['strain_residual_of_range'] for x in lat])
+  out['step_mean_strain_residual_of_range'] = _median([x.get('step_mean_strain_residual_of_range') for x in lat])
   for h in HORIZONS:
     out[f'com_error_{h}s_m'] = _median([x['forecast_com_error_m'].get(h) for x in lat])
     out[f'com_drift_{h}s_m'] = _median([x.get('forecast_com_drift_m', {}).get(h) for x in lat])
@@ -116,6 +117,7 @@ def write(rows, recs, out, argv):
     'latent seeds',
     's1 residual (cm)',
     's2 residual (% of range)',
+    's2 on the step-mean strain (%)',
     *[f'COM forecast {h} s (cm)' for h in HORIZONS],
     *[f'COM drift {h} s (cm)' for h in HORIZONS[1:]],
     'sensors at 1 s (RMS)',
@@ -124,7 +126,7 @@ def write(rows, recs, out, argv):
   lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
   for r in rows:
     sens = ', '.join(f'{k} {fmt(v)}' for k, v in r['sensor_error_1s'].items()) or '–'
-    s2 = r['strain_residual_of_range']
+    s2, sm = r['strain_residual_of_range'], r['step_mean_strain_residual_of_range']
     cells = [
       r['model'],
       str(r['seeds']),
@@ -133,6 +135,7 @@ def write(rows, recs, out, argv):
       str(r['latent_seeds']),
       _cm(r['com_residual_m']),
       fmt(100 * s2, 0) if s2 is not None else '–',
+      fmt(100 * sm, 0) if sm is not None else '–',
       *[_cm(r[f'com_error_{h}s_m']) for h in HORIZONS],
       *[_cm(r[f'com_drift_{h}s_m']) for h in HORIZONS[1:]],
       sens,
@@ -151,7 +154,9 @@ def write(rows, recs, out, argv):
       + MEDIAN_NOTE
       + ' The latent columns are eval.json\'s `latent` (docs/agent.md, "The grounded physical block"): RMS '
       'residual of the affine fit of the true centre of mass on the filtered s1 over an episode, of the strain '
-      'on s2 as a fraction of its range, the open-loop centre-of-mass forecast error from a posterior at 0.5 s '
+      'on s2 as a fraction of its range (the strain at the agent step, and beside it the strain averaged over the '
+      "step's K control steps, what its mean readings carry; records made before it have none), the open-loop "
+      'centre-of-mass forecast error from a posterior at 0.5 s '
       "(grounded: the model's own 0.1 m x s1; plain: s1 through the fit of the filtered episode), its drift (the "
       "error in the distance travelled since the forecast's start, whatever the filter's error there; records "
       'made before it have none), and the '

@@ -48,6 +48,23 @@ def truth(trace, n_steps, k):
   return trace.s1[rows] - trace.s1[0], np.diff(x, axis=1), x
 
 
+def step_mean_strain(trace, n_steps, k):
+  """Each agent step's strains averaged over its K control steps (T, N - 1), what the step's mean readings
+  carry; the reset's own at step 0."""
+  strain = np.diff(trace.x, axis=1)
+  out = [strain[0]]
+  for i in range(1, n_steps):
+    rows = np.arange((i - 1) * k + 1, min(i * k, len(strain) - 1) + 1)
+    out.append(strain[rows].mean(0))
+  return np.array(out)
+
+
+def _strain_fit(strain, s2, links):
+  """The worst link's RMS residual of the affine fit of the strain on s2, as a fraction of its range."""
+  span = np.ptp(strain, 0)
+  return max(affine_residual(strain[:, j], s2[:, j])[0] / span[j] for j in range(links) if span[j] > 0)
+
+
 def affine_residual(y, x):
   """RMS residual of the least-squares fit y ~ a x + b, and (a, b)."""
   A = np.stack([x, np.ones_like(x)], 1)
@@ -70,13 +87,13 @@ def episode_measures(agent, ep, k, i0, horizons, names, lat, lat_f, pred):
   com, strain, _ = truth(ep.trace, T, k)
   s1, s2 = lat[:, 0], lat[:, 2 : 2 + wm.links]
   com_res, coef = affine_residual(com, s1)
-  span = np.ptp(strain, 0)
-  strain_res = max(affine_residual(strain[:, j], s2[:, j])[0] / span[j] for j in range(wm.links) if span[j] > 0)
+  strain_res = _strain_fit(strain, s2, wm.links)
+  mean_res = _strain_fit(step_mean_strain(ep.trace, T, k), s2, wm.links)
   # Grounded, the centre of mass is the model's own s1; otherwise the fit above maps s1 to metres.
   com_f = POSITION_UNIT * lat_f[:, 0] if wm.grounded else coef[0] * lat_f[:, 0] + coef[1]
   n = ep.trace.x.shape[1]
   dec = {kind: readings(pred[kind], [s['obs'][kind] for s in steps], n) for kind in ('imu', 'tof')}
-  out = dict(com_residual_m=com_res, strain_residual_of_range=strain_res)
+  out = dict(com_residual_m=com_res, strain_residual_of_range=strain_res, step_mean_strain_residual_of_range=mean_res)
   out.update(com_error_m={}, com_drift_m={}, sensor_error={})
   for h in horizons:
     i = i0 + h
@@ -127,6 +144,7 @@ def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=Non
     seeds=seeds,
     com_residual_m=_median([p['com_residual_m'] for p in per]),
     strain_residual_of_range=_median([p['strain_residual_of_range'] for p in per]),
+    step_mean_strain_residual_of_range=_median([p['step_mean_strain_residual_of_range'] for p in per]),
     forecast_start_s=i0 * dt,
     com_decoded='s1 x POSITION_UNIT' if agent.wm.grounded else 'affine fit of s1 on the filtered episode',
     forecast_com_error_m={key(h): _median([p['com_error_m'].get(h) for p in per]) for h in hs},

@@ -96,6 +96,7 @@ def test_the_latent_table_takes_medians_over_the_records_that_measured_it():
     return dict(
       com_residual_m=res,
       strain_residual_of_range=0.05,
+      step_mean_strain_residual_of_range=res * 10,
       forecast_com_error_m={'0.5': e1 / 2, '1': e1, '2': 2 * e1},
       forecast_sensor_error={'tof_base': {'0.5': 0.2, '1': 0.3, '2': 0.4}},
     )
@@ -106,8 +107,10 @@ def test_the_latent_table_takes_medians_over_the_records_that_measured_it():
   assert row['seeds'] == 3 and row['time_to_goal_s'] == 1.5 and row['latent_seeds'] == 2 and row['limit_ratio'] == 1.2
   assert row['com_residual_m'] == pytest.approx(0.006) and row['com_error_1s_m'] == pytest.approx(0.02)
   assert row['com_error_2s_m'] == pytest.approx(0.04) and row['sensor_error_1s'] == {'tof_base': 0.3}
+  assert row['step_mean_strain_residual_of_range'] == pytest.approx(0.06)
   empty = bench_latent.row('plain', runs[2:], limit_s=1.25)
   assert empty['latent_seeds'] == 0 and empty['com_residual_m'] is None and empty['sensor_error_1s'] == {}
+  assert empty['step_mean_strain_residual_of_range'] is None
 
 
 def test_limit_of_reads_the_current_limit_of_a_records_body_and_interface():

@@ -66,6 +66,23 @@ def test_physical_tof_reads_what_the_rangefinders_read(body):
   np.testing.assert_allclose(x, latent.truth(tr, len(obs), K)[2], atol=1e-9)
 
 
+def test_step_mean_strain_by_hand():
+  """K = 2 control steps an agent step: step i's mean is over control rows 2i - 1 and 2i, the reset's own at 0;
+  a last step cut short by the episode's end averages the rows it has."""
+  from crawler_env.agent_view import Trace
+
+  strain = np.array([0.0, 1.0, 3.0, -2.0, 4.0, 5.0])  # rows 0-5: the reset, then five control steps
+  x = np.stack([np.zeros(6), strain], 1)
+  z = np.zeros(6)
+  tr = Trace(t=z, x=x, s1=z, imu=x, tof=x, u=z[:, None])
+  want = [[0.0], [2.0], [1.0], [5.0]]  # (1 + 3) / 2, (-2 + 4) / 2, row 5 alone
+  np.testing.assert_allclose(latent.step_mean_strain(tr, 4, 2), want)
+  # A latent that is the step mean fits it exactly, and the strain at the step less well.
+  s2 = np.array(want) * 3.0 - 1.0
+  assert latent._strain_fit(np.array(want), s2, 1) < 1e-12
+  assert latent._strain_fit(strain[[0, 2, 4, 5], None], s2, 1) > 0.1
+
+
 def _model(**kw):
   cfg = make_config('smoke', ['ground=True'] + [f'{k}={v}' for k, v in kw.items()]).learner
   torch.manual_seed(0)
@@ -168,6 +185,7 @@ def test_forecast_video_figure_and_errors_against_the_simulator(grounded_run, tm
   errs = lat['forecast_com_error_m']
   assert set(errs) == {'0.5', '1', '2'} and all(np.isfinite(v) for v in errs.values())
   assert np.isfinite(lat['com_residual_m']) and np.isfinite(lat['strain_residual_of_range'])
+  assert 0 < lat['step_mean_strain_residual_of_range'] < 1
   assert out['latent'] == {k: v for k, v in lat.items()}
   # The 1 s error of one seed by hand: the model's s1 in metres against the simulator's own trajectory.
   from pipeline.config import load_config
