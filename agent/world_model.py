@@ -155,8 +155,9 @@ class PhysicalIMU(nn.Module):
   all the masses' velocities. form='newton': Newton's third law and the body's masses: each link pulls
   its two masses equally and oppositely (K_j strain_j + B_j rate_j, incidence D), each motor likewise
   (gain x its force, started at 1: the model is fed the force), divided by each mass; friction a network of
-  each mass's own velocity (and which mass it is). Only K, B, the gains and the biases are learned, and no
-  network sees the strain, so s2 must carry the strain that the spring's share of the readings shows.
+  each mass's own velocity (and which mass it is). Only K >= 0, B >= 0 (a spring and a damper pull back),
+  the gains and the biases are learned, and no network sees the strain, so s2 must carry the strain, with
+  its sign, that the spring's share of the readings shows.
   """
 
   def __init__(self, masses, imu_dim, force_dim, dt, hidden, strain_unit=STRAIN_UNIT, form='free'):
@@ -179,8 +180,9 @@ class PhysicalIMU(nn.Module):
       self.register_buffer('D', incidence(n))
       self.register_buffer('inv_mass', 1.0 / torch.as_tensor(masses, dtype=torch.float32))
       self.register_buffer('which', torch.eye(n))
-      self.spring = nn.Parameter(torch.zeros(self.links))
-      self.damper = nn.Parameter(torch.zeros(self.links))
+      # A spring and a damper pull back, so each enters by its magnitude; both start small (10 N/m, 0.1 N s/m).
+      self.spring = nn.Parameter(torch.full((self.links,), 1e-3))
+      self.damper = nn.Parameter(torch.full((self.links,), 1e-3))
       self.gain = nn.Parameter(torch.ones(self.links))
       self.friction = mlp(1 + n, hidden, 2, 1)
     else:
@@ -205,7 +207,8 @@ class PhysicalIMU(nn.Module):
     ubar = u.reshape(*u.shape[:-1], self.k, self.actuators).mean(-2)
     if self.form == 'newton':
       su = self.strain_unit  # the links' pulls (N) from metres and m/s
-      pull = SPRING_UNIT * self.spring * su * strain + DAMPER_UNIT * self.damper * su * w2 + self.gain * ubar
+      pull = SPRING_UNIT * self.spring.abs() * su * strain + DAMPER_UNIT * self.damper.abs() * su * w2
+      pull = pull + self.gain * ubar
       own = torch.cat([v[..., None], self.which.expand(*v.shape, self.n)], -1)  # each mass's velocity, its id
       fric = self.friction(own)[..., 0]
       return (pull @ self.D.T) * self.inv_mass + ACC_UNIT * self.bias + FRICTION_UNIT * fric

@@ -380,6 +380,11 @@ def test_physical_imu_newton_form_by_hand():
   head = -1.6 / 3 + ACC_UNIT * 0.002 + FRICTION_UNIT * 0.105
   want = torch.tensor([[base, head]])
   torch.testing.assert_close(dec(s, u), want)
+  # A spring or a damper enters by its magnitude: a negative coefficient pulls as its positive one does.
+  with torch.no_grad():
+    dec.spring.neg_()
+    dec.damper.neg_()
+  torch.testing.assert_close(dec(s, u), want)
   # Internal pulls cancel: sum_i m_i (a_i - bias_i - friction_i) = 0 for any latent, force and coefficients.
   with torch.no_grad():
     dec.spring.fill_(0.037)
@@ -480,7 +485,7 @@ def test_physical_imu_with_the_bodys_physics_reads_what_the_accelerometers_read(
   assert exact < 0.12 * scale, (exact, scale)  # left: the friction's finite-difference velocities
   ends = rms(np.array([0.5 * (strain[r[-1]] + strain[r[0] - 1]) for r in rows]))
   assert exact < ends < 0.35 * scale, (exact, ends, scale)  # the decoder's approximation: about 0.3
-  (dec.spring if form == 'newton' else dec.strain).data.neg_()
+  (dec.gain if form == 'newton' else dec.strain).data.neg_()  # Newton's spring cannot flip: its magnitude
   assert rms(np.array([strain[r].mean() for r in rows])) > 2 * ends  # a wrong sign would show
 
 
