@@ -33,6 +33,7 @@ class LearnerConfig:
   # Its form: 'free' (a linear map per mass, friction of all velocities) or 'newton' (equal and opposite link
   # and motor pulls over the body's masses; friction of each mass's own velocity).
   imu_form: str = 'free'
+  imu_spring: float = 10.0  # N/m, the Newton form's starting spring (its pull sets s2's sign early)
   # Grounded: metres per unit of s2 (the strain; m/s per unit of w2) and the scale of F2's output (units of w2
   # per s^2 per unit): a strain that swings centimetres each agent step needs both to be followed.
   strain_unit: float = 0.01

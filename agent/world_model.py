@@ -160,7 +160,7 @@ class PhysicalIMU(nn.Module):
   its sign, that the spring's share of the readings shows.
   """
 
-  def __init__(self, masses, imu_dim, force_dim, dt, hidden, strain_unit=STRAIN_UNIT, form='free'):
+  def __init__(self, masses, imu_dim, force_dim, dt, hidden, strain_unit=STRAIN_UNIT, form='free', spring=10.0):
     super().__init__()
     n = len(masses)
     self.strain_unit = float(strain_unit)
@@ -180,8 +180,9 @@ class PhysicalIMU(nn.Module):
       self.register_buffer('D', incidence(n))
       self.register_buffer('inv_mass', 1.0 / torch.as_tensor(masses, dtype=torch.float32))
       self.register_buffer('which', torch.eye(n))
-      # A spring and a damper pull back, so each enters by its magnitude; both start small (10 N/m, 0.1 N s/m).
-      self.spring = nn.Parameter(torch.full((self.links,), 1e-3))
+      # A spring and a damper pull back, so each enters by its magnitude; the spring starts at `spring` N/m,
+      # the damper at 0.1 N s/m.
+      self.spring = nn.Parameter(torch.full((self.links,), float(spring) / SPRING_UNIT))
       self.damper = nn.Parameter(torch.full((self.links,), 1e-3))
       self.gain = nn.Parameter(torch.ones(self.links))
       self.friction = mlp(1 + n, hidden, 2, 1)
@@ -265,7 +266,7 @@ class WorldModel(nn.Module):
     if cfg.imu_physics:
       if not (self.grounded and cfg.model_input == 'force'):
         raise ValueError("imu_physics needs ground=True and model_input='force' (the decoder reads the forces)")
-      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, cfg.strain_unit, cfg.imu_form)
+      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, cfg.strain_unit, cfg.imu_form, cfg.imu_spring)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
 

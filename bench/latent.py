@@ -65,6 +65,20 @@ VARIANTS = (
     ],
     'so1-pg0.1-ipn1-su0.1-f100',
   ),
+  (
+    'and its spring started at 100 N/m (`... imu_form=newton imu_spring=100 strain_unit=0.1 f2_scale=100`)',
+    [
+      'start_offsets=True',
+      'start_steps=1',
+      'position_gain=0.1',
+      'imu_physics=1',
+      'imu_form=newton',
+      'imu_spring=100',
+      'strain_unit=0.1',
+      'f2_scale=100',
+    ],
+    'so1-pg0.1-ipn1-k100-su0.1-f100',
+  ),
 )
 
 

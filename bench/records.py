@@ -35,6 +35,7 @@ NEUTRAL = dict(
   limit_polish=3000,
   imu_physics=0.0,
   imu_form='free',
+  imu_spring=10.0,
   strain_unit=0.01,
   f2_scale=1.0,
 )

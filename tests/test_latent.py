@@ -399,6 +399,17 @@ def test_physical_imu_newton_form_by_hand():
   assert a.abs().min() > 0
 
 
+def test_physical_imu_newton_form_starts_its_spring_where_told():
+  from agent.world_model import SPRING_UNIT, PhysicalIMU
+
+  dec = PhysicalIMU([0.2, 0.2], 4, 2, 0.1, 8, form='newton', spring=100.0)
+  assert SPRING_UNIT * float(dec.spring.detach().abs()) == pytest.approx(100.0)
+  assert float(dec.damper.detach()) * 100.0 == pytest.approx(0.1) and float(dec.gain.detach()) == 1.0
+  cfg = make_config('smoke', ['ground=True', 'model_input=force', 'imu_physics=1', 'imu_form=newton', 'imu_spring=40'])
+  wm = WorldModel(cfg.learner, 20, 20, 10, 0.1, masses=[0.2, 0.2])  # fed the K = 10 forces of a step
+  assert SPRING_UNIT * float(wm.imu_physics.spring.detach().abs()) == pytest.approx(40.0)
+
+
 def test_physical_imu_newton_form_refuses_a_body_without_a_motor_per_link():
   from agent.world_model import PhysicalIMU
 
