@@ -146,6 +146,9 @@ def incidence(n):
   return D
 
 
+IMU_FORMS = ('free', 'newton')
+
+
 class PhysicalIMU(nn.Module):
   """Each mass's mean accelerometer reading over an agent step as the physics makes it (m_i a_i = the links'
   spring and damper forces + the actuators' + friction), from the step-mean strains (s2 - dt w2 / 2 under the
@@ -164,8 +167,8 @@ class PhysicalIMU(nn.Module):
     super().__init__()
     n = len(masses)
     self.strain_unit = float(strain_unit)
-    if form not in ('free', 'newton'):
-      raise ValueError(f"imu_form must be 'free' or 'newton', got {form!r}")
+    if form not in IMU_FORMS:
+      raise ValueError(f'imu_form must be one of {IMU_FORMS}, got {form!r}')
     if imu_dim % n:
       raise ValueError(f'imu_dim {imu_dim} is not a multiple of the {n} masses')
     self.n, self.k, self.links, self.dt, self.form = n, imu_dim // n, n - 1, dt, form
@@ -263,6 +266,8 @@ class WorldModel(nn.Module):
     else:
       self.dec_tof = mlp(feat, h, 2, tof_dim)
     self.imu_physics = None
+    if cfg.imu_form not in IMU_FORMS:  # refused even with the term off: a typo must not pass silently
+      raise ValueError(f'imu_form must be one of {IMU_FORMS}, got {cfg.imu_form!r}')
     if cfg.imu_physics:
       if not (self.grounded and cfg.model_input == 'force'):
         raise ValueError("imu_physics needs ground=True and model_input='force' (the decoder reads the forces)")

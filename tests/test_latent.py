@@ -415,8 +415,10 @@ def test_physical_imu_newton_form_refuses_a_body_without_a_motor_per_link():
 
   with pytest.raises(ValueError, match='a motor per link: 2 motors, 1 links'):
     PhysicalIMU([1.0, 1.0], 4, 4, 0.1, 8, form='newton')
-  with pytest.raises(ValueError, match="imu_form must be 'free' or 'newton'"):
+  with pytest.raises(ValueError, match=r"imu_form must be one of \('free', 'newton'\), got 'hooke'"):
     PhysicalIMU([1.0, 1.0], 4, 2, 0.1, 8, form='hooke')
+  with pytest.raises(ValueError, match="got 'neuton'"):  # also with the term off
+    _model(imu_form='neuton')
 
 
 def test_physical_imu_by_hand():
