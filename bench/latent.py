@@ -28,6 +28,9 @@ HORIZONS = ('0.5', '1', '2')
 
 
 # The grounded variants, each a table row: (name, overrides beside ground=True, tag in trial names and run dirs).
+SO1 = ['start_offsets=True', 'start_steps=1', 'position_gain=0.1']  # the filter every IMU-term variant builds on
+SCALED = ['strain_unit=0.1', 'f2_scale=100']  # s2 in decimetres, F2's output scaled
+NEWTON = [*SO1, 'imu_physics=1', 'imu_form=newton']
 VARIANTS = (
   ('grounded (`cpu ground=True`)', [], ''),
   ('grounded, position gain (`cpu ground=True position_gain=0.1`)', ['position_gain=0.1'], 'pg0.1'),
@@ -39,44 +42,23 @@ VARIANTS = (
   (
     'grounded, start offsets over the first step too, position gain (`... start_offsets=True start_steps=1 '
     'position_gain=0.1`)',
-    ['start_offsets=True', 'start_steps=1', 'position_gain=0.1'],
+    SO1,
     'so1-pg0.1',
   ),
-  (
-    'and the physical IMU term (`... imu_physics=1`)',
-    ['start_offsets=True', 'start_steps=1', 'position_gain=0.1', 'imu_physics=1'],
-    'so1-pg0.1-ip1',
-  ),
+  ('and the physical IMU term (`... imu_physics=1`)', [*SO1, 'imu_physics=1'], 'so1-pg0.1-ip1'),
   (
     'and s2 in decimetres with F2 scaled (`... imu_physics=1 strain_unit=0.1 f2_scale=100`)',
-    ['start_offsets=True', 'start_steps=1', 'position_gain=0.1', 'imu_physics=1', 'strain_unit=0.1', 'f2_scale=100'],
+    [*SO1, 'imu_physics=1', *SCALED],
     'so1-pg0.1-ip1-su0.1-f100',
   ),
   (
     "and the IMU term in Newton's form (`... imu_physics=1 imu_form=newton strain_unit=0.1 f2_scale=100`)",
-    [
-      'start_offsets=True',
-      'start_steps=1',
-      'position_gain=0.1',
-      'imu_physics=1',
-      'imu_form=newton',
-      'strain_unit=0.1',
-      'f2_scale=100',
-    ],
+    [*NEWTON, *SCALED],
     'so1-pg0.1-ipn1-su0.1-f100',
   ),
   (
     'and its spring started at 100 N/m (`... imu_form=newton imu_spring=100 strain_unit=0.1 f2_scale=100`)',
-    [
-      'start_offsets=True',
-      'start_steps=1',
-      'position_gain=0.1',
-      'imu_physics=1',
-      'imu_form=newton',
-      'imu_spring=100',
-      'strain_unit=0.1',
-      'f2_scale=100',
-    ],
+    [*NEWTON, 'imu_spring=100', *SCALED],
     'so1-pg0.1-ipn1-k100-su0.1-f100',
   ),
 )
