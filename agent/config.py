@@ -38,6 +38,10 @@ class LearnerConfig:
   # per s^2 per unit): a strain that swings centimetres each agent step needs both to be followed.
   strain_unit: float = 0.01
   f2_scale: float = 1.0
+  # Weight of a body-identification head (training only): the features predict the drawn body's varying
+  # parameters on [-1, 1], told by a family run's replay, so the recurrent state must tell bodies apart;
+  # acting never sees them. 0: none.
+  body_id: float = 0.0
   free_latent: int = 12  # latent dims beside (s1, w1, s2, w2): gait phase and what physics misses
   free_bits: float = 2.0  # I, nats
   beta_dyn: float = 0.5  # beta1 on the dynamics term (trains the prior)

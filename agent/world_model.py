@@ -228,7 +228,7 @@ class PhysicalIMU(nn.Module):
 
 
 class WorldModel(nn.Module):
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None):
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None, body_dim=0):
     super().__init__()
     self.cfg, self.dt, self.act_dim, self.links = cfg, dt, act_dim, int(links)
     self.phys = phys_size(self.links)
@@ -274,6 +274,11 @@ class WorldModel(nn.Module):
       self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, cfg.strain_unit, cfg.imu_form, cfg.imu_spring)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
+    self.dec_body = None
+    if cfg.body_id < 0:
+      raise ValueError(f'body_id is a loss weight, >= 0; got {cfg.body_id}')
+    if cfg.body_id and body_dim:
+      self.dec_body = mlp(feat, h, 2, body_dim)
 
     # Per-step cells of the fused loops, optionally compiled; noise is drawn outside so that a compiled
     # cell consumes the same random numbers as the plain loop.
@@ -533,6 +538,10 @@ class WorldModel(nn.Module):
     rew = 0.5 * (self.dec_reward(feat)[..., 0] - batch['reward']).pow(2).mean()
     cont = F.binary_cross_entropy_with_logits(self.dec_cont(feat)[..., 0], 1.0 - batch['is_terminal'])
     pred = rec_imu + rec_tof + rew + cont
+    body = None
+    if self.dec_body is not None:
+      body = 0.5 * (self.dec_body(feat) - batch['body']).pow(2).sum(-1).mean()
+      pred = pred + cfg.body_id * body
     phys = None
     if self.imu_physics is not None:
       phys = self.imu_physics.loss(states['s'], inputs, batch['imu'])
@@ -553,6 +562,8 @@ class WorldModel(nn.Module):
     )
     if phys is not None:
       metrics['recon_imu_physics'] = phys
+    if body is not None:
+      metrics['body_nll'] = body
     return total, states, {k: float(v.detach()) for k, v in metrics.items()}, last
 
 

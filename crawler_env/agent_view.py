@@ -182,6 +182,11 @@ class AgentView:
       return self.family.draw(self._body_rng)
     return self.family.draw(family.rng(family.EVAL_STREAM, self._body_seed))
 
+  @property
+  def body_code(self):
+    """The current body's varying parameters on [-1, 1] (`Family.code`); empty for one body."""
+    return self.family.code(self.body_params) if self.family else np.zeros(0, np.float32)
+
   def set_body(self, params):
     """Puts the family's body `params` in place of the current one (the noise generator carries over)."""
     state = self.env.task.random.get_state()

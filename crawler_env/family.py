@@ -117,11 +117,7 @@ class Family:
 
   def fields(self):
     """The flat names of a drawn body's parameters (episodes.csv's columns): mass_1 .. mass_N, stiffness_1 .."""
-    out = []
-    for name in RANGED:
-      n = self.count(name)
-      out += [name] if name in SCALAR else [f'{name}_{i}' for i in range(1, n + 1)]
-    return out
+    return [f for name in RANGED for f in self._names(name)]
 
   def draw(self, rng):
     """One body's parameters from a numpy Generator: {field: value or list}; every field in RANGED."""
@@ -145,6 +141,27 @@ class Family:
       v = params[name]
       out += v if isinstance(v, list) else [v]
     return out
+
+  def coded_fields(self):
+    """The flat names of the parameters that vary across the family (the body code's entries)."""
+    return [f for name, (kind, _, _) in self._coded() for f in self._names(name)]
+
+  def code(self, params):
+    """A drawn body's varying parameters, each mapped onto [-1, 1] by its range (a log range in log space):
+    what a learner told the body in training (the body-identification head) predicts."""
+    out = []
+    for name, (kind, lo, hi) in self._coded():
+      v = np.atleast_1d(np.asarray(params[name], np.float64))
+      if kind == 'log':
+        v, lo, hi = np.log(v), math.log(lo), math.log(hi)
+      out += (2.0 * (v - lo) / (hi - lo) - 1.0).tolist()
+    return np.asarray(out, np.float32)
+
+  def _coded(self):
+    return [(n, r) for n, r in self.ranges.items() if r[0] != 'fixed' and r[2] > r[1]]
+
+  def _names(self, name):
+    return [name] if name in SCALAR else [f'{name}_{i}' for i in range(1, self.count(name) + 1)]
 
   def xml(self, params, scene='scene.xml'):
     """The generator's MJCF text of a drawn body."""

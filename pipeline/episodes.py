@@ -24,7 +24,10 @@ def make_view(cfg, seed, **kwargs):
   return AgentView(cfg.world, seed=seed, own=cfg.learner.model_input == 'force', **kwargs)
 
 
-def make_agent(cfg, view):
+def make_agent(cfg, view, family=None):
+  """The learner for view's body; family (default view's): the one a body-identification head was made for,
+  so that a family agent evaluated on one body keeps its head's weights."""
+  family = family or view.family
   return Agent(
     cfg.learner,
     imu_dim=view.obs_dims['imu'],
@@ -35,6 +38,7 @@ def make_agent(cfg, view):
     gait_spec=view.gait_spec,
     links=view.n_act,
     masses=view.masses,
+    body_dim=len(family.coded_fields()) if family and cfg.learner.body_id else 0,
   )
 
 

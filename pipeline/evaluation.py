@@ -12,6 +12,7 @@ from baselines import limit
 from crawler_env import gait, protocol
 from crawler_env.agent_view import time_ratio
 from crawler_env.crawler import check_goal
+from crawler_env.family import Family
 from crawler_env.stats import median_index
 from pipeline import adaptation, latent, references
 from pipeline.config import load_config
@@ -72,13 +73,14 @@ class Shown:
 def _load(logdir, xml, goal, overrides, checkpoint, seed):
   """(config, view, agent with the chosen checkpoint's weights, which checkpoint, its counters)."""
   cfg = load_config(logdir, overrides)
+  family = Family.load(cfg.world.bodies) if cfg.world.bodies and cfg.learner.body_id else None
   if xml:  # one body, also for an agent trained on a family
     cfg.world.xml, cfg.world.bodies = os.path.abspath(xml), ''
   if goal is not None:
     cfg.world.goal = check_goal(goal)
   which = checkpoint or cfg.run.final
   view = make_view(cfg, seed)
-  agent = make_agent(cfg, view)
+  agent = make_agent(cfg, view, family)
   try:
     counters = load_weights(agent, logdir, which)
   except rundir.RunError:

@@ -91,6 +91,10 @@ class Trainer:
     self.view = make_view(cfg, run.seed, train=True, record=False)
     self.agent = make_agent(cfg, self.view)
     own = self.view.own_dims if self.view.own else {}
+    # A body-identification head learns from each step's body code (privileged, training only).
+    self.body = self.agent.wm.dec_body is not None
+    if self.body:
+      own = dict(own, body=self.view.body_code.size)
     self.replay = Replay(cfg.learner.replay_capacity, dict(self.view.obs_dims, prev_action=self.view.act_dim, **own))
     self.rng = np.random.default_rng(run.seed)
     self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
@@ -215,9 +219,10 @@ class Trainer:
   # Data collection.
   def _add(self, obs, prev_action, reward, first, terminal):
     self.agent.observe_stats(obs, start=first)
-    self.replay.add(
-      dict(obs, prev_action=prev_action, reward=reward, is_first=float(first), is_terminal=float(terminal))
-    )
+    step = dict(obs, prev_action=prev_action, reward=reward, is_first=float(first), is_terminal=float(terminal))
+    if self.body:
+      step['body'] = self.view.body_code
+    self.replay.add(step)
 
   def _start_episode(self):
     self.obs, self.carry, self.first, self.ep_ret = self.view.reset(), self.agent.initial(), True, 0.0
@@ -379,9 +384,13 @@ def train(
       crawler_env.load(cfg.world.xml)  # fail fast on a broken body, before any work
     if cfg.world.bodies:
       cfg.world.bodies = os.path.abspath(cfg.world.bodies)
-      Family.load(cfg.world.bodies)  # fail fast on a broken family, naming the field
+      fam = Family.load(cfg.world.bodies)  # fail fast on a broken family, naming the field
+      if cfg.learner.body_id and not fam.coded_fields():
+        raise ValueError(f'body_id: every field of {cfg.world.bodies} is fixed; there is no body to identify')
       if cfg.learner.ground:
         raise ValueError("ground=True reads one body's masses; a family's masses vary (train it with ground=False)")
+    elif cfg.learner.body_id:
+      raise ValueError('body_id needs a family (bodies=FILE): one body has nothing to identify')
     if init_from:
       rundir.load_checkpoint(init_from)  # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():

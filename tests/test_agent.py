@@ -412,3 +412,24 @@ def test_a_dead_actor_critic_process_is_one_clear_error_and_leaves_no_file():
   with pytest.raises(RuntimeError, match='actor-critic worker process'):
     agent.train_many([_numpy_batch(cfg, 1)], overlap=True)
   agent.close()
+
+
+def test_the_body_head_adds_its_weighted_squared_error_and_nothing_else():
+  cfg = small_cfg(body_id=2.0)
+  torch.manual_seed(0)
+  wm = WorldModel(cfg, IMU, TOF, ACT, DT, body_dim=3)
+  b = dict(batch(), body=torch.tensor([[0.5, -1.0, 0.25]]).expand(3, 5, 3))
+  torch.manual_seed(1)
+  total, states, metrics, _ = wm.loss(b)
+  by_hand = 0.5 * (wm.dec_body(wm.feat(states)) - b['body']).pow(2).sum(-1).mean().detach()
+  assert metrics['body_nll'] == pytest.approx(float(by_hand), rel=1e-6)
+  wm.cfg = small_cfg(body_id=0.0)  # same weights and noise, the term's weight 0
+  torch.manual_seed(1)
+  without, *_ = wm.loss(b)
+  assert float(total - without) == pytest.approx(2.0 * cfg.beta_pred * float(by_hand), rel=1e-5)
+  total.backward()
+  assert sum(p.grad.abs().sum() for p in wm.gru.parameters()) > 0  # it shapes the recurrent state
+  # No family, no head; a negative weight is refused.
+  assert WorldModel(cfg, IMU, TOF, ACT, DT).dec_body is None
+  with pytest.raises(ValueError, match='body_id is a loss weight'):
+    WorldModel(small_cfg(body_id=-1.0), IMU, TOF, ACT, DT, body_dim=3)

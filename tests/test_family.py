@@ -211,3 +211,40 @@ def test_adaptation_counts_the_steps_until_the_speed_stays_near_the_limits():
   assert math.isclose(med[i], 0.3)  # the median of 0.2 and 0.4: the third episode ended at 1.49 s
   i = grid.index(1.2)
   assert math.isclose(med[i], np.median([0.08, 0.16, 0.24]))
+
+
+def test_the_body_code_maps_each_varying_range_onto_minus_one_to_one(tmp_path):
+  fam = family.Family.load(_family(tmp_path, mass=[0.2, 0.6], stiffness={'log': [10, 1000]}, damping=0.1))
+  assert fam.coded_fields() == ['mass_1', 'mass_2', 'stiffness_1']  # damping fixed: nothing to tell
+  params = dict(fam.draw(np.random.default_rng(0)), mass=[0.4, 0.2], stiffness=[100.0])
+  np.testing.assert_allclose(fam.code(params), [0.0, -1.0, 0.0], atol=1e-6)  # log: 100 is mid-way
+  np.testing.assert_allclose(fam.code(dict(params, stiffness=[1000.0], mass=[0.6, 0.5])), [1, 0.5, 1], atol=1e-6)
+
+
+def test_a_body_id_run_stores_each_steps_body_code_and_keeps_its_head_on_one_body(tmp_path):
+  from pipeline.evaluation import _load
+  from pipeline.trainer import Trainer, train
+
+  cfg = make_config('smoke', [f'bodies={FAMILY}', 'train_time_limit=0.3', 'body_id=1'])
+  tr = Trainer(cfg, str(tmp_path / 'run'))
+  codes = [tr.view.body_code]
+  while len(codes) < 3:
+    tr.collect(1)
+    if tr.first:
+      codes.append(tr.view.body_code)
+  stored = tr.replay.data['body'][: len(tr.replay)]
+  starts = np.flatnonzero(tr.replay.data['is_first'][: len(tr.replay)])
+  assert len(starts) == 3 and len(codes[0]) == 6
+  for i, code in enumerate(codes):  # every step of episode i carries body i's code
+    end = starts[i + 1] if i + 1 < len(starts) else len(tr.replay)
+    np.testing.assert_array_equal(stored[starts[i] : end], np.broadcast_to(code, (end - starts[i], 6)))
+  assert not np.allclose(codes[0], codes[1])
+  tr.save()
+  # A family agent evaluated on one body keeps its head (the checkpoint loads as it was saved).
+  _, view, agent, *_ = _load(str(tmp_path / 'run'), crawler_env.DEFAULT_XML, None, [], 'last', 0)
+  assert view.family is None and agent.wm.dec_body is not None
+  with pytest.raises(ValueError, match='body_id needs a family'):
+    train(str(tmp_path / 'one'), preset='smoke', overrides=['body_id=1'])
+  with pytest.raises(ValueError, match='every field .* is fixed'):
+    fixed = _family(tmp_path, mass=0.2, stiffness=50)
+    train(str(tmp_path / 'fixed'), preset='smoke', overrides=[f'bodies={fixed}', 'body_id=1'])
