@@ -71,6 +71,7 @@ def main(argv=None):
     'forecast_com_error_m',
     'forecast_com_drift_m',
   )
+  keys += tuple(k for k in ('body_code_rms', 'body_code_abs_error') if k in lat)
   print(json.dumps(dict(latent={k: lat[k] for k in keys}), indent=2))
 
 

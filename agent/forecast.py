@@ -15,12 +15,14 @@ def open_loop(agent, episodes, n_filter):
   (the prior's mean) under the recorded model inputs. episodes: lists of steps (dict(obs, prev_action)),
   cut to the shortest. Returns the latent states (B, T, S), the physical block's positions and velocities
   (B, T, N) each if the model is grounded (else None), and the decoded readings {'imu', 'tof'} (B, T, dim)
-  in the observations' units."""
+  in the observations' units, with 'body' (B, T, code) where the model has a body-identification head."""
   wm, dev = agent.wm, agent.device
   T = min(len(e) for e in episodes)
   t = lambda xs: torch.as_tensor(np.stack(xs).astype(np.float32), device=dev)
   state = wm.initial(len(episodes))
   latents, pos, vel, preds = [], [], [], {'imu': [], 'tof': []}
+  if wm.dec_body is not None:
+    preds['body'] = []
   for i in range(T):
     rows = [e[i] for e in episodes]
     action = t([r['obs']['u'] for r in rows]) if agent.force_input else t([r['prev_action'] for r in rows])
@@ -39,6 +41,8 @@ def open_loop(agent, episodes, n_filter):
       vel.append(v.cpu().numpy())
     for k, dec in (('imu', wm.decode_imu), ('tof', wm.dec_tof)):
       preds[k].append(agent.norm[k].denormalize(dec(f).cpu().numpy()))
+    if wm.dec_body is not None:
+      preds['body'].append(wm.dec_body(f).cpu().numpy())
   stack = lambda xs: np.stack(xs, 1)
   grounded = (stack(pos), stack(vel)) if wm.grounded else (None, None)
   return stack(latents), *grounded, {k: stack(v) for k, v in preds.items()}

@@ -157,6 +157,20 @@ class Family:
       out += (2.0 * (v - lo) / (hi - lo) - 1.0).tolist()
     return np.asarray(out, np.float32)
 
+  def params_of(self, body):
+    """The generator's parameters of a compiled body (`Physics.body`, any MJCF), to code a body the family
+    never drew (a shipped one); FamilyError if its segment count is not the family's."""
+    if body.n_masses != self.segments:
+      raise FamilyError(f'{self.path}: a body of {body.n_masses} masses is not of this {self.segments}-mass family')
+    return dict(
+      mass=list(body.mass_list),
+      friction_amplitude=np.asarray(body.friction_amplitude).tolist(),
+      stiffness=list(body.stiffnesses),
+      damping=list(body.dampings),
+      rest_length=list(body.rest_lengths),
+      friction_anisotropy=float(body.anisotropy),
+    )
+
   def _coded(self):
     return [(n, r) for n, r in self.ranges.items() if r[0] != 'fixed' and r[2] > r[1]]
 

@@ -71,7 +71,8 @@ class Shown:
 
 
 def _load(logdir, xml, goal, overrides, checkpoint, seed):
-  """(config, view, agent with the chosen checkpoint's weights, which checkpoint, its counters)."""
+  """(config, view, agent with the chosen checkpoint's weights, which checkpoint, its counters, the family its
+  body-identification head learned or None)."""
   cfg = load_config(logdir, overrides)
   family = Family.load(cfg.world.bodies) if cfg.world.bodies and cfg.learner.body_id else None
   if xml:  # one body, also for an agent trained on a family
@@ -87,7 +88,7 @@ def _load(logdir, xml, goal, overrides, checkpoint, seed):
     if which != 'best':
       raise
     which, counters = 'last (no best checkpoint)', load_weights(agent, logdir, 'last')
-  return cfg, view, agent, which, counters
+  return cfg, view, agent, which, counters, family
 
 
 def evaluate_run(
@@ -112,7 +113,7 @@ def evaluate_run(
   figures). forecast_video: also write forecast.mp4 (a grounded model's forecast from forecast_start s)."""
   watch = Stopwatch()
   with watch('final_references_s'):
-    cfg, view, agent, which, counters = _load(logdir, xml, goal, overrides, checkpoint, seed)
+    cfg, view, agent, which, counters, family = _load(logdir, xml, goal, overrides, checkpoint, seed)
     if forecast_video and not agent.wm.grounded:
       raise ValueError(latent.UNGROUNDED)
     out_dir = out_dir or logdir
@@ -129,7 +130,7 @@ def evaluate_run(
     run_robust = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, robust=True)
     robust = protocol.robustness(run_robust, seeds, refs.limit_s)
   with watch('final_latent_s'):
-    lat = latent.measure(agent, cfg, seeds, forecast_start)
+    lat = latent.measure(agent, cfg, seeds, forecast_start, family=family)
   with watch('final_adaptation_s'):
     # The limit's schedule replayed once, for the adaptation's yardstick and the figures.
     lim = limit.replay(refs.limit, cfg.world) if refs.limit_s is not None else None

@@ -17,6 +17,7 @@ from pipeline.episodes import make_view, run_batch
 FORECAST_DISTANCE = 1.5  # m of centre-of-mass travel: past any horizon, short of the TOF wall (2 m)
 START_S = 0.5  # the forecast starts from the posterior after this much of the episode
 HORIZONS_S = (0.5, 1.0, 2.0)
+IDENTIFY_S = (0.5, 1.0, 2.0)  # s since the episode's start at which the body-identification head is read
 UNGROUNDED = (
   "this run's world model has no grounded physical block (ground=False): its s1, s2 are not positions, so "
   'there is no forecast crawler to draw; train with ground=True'
@@ -109,13 +110,23 @@ def episode_measures(agent, ep, k, i0, horizons, names, lat, lat_f, pred):
   return out
 
 
+def body_code_errors(pred, code, steps):
+  """The body-identification head's error on one filtered episode: the RMS over the code's entries at each
+  of `steps` (agent steps since the start), and each entry's absolute error at the last of them."""
+  rms = {i: float(np.sqrt(np.mean((pred[i] - code) ** 2))) for i in steps if i < len(pred)}
+  last = min(max(steps), len(pred) - 1)
+  return rms, np.abs(pred[last] - code)
+
+
 def _median(values):
   values = [v for v in values if v is not None and np.isfinite(v)]
   return float(np.median(values)) if values else None
 
 
-def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=None, say=print):
-  """The latent's fit and the forecast errors, medians over one forecast episode per seed (run in lockstep)."""
+def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=None, say=print, family=None):
+  """The latent's fit and the forecast errors, medians over one forecast episode per seed (run in lockstep);
+  with a body-identification head, its errors against each episode's body coded by its family (`family`,
+  for a view of one body: the family the head learned)."""
   fcfg = forecast_config(cfg)
   seeds = list(seeds)
   views = views if views is not None else []
@@ -129,7 +140,7 @@ def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=Non
   # Every episode filtered, then forecast, in one batch each (cut to the shortest episode).
   steps = [e.steps for e in episodes]
   T = min(len(x) for x in steps)
-  lat, _, _, _ = open_loop(agent, steps, T)
+  lat, _, _, filtered = open_loop(agent, steps, T)
   lat_f, _, _, pred = open_loop(agent, steps, i0 + 1)
   names = views[0].segment_names
   per = [
@@ -138,6 +149,20 @@ def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=Non
   ]
   key = lambda h: f'{h * dt:g}'
   sensors = sorted({s for p in per for s in p['sensor_error']})
+  body = {}
+  if 'body' in filtered:
+    fam = views[0].family or family
+    if fam is None:
+      raise ValueError('a body-identification head is read against a family: pass the one it learned')
+    codes = [v.body_code if v.family else fam.code(fam.params_of(v.physics.body)) for v in views[: len(seeds)]]
+    ids = [int(round(t / dt)) for t in IDENTIFY_S]
+    errs = [body_code_errors(filtered['body'][b], codes[b], ids) for b in range(len(per))]
+    body = dict(
+      body_code_fields=fam.coded_fields(),
+      body_code_rms={key(i): _median([e[0].get(i) for e in errs]) for i in ids},
+      body_code_abs_error={f: _median([e[1][j] for e in errs]) for j, f in enumerate(fam.coded_fields())},
+      body_code_abs_error_at_s=key(min(max(ids), T - 1)),
+    )
   return dict(
     grounded=agent.wm.grounded,
     episodes=len(per),
@@ -152,6 +177,7 @@ def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=Non
     forecast_sensor_error={
       s: {key(h): _median([p['sensor_error'][s].get(h) for p in per]) for h in hs} for s in sensors
     },
+    **body,
   )
 
 

@@ -298,6 +298,8 @@ class Trainer:
         eval_limit_ratio=None,
         eval_forecast_com_1s_m=None,
       )
+      if self.body:
+        row['eval_body_code_rms_1s'] = None
       if c['iteration'] % run.eval_every == 0 or c['iteration'] == run.iterations:
         with self.watch('evaluation_s'):
           self._evaluation(row)
@@ -340,8 +342,12 @@ class Trainer:
     self.last_eval = dict(time_to_goal=ttg, oracle_ratio=ratio, limit_ratio=lratio)
     # How well the model knows the body, at every evaluation: its centre-of-mass forecast 1 s ahead.
     seeds = protocol.seeds(protocol.SELECT_SEED, self.cfg.run.eval_episodes)
-    lat = latent.measure(self.agent, self.eval_cfg, seeds, horizons_s=(1.0,), views=self.forecast_views, say=None)
+    lat = latent.measure(
+      self.agent, self.eval_cfg, seeds, horizons_s=(1.0,), views=self.forecast_views, say=None, family=self.view.family
+    )
     row['eval_forecast_com_1s_m'] = lat['forecast_com_error_m']['1']
+    if 'body_code_rms' in lat:  # how well it tells the selection seeds' bodies apart after 1 s
+      row['eval_body_code_rms_1s'] = lat['body_code_rms']['1']
     note_milestones(
       self.milestones,
       dict(

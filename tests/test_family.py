@@ -243,8 +243,37 @@ def test_a_body_id_run_stores_each_steps_body_code_and_keeps_its_head_on_one_bod
   # A family agent evaluated on one body keeps its head (the checkpoint loads as it was saved).
   _, view, agent, *_ = _load(str(tmp_path / 'run'), crawler_env.DEFAULT_XML, None, [], 'last', 0)
   assert view.family is None and agent.wm.dec_body is not None
+  from pipeline import latent
+
+  fam = family.Family.load(FAMILY)
+  lat = latent.measure(agent, cfg, [0, 1], say=None, family=fam)
+  assert lat['body_code_fields'] == fam.coded_fields() and set(lat['body_code_rms']) == {'0.5', '1', '2'}
+  assert all(np.isfinite(v) for v in lat['body_code_rms'].values())
   with pytest.raises(ValueError, match='body_id needs a family'):
     train(str(tmp_path / 'one'), preset='smoke', overrides=['body_id=1'])
   with pytest.raises(ValueError, match='every field .* is fixed'):
     fixed = _family(tmp_path, mass=0.2, stiffness=50)
     train(str(tmp_path / 'fixed'), preset='smoke', overrides=[f'bodies={fixed}', 'body_id=1'])
+
+
+def test_any_compiled_body_is_coded_by_the_family_and_a_drawn_one_round_trips():
+  fam = family.Family.load(FAMILY)
+  stiff = crawler_env.load(os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'variants', 'stiff_body.xml'))
+  # mass 0.2 of [0.15, 0.7], grip 1 of [0.7, 2.5], k 400 of log [5, 500], b 0.1 of [0.05, 0.2]
+  k = 2 * math.log(400 / 5) / math.log(100) - 1
+  want = [2 * 0.05 / 0.55 - 1] * 2 + [2 * 0.3 / 1.8 - 1] * 2 + [k, 2 * 0.05 / 0.15 - 1]
+  np.testing.assert_allclose(fam.code(fam.params_of(stiff.physics.body)), want, atol=1e-5)
+  params = fam.draw(np.random.default_rng(3))
+  np.testing.assert_allclose(fam.code(fam.params_of(fam.physics(params).body)), fam.code(params), atol=1e-5)
+  crawler3 = crawler_env.load(os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'variants', 'crawler3.xml'))
+  with pytest.raises(family.FamilyError, match='3 masses is not of this 2-mass family'):
+    fam.params_of(crawler3.physics.body)
+
+
+def test_the_body_code_errors_by_hand():
+  from pipeline.latent import body_code_errors
+
+  pred = np.array([[0.0, 0.0], [0.5, -0.5], [1.0, 0.2]])
+  rms, last = body_code_errors(pred, np.array([1.0, 0.0]), [1, 2, 5])
+  assert rms == pytest.approx({1: math.sqrt((0.25 + 0.25) / 2), 2: math.sqrt(0.04 / 2)})  # step 5: past the end
+  np.testing.assert_allclose(last, [0.0, 0.2])
