@@ -152,6 +152,7 @@ def table(recs, bodies, preset, seeds, limits=None):
     zs = [recs[n] for n in (f'zeroshot/{body}/{s}' for s in range(seeds)) if n in recs]
     zs_med = median_time([r['eval']['time_to_goal_s'] for r in zs]) if zs else None
     sp_med = specialist(body, preset, seeds) if body in shipped_bodies() else None
+    lat = [r['eval'].get('latent', {}) for r in runs]  # a body-identification head's errors, where it has one
     rows.append(
       dict(
         body=body,
@@ -168,9 +169,16 @@ def table(recs, bodies, preset, seeds, limits=None):
         specialist_limit_ratio=time_ratio(sp_med, lim),
         curves=[(x.get('t_s', []), x.get('speed_median_mps', [])) for x in adapt],
         reference_speed_mps=adapt[0].get('reference_speed_mps'),
+        body_code_rms_1s=_median([x.get('body_code_rms', {}).get('1') for x in lat]),
+        stiffness_code_error=_median([x.get('body_code_abs_error', {}).get('stiffness_1') for x in lat]),
       )
     )
   return rows
+
+
+def _median(values):
+  values = [v for v in values if v is not None]
+  return float(np.median(values)) if values else None
 
 
 def summary(rows, train):
@@ -207,9 +215,13 @@ def write(rows, summ, recs, out, argv, preset, records=os.path.join(ROOT, 'docs'
     'default specialist zero-shot / limit',
     'specialist / limit',
   ]
+  ident = any(r['body_code_rms_1s'] is not None for r in rows)
+  if ident:
+    head.append('body code error at 1 s (RMS; stiffness at 2 s)')
   lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
   for r in rows:
     med = fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'
+    code = [f'{fmt(r["body_code_rms_1s"])} ({fmt(r["stiffness_code_error"])})'] if ident else []
     lines.append(
       '| '
       + ' | '.join(
@@ -224,6 +236,7 @@ def write(rows, summ, recs, out, argv, preset, records=os.path.join(ROOT, 'docs'
           fmt(r['limit_steps_to_adapt'], 0),
           f'{fmt(r["zeroshot_limit_ratio"])} ({r["zeroshot_seeds"]} seeds)' if r['zeroshot_seeds'] else '–',
           fmt(r['specialist_limit_ratio']),
+          *code,
         ]
       )
       + ' |'

@@ -3,6 +3,8 @@
 import argparse
 import os
 
+import pytest
+
 from bench import adaptive
 from bench.common import ROOT
 
@@ -33,7 +35,7 @@ def _rec(t, limit_s, steps=None, wall=800.0):
   return dict(eval=ev, progress=dict(counters=dict(env_steps=34_000, wall_s=wall)))
 
 
-def test_the_table_scores_the_hard_and_drawn_bodies_and_ranks_failures_last():
+def test_the_table_scores_the_hard_and_drawn_bodies_and_ranks_failures_last(tmp_path):
   recs = {}
   for s, (a, b, c) in enumerate([(2.0, 3.0, 1.5), (2.4, None, 1.6), (2.2, 3.3, 1.7)]):
     recs[f'heldout/stiff_body/cpu/{s}'] = _rec(a, 2.1, steps=10 + s)
@@ -54,3 +56,18 @@ def test_the_table_scores_the_hard_and_drawn_bodies_and_ranks_failures_last():
   assert summ['bodies'] == 2 and summ['median_limit_ratio'] == (1.1 + 3.3 / 2.5) / 2
   assert summ['worst_limit_ratio'] == 3.3 / 2.5 and summ['default_limit_ratio'] == 1.6 / 1.33
   assert summ['train_wall_s'] == 801.0 and summ['train_env_steps'] == 34_000
+  assert by['stiff_body']['body_code_rms_1s'] is None  # no body-identification head, no column
+  assert 'body code error' not in adaptive.write(rows, summ, recs, str(tmp_path / 'a.md'), [], 'cpu')
+
+
+def test_the_table_gives_the_body_identification_median_where_the_head_was_read(tmp_path):
+  recs = {}
+  for s, (rms, k) in enumerate([(0.3, 0.1), (0.5, 0.3), (0.4, 0.2)]):
+    recs[f'heldout/drawn0/cpu/{s}'] = _rec(2.0, 2.6)
+    recs[f'heldout/drawn0/cpu/{s}']['eval']['latent'] = dict(
+      body_code_rms={'0.5': 9.0, '1': rms}, body_code_abs_error=dict(stiffness_1=k)
+    )
+  rows = adaptive.table(recs, ['drawn0'], 'cpu', 3, dict(drawn0=2.5))
+  assert rows[0]['body_code_rms_1s'] == pytest.approx(0.4) and rows[0]['stiffness_code_error'] == pytest.approx(0.2)
+  text = adaptive.write(rows, adaptive.summary(rows, []), recs, str(tmp_path / 'a.md'), [], 'cpu')
+  assert '| 0.40 (0.20) |' in text
