@@ -21,6 +21,9 @@ class RunConfig:
   env_steps_per_iter: int = 100  # agent steps (each holds the gait for action_repeat control steps)
   prefill: int = 500  # agent steps of random gaits before training starts
   prefill_gaits: str = 'uniform'  # 'uniform' in the gait box, or 'corners': every parameter at a bound
+  # Fraction of the training episodes after the prefill played with the prefill's random gaits, so that the
+  # model keeps seeing gaits the actor does not play (a family draws a new body each episode; 0: none).
+  explore_episodes: float = 0.0
   eval_every: int = 10  # iterations
   eval_episodes: int = 5  # sensor-noise seeds per evaluation during training (the median counts)
   eval_time_limit: float = 0.0  # s (at the 0.5 m goal); > 0 ends evaluations during training there, as fails

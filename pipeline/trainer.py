@@ -64,6 +64,8 @@ def validate(run):
   protocol.check_held_out(protocol.HELD_OUT_SEED, run.final_episodes, run.select_episodes)
   if run.prefill_gaits not in PREFILL_MODES:
     raise ValueError(f'prefill_gaits must be one of {sorted(PREFILL_MODES)}, got {run.prefill_gaits!r}')
+  if not 0 <= run.explore_episodes <= 1:
+    raise ValueError(f'explore_episodes is a fraction of the training episodes, in [0, 1]; got {run.explore_episodes}')
 
 
 class Trainer:
@@ -107,6 +109,7 @@ class Trainer:
     )
     # The episode in progress: from the checkpoint on resume, else started at the end of __init__.
     self.obs, self.carry, self.first, self.ep_ret = None, None, True, 0.0
+    self.exploring = False  # this episode plays the prefill's random gaits (explore_episodes)
     self.t0, self.wall0 = time.time(), self.counters['wall_s']  # the wall clock this process adds to
     # A gait slower than eval_time_limit is no candidate for the best checkpoint: its evaluations stop
     # there (the final evaluation keeps the world's limit).
@@ -145,7 +148,14 @@ class Trainer:
     )
 
   def save(self):
-    episode = dict(view=self.view.episode_state(), obs=self.obs, carry=self.carry, first=self.first, ep_ret=self.ep_ret)
+    episode = dict(
+      view=self.view.episode_state(),
+      obs=self.obs,
+      carry=self.carry,
+      first=self.first,
+      ep_ret=self.ep_ret,
+      exploring=self.exploring,
+    )
     state = dict(
       agent=self.agent.state_dict(),
       replay=self.replay.state_dict(),
@@ -203,6 +213,7 @@ class Trainer:
           state={k: v.to(dev) for k, v in ep['carry']['state'].items()}, action=ep['carry']['action'].to(dev)
         )
         self.first, self.ep_ret = bool(ep['first']), float(ep['ep_ret'])
+        self.exploring = bool(ep.get('exploring', False))
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
       raise RunError(
         f'checkpoint in {self.logdir} does not fit this version or config: '
@@ -226,6 +237,9 @@ class Trainer:
 
   def _start_episode(self):
     self.obs, self.carry, self.first, self.ep_ret = self.view.reset(), self.agent.initial(), True, 0.0
+    # Drawn only when asked for, so that a run without exploring episodes keeps its random numbers.
+    explore = self.cfg.run.explore_episodes
+    self.exploring = bool(explore) and len(self.replay) >= self.cfg.run.prefill and self.rng.random() < explore
     self._add(self.obs, np.zeros(self.view.act_dim), 0.0, True, False)
 
   def _wall(self):
@@ -236,7 +250,7 @@ class Trainer:
     for _ in range(n):
       # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
       prefill = len(self.replay) < self.cfg.run.prefill and not self.pretrained
-      mode = PREFILL_MODES[self.cfg.run.prefill_gaits] if prefill else 'sample'
+      mode = PREFILL_MODES[self.cfg.run.prefill_gaits] if prefill or self.exploring else 'sample'
       with self.watch('policy_s'):
         action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
       with self.watch('env_s'):

@@ -330,6 +330,31 @@ def test_prefill_gaits_fill_the_replay_from_the_box_or_its_corners(tmp_path):
     Trainer(make_config('smoke', ['prefill_gaits=edges']), str(tmp_path / 'bad'))
 
 
+def test_exploring_episodes_play_the_prefills_gaits_and_only_when_asked(tmp_path):
+  from pipeline.config import make_config
+  from pipeline.trainer import Trainer
+
+  def after_prefill(explore):
+    cfg = make_config('smoke', ['prefill_gaits=corners', 'seed=1', f'explore_episodes={explore}'])
+    trainer = Trainer(cfg, str(tmp_path / str(explore)))
+    trainer.collect(cfg.run.prefill - len(trainer.replay))
+    while not trainer.first:  # finish the prefill's last episode
+      trainer.collect(1)
+    start = len(trainer.replay)
+    state = trainer.rng.bit_generator.state
+    trainer.collect(40)
+    d = trainer.replay.state_dict()
+    return d['prev_action'][start:][d['is_first'][start:] == 0], trainer, state
+
+  acts, tr, _ = after_prefill(1.0)  # every episode explores: bang-bang amplitudes, as in the prefill
+  assert len(acts) > 30 and set(np.unique(acts[:, :-1])) == {-1.0, 1.0} and tr.exploring
+  acts, tr, state = after_prefill(0.0)  # none: the actor's gaits, and the run's random numbers untouched
+  assert not np.isin(acts[:, :-1], [-1.0, 1.0]).all() and not tr.exploring
+  assert tr.rng.bit_generator.state == state
+  with pytest.raises(ValueError, match='explore_episodes'):
+    Trainer(make_config('smoke', ['explore_episodes=1.5']), str(tmp_path / 'bad'))
+
+
 def test_the_trainer_evaluates_on_the_protocols_selection_seeds(tmp_path):
   from pipeline import trainer as tr
   from pipeline.config import make_config
