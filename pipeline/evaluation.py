@@ -70,7 +70,7 @@ class Shown:
   n_seeds: int
 
 
-def _load(logdir, xml, goal, overrides, checkpoint, seed):
+def load_run(logdir, xml, goal, overrides, checkpoint, seed):
   """(config, view, agent with the chosen checkpoint's weights, which checkpoint, its counters, the family its
   body-identification head learned or None)."""
   cfg = load_config(logdir, overrides)
@@ -113,7 +113,7 @@ def evaluate_run(
   figures). forecast_video: also write forecast.mp4 (a grounded model's forecast from forecast_start s)."""
   watch = Stopwatch()
   with watch('final_references_s'):
-    cfg, view, agent, which, counters, family = _load(logdir, xml, goal, overrides, checkpoint, seed)
+    cfg, view, agent, which, counters, family = load_run(logdir, xml, goal, overrides, checkpoint, seed)
     if forecast_video and not agent.wm.grounded:
       raise ValueError(latent.UNGROUNDED)
     out_dir = out_dir or logdir

@@ -222,7 +222,7 @@ def test_the_body_code_maps_each_varying_range_onto_minus_one_to_one(tmp_path):
 
 
 def test_a_body_id_run_stores_each_steps_body_code_and_keeps_its_head_on_one_body(tmp_path):
-  from pipeline.evaluation import _load
+  from pipeline.evaluation import load_run
   from pipeline.trainer import Trainer, train
 
   cfg = make_config('smoke', [f'bodies={FAMILY}', 'train_time_limit=0.3', 'body_id=1'])
@@ -241,7 +241,7 @@ def test_a_body_id_run_stores_each_steps_body_code_and_keeps_its_head_on_one_bod
   assert not np.allclose(codes[0], codes[1])
   tr.save()
   # A family agent evaluated on one body keeps its head (the checkpoint loads as it was saved).
-  _, view, agent, *_ = _load(str(tmp_path / 'run'), crawler_env.DEFAULT_XML, None, [], 'last', 0)
+  _, view, agent, *_ = load_run(str(tmp_path / 'run'), crawler_env.DEFAULT_XML, None, [], 'last', 0)
   assert view.family is None and agent.wm.dec_body is not None
   from pipeline import latent
 

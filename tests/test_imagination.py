@@ -1,0 +1,24 @@
+"""The imagination benchmark: its episodes' rewards are the world's, its forecast is open loop past the start."""
+
+import numpy as np
+import pytest
+
+from bench import imagination
+from crawler_env.agent_view import run_episode
+from pipeline.evaluation import load_run
+
+
+@pytest.mark.xdist_group('smoke_run')  # one worker builds the shared run
+def test_the_rewards_are_the_worlds_and_the_forecast_ignores_readings_after_its_start(smoke_run):
+  _, view, agent, *_ = load_run(smoke_run, None, None, [], 'last', 0)
+  gait = lambda obs, first: np.linspace(-0.8, 0.8, view.act_dim)
+  steps, rewards = imagination.play(view, gait, 7, 12)
+  view.reseed(7)
+  ep = run_episode(view, gait, max_agent_steps=12)
+  assert rewards.sum() == pytest.approx(ep.episode_return, rel=1e-9) and len(steps) == 13
+  pred = imagination.predicted_rewards(agent, steps, 3, 6)
+  assert pred.shape == (6,) and np.all(np.isfinite(pred))
+  late = [dict(s, obs=dict(s['obs'], imu=s['obs']['imu'] + 5.0)) if i > 3 else s for i, s in enumerate(steps)]
+  np.testing.assert_array_equal(imagination.predicted_rewards(agent, late, 3, 6), pred)  # open loop after 3
+  early = [dict(s, obs=dict(s['obs'], imu=s['obs']['imu'] + 5.0)) if i == 2 else s for i, s in enumerate(steps)]
+  assert not np.allclose(imagination.predicted_rewards(agent, early, 3, 6), pred)  # filtered up to 3
