@@ -6,8 +6,9 @@ not the actor's.
 
   python benchmarks/imagination.py RUN [--xml BODY ...] [--seeds 5] [--start 0.3] [--steps 8]
 
-Prints, per body: the true and the predicted reward summed over `--steps` agent steps from `--start` s
-(medians over seeds), for the limit's schedule and for the agent. Prints, does not assert.
+Prints, per body: the true and the predicted reward summed over `--steps` agent steps from `--start` s, and
+the travel toward the wall over them that the measured and the decoded TOF readings give (medians over
+seeds), for the limit's schedule and for the agent. Prints, does not assert.
 """
 
 import argparse
@@ -41,27 +42,38 @@ def play(view, policy, seed, n):
 
 
 @torch.no_grad()
-def predicted_rewards(agent, steps, i0, horizon):
+def forecast(agent, steps, i0, horizon, n_masses):
   """The model filtered (posterior mean) on steps 0..i0, then open loop (prior mean) under the recorded
-  inputs of steps i0+1..i0+horizon: the reward decoded at each of those."""
+  inputs of steps i0+1..i0+horizon: the reward decoded at each of those, and the travel toward the wall (m)
+  that its decoded TOF readings give over the window (each step's last reading, mean over the masses)."""
   wm = agent.wm
   t = lambda x: torch.as_tensor(np.asarray(x, np.float32)[None], device=agent.device)
-  state, out = wm.initial(1), []
+  last = lambda tof: float(np.asarray(tof).reshape(-1, n_masses)[-1].mean())
+  state, rewards, tof = wm.initial(1), [], {}
   for i in range(i0 + horizon + 1):
     row = steps[i]
     inputs = t(row['obs']['u']) if agent.force_input else t(row['prev_action'])
     if i <= i0:
-      imu, tof = t(agent.norm['imu'](row['obs']['imu'])), t(agent.norm['tof'](row['obs']['tof']))
-      state, _, _ = wm.obs_step(state, inputs, imu, tof, torch.tensor([float(i == 0)]), sample=False)
+      imu, tof_in = t(agent.norm['imu'](row['obs']['imu'])), t(agent.norm['tof'](row['obs']['tof']))
+      state, _, _ = wm.obs_step(state, inputs, imu, tof_in, torch.tensor([float(i == 0)]), sample=False)
     else:
       state, _ = wm.img_step(state, inputs, sample=False)
-      out.append(float(wm.dec_reward(wm.feat(state))[0, 0]))
-  return np.array(out)
+      rewards.append(float(wm.dec_reward(wm.feat(state))[0, 0]))
+    if i in (i0, i0 + horizon):
+      tof[i] = last(agent.norm['tof'].denormalize(wm.dec_tof(wm.feat(state)).cpu().numpy()[0]))
+  return np.array(rewards), tof[i0] - tof[i0 + horizon]
+
+
+def true_travel(steps, i0, horizon, n_masses):
+  """The travel toward the wall (m) the measured TOF readings give over the same window."""
+  last = lambda s: float(np.asarray(s['obs']['tof']).reshape(-1, n_masses)[-1].mean())
+  return last(steps[i0]) - last(steps[i0 + horizon])
 
 
 def body_row(run, xml, seeds, start_s, horizon):
-  """{'limit': (true, predicted), 'agent': (...)} medians over seeds of the summed rewards, or None where the
-  body has no limit or an episode ends before the window does."""
+  """{'limit': (true, predicted reward, true, predicted travel), 'agent': (...)}: medians over seeds of the
+  summed rewards and the TOF travel over the window, or None where the body has no limit or an episode ends
+  before the window does."""
   cfg, view, agent, *_ = load_run(run, xml, None, [], None, SEED)
   refs = references.for_run(cfg)
   i0 = int(round(start_s / view.dt))
@@ -70,7 +82,7 @@ def body_row(run, xml, seeds, start_s, horizon):
     return None
   schedule = [np.asarray(a, float) for a in refs.limit['schedule']]
   for name in ('limit', 'agent'):
-    true, pred = [], []
+    rows = []
     for s in seeds:
       if name == 'limit':
         it = iter(schedule)
@@ -80,9 +92,10 @@ def body_row(run, xml, seeds, start_s, horizon):
         steps, rewards = play(view, lambda obs, first: act([obs], first)[0], s, i0 + horizon)
       if len(steps) <= i0 + horizon:
         return None
-      true.append(rewards[i0 + 1 : i0 + horizon + 1].sum())
-      pred.append(predicted_rewards(agent, steps, i0, horizon).sum())
-    out[name] = (float(np.median(true)), float(np.median(pred)))
+      pred, travel = forecast(agent, steps, i0, horizon, view.n_masses)
+      reward = rewards[i0 + 1 : i0 + horizon + 1].sum()
+      rows.append((reward, pred.sum(), true_travel(steps, i0, horizon, view.n_masses), travel))
+    out[name] = tuple(float(x) for x in np.median(rows, axis=0))
   return out
 
 
@@ -98,8 +111,11 @@ def main(argv=None):
   if bodies is None:
     bodies = {k: v for k, v in shipped_bodies().items() if not k.startswith('crawler')}
   seeds = list(range(SEED, SEED + a.seeds))
-  print(f'reward over {a.steps} agent steps from {a.start:g} s, medians over {len(seeds)} seeds: true / predicted')
-  print('| body | limit true | limit predicted | agent true | agent predicted | model ranks the faster one first |')
+  print(
+    f'reward and TOF travel (cm) over {a.steps} agent steps from {a.start:g} s, medians over {len(seeds)} seeds, '
+    'true / predicted open loop'
+  )
+  print('| body | limit: reward | limit: travel | agent: reward | agent: travel | model ranks the faster one first |')
   print('|---|---|---|---|---|---|')
   for body, xml in bodies.items():
     try:
@@ -110,5 +126,7 @@ def main(argv=None):
     if row is None:
       print(f'| {body} | (no limit, or an episode shorter than the window) |||||')
       continue
-    (lt, lp), (at, ap) = row['limit'], row['agent']
-    print(f'| {body} | {fmt(lt)} | {fmt(lp)} | {fmt(at)} | {fmt(ap)} | {"yes" if (lp > ap) == (lt > at) else "no"} |')
+    (lt, lp, lx, lxp), (at, ap, ax, axp) = row['limit'], row['agent']
+    cells = [f'{fmt(lt)} / {fmt(lp)}', f'{fmt(100 * lx, 1)} / {fmt(100 * lxp, 1)}']
+    cells += [f'{fmt(at)} / {fmt(ap)}', f'{fmt(100 * ax, 1)} / {fmt(100 * axp, 1)}']
+    print(f'| {body} | ' + ' | '.join(cells) + f' | {"yes" if (lp > ap) == (lt > at) else "no"} |')

@@ -16,9 +16,15 @@ def test_the_rewards_are_the_worlds_and_the_forecast_ignores_readings_after_its_
   view.reseed(7)
   ep = run_episode(view, gait, max_agent_steps=12)
   assert rewards.sum() == pytest.approx(ep.episode_return, rel=1e-9) and len(steps) == 13
-  pred = imagination.predicted_rewards(agent, steps, 3, 6)
-  assert pred.shape == (6,) and np.all(np.isfinite(pred))
+  n = view.n_masses
+  pred, travel = imagination.forecast(agent, steps, 3, 6, n)
+  assert pred.shape == (6,) and np.all(np.isfinite(pred)) and np.isfinite(travel)
   late = [dict(s, obs=dict(s['obs'], imu=s['obs']['imu'] + 5.0)) if i > 3 else s for i, s in enumerate(steps)]
-  np.testing.assert_array_equal(imagination.predicted_rewards(agent, late, 3, 6), pred)  # open loop after 3
+  again, travel_again = imagination.forecast(agent, late, 3, 6, n)
+  np.testing.assert_array_equal(again, pred)  # open loop after step 3
+  assert travel_again == travel
   early = [dict(s, obs=dict(s['obs'], imu=s['obs']['imu'] + 5.0)) if i == 2 else s for i, s in enumerate(steps)]
-  assert not np.allclose(imagination.predicted_rewards(agent, early, 3, 6), pred)  # filtered up to 3
+  assert not np.allclose(imagination.forecast(agent, early, 3, 6, n)[0], pred)  # filtered up to step 3
+  # The measured travel: the last TOF reading of step 3 less that of step 9, averaged over the masses.
+  tof = lambda i: np.asarray(steps[i]['obs']['tof']).reshape(-1, n)[-1].mean()
+  assert imagination.true_travel(steps, 3, 6, n) == pytest.approx(tof(3) - tof(9))
