@@ -15,12 +15,13 @@ def open_loop(agent, episodes, n_filter):
   (the prior's mean) under the recorded model inputs. episodes: lists of steps (dict(obs, prev_action)),
   cut to the shortest. Returns the latent states (B, T, S), the physical block's positions and velocities
   (B, T, N) each if the model is grounded (else None), and the decoded readings {'imu', 'tof'} (B, T, dim)
-  in the observations' units, with 'body' (B, T, code) where the model has a body-identification head."""
+  in the observations' units, with 'reward' (B, T) decoded, and 'body' (B, T, code) where the model has a
+  body-identification head."""
   wm, dev = agent.wm, agent.device
   T = min(len(e) for e in episodes)
   t = lambda xs: torch.as_tensor(np.stack(xs).astype(np.float32), device=dev)
   state = wm.initial(len(episodes))
-  latents, pos, vel, preds = [], [], [], {'imu': [], 'tof': []}
+  latents, pos, vel, preds = [], [], [], {'imu': [], 'tof': [], 'reward': []}
   if wm.dec_body is not None:
     preds['body'] = []
   for i in range(T):
@@ -41,6 +42,7 @@ def open_loop(agent, episodes, n_filter):
       vel.append(v.cpu().numpy())
     for k, dec in (('imu', wm.decode_imu), ('tof', wm.dec_tof)):
       preds[k].append(agent.norm[k].denormalize(dec(f).cpu().numpy()))
+    preds['reward'].append(wm.dec_reward(f)[:, 0].cpu().numpy())
     if wm.dec_body is not None:
       preds['body'].append(wm.dec_body(f).cpu().numpy())
   stack = lambda xs: np.stack(xs, 1)

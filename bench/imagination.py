@@ -15,8 +15,8 @@ import argparse
 import os
 
 import numpy as np
-import torch
 
+from agent.forecast import open_loop
 from bench.common import fmt, shipped_bodies
 from pipeline import references
 from pipeline.episodes import acting_batch
@@ -41,27 +41,14 @@ def play(view, policy, seed, n):
   return steps, np.array(rewards)
 
 
-@torch.no_grad()
 def forecast(agent, steps, i0, horizon, n_masses):
   """The model filtered (posterior mean) on steps 0..i0, then open loop (prior mean) under the recorded
-  inputs of steps i0+1..i0+horizon: the reward decoded at each of those, and the travel toward the wall (m)
-  that its decoded TOF readings give over the window (each step's last reading, mean over the masses)."""
-  wm = agent.wm
-  t = lambda x: torch.as_tensor(np.asarray(x, np.float32)[None], device=agent.device)
-  last = lambda tof: float(np.asarray(tof).reshape(-1, n_masses)[-1].mean())
-  state, rewards, tof = wm.initial(1), [], {}
-  for i in range(i0 + horizon + 1):
-    row = steps[i]
-    inputs = t(row['obs']['u']) if agent.force_input else t(row['prev_action'])
-    if i <= i0:
-      imu, tof_in = t(agent.norm['imu'](row['obs']['imu'])), t(agent.norm['tof'](row['obs']['tof']))
-      state, _, _ = wm.obs_step(state, inputs, imu, tof_in, torch.tensor([float(i == 0)]), sample=False)
-    else:
-      state, _ = wm.img_step(state, inputs, sample=False)
-      rewards.append(float(wm.dec_reward(wm.feat(state))[0, 0]))
-    if i in (i0, i0 + horizon):
-      tof[i] = last(agent.norm['tof'].denormalize(wm.dec_tof(wm.feat(state)).cpu().numpy()[0]))
-  return np.array(rewards), tof[i0] - tof[i0 + horizon]
+  inputs of steps i0+1..i0+horizon (`agent.forecast.open_loop`): the reward decoded at each of those, and the
+  travel toward the wall (m) that its decoded TOF readings give over the window (each step's last reading,
+  mean over the masses)."""
+  _, _, _, pred = open_loop(agent, [steps[: i0 + horizon + 1]], i0 + 1)
+  last = lambda i: float(pred['tof'][0, i].reshape(-1, n_masses)[-1].mean())
+  return pred['reward'][0, i0 + 1 :], last(i0) - last(i0 + horizon)
 
 
 def true_travel(steps, i0, horizon, n_masses):
