@@ -218,10 +218,13 @@ class AgentView:
       self._drawn = False
     self.env.load_episode_state(state)
 
-  def reset(self):
+  def reset(self, body=None):
+    """body: a family's body to play instead of the next draw (the body stream is not advanced)."""
     self.frames, self._rows = [], []
+    if body is not None and not self.family:
+      raise ValueError('reset(body=...) needs a family: one body has no other to play')
     if self.family:
-      params = self.body_params if self._drawn else self._next_body()
+      params = body if body is not None else self.body_params if self._drawn else self._next_body()
       if params != self.body_params:
         self.set_body(params)
       self._drawn = False

@@ -22,6 +22,7 @@ from crawler_env.agent_view import MILESTONES, note_milestones, time_ratio
 from crawler_env.family import Family
 from pipeline import latent, references
 from pipeline.config import load_config, make_config
+from pipeline.curriculum import BodyReplay
 from pipeline.episodes import load_weights, make_agent, make_view, seed_all
 from pipeline.evaluation import evaluate_agent, evaluate_run
 from pipeline.profiling import Stopwatch
@@ -66,6 +67,8 @@ def validate(run):
     raise ValueError(f'prefill_gaits must be one of {sorted(PREFILL_MODES)}, got {run.prefill_gaits!r}')
   if not 0 <= run.explore_episodes <= 1:
     raise ValueError(f'explore_episodes is a fraction of the training episodes, in [0, 1]; got {run.explore_episodes}')
+  if not 0 <= run.body_replay < 1:
+    raise ValueError(f'body_replay is a fraction of the training episodes, in [0, 1); got {run.body_replay}')
 
 
 class Trainer:
@@ -110,6 +113,10 @@ class Trainer:
     # The episode in progress: from the checkpoint on resume, else started at the end of __init__.
     self.obs, self.carry, self.first, self.ep_ret = None, None, True, 0.0
     self.exploring = False  # this episode plays the prefill's random gaits (explore_episodes)
+    if run.body_replay and not self.view.family:
+      raise ValueError('body_replay needs a family (bodies=FILE): one body has nothing to revisit')
+    self.curriculum = BodyReplay(run.body_replay, run.seed) if run.body_replay else None
+    self.actor_episode, self.com0 = False, 0.0  # whether the episode scores its body; its start's centre of mass
     self.t0, self.wall0 = time.time(), self.counters['wall_s']  # the wall clock this process adds to
     # A gait slower than eval_time_limit is no candidate for the best checkpoint: its evaluations stop
     # there (the final evaluation keeps the world's limit).
@@ -155,7 +162,11 @@ class Trainer:
       first=self.first,
       ep_ret=self.ep_ret,
       exploring=self.exploring,
+      actor_episode=self.actor_episode,
+      com0=self.com0,
     )
+    if self.curriculum:
+      episode['curriculum'] = self.curriculum.state_dict()
     state = dict(
       agent=self.agent.state_dict(),
       replay=self.replay.state_dict(),
@@ -214,6 +225,9 @@ class Trainer:
         )
         self.first, self.ep_ret = bool(ep['first']), float(ep['ep_ret'])
         self.exploring = bool(ep.get('exploring', False))
+        self.actor_episode, self.com0 = bool(ep.get('actor_episode', False)), float(ep.get('com0', 0.0))
+        if self.curriculum:
+          self.curriculum.load_state_dict(ep['curriculum'])
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
       raise RunError(
         f'checkpoint in {self.logdir} does not fit this version or config: '
@@ -236,10 +250,15 @@ class Trainer:
     self.replay.add(step)
 
   def _start_episode(self):
-    self.obs, self.carry, self.first, self.ep_ret = self.view.reset(), self.agent.initial(), True, 0.0
+    # The curriculum chooses among the actor's bodies, once the prefill's random gaits are done.
+    actor = len(self.replay) >= self.cfg.run.prefill or self.pretrained
+    body = self.curriculum.choose() if self.curriculum and actor else None
+    self.obs, self.carry, self.first, self.ep_ret = self.view.reset(body), self.agent.initial(), True, 0.0
+    self.com0 = float(self.view.physics.center_of_mass()[0])
     # Drawn only when asked for, so that a run without exploring episodes keeps its random numbers.
     explore = self.cfg.run.explore_episodes
     self.exploring = bool(explore) and len(self.replay) >= self.cfg.run.prefill and self.rng.random() < explore
+    self.actor_episode = actor and not self.exploring
     self._add(self.obs, np.zeros(self.view.act_dim), 0.0, True, False)
 
   def _wall(self):
@@ -267,6 +286,9 @@ class Trainer:
           (c['env_steps'], self._wall(), self.ep_ret, self.view.physics.data.time, bool(success), *body)
         )
         rundir.append_episode(self.logdir, self.episodes[-1])
+        if self.curriculum and self.actor_episode:
+          travel = self.view.physics.center_of_mass()[0] - self.com0
+          self.curriculum.update(self.view.body_params, travel / max(self.view.physics.data.time, 1e-9))
         self._start_episode()
 
   def evaluate(self, episodes=None, seeds=None):
