@@ -45,8 +45,10 @@ class Selection:
   """Chooses a learner's best snapshot from its evaluations during training.
 
   evaluate(seeds) runs the learner's current policy one deterministic episode per seed and returns the
-  episode summaries (agent_view.summary). `best` is [median time or inf, -fraction arriving, step] of the
-  best evaluation so far (saved with a learner's checkpoint and given back on resume)."""
+  episode summaries (agent_view.summary). `best` is [median time or inf, -fraction arriving, -median speed
+  where the median episode does not arrive (else 0), step] of the best evaluation so far (saved with a
+  learner's checkpoint and given back on resume): among snapshots that do not arrive, the one that crawls
+  furthest, not the first."""
 
   def __init__(self, evaluate, eval_episodes=EVAL_EPISODES, select_episodes=SELECT_EPISODES, best=None):
     check_selection(eval_episodes, select_episodes)
@@ -59,7 +61,9 @@ class Selection:
     ev = self.evaluate(seeds(SELECT_SEED, self.eval_episodes))
     st = stats.episode_stats(ev)
     key, sel = self.key(ev, st, step)
-    better = key is not None and (self.best is None or key[:2] < self.best[:2])
+    if self.best is not None and len(self.best) == 3:  # a checkpoint's best from before the speed
+      self.best = [self.best[0], self.best[1], 0.0, self.best[2]]
+    better = key is not None and (self.best is None or key[:3] < self.best[:3])
     if better:
       self.best = key
     return ev, st, sel, better
@@ -75,7 +79,8 @@ class Selection:
       ev = ev + self.evaluate(seeds(SELECT_SEED + len(ev), n - len(ev)))
       st = stats.episode_stats(ev)
       ttg = st['time_to_goal_s']
-    return [np.inf if ttg is None else ttg, -st['reached_goal_fraction'], step], st
+    slow = -(st['median_speed_mps'] or 0.0) if ttg is None else 0.0
+    return [np.inf if ttg is None else ttg, -st['reached_goal_fraction'], slow, step], st
 
 
 def note(progress, st, oracle_s=None, limit_s=None, **counters):

@@ -24,22 +24,33 @@ def test_selection_runs_near_the_best_on_to_more_seeds_and_competes_there():
   # Off: the five seeds decide.
   sel = protocol.Selection(evaluate, 5, 0)
   ev, st, used, better = sel(7)
-  assert st['time_to_goal_s'] == 2.0 and used is st and better and sel.best == [2.0, -1.0, 7]
+  assert st['time_to_goal_s'] == 2.0 and used is st and better and sel.best == [2.0, -1.0, 0.0, 7]
   assert asked == [[10_000, 10_001, 10_002, 10_003, 10_004]]
   # Near the best (2.0 <= 1.15 x 1.8): runs on to 8 seeds, 10,005-10,007, and competes on their median.
   asked.clear()
-  sel = protocol.Selection(evaluate, 5, 8, best=[1.8, -1.0, 3])
+  sel = protocol.Selection(evaluate, 5, 8, best=[1.8, -1.0, 0.0, 3])
   ev, st, used, better = sel(7)
   assert asked[1] == [10_005, 10_006, 10_007] and used['episodes'] == 8 and st['episodes'] == 5
-  assert not better and sel.best == [1.8, -1.0, 3]  # median of 1, 1, 2, 2, 3, 4, 4, 4 is 2.5
-  assert sel.key(ev, st, 7)[0] == [2.5, -1.0, 7]
+  assert not better and sel.best == [1.8, -1.0, 0.0, 3]  # median of 1, 1, 2, 2, 3, 4, 4, 4 is 2.5
+  assert sel.key(ev, st, 7)[0] == [2.5, -1.0, 0.0, 7]
   # Beyond the margin (2.0 > 1.15 x 1.7): no candidate, nothing more run.
   asked.clear()
-  sel = protocol.Selection(evaluate, 5, 8, best=[1.7, -1.0, 3])
+  sel = protocol.Selection(evaluate, 5, 8, best=[1.7, -1.0, 0.0, 3])
   assert sel(7)[3] is False and len(asked) == 1
   # A failing evaluation never runs on, and any arrival beats it.
   sel = protocol.Selection(lambda s: summaries([None] * len(s)), 5, 8)
-  assert sel(1)[3] and sel.best == [np.inf, -0.0, 1]
+  assert sel(1)[3] and sel.best == [np.inf, -0.0, -0.0, 1]
+  # Among snapshots that never arrive, the one that crawls furthest (median speed) wins, not the first.
+  now = dict(speed=0.0)
+  sel = protocol.Selection(lambda s: [dict(time_to_goal_s=None, mean_speed_mps=now['speed'])] * len(s), 5, 8)
+  wins = []
+  for step, speed in ((1, 0.002), (2, 0.004), (3, 0.001)):
+    now['speed'] = speed
+    wins.append(sel(step)[3])
+  assert wins == [True, True, False] and sel.best == [np.inf, -0.0, -0.004, 2]
+  # A checkpoint's best from before the speed ([time, -fraction, step]) still compares.
+  sel = protocol.Selection(evaluate, 5, 0, best=[1.5, -1.0, 3])
+  assert sel(9)[3] is False and sel.best == [1.5, -1.0, 0.0, 3]
   with pytest.raises(ValueError, match='select_episodes'):
     protocol.Selection(evaluate, 5, 5)
 
