@@ -25,7 +25,7 @@ import sys
 import time
 
 from bench.common import ROOT, command, fmt
-from bench.records import code_version
+from bench.runner import code_version
 
 RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits')
 OUT = os.path.join(ROOT, 'docs', 'results-limits.md')

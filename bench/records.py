@@ -7,14 +7,13 @@ import hashlib
 import json
 import os
 import re
-import subprocess
 
 import numpy as np
 
 import rundir
 from baselines import cache
 from bench.common import ROOT
-from bench.runner import TRIAL_INFO, iter_trials
+from bench.runner import TRIAL_INFO, code_version, iter_trials
 from crawler_env import rollout
 from crawler_env.agent_view import LIMIT_MILESTONES, time_ratio
 from crawler_env.stats import median_time
@@ -155,18 +154,6 @@ def milestone(rec, limit_s, factor=WITHIN):
 
 
 @functools.lru_cache(maxsize=1)
-def code_version():
-  """The commit a record is made with, '+' when the code (docs aside) has uncommitted changes; None
-  outside a git checkout."""
-  git = lambda *a: subprocess.run(['git', *a], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
-  try:
-    head = git('rev-parse', 'HEAD')
-    dirty = git('status', '--porcelain', '--untracked-files=no', '--', '.', ':!docs')
-  except (OSError, subprocess.CalledProcessError):
-    return None
-  return head + ('+' if dirty else '')
-
-
 def make_record(trial, method):
   """The small, committed summary of a finished trial: its eval summary (per-episode times, not
   traces), milestones and counters, its evaluation curve, and how long the trial ran."""
@@ -186,7 +173,7 @@ def make_record(trial, method):
   return dict(
     name=trial.name,
     key=trial_key(trial),
-    code=code_version(),
+    code=info.get('code', code_version()),  # the commit the trial started from (older trials: now)
     eval=ev,
     progress=progress,
     trial_s=info.get('seconds'),

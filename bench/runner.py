@@ -19,6 +19,7 @@ import sys
 import tempfile
 import time
 
+from bench.common import ROOT
 from rundir import atomic_write
 
 # What a trial sends back by default, and what an input run directory carries to another trial.
@@ -47,7 +48,7 @@ INPUTS = (
   'progress.json',
 )
 CONNECT_TIMEOUT_S = 10.0
-TRIAL_INFO = 'trial.json'  # written by the driver as a trial lands: its seconds
+TRIAL_INFO = 'trial.json'  # written by the driver as a trial lands: its seconds and the commit it started from
 
 
 @dataclasses.dataclass
@@ -82,6 +83,18 @@ def pack(run_dir, names):
       with open(p, 'rb') as f:
         out[n] = f.read()
   return out
+
+
+def code_version():
+  """This checkout's commit, '+' when the code (docs aside) has uncommitted changes; None outside a git
+  checkout (a Ray worker's copy). A record names the commit its trial started from."""
+  git = lambda *a: subprocess.run(['git', *a], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
+  try:
+    head = git('rev-parse', 'HEAD')
+    dirty = git('status', '--porcelain', '--untracked-files=no', '--', '.', ':!docs')
+  except (OSError, subprocess.CalledProcessError):
+    return None
+  return head + ('+' if dirty else '')
 
 
 def unpack(files, run_dir):
@@ -119,11 +132,12 @@ def _inputs(trial):
   return {name: pack(d, INPUTS) for name, d in trial.inputs.items()}
 
 
-def _land(trial, rc, seconds, files):
-  """Writes a trial's returned files into its driver-side directory; (name, status, detail)."""
+def _land(trial, code, rc, seconds, files):
+  """Writes a trial's returned files into its driver-side directory; (name, status, detail). code: the
+  commit the driver started it from."""
   unpack({n: b for n, b in files.items() if n != 'eval.json'}, trial.run_dir)
   if rc == 0 and 'eval.json' in files:
-    unpack({TRIAL_INFO: json.dumps(dict(seconds=seconds)).encode()}, trial.run_dir)
+    unpack({TRIAL_INFO: json.dumps(dict(seconds=seconds, code=code)).encode()}, trial.run_dir)
     unpack({'eval.json': files['eval.json']}, trial.run_dir)  # last: eval.json marks it finished
     return trial.name, 'ok', f'{seconds:.0f} s'
   tail = files.get('trial.log', b'').decode(errors='replace')[-400:]
@@ -134,7 +148,8 @@ def run_trial(trial, cwd=None, cpus=None):
   """Runs one trial here; returns (name, status, detail)."""
   if trial.finished():
     return trial.name, 'skipped', 'eval.json present'
-  return _land(trial, *execute(trial.cmd, _inputs(trial), trial.outputs, cwd, cpus))
+  code = code_version()
+  return _land(trial, code, *execute(trial.cmd, _inputs(trial), trial.outputs, cwd, cpus))
 
 
 def check_address(address, timeout=CONNECT_TIMEOUT_S):
@@ -192,11 +207,11 @@ def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None)
     if t.finished():
       yield t.name, 'skipped', 'eval.json present'
     else:
-      pending[remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial)] = t
+      pending[remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial)] = t, code_version()
   while pending:
     (ref,), _ = ray.wait(list(pending), num_returns=1)
-    t = pending.pop(ref)
+    t, code = pending.pop(ref)
     try:
-      yield _land(t, *ray.get(ref))
+      yield _land(t, code, *ray.get(ref))
     except Exception as e:  # a crashed worker is one failed trial, not a failed sweep
       yield t.name, 'failed', f'ray: {e}'

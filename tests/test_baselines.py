@@ -70,6 +70,10 @@ def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engin
   assert out['bad'][0] == 'failed' and 'boom' in out['bad'][1]
   assert out['ok'][0] == 'ok' and json.load(open(tmp_path / 'ok' / 'eval.json')) == {'x': 1}
   assert out['done'][0] == 'skipped'
+  # The driver names the commit it started the trial from (a record carries it).
+  from bench.runner import code_version
+
+  assert json.load(open(tmp_path / 'ok' / 'trial.json'))['code'] == code_version() is not None
   again = {name: status for name, status, _ in run_trials(_trials(tmp_path)[1:2], engine='serial', cwd=ROOT)}
   assert again == {'ok': 'skipped'}
   if engine == 'ray':
