@@ -2,7 +2,6 @@
 rerun, in this clone or a fresh one, reuses every trial made by the same command on the same compiled
 body and runs only the missing ones (compare.py and ablation.py share them)."""
 
-import functools
 import hashlib
 import json
 import os
@@ -153,7 +152,6 @@ def milestone(rec, limit_s, factor=WITHIN):
   return None
 
 
-@functools.lru_cache(maxsize=1)
 def make_record(trial, method):
   """The small, committed summary of a finished trial: its eval summary (per-episode times, not
   traces), milestones and counters, its evaluation curve, and how long the trial ran."""
