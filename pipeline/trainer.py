@@ -433,6 +433,8 @@ def train(
         raise ValueError("ground=True reads one body's masses; a family's masses vary (train it with ground=False)")
     elif cfg.learner.body_id:
       raise ValueError('body_id needs a family (bodies=FILE): one body has nothing to identify')
+    elif cfg.run.body_replay:
+      raise ValueError('body_replay needs a family (bodies=FILE): one body has nothing to revisit')
     if init_from:
       rundir.load_checkpoint(init_from)  # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():

@@ -88,5 +88,10 @@ def test_a_family_run_revisits_its_bodies_draws_the_same_new_ones_and_resumes_ex
   assert _bodies_over_episodes(again, 12) == after and again.curriculum.revisits == tr.curriculum.revisits
   with pytest.raises(ValueError, match='body_replay needs a family'):
     Trainer(make_config('smoke', ['body_replay=0.5']), str(tmp_path / 'one'))
+  from pipeline.trainer import train
+
+  with pytest.raises(ValueError, match='body_replay needs a family'):  # before the references are searched
+    train(str(tmp_path / 'one_cmd'), preset='smoke', overrides=['body_replay=0.5'])
+  assert not os.path.exists(tmp_path / 'one_cmd')
   with pytest.raises(ValueError, match='body_replay'):
     Trainer(make_config('smoke', over + ['body_replay=1']), str(tmp_path / 'bad'))
