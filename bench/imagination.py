@@ -47,14 +47,19 @@ def forecast(agent, steps, i0, horizon, n_masses):
   travel toward the wall (m) that its decoded TOF readings give over the window (each step's last reading,
   mean over the masses)."""
   _, _, _, pred = open_loop(agent, [steps[: i0 + horizon + 1]], i0 + 1)
-  last = lambda i: float(pred['tof'][0, i].reshape(-1, n_masses)[-1].mean())
-  return pred['reward'][0, i0 + 1 :], last(i0) - last(i0 + horizon)
+  tof = pred['tof'][0]
+  return pred['reward'][0, i0 + 1 :], _distance(tof[i0], n_masses) - _distance(tof[i0 + horizon], n_masses)
 
 
 def true_travel(steps, i0, horizon, n_masses):
   """The travel toward the wall (m) the measured TOF readings give over the same window."""
-  last = lambda s: float(np.asarray(s['obs']['tof']).reshape(-1, n_masses)[-1].mean())
-  return last(steps[i0]) - last(steps[i0 + horizon])
+  at = lambda i: _distance(steps[i]['obs']['tof'], n_masses)
+  return at(i0) - at(i0 + horizon)
+
+
+def _distance(tof, n_masses):
+  """A step's distance to the wall: its last reading, mean over the masses."""
+  return float(np.asarray(tof).reshape(-1, n_masses)[-1].mean())
 
 
 def body_row(run, xml, seeds, start_s, horizon):

@@ -171,7 +171,7 @@ def make_record(trial, method):
   return dict(
     name=trial.name,
     key=trial_key(trial),
-    code=info.get('code', code_version()),  # the commit the trial started from (older trials: now)
+    code=info.get('code') or code_version(),  # the commit the trial started from (older trials: now)
     eval=ev,
     progress=progress,
     trial_s=info.get('seconds'),
