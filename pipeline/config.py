@@ -27,6 +27,9 @@ class RunConfig:
   # Fraction of a family's training episodes after the prefill that revisit one of the last bodies the actor
   # crawled slowly on instead of a new draw (pipeline/curriculum.py; 0: every body new).
   body_replay: float = 0.0
+  # Fraction of the training episodes after the prefill that play a schedule searched on the true simulator
+  # for the episode's body (pipeline/teacher.py), so that the model sees a fast gait there (0: none).
+  teacher_episodes: float = 0.0
   eval_every: int = 10  # iterations
   eval_episodes: int = 5  # sensor-noise seeds per evaluation during training (the median counts)
   eval_time_limit: float = 0.0  # s (at the 0.5 m goal); > 0 ends evaluations during training there, as fails

@@ -26,6 +26,7 @@ from pipeline.curriculum import BodyReplay
 from pipeline.episodes import load_weights, make_agent, make_view, seed_all
 from pipeline.evaluation import evaluate_agent, evaluate_run
 from pipeline.profiling import Stopwatch
+from pipeline.teacher import Playback, Teacher
 from rundir import RunError
 
 
@@ -67,6 +68,8 @@ def validate(run):
     raise ValueError(f'prefill_gaits must be one of {sorted(PREFILL_MODES)}, got {run.prefill_gaits!r}')
   if not 0 <= run.explore_episodes <= 1:
     raise ValueError(f'explore_episodes is a fraction of the training episodes, in [0, 1]; got {run.explore_episodes}')
+  if not 0 <= run.teacher_episodes <= 1:
+    raise ValueError(f'teacher_episodes is a fraction of the training episodes, in [0, 1]; got {run.teacher_episodes}')
   if not 0 <= run.body_replay < 1:
     raise ValueError(f'body_replay is a fraction of the training episodes, in [0, 1); got {run.body_replay}')
 
@@ -113,6 +116,8 @@ class Trainer:
     # The episode in progress: from the checkpoint on resume, else started at the end of __init__.
     self.obs, self.carry, self.first, self.ep_ret = None, None, True, 0.0
     self.exploring = False  # this episode plays the prefill's random gaits (explore_episodes)
+    self.teacher = Teacher() if run.teacher_episodes else None
+    self.playback = None  # this episode's teacher schedule (teacher_episodes)
     if run.body_replay and not self.view.family:
       raise ValueError('body_replay needs a family (bodies=FILE): one body has nothing to revisit')
     self.curriculum = BodyReplay(run.body_replay, run.seed) if run.body_replay else None
@@ -164,6 +169,7 @@ class Trainer:
       exploring=self.exploring,
       actor_episode=self.actor_episode,
       com0=self.com0,
+      playback=self.playback and self.playback.state_dict(),
     )
     if self.curriculum:
       episode['curriculum'] = self.curriculum.state_dict()
@@ -225,6 +231,7 @@ class Trainer:
         )
         self.first, self.ep_ret = bool(ep['first']), float(ep['ep_ret'])
         self.exploring = bool(ep.get('exploring', False))
+        self.playback = Playback.from_state(ep['playback']) if ep.get('playback') else None
         self.actor_episode, self.com0 = bool(ep.get('actor_episode', False)), float(ep.get('com0', 0.0))
         if self.curriculum:
           self.curriculum.load_state_dict(ep['curriculum'])
@@ -258,7 +265,12 @@ class Trainer:
     # Drawn only when asked for, so that a run without exploring episodes keeps its random numbers.
     explore = self.cfg.run.explore_episodes
     self.exploring = bool(explore) and len(self.replay) >= self.cfg.run.prefill and self.rng.random() < explore
-    self.actor_episode = actor and not self.exploring
+    teach = self.cfg.run.teacher_episodes
+    self.playback = None
+    if teach and not self.exploring and len(self.replay) >= self.cfg.run.prefill and self.rng.random() < teach:
+      with self.watch('teacher_s'):
+        self.playback = Playback(self.teacher.schedule(self.view))
+    self.actor_episode = actor and not self.exploring and self.playback is None
     self._add(self.obs, np.zeros(self.view.act_dim), 0.0, True, False)
 
   def _wall(self):
@@ -270,8 +282,11 @@ class Trainer:
       # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
       prefill = len(self.replay) < self.cfg.run.prefill and not self.pretrained
       mode = PREFILL_MODES[self.cfg.run.prefill_gaits] if prefill or self.exploring else 'sample'
-      with self.watch('policy_s'):
-        action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
+      if self.playback is not None:
+        action = self.playback.next()  # the actor's carry is not needed: the next episode resets it
+      else:
+        with self.watch('policy_s'):
+          action, self.carry = self.agent.policy(self.obs, self.carry, self.first, mode)
       with self.watch('env_s'):
         self.obs, r, done, success = self.view.step(action)
       self.first = False
