@@ -369,6 +369,19 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
   return text
 
 
+def table_argv(argv):
+  """The command that writes the same page and runs nothing: argv without what selects or runs trials."""
+  out, skip = [], False
+  for x in argv:
+    if skip:
+      skip = False
+    elif x in ('--methods', '--bodies', '--engine', '--address', '--cpus-per-trial'):
+      skip = True
+    elif not x.startswith(('--methods=', '--bodies=', '--engine=', '--address=', '--cpus-per-trial=', '--table-only')):
+      out.append(x)
+  return [*out, '--table-only']
+
+
 def main(argv=None):
   argv = sys.argv[1:] if argv is None else argv
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -414,18 +427,26 @@ def main(argv=None):
   )
   a.out = a.out or os.path.join(ROOT, 'docs', 'results-compare-equal.md' if a.equal else 'results-compare.md')
   p1, p2, budget = plan(a)
-  # The table shows every trial's record, whichever --methods this call runs.
-  every = plan(argparse.Namespace(**dict(vars(a), methods=None))) if a.methods else (p1, p2, budget)
+  # The page shows every trial's record, whichever --methods and --bodies this call runs: a part run writes
+  # the whole comparison's table (what --table-only would), so it never drops another part's rows.
+  whole = argparse.Namespace(**dict(vars(a), methods=None, bodies=None))
+  part = bool(a.methods or a.bodies)
+  every = plan(whole) if part else (p1, p2, budget)
   figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare-equal' if a.equal else 'compare')
   shown = os.path.relpath(records, ROOT) if os.path.abspath(records).startswith(ROOT + os.sep) else records
   os.makedirs(figdir, exist_ok=True)
-  names = list(bodies(a))
-  if a.table_only:
+  names = list(bodies(whole))
+  page_argv = table_argv(argv) if part or a.table_only else argv
+
+  def write_page():
     trials = every[0] + every[1]
     recs = read_records(records, trials)
     missing = [t.name for t in trials if t.name not in recs]
     print(f'records {len(recs)} of {len(trials)} trials; missing: {", ".join(missing) or "none"}', flush=True)
-    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, missing, shown))
+    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, page_argv, names, missing, shown))
+
+  if a.table_only:
+    write_page()
     return
   # An adaptation or zero-shot trial still to run needs its source agent's checkpoint on this disk.
   need = {
@@ -447,9 +468,10 @@ def main(argv=None):
     recs.update(run_phase(p2, records, a.engine, a.address, a.cpus_per_trial))
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
-  if a.methods:
-    recs = read_records(records, every[0] + every[1])
-  print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, records=shown))
+  if part:
+    write_page()
+  else:
+    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, records=shown))
 
 
 if __name__ == '__main__':

@@ -179,6 +179,21 @@ def test_compare_quick_writes_the_table(tmp_path):
   assert r.returncode == 0, r.stderr[-2000:]
   assert 'missing: ppo/default/0' in r.stdout and '\nok ' not in r.stdout
   assert 'Trials still to run: ppo/default/0.' in out_md.read_text() and '| ppo |' not in out_md.read_text()
+  # A part of the comparison (one method on one body, its record reused) still writes the whole page.
+  part = ['--methods', 'limit', '--bodies', 'soft_body']
+  r = subprocess.run(
+    [sys.executable, os.path.join(ROOT, 'benchmarks', 'compare.py'), '--quick', '--engine', 'serial', '--root',
+     str(tmp_path / 'fresh'), '--records', str(records), '--out', str(out_md), *part],
+    cwd=ROOT, capture_output=True, text=True, timeout=300,
+  )  # fmt: skip
+  assert r.returncode == 0, r.stderr[-2000:]
+  assert '\nok ' not in r.stdout and 'reused' in r.stdout, r.stdout
+  text = out_md.read_text()
+  made_by = text.split('`')[1]
+  assert made_by.endswith('--table-only') and '--methods' not in made_by and '--bodies' not in made_by, made_by
+  assert (
+    'Trials still to run: ppo/default/0.' in text and '| agent | default |' in text and '| adapt | soft_body |' in text
+  )
 
 
 def test_commands_in_docs_are_relative_to_the_repository():
