@@ -142,7 +142,8 @@ class Trainer:
     self.pretrained = bool(init_from)
     # On --resume, overrides (e.g. more iterations) become the run's config.
     rundir.write_config(logdir, cfg.to_dict())
-    rundir.write_episodes(logdir, self.episodes, self.view.family.fields() if self.view.family else ())
+    body_fields = self.view.family.fields() if self.view.family else []
+    rundir.write_episodes(logdir, self.episodes, [*body_fields, 'played'])
     from torch.utils.tensorboard import SummaryWriter
 
     self.tb = SummaryWriter(os.path.join(logdir, 'tb'), purge_step=self.counters['env_steps'] or None)
@@ -273,6 +274,13 @@ class Trainer:
     self.actor_episode = actor and not self.exploring and self.playback is None
     self._add(self.obs, np.zeros(self.view.act_dim), 0.0, True, False)
 
+  @property
+  def played(self):
+    """Who played the episode in progress: 'actor', 'prefill' (random gaits), 'explore' or 'teacher'."""
+    if self.playback is not None:
+      return 'teacher'
+    return 'explore' if self.exploring else 'actor' if self.actor_episode else 'prefill'
+
   def _wall(self):
     return self.wall0 + time.time() - self.t0
 
@@ -298,7 +306,7 @@ class Trainer:
         c['episodes'] += 1
         body = self.view.family.flat(self.view.body_params) if self.view.family else []
         self.episodes.append(
-          (c['env_steps'], self._wall(), self.ep_ret, self.view.physics.data.time, bool(success), *body)
+          (c['env_steps'], self._wall(), self.ep_ret, self.view.physics.data.time, bool(success), *body, self.played)
         )
         rundir.append_episode(self.logdir, self.episodes[-1])
         if self.curriculum and self.actor_episode:

@@ -183,7 +183,7 @@ class MetricsLog:
 
 
 def write_episodes(run_dir, episodes, extra_fields=()):
-  """episodes.csv: EPISODE_FIELDS per episode, then extra_fields (e.g. a family's drawn body)."""
+  """episodes.csv: EPISODE_FIELDS per episode, then extra_fields (e.g. a family's drawn body, who played it)."""
   fields = EPISODE_FIELDS + list(extra_fields)
   write_csv(os.path.join(run_dir, EPISODES), fields, [dict(zip(fields, e)) for e in episodes])
 

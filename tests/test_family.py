@@ -154,6 +154,7 @@ def test_episodes_csv_has_each_episodes_body(tmp_path):
   assert len(rows) == 2
   for row, params in zip(rows, drawn):
     assert [float(row[k]) for k in tr.view.family.fields()] == tr.view.family.flat(params)
+  assert [r['played'] for r in rows] == ['prefill', 'prefill']  # both inside the smoke prefill's 20 steps
 
 
 def test_training_refuses_a_grounded_family_and_a_broken_one_before_any_work(tmp_path):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import crawler_env
+import rundir
 from baselines import limit
 from pipeline import teacher
 from pipeline.config import make_config
@@ -64,6 +65,8 @@ def test_a_teacher_episode_plays_the_search_for_its_own_drawn_body(tmp_path):
   expect = np.array([want[min(i, len(want) - 1)] for i in range(n)])
   np.testing.assert_allclose(acts, expect, atol=1e-6)
   assert tr.teacher.searches >= 1 and tr.view.body_params != body  # the next episode drew a new body
+  played = [r['played'] for r in rundir.read_csv(os.path.join(tr.logdir, rundir.EPISODES))]
+  assert played[-1] == 'teacher' and set(played[:-1]) == {'prefill'}, played
 
 
 def test_one_body_is_searched_once_and_off_nothing_changes(tmp_path):
@@ -75,6 +78,7 @@ def test_one_body_is_searched_once_and_off_nothing_changes(tmp_path):
   state = off.rng.bit_generator.state
   acts = _episode_actions(off)
   assert off.teacher is None and off.playback is None and off.rng.bit_generator.state == state
+  assert rundir.read_csv(os.path.join(off.logdir, rundir.EPISODES))[-1]['played'] == 'actor'
   assert not np.allclose(acts, a[: len(acts)])  # the actor's own gait
   with pytest.raises(ValueError, match='teacher_episodes'):
     Trainer(make_config('smoke', ['teacher_episodes=1.5']), str(tmp_path / 'bad'))
