@@ -28,7 +28,7 @@ class Teacher:
   def __init__(self, candidates=None, rounds=None):
     self.candidates, self.rounds = int(candidates or CANDIDATES), int(rounds or ROUNDS)
     self._schedules = {}
-    self.searches, self.search_s = 0, 0.0
+    self.searches = 0
 
   def schedule(self, view):
     """The unit actions, one per agent step, of the search on the view's current body."""
@@ -52,7 +52,6 @@ class Teacher:
       else:
         out = limit.search(w.xml or None, **opts)
       self.searches += 1
-      self.search_s += out['search_wall_s']
       self._schedules[key] = [np.asarray(a, float) for a in out['schedule']]
     return self._schedules[key]
 
