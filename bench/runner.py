@@ -202,15 +202,15 @@ def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None)
       ),
     )
   remote = ray.remote(num_cpus=cpus_per_trial)(execute)
-  pending = {}
+  pending, code = {}, code_version()  # every trial is submitted now, from this commit
   for t in trials:
     if t.finished():
       yield t.name, 'skipped', 'eval.json present'
     else:
-      pending[remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial)] = t, code_version()
+      pending[remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial)] = t
   while pending:
     (ref,), _ = ray.wait(list(pending), num_returns=1)
-    t, code = pending.pop(ref)
+    t = pending.pop(ref)
     try:
       yield _land(t, code, *ray.get(ref))
     except Exception as e:  # a crashed worker is one failed trial, not a failed sweep

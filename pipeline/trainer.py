@@ -263,12 +263,12 @@ class Trainer:
     body = self.curriculum.choose() if self.curriculum and actor else None
     self.obs, self.carry, self.first, self.ep_ret = self.view.reset(body), self.agent.initial(), True, 0.0
     self.com0 = float(self.view.physics.center_of_mass()[0])
-    # Drawn only when asked for, so that a run without exploring episodes keeps its random numbers.
-    explore = self.cfg.run.explore_episodes
-    self.exploring = bool(explore) and len(self.replay) >= self.cfg.run.prefill and self.rng.random() < explore
-    teach = self.cfg.run.teacher_episodes
+    # Drawn only when asked for, so that a run without exploring or teacher episodes keeps its random numbers.
+    filled = len(self.replay) >= self.cfg.run.prefill
+    explore, teach = self.cfg.run.explore_episodes, self.cfg.run.teacher_episodes
+    self.exploring = bool(explore) and filled and self.rng.random() < explore
     self.playback = None
-    if teach and not self.exploring and len(self.replay) >= self.cfg.run.prefill and self.rng.random() < teach:
+    if teach and not self.exploring and filled and self.rng.random() < teach:
       with self.watch('teacher_s'):
         self.playback = Playback(self.teacher.schedule(self.view))
     self.actor_episode = actor and not self.exploring and self.playback is None
