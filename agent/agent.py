@@ -238,7 +238,7 @@ class Agent:
         out[-1].update(self._ac_result(worker))
       out.append(metrics)
       if inputs is None:
-        metrics.update({k: float('nan') for k in ActorCritic.METRICS})
+        metrics.update({k: float('nan') for k in self.ac_metrics})
       elif worker is not None:
         if not sent:  # the worker continues from this agent's actor-critic, whatever happened to it since
           worker.load(self.ac_state())
@@ -251,6 +251,11 @@ class Agent:
     if sent:
       self.load_ac_state(worker.state())
     return out
+
+  @property
+  def ac_metrics(self):
+    """The names of an actor-critic step's metrics."""
+    return ActorCritic.METRICS + (('imitate_loss',) if self.cfg.imitate > 0 else ())
 
   def _ac_worker(self, threads):
     if self._worker is None or self._worker.threads != threads:
@@ -299,12 +304,27 @@ class Agent:
     noise = [
       (torch.randn(m, self.act_dim, device=dev), torch.randn(m, self.wm.latent, device=dev)) for _ in range(cfg.horizon)
     ]
-    return batch, idx, start, noise
+    return batch, idx, start, noise, self._imitation(batch, states)
+
+  def _imitation(self, batch, states):
+    """The teacher's steps of a batch for the imitation term: the posterior features where the teacher
+    acted and the action it took there (step t + 1 holds the action taken at step t's state); None when the
+    term is off or the batch holds no teacher step."""
+    if self.cfg.imitate <= 0:
+      return None
+    if 'teacher' not in batch:
+      raise ValueError("imitate > 0 needs batches that mark the teacher's steps ('teacher'; teacher_episodes > 0)")
+    feat = self.wm.feat({k: v.detach() for k, v in states.items()})[:, :-1]
+    start = batch.get('is_start', batch['is_first'])
+    mask = (batch['teacher'][:, 1:, 0] > 0.5) & (start[:, 1:] < 0.5)
+    if not bool(mask.any()):
+      return None
+    return dict(feat=feat[mask], action=batch['prev_action'][:, 1:][mask])
 
   def ac_step(self, wm, inputs):
     """The actor-critic's update in imagination under world model wm; its metrics."""
     cfg = self.cfg
-    batch, idx, start, noise = inputs
+    batch, idx, start, noise, imit = inputs
     t1 = time.perf_counter()
     live = wm is self.wm
     if live:
@@ -316,6 +336,13 @@ class Agent:
     scale = self.ac.norm.update(ret)
     losses, ac_metrics = actor_critic_loss(self.ac, traj, ret, weight, self.ac.norm.divisor(), cfg.entropy)
     ac_metrics['ret_scale'] = scale
+    if cfg.imitate > 0:
+      bc = float('nan')
+      if imit is not None:  # the mode acting plays, toward the teacher's action
+        loss = (self.ac.actor.mode(imit['feat']) - imit['action']).pow(2).sum(-1).mean()
+        losses['actor'] = losses['actor'] + cfg.imitate * loss
+        bc = float(loss.detach())
+      ac_metrics['imitate_loss'] = bc
     if live:
       wm.requires_grad_(True)
     self.actor_opt.zero_grad(set_to_none=True)

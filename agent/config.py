@@ -66,6 +66,9 @@ class LearnerConfig:
   return_norm_decay: float = 0.99
   critic_ema: float = 0.02  # slow target critic for the lambda-return bootstrap
   actor_ema: float = 0.0  # > 0: deterministic acting uses a Polyak average of the actor (rate per step)
+  # Weight of an imitation term on the actor: its mode regressed onto the actions of the replay's teacher
+  # steps (teacher_episodes) at their posterior states, beside the imagined return's gradient; 0: none.
+  imitate: float = 0.0
   imag_starts: int = 512  # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0
   ac_warmup: int = 0  # gradient steps of world model alone before the actor-critic starts

@@ -58,8 +58,9 @@ PREFILL_MODES = dict(uniform='random', corners='corners')
 PROFILE = ('references_s', 'env_s', 'policy_s', 'replay_s', 'evaluation_s', 'checkpoint_s', 'logging_s')
 
 
-def validate(run):
+def validate(cfg):
   """Raises ValueError naming the first run setting that cannot work, before any work starts."""
+  run, imitate = cfg.run, cfg.learner.imitate
   if not (np.isfinite(run.eval_time_limit) and run.eval_time_limit >= 0):
     raise ValueError(f'eval_time_limit must be a finite number of seconds >= 0, got {run.eval_time_limit}')
   protocol.check_selection(run.eval_episodes, run.select_episodes)
@@ -72,6 +73,10 @@ def validate(run):
     raise ValueError(f'teacher_episodes is a fraction of the training episodes, in [0, 1]; got {run.teacher_episodes}')
   if not 0 <= run.body_replay < 1:
     raise ValueError(f'body_replay is a fraction of the training episodes, in [0, 1); got {run.body_replay}')
+  if not (np.isfinite(imitate) and imitate >= 0):
+    raise ValueError(f'imitate is a loss weight, a finite number >= 0; got {imitate}')
+  if imitate > 0 and not run.teacher_episodes:
+    raise ValueError('imitate > 0 learns from teacher episodes: set teacher_episodes > 0')
 
 
 class Trainer:
@@ -81,7 +86,7 @@ class Trainer:
   them evaluations have no ratios. watch: the Stopwatch the run's profile is kept in."""
 
   def __init__(self, cfg, logdir, refs=None, resume=False, init_from=None, watch=None):
-    validate(cfg.run)
+    validate(cfg)
     self.cfg, self.logdir = cfg, logdir
     run = cfg.run
     refs = refs or references.References()
@@ -103,6 +108,10 @@ class Trainer:
     self.body = self.agent.wm.dec_body is not None
     if self.body:
       own = dict(own, body=self.view.body_code.size)
+    # The imitation term learns from the steps the teacher played.
+    self.marks_teacher = cfg.learner.imitate > 0
+    if self.marks_teacher:
+      own = dict(own, teacher=1)
     self.replay = Replay(cfg.learner.replay_capacity, dict(self.view.obs_dims, prev_action=self.view.act_dim, **own))
     self.rng = np.random.default_rng(run.seed)
     self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
@@ -255,6 +264,8 @@ class Trainer:
     step = dict(obs, prev_action=prev_action, reward=reward, is_first=float(first), is_terminal=float(terminal))
     if self.body:
       step['body'] = self.view.body_code
+    if self.marks_teacher:
+      step['teacher'] = float(self.playback is not None)
     self.replay.add(step)
 
   def _start_episode(self):
@@ -462,7 +473,7 @@ def train(
       rundir.load_checkpoint(init_from)  # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():
     raise ValueError('--device cuda requested but torch sees no CUDA device')
-  validate(cfg.run)
+  validate(cfg)
   t0 = time.perf_counter()
   watch = Stopwatch(*PROFILE)
   with watch('references_s'):

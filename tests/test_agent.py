@@ -1,5 +1,6 @@
 """The learner's maths: shapes, gradients, KL terms, lambda-returns, normaliser, kinematic prior."""
 
+import copy
 import os
 
 import numpy as np
@@ -373,16 +374,62 @@ def test_corner_actions_are_bang_bang_amplitudes_at_any_phase():
   assert float(u.abs().max()) < 1 and float(u.std()) == pytest.approx(1 / np.sqrt(3), abs=0.02)
 
 
-def test_overlapped_updates_give_the_sequential_steps_numbers():
+def _teacher_batch(cfg, seed):
+  """_numpy_batch with the steps of even rows from step 3 on marked as the teacher's."""
+  b = _numpy_batch(cfg, seed)
+  b['teacher'] = np.zeros(b['reward'].shape + (1,), np.float32)
+  b['teacher'][::2, 3:] = 1
+  return b
+
+
+def test_imitation_adds_its_weight_times_the_teacher_steps_squared_error_to_the_actors_gradient():
+  cfg = small_cfg(imitate=3.0, ac_warmup=0, grad_clip=1e9)
+  torch.manual_seed(0)
+  agent = Agent(cfg, IMU, TOF, ACT, DT)
+  batch = agent.to_batch(_teacher_batch(cfg, 0))
+  _, states, _, _ = agent.wm.loss(batch)
+  inputs = agent._ac_inputs(batch, states)
+  imit = inputs[-1]
+  # The pairs by hand: the state at step t, the action stored at t + 1 (taken there), where t + 1 is the
+  # teacher's and not an episode's first step (is_first = eye(B, T, 3): row b starts at b + 3).
+  feat = agent.wm.feat({k: v.detach() for k, v in states.items()})
+  pairs = [(b, t) for b in range(0, cfg.batch, 2) for t in range(2, cfg.seq_len - 1) if t + 1 != b + 3]
+  assert len(imit['action']) == len(pairs)
+  torch.testing.assert_close(imit['feat'], torch.stack([feat[b, t] for b, t in pairs]), rtol=0, atol=0)
+  torch.testing.assert_close(imit['action'], torch.stack([batch['prev_action'][b, t + 1] for b, t in pairs]))
+
+  def grads(agent, imit):
+    agent.ac_step(agent.wm, (*inputs[:-1], imit))
+    return [p.grad.clone() for p in agent.ac.actor.parameters()]
+
+  ref = copy.deepcopy(agent)
+  mse = (torch.tanh(ref.ac.actor.dist(imit['feat']).mean) - imit['action']).pow(2).sum(-1).mean()
+  want = torch.autograd.grad(mse, list(ref.ac.actor.parameters()))
+  on, off = copy.deepcopy(agent), copy.deepcopy(agent)
+  with_term, without = grads(on, imit), grads(off, None)
+  for g1, g0, w in zip(with_term, without, want):
+    torch.testing.assert_close(g1 - g0, 3.0 * w, rtol=1e-4, atol=1e-6)
+  metrics = agent.ac_step(agent.wm, inputs)
+  assert metrics['imitate_loss'] == pytest.approx(float(mse.detach()), rel=1e-6)
+  # A batch without teacher steps adds nothing and says so; one without the marks is refused.
+  none = dict(batch, teacher=torch.zeros_like(batch['teacher']))
+  assert agent._imitation(none, states) is None
+  with pytest.raises(ValueError, match='teacher'):
+    agent._imitation({k: v for k, v in batch.items() if k != 'teacher'}, states)
+
+
+@pytest.mark.parametrize('imitate', [0.0, 2.0])
+def test_overlapped_updates_give_the_sequential_steps_numbers(imitate):
   """Step t's actor-critic update beside step t + 1's model update (train_many(overlap=True)) gives the
   metrics and weights of one step after another, bit for bit, warm-up included, and leaves torch's generator
-  where they leave it."""
-  cfg = small_cfg(ac_warmup=1)
+  where they leave it (the imitation term's inputs too)."""
+  cfg = small_cfg(ac_warmup=1, imitate=imitate)
+  make = _teacher_batch if imitate else _numpy_batch
 
   def run(overlap):
     torch.manual_seed(3)
     agent = Agent(cfg, IMU, TOF, ACT, DT)
-    metrics = agent.train_many([_numpy_batch(cfg, s) for s in range(4)], overlap=overlap)
+    metrics = agent.train_many([make(cfg, s) for s in range(4)], overlap=overlap)
     return metrics, agent, torch.rand(1).item()
 
   (seq, a, ra), (ovl, b, rb) = run(False), run(True)
@@ -390,6 +437,8 @@ def test_overlapped_updates_give_the_sequential_steps_numbers():
   model_only = lambda m: {k: v for k, v in m.items() if np.isfinite(v)}
   assert model_only(seq[0]) == model_only(ovl[0]) and seq[1:] == ovl[1:]
   assert len(seq[1]) > len(model_only(seq[0]))  # the later steps carry the actor-critic's metrics too
+  assert ('imitate_loss' in seq[0]) == bool(imitate)
+  assert not imitate or all(np.isfinite(m['imitate_loss']) for m in seq[1:])
   for (n, p), q in zip([*a.wm.named_parameters(), *a.ac.named_parameters()], [*b.wm.parameters(), *b.ac.parameters()]):
     assert torch.equal(p, q), n
   # The optimisers' moments and the return scale came back from the worker as the sequential steps left them.

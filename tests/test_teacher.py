@@ -100,3 +100,20 @@ def test_a_run_resumed_inside_a_teacher_episode_plays_the_rest_of_it(tmp_path):
   got = again.replay.state_dict()['prev_action'][start:-1]
   assert len(rest) == 3
   np.testing.assert_array_equal(got, rest)
+
+
+def test_imitation_marks_the_teacher_steps_and_needs_teacher_episodes(tmp_path):
+  tr = _after_prefill(tmp_path, 'imit', ['train_time_limit=0.5', 'teacher_episodes=1', 'imitate=1'])
+  start = len(tr.replay)  # the teacher episode's reset is step start - 1
+  _episode_actions(tr)
+  marks = tr.replay.state_dict()['teacher'][:, 0]
+  assert marks[: start - 1].tolist() == [0.0] * (start - 1)  # the prefill's random gaits
+  assert marks[start - 1 :].tolist() == [1.0] * (len(marks) - start + 1)
+  batch = tr.agent.to_batch(tr.replay.sample(4, 8, np.random.default_rng(0)))
+  _, states, _, _ = tr.agent.wm.loss(batch)
+  assert len(tr.agent._imitation(batch, states)['action']) > 0
+  assert 'teacher' not in _after_prefill(tmp_path, 'plain', ['train_time_limit=0.5']).replay.keys
+  with pytest.raises(ValueError, match='teacher_episodes > 0'):
+    Trainer(make_config('smoke', ['imitate=1']), str(tmp_path / 'bad'))
+  with pytest.raises(ValueError, match='imitate'):
+    Trainer(make_config('smoke', ['imitate=-1', 'teacher_episodes=0.5']), str(tmp_path / 'bad2'))
