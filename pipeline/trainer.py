@@ -79,6 +79,11 @@ def validate(cfg):
     raise ValueError('imitate > 0 learns from teacher episodes: set teacher_episodes > 0')
 
 
+def _mean(values):
+  values = [v for v in values if not np.isnan(v)]
+  return float(np.mean(values)) if values else float('nan')
+
+
 class Trainer:
   """Collect with the actor, train the world model and actor-critic, log, evaluate, checkpoint.
 
@@ -355,7 +360,9 @@ class Trainer:
         episodes=c['episodes'],
         wall_s=c['wall_s'],
       )
-      row.update({k: float(np.mean([m[k] for m in ms])) for k in ms[0]})
+      # The mean of each metric over the iteration's steps that have it (a batch without teacher steps has no
+      # imitation loss); nan where none does (the actor-critic's warm-up).
+      row.update({k: _mean([m[k] for m in ms]) for k in ms[0]})
       recent = self.episodes[-20:]
       row['train_return'] = float(np.mean([e[2] for e in recent])) if recent else float('nan')
       row['train_success'] = float(np.mean([e[4] for e in recent])) if recent else float('nan')

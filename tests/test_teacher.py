@@ -117,3 +117,10 @@ def test_imitation_marks_the_teacher_steps_and_needs_teacher_episodes(tmp_path):
     Trainer(make_config('smoke', ['imitate=1']), str(tmp_path / 'bad'))
   with pytest.raises(ValueError, match='imitate'):
     Trainer(make_config('smoke', ['imitate=-1', 'teacher_episodes=0.5']), str(tmp_path / 'bad2'))
+
+
+def test_an_iterations_metric_is_the_mean_of_the_steps_that_have_it():
+  from pipeline.trainer import _mean
+
+  assert _mean([1.0, float('nan'), 3.0]) == 2.0  # a batch without teacher steps has no imitation loss
+  assert np.isnan(_mean([float('nan')] * 2)) and _mean([0.5]) == 0.5
