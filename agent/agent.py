@@ -91,6 +91,25 @@ class GaitForces:
     return u, clock + self.repeat * self.dt, torch.remainder(phase + omega * self.repeat * self.dt, 2 * math.pi)
 
 
+class GaitAmplitudes:
+  """Unit gait actions (N, d) -> (N, d - n): the offset, each harmonic's amplitude sqrt(A_k^2 + B_k^2) over
+  the larger of its bounds, then the rest (dphi, omega) as they are; a gait and its copy shifted in phase map
+  to one point. spec: the interface's gait (GaitForces)."""
+
+  def __init__(self, spec, device):
+    self.low = torch.as_tensor(spec['low'], dtype=torch.float32, device=device)
+    self.high = torch.as_tensor(spec['high'], dtype=torch.float32, device=device)
+    self.n = (len(spec['low']) - 2) // 2
+    n = self.n
+    self.scale = torch.maximum(self.low.abs(), self.high.abs())[1 : 2 * n + 1].reshape(2, n).amax(0)
+
+  def __call__(self, action):
+    n = self.n
+    p = self.low + (action.clamp(-1, 1) + 1) / 2 * (self.high - self.low)
+    amp = (p[:, 1 : n + 1].pow(2) + p[:, n + 1 : 2 * n + 1].pow(2) + 1e-8).sqrt() / self.scale
+    return torch.cat([action[:, :1], amp, action[:, 2 * n + 1 :]], -1)
+
+
 class Agent:
   """initial / policy for acting; train for one gradient step; state_dict for checkpoints.
 
@@ -120,6 +139,13 @@ class Agent:
         raise ValueError("model_input='force' needs the interface's gait_spec")
       self.gait = GaitForces(gait_spec, self.device)
     self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
+    if cfg.imitate_space not in ('action', 'amplitude'):
+      raise ValueError(f"imitate_space must be 'action' or 'amplitude', got {cfg.imitate_space!r}")
+    self._amplitude = None
+    if cfg.imitate > 0 and cfg.imitate_space == 'amplitude':
+      if gait_spec is None:
+        raise ValueError("imitate_space='amplitude' needs the interface's gait_spec (its parameters' bounds)")
+      self._amplitude = GaitAmplitudes(gait_spec, self.device)
     model_in = self.gait.size if self.force_input else act_dim
     self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses, body_dim).to(self.device)
     self._worker = None  # train_many(overlap=True)'s actor-critic process
@@ -339,7 +365,10 @@ class Agent:
     if cfg.imitate > 0:
       bc = float('nan')
       if imit is not None:  # the mode acting plays, toward the teacher's action
-        loss = (self.ac.actor.mode(imit['feat']) - imit['action']).pow(2).sum(-1).mean()
+        mode, target = self.ac.actor.mode(imit['feat']), imit['action']
+        if self._amplitude is not None:
+          mode, target = self._amplitude(mode), self._amplitude(target)
+        loss = (mode - target).pow(2).sum(-1).mean()
         losses['actor'] = losses['actor'] + cfg.imitate * loss
         bc = float(loss.detach())
       ac_metrics['imitate_loss'] = bc

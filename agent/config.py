@@ -69,6 +69,9 @@ class LearnerConfig:
   # Weight of an imitation term on the actor: its mode regressed onto the actions of the replay's teacher
   # steps (teacher_episodes) at their posterior states, beside the imagined return's gradient; 0: none.
   imitate: float = 0.0
+  # What it regresses: 'action' (every gait parameter) or 'amplitude' (the offset, each harmonic's amplitude
+  # sqrt(A_k^2 + B_k^2) and the rest, so that a gait and its phase-shifted copy are one target).
+  imitate_space: str = 'action'
   imag_starts: int = 512  # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0
   ac_warmup: int = 0  # gradient steps of world model alone before the actor-critic starts

@@ -482,3 +482,27 @@ def test_the_body_head_adds_its_weighted_squared_error_and_nothing_else():
   assert WorldModel(cfg, IMU, TOF, ACT, DT).dec_body is None
   with pytest.raises(ValueError, match='body_id is a loss weight'):
     WorldModel(small_cfg(body_id=-1.0), IMU, TOF, ACT, DT, body_dim=3)
+
+
+def test_imitation_in_amplitude_space_makes_a_phase_shifted_gait_the_same_target():
+  from agent.agent import GaitAmplitudes
+
+  spec = dict(low=[-0.6, 0, -0.6, -0.6, -0.6, 0], high=[0.6, 0.6, 0.6, 0.6, 0.6, 40])
+  unit = lambda p: torch.tensor([[2 * (v - lo) / (hi - lo) - 1 for v, lo, hi in zip(p, spec['low'], spec['high'])]])
+  amp = GaitAmplitudes(spec, 'cpu')
+  # A0, A1, A2, B1, B2, omega: A1 sin + B1 cos at amplitude 0.6, a quarter period apart; A2 = B2 = 0.3.
+  a, b = amp(unit([0.1, 0.6, 0.3, 0.0, 0.3, 20])), amp(unit([0.1, 0.0, -0.3, 0.6, -0.3, 20]))
+  want = [2 * 0.1 / 1.2, 1.0, np.sqrt(0.18) / 0.6, 0.0]
+  torch.testing.assert_close(a, torch.tensor([want], dtype=torch.float32), atol=1e-4, rtol=0)
+  torch.testing.assert_close(a, b, atol=1e-4, rtol=0)
+  cfg = small_cfg(imitate=1.0, imitate_space='amplitude', ac_warmup=0)
+  torch.manual_seed(0)
+  agent = Agent(cfg, IMU, TOF, 6, DT, gait_spec=spec)
+  batch = agent.to_batch(_teacher_batch(cfg, 0))
+  _, states, _, _ = agent.wm.loss(batch)
+  inputs = agent._ac_inputs(batch, states)
+  mode = agent.ac.actor.mode(inputs[-1]['feat'])
+  want = (amp(mode) - amp(inputs[-1]['action'])).pow(2).sum(-1).mean()
+  assert agent.ac_step(agent.wm, inputs)['imitate_loss'] == pytest.approx(float(want.detach()), rel=1e-5)
+  with pytest.raises(ValueError, match='gait_spec'):
+    Agent(cfg, IMU, TOF, 6, DT)
