@@ -360,9 +360,8 @@ class Trainer:
         episodes=c['episodes'],
         wall_s=c['wall_s'],
       )
-      # The mean of each metric over the iteration's steps that have it (a batch without teacher steps has no
-      # imitation loss); nan where none does (the actor-critic's warm-up).
-      row.update({k: _mean([m[k] for m in ms]) for k in ms[0]})
+      # A batch without teacher steps has no imitation loss: that one is the mean over the steps that have it.
+      row.update({k: float((_mean if k == 'imitate_loss' else np.mean)([m[k] for m in ms])) for k in ms[0]})
       recent = self.episodes[-20:]
       row['train_return'] = float(np.mean([e[2] for e in recent])) if recent else float('nan')
       row['train_success'] = float(np.mean([e[4] for e in recent])) if recent else float('nan')
