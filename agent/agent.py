@@ -57,6 +57,11 @@ def random_actions(mode, n, act_dim, phase_dims=(), generator=None, device='cpu'
   return out
 
 
+def unit_params(action, low, high):
+  """Unit actions (N, d) in [-1, 1] -> the gait's parameters in their bounds."""
+  return low + (action.clamp(-1, 1) + 1) / 2 * (high - low)
+
+
 class GaitForces:
   """The gait u = A0 + sum_k A_k sin(k phi) + B_k cos(k phi) in torch, so that imagination can turn the
   actor's actions into the forces a force-fed world model expects (model_input = 'force').
@@ -80,7 +85,7 @@ class GaitForces:
   def __call__(self, action, clock, phase):
     """Forces (N, repeat * actuators) of actions (N, d) in [-1, 1] from gait clocks and phases (N, 1);
     the next clocks and phases."""
-    p = self.low + (action.clamp(-1, 1) + 1) / 2 * (self.high - self.low)
+    p = unit_params(action, self.low, self.high)
     omega = p[:, -1:]
     phi = omega * (clock + self.k) if self.absolute else phase + omega * self.k
     if self.actuators > 1:
@@ -105,7 +110,7 @@ class GaitAmplitudes:
 
   def __call__(self, action):
     n = self.n
-    p = self.low + (action.clamp(-1, 1) + 1) / 2 * (self.high - self.low)
+    p = unit_params(action, self.low, self.high)
     amp = (p[:, 1 : n + 1].pow(2) + p[:, n + 1 : 2 * n + 1].pow(2) + 1e-8).sqrt() / self.scale
     return torch.cat([action[:, :1], amp, action[:, 2 * n + 1 :]], -1)
 
@@ -340,11 +345,11 @@ class Agent:
       return None
     if 'teacher' not in batch:
       raise ValueError("imitate > 0 needs batches that mark the teacher's steps ('teacher'; teacher_episodes > 0)")
-    feat = self.wm.feat({k: v.detach() for k, v in states.items()})[:, :-1]
     start = batch.get('is_start', batch['is_first'])
     mask = (batch['teacher'][:, 1:, 0] > 0.5) & (start[:, 1:] < 0.5)
     if not bool(mask.any()):
       return None
+    feat = self.wm.feat({k: v.detach() for k, v in states.items()})[:, :-1]
     return dict(feat=feat[mask], action=batch['prev_action'][:, 1:][mask])
 
   def ac_step(self, wm, inputs):
