@@ -7,7 +7,7 @@ import numpy as np
 import torch
 
 from agent.ac_worker import ACWorker
-from agent.behavior import ActorCritic, actor_critic_loss, imagined_returns
+from agent.behavior import ActorCritic, actor_critic_loss, group_divisor, imagined_returns
 from agent.planner import LatentPlanner
 from agent.world_model import WorldModel
 
@@ -136,14 +136,14 @@ class Agent:
       raise ValueError(f"act_latent must be 'sample' or 'mean', got {cfg.act_latent!r}")
     if cfg.act not in ('actor', 'plan'):
       raise ValueError(f"act must be 'actor' or 'plan', got {cfg.act!r}")
-    if cfg.act == 'plan' and cfg.model_input != 'action':
-      raise ValueError("act='plan' needs model_input='action' (plans are gaits the model takes directly)")
     self.force_input = cfg.model_input == 'force'
     if self.force_input:
       if gait_spec is None:
         raise ValueError("model_input='force' needs the interface's gait_spec")
       self.gait = GaitForces(gait_spec, self.device)
     self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
+    if cfg.adv_scale not in ('batch', 'sequence'):
+      raise ValueError(f"adv_scale must be 'batch' or 'sequence', got {cfg.adv_scale!r}")
     if cfg.imitate_space not in ('action', 'amplitude'):
       raise ValueError(f"imitate_space must be 'action' or 'amplitude', got {cfg.imitate_space!r}")
     self._amplitude = None
@@ -172,6 +172,7 @@ class Agent:
       cfg.plan_rounds,
       cfg.plan_elites,
       gamma=cfg.gamma,
+      gait=self.gait if self.force_input else None,
     )
 
   # Acting.
@@ -236,7 +237,8 @@ class Agent:
       action = random_actions(mode, n, self.act_dim, self.phase_dims, device=self.device)
     elif mode == 'mode' and self.cfg.act == 'plan':
       assert n == 1, 'the planner acts for one episode at a time'
-      action, out['plan'] = self.planner(state, None if is_first[0] else carry.get('plan'))
+      gait = {k: obs[k][0] for k in ('clock', 'phase')} if self.force_input else None
+      action, out['plan'] = self.planner(state, None if is_first[0] else carry.get('plan'), gait)
     elif mode == 'mode':
       action = self.ac.acting_actor.mode(feat)
     else:
@@ -365,7 +367,12 @@ class Agent:
     traj = imagine(policy, start, cfg.horizon, noise=[z for _, z in noise])
     ret, weight = imagined_returns(self.ac.target, traj, cfg.gamma, cfg.lam)
     scale = self.ac.norm.update(ret)
-    losses, ac_metrics = actor_critic_loss(self.ac, traj, ret, weight, self.ac.norm.divisor(), cfg.entropy)
+    divisor = self.ac.norm.divisor()
+    if cfg.adv_scale == 'sequence':  # each start's replayed sequence is its group
+      b, t = batch['is_first'].shape[:2]
+      seq = torch.arange(b * t, device=ret.device) // t
+      divisor = group_divisor(ret, seq if idx is None else seq[idx])
+    losses, ac_metrics = actor_critic_loss(self.ac, traj, ret, weight, divisor, cfg.entropy)
     ac_metrics['ret_scale'] = scale
     if cfg.imitate > 0:
       bc = float('nan')

@@ -45,6 +45,17 @@ class ReturnNormalizer:
     self.scale = d['scale']
 
 
+def group_divisor(returns, groups):
+  """max(1, P95 - P5) of each group's returns, per start: returns (H, N), groups (N,) integer ids; (N,)."""
+  out = torch.ones(returns.shape[1], device=returns.device)
+  for g in torch.unique(groups):
+    cols = groups == g
+    flat = returns[:, cols].detach().flatten().float()
+    spread = torch.quantile(flat, 0.95) - torch.quantile(flat, 0.05)
+    out[cols] = spread.clamp(min=1.0)
+  return out
+
+
 class Actor(nn.Module):
   """pi(a | S, h): tanh-squashed Gaussian on [-1, 1]^d (the trainer maps it to the env's bounds)."""
 

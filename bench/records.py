@@ -42,6 +42,7 @@ NEUTRAL = dict(
   teacher_episodes=0.0,
   imitate=0.0,
   imitate_space='action',
+  adv_scale='batch',
 )
 # (overlap changes how a step runs, not its numbers: trials run at threads=1, where it never applies. The
 # limit's budgets change the yardstick, not the trial: the tables divide by the current limit, `limit_of`.)

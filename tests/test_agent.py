@@ -320,8 +320,46 @@ def test_latent_planner_scores_by_hand_and_never_picks_worse_than_the_actor():
     agent.norm[k].update(np.zeros(IMU))
   a, carry = agent.policy(obs, agent.initial(), True, 'mode')
   assert a.shape == (ACT,) and carry['plan'].shape == (3, ACT)
-  with pytest.raises(ValueError, match='act'):
-    Agent(small_cfg(act='plan', model_input='force'), IMU, TOF, ACT, DT, gait_spec=None)
+
+
+@pytest.mark.parametrize('phase', ['continuous', 'absolute'])
+def test_a_force_fed_planner_scores_the_forces_its_gait_applies_from_the_clock(phase):
+  from agent.agent import GaitForces
+
+  spec = dict(low=[-0.6, -0.6, -0.6, -0.6, -0.6, 0], high=[0.6] * 5 + [40], phase=phase, control_dt=0.01, repeat=10)
+  torch.manual_seed(0)
+  cfg = small_cfg(act='plan', model_input='force', plan_horizon=3, plan_candidates=16, plan_rounds=2, plan_elites=4)
+  agent = Agent(cfg, IMU, TOF, 6, DT, gait_spec=spec)
+  wm, ac, planner = agent.wm, agent.ac, agent.planner
+  state = {k: v + 0.1 for k, v in wm.initial(1).items()}
+  plans, gait = torch.rand(4, 3, 6) * 2 - 1, dict(clock=np.array([0.7]), phase=np.array([2.5]))
+  forces = GaitForces(spec, 'cpu')
+  # Hand-rolled: each step's forces from the clock and phase the plan's earlier steps left.
+  expected = []
+  for p in plans:
+    s, total, alive = state, 0.0, 1.0
+    clock, ph = torch.tensor([[0.7]]), torch.tensor([[2.5]])
+    for t in range(3):
+      u, clock, ph = forces(p[t : t + 1], clock, ph)
+      s, _ = wm.img_step(s, u, sample=False)
+      f = wm.feat(s)
+      total += alive * 0.95**t * wm.dec_reward(f)[0, 0].item()
+      alive *= torch.sigmoid(wm.dec_cont(f))[0, 0].item()
+    expected.append(total + alive * 0.95**3 * ac.critic(wm.feat(s))[0].item())
+  np.testing.assert_allclose(planner.score(state, plans, gait).numpy(), expected, rtol=1e-5, atol=1e-6)
+  # Another clock is another set of forces, so another score.
+  other = planner.score(state, plans, dict(clock=np.array([0.0]), phase=np.array([0.0]))).numpy()
+  assert np.abs(other - np.array(expected)).max() > 1e-4
+  action, plan = planner(state, None, gait)
+  own = planner.actor_plan(state, gait)
+  assert planner.score(state, plan[None], gait)[0] >= planner.score(state, own[None], gait)[0] - 1e-6
+  with pytest.raises(ValueError, match='clock'):
+    planner(state)
+  for k in agent.norm:
+    agent.norm[k].update(np.zeros(IMU))
+  obs = dict(imu=np.zeros(IMU), tof=np.zeros(TOF), u=np.zeros(10), clock=np.array([0.7]), phase=np.array([2.5]))
+  a, carry = agent.policy(obs, agent.initial(), True, 'mode')
+  assert a.shape == (6,) and carry['plan'].shape == (3, 6)
 
 
 def test_a_batch_row_depends_on_its_own_inputs_and_noise_only():
@@ -418,12 +456,12 @@ def test_imitation_adds_its_weight_times_the_teacher_steps_squared_error_to_the_
     agent._imitation({k: v for k, v in batch.items() if k != 'teacher'}, states)
 
 
-@pytest.mark.parametrize('imitate', [0.0, 2.0])
-def test_overlapped_updates_give_the_sequential_steps_numbers(imitate):
+@pytest.mark.parametrize('imitate,adv_scale', [(0.0, 'batch'), (2.0, 'batch'), (0.0, 'sequence')])
+def test_overlapped_updates_give_the_sequential_steps_numbers(imitate, adv_scale):
   """Step t's actor-critic update beside step t + 1's model update (train_many(overlap=True)) gives the
   metrics and weights of one step after another, bit for bit, warm-up included, and leaves torch's generator
-  where they leave it (the imitation term's inputs too)."""
-  cfg = small_cfg(ac_warmup=1, imitate=imitate)
+  where they leave it (the imitation term's inputs and the per-sequence advantage scale too)."""
+  cfg = small_cfg(ac_warmup=1, imitate=imitate, adv_scale=adv_scale)
   make = _teacher_batch if imitate else _numpy_batch
 
   def run(overlap):
@@ -506,3 +544,45 @@ def test_imitation_in_amplitude_space_makes_a_phase_shifted_gait_the_same_target
   assert agent.ac_step(agent.wm, inputs)['imitate_loss'] == pytest.approx(float(want.detach()), rel=1e-5)
   with pytest.raises(ValueError, match='gait_spec'):
     Agent(cfg, IMU, TOF, 6, DT)
+
+
+def test_group_divisor_by_hand():
+  from agent.behavior import group_divisor
+
+  ret = torch.tensor([[0.0, 10.0, 0.1, 5.0], [4.0, 2.0, 0.3, -3.0]])
+  groups = torch.tensor([0, 0, 1, 2])
+  # Group 0 holds 0, 10, 4, 2: linear quantiles P95 = 4 + 0.85 * 6 = 9.1 (sorted 0 2 4 10, position 2.85),
+  # P5 = 0 + 0.15 * 2 = 0.3. Group 1's spread (0.18) is under 1; group 2's is 0.9 * 8 = 7.2.
+  want = [8.8, 8.8, 1.0, 7.2]
+  torch.testing.assert_close(group_divisor(ret, groups), torch.tensor(want), atol=1e-5, rtol=0)
+
+
+def test_sequence_advantage_scale_divides_each_start_by_its_own_sequences_spread(monkeypatch):
+  import agent.agent as agent_mod
+
+  cfg = small_cfg(adv_scale='sequence', ac_warmup=0)
+  torch.manual_seed(0)
+  agent = Agent(cfg, IMU, TOF, ACT, DT)
+  batch = agent.to_batch(_numpy_batch(cfg, 0))
+  _, states, _, _ = agent.wm.loss(batch)
+  inputs = agent._ac_inputs(batch, states)
+  seen = {}
+  real = agent_mod.actor_critic_loss
+
+  def spy(ac, traj, ret, weight, divisor, entropy):
+    seen.update(ret=ret.detach().numpy(), divisor=divisor)
+    return real(ac, traj, ret, weight, divisor, entropy)
+
+  monkeypatch.setattr(agent_mod, 'actor_critic_loss', spy)
+  agent.ac_step(agent.wm, inputs)
+  idx = inputs[1]
+  seq = (np.arange(cfg.batch * cfg.seq_len) // cfg.seq_len) if idx is None else idx.numpy() // cfg.seq_len
+  ret = seen['ret']
+  want = np.ones(ret.shape[1])
+  for g in np.unique(seq):
+    v = ret[:, seq == g].ravel()
+    want[seq == g] = max(1.0, np.percentile(v, 95) - np.percentile(v, 5))
+  np.testing.assert_allclose(seen['divisor'].numpy(), want, rtol=1e-5)
+  assert len(np.unique(seq)) > 1 and np.ptp(want) > 0  # more than one scale in the batch
+  with pytest.raises(ValueError, match='adv_scale'):
+    Agent(small_cfg(adv_scale='episode'), IMU, TOF, ACT, DT)
