@@ -72,10 +72,10 @@ class LearnerConfig:
   # What it regresses: 'action' (every gait parameter) or 'amplitude' (the offset, each harmonic's amplitude
   # sqrt(A_k^2 + B_k^2) and the rest, so that a gait and its phase-shifted copy are one target).
   imitate_space: str = 'action'
-  # What the actor's advantages are divided by: max(1, S), S the EMA of the imagined returns' P95 - P5 over
-  # every batch ('batch', DreamerV3), or over the starts from each replayed sequence in this batch alone
-  # ('sequence': one episode, so one body of a family; a slow body's returns are then not measured against
-  # a fast body's).
+  # What the actor's advantages are divided by: max(1, S), S the imagined returns' P95 - P5, an EMA over
+  # batches ('batch', DreamerV3) or, per start, that of the starts from its own replayed sequence in this
+  # batch ('sequence': one episode, so one body of a family; a slow body's returns are then not measured
+  # against a fast body's).
   adv_scale: str = 'batch'
   imag_starts: int = 512  # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0

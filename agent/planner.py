@@ -23,7 +23,8 @@ class LatentPlanner:
     """A step's model input from actions (n, A): the actions, or their forces from the clocks in gait."""
     if self.gait is None:
       return lambda a: a
-    at = lambda k: torch.as_tensor(gait[k], dtype=torch.float32).reshape(1, 1).expand(n, 1)
+    dev = self.gait.low.device
+    at = lambda k: torch.as_tensor(gait[k], dtype=torch.float32, device=dev).reshape(1, 1).expand(n, 1)
     clock, phase = at('clock'), at('phase')
 
     def step(a):
