@@ -95,6 +95,16 @@ class GaitForces:
       u = u + p[:, j : j + 1] * torch.sin(j * phi) + p[:, self.n + j : self.n + j + 1] * torch.cos(j * phi)
     return u, clock + self.repeat * self.dt, torch.remainder(phase + omega * self.repeat * self.dt, 2 * math.pi)
 
+  def stepper(self, clock, phase):
+    """forces(action): the forces of one action after another from gait clocks and phases (N, 1) on."""
+    gait = dict(clock=clock, phase=phase)
+
+    def forces(action):
+      u, gait['clock'], gait['phase'] = self(action, gait['clock'], gait['phase'])
+      return u
+
+    return forces
+
 
 class GaitAmplitudes:
   """Unit gait actions (N, d) -> (N, d - n): the offset, each harmonic's amplitude sqrt(A_k^2 + B_k^2) over
@@ -404,12 +414,11 @@ class Agent:
     if not self.force_input:
       return draw
     pick = lambda x: x.reshape(-1, 1) if idx is None else x.reshape(-1, 1)[idx]
-    gait = dict(clock=pick(batch['clock']), phase=pick(batch['phase']))
+    forces = self.gait.stepper(pick(batch['clock']), pick(batch['phase']))
 
     def policy(feat):
       action, pre = draw(feat)
-      u, gait['clock'], gait['phase'] = self.gait(action, gait['clock'], gait['phase'])
-      return u, pre
+      return forces(action), pre
 
     return policy
 

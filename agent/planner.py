@@ -25,14 +25,7 @@ class LatentPlanner:
       return lambda a: a
     dev = self.gait.low.device
     at = lambda k: torch.as_tensor(gait[k], dtype=torch.float32, device=dev).reshape(1, 1).expand(n, 1)
-    clock, phase = at('clock'), at('phase')
-
-    def step(a):
-      nonlocal clock, phase
-      u, clock, phase = self.gait(a, clock, phase)
-      return u
-
-    return step
+    return self.gait.stepper(at('clock'), at('phase'))
 
   @torch.no_grad()
   def actor_plan(self, state, gait=None):
