@@ -1,14 +1,16 @@
 """One agent for a family of bodies, measured zero-shot on bodies it never saw.
 
   python benchmarks/adaptive.py [--seeds 3] [--preset cpu] [--family assets/families/crawler2.json] [--drawn 8]
+                                [--held-out FAMILY]
                                 [--root runs/adaptive] [--records docs/results/adaptive]
                                 [--out docs/results-adaptive.md] [--phase train|all] [--engine auto|ray|serial]
                                 [--table-only] [field=value ...]
 Phase 1 trains the preset on the family, a body drawn per training episode (`train.py --preset P --seed S
 bodies=FAMILY threads=1`). The held-out set: the four shipped hard bodies (soft_body, heavy_body,
 sticky_ground, stiff_body), `grip_change` (the ground's grip halves mid-course) and `--drawn` bodies drawn on
-the family's held-out stream (written to assets/families/NAME_held_out/, never drawn in training or
-selection), and the default body. Their schedule limits are searched (or read from the cache) and shipped
+the held-out stream of `--held-out` (default: the training family; written to assets/families/NAME_held_out/,
+never drawn in training or selection), and the default body. A family trained under other ranges is so
+measured on the same bodies as another. Their schedule limits are searched (or read from the cache) and shipped
 in baselines/shipped/. Phase 2 evaluates each family agent's best checkpoint on each held-out body
 (`evaluate.py RUN --xml BODY`: 20 held-out noise seeds, against that body's own limit), and beside it the
 default-body specialists of the per-body benchmark (runs/bodies/default/cpu/seedS, where this disk has
@@ -170,7 +172,7 @@ def table(recs, bodies, preset, seeds, limits=None):
         curves=[(x.get('t_s', []), x.get('speed_median_mps', [])) for x in adapt],
         reference_speed_mps=adapt[0].get('reference_speed_mps'),
         body_code_rms_1s=_median([x.get('body_code_rms', {}).get('1') for x in lat]),
-        stiffness_code_error=_median([x.get('body_code_abs_error', {}).get('stiffness_1') for x in lat]),
+        stiffness_code_error=_median([_link_code_error(x.get('body_code_abs_error', {})) for x in lat]),
       )
     )
   return rows
@@ -202,7 +204,22 @@ def _met(x, target):
   return 'not measured' if x is None else ('met' if x <= target else 'missed')
 
 
-def write(rows, summ, recs, out, argv, preset, records=os.path.join(ROOT, 'docs', 'results', 'adaptive')):
+def _link_code_error(errors):
+  """The link's code error: its stiffness, or its resonance where the family draws that instead."""
+  return errors.get('stiffness_1', errors.get('resonance_1'))
+
+
+def write(
+  rows,
+  summ,
+  recs,
+  out,
+  argv,
+  preset,
+  records=os.path.join(ROOT, 'docs', 'results', 'adaptive'),
+  family=FAMILY,
+  drawn=None,
+):
   head = [
     'held-out body',
     'limit (s)',
@@ -217,7 +234,7 @@ def write(rows, summ, recs, out, argv, preset, records=os.path.join(ROOT, 'docs'
   ]
   ident = any(r['body_code_rms_1s'] is not None for r in rows)
   if ident:
-    head.append('body code error at 1 s (RMS; stiffness at 2 s)')
+    head.append('body code error at 1 s (RMS; stiffness or resonance at 2 s)')
   lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
   for r in rows:
     med = fmt(r['time_to_goal_s']) if r['time_to_goal_s'] else 'fails'
@@ -261,8 +278,13 @@ def write(rows, summ, recs, out, argv, preset, records=os.path.join(ROOT, 'docs'
       f'# One agent for a family of bodies (`--preset {preset}`), zero-shot on held-out bodies\n\nMade by `'
       + command('benchmarks/adaptive.py', argv)
       + f'` from the trial records in `{repo_path(os.path.abspath(records))}/`. Each family agent trains from '
-      'scratch on '
-      '`assets/families/crawler2.json` (a body drawn per training episode), then its best checkpoint (chosen on '
+      f'scratch on `{repo_path(os.path.abspath(family))}` (a body drawn per training episode'
+      + (
+        ''
+        if drawn is None or os.path.abspath(drawn) == os.path.abspath(family)
+        else f'; the drawn held-out bodies come from `{repo_path(os.path.abspath(drawn))}`'
+      )
+      + '), then its best checkpoint (chosen on '
       'bodies drawn by the selection seeds) is evaluated on each held-out body with no fine-tuning: 20 held-out '
       "sensor-noise seeds, the median of the seeds' medians against that body's own schedule limit. "
       + MEDIAN_NOTE
@@ -320,6 +342,7 @@ def main(argv=None):
   p.add_argument('--preset', default='cpu')
   p.add_argument('--family', default=FAMILY)
   p.add_argument('--drawn', type=int, default=8)
+  p.add_argument('--held-out', help='the family whose held-out stream draws the --drawn bodies (default --family)')
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'adaptive'))
   p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'adaptive'))
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-adaptive.md'))
@@ -334,12 +357,14 @@ def main(argv=None):
   )
   p.add_argument('overrides', nargs='*', help='field=value for every training trial')
   a = p.parse_args(argv)
+  a.held_out = a.held_out or a.family
   try:
-    fam.Family.load(a.family)  # one clear error naming the field, before any training
+    for path in (a.family, a.held_out):
+      fam.Family.load(path)  # one clear error naming the field, before any training
   except fam.FamilyError as e:
     raise SystemExit(f'error: {e}') from None
   train = training_trials(a)
-  bodies = held_out(a.family, a.drawn)
+  bodies = held_out(a.held_out, a.drawn)
   evals = evaluation_trials(a, bodies)
   pick = lambda ts: [t for t in ts if not a.only or any(fnmatch.fnmatch(t.name, p) for p in a.only.split(','))]
   try:
@@ -358,4 +383,4 @@ def main(argv=None):
   summ = summary(rows, [recs[t.name] for t in train if t.name in recs])
   if rows:
     figure(rows, a.figure)
-  print(write(rows, summ, recs, a.out, argv, a.preset, a.records))
+  print(write(rows, summ, recs, a.out, argv, a.preset, a.records, a.family, a.held_out))

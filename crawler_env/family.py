@@ -5,6 +5,9 @@
 
 A number is fixed, [lo, hi] is uniform, {"log": [lo, hi]} log-uniform. Per-mass fields (mass,
 friction_amplitude) draw each mass on its own, per-link fields (stiffness, damping, rest_length) each link.
+`resonance` (rad/s, per link) may stand in for stiffness: each link's stiffness is then mu w^2, mu the
+reduced mass m_j m_j+1 / (m_j + m_j+1) of the two masses it joins, so the drawn quantity is the one that
+sets the gait (for two masses exactly the body's natural frequency sqrt(k / mu)).
 Fields left out keep the generator's defaults (`crawler_env.bodies.generate`). The segment count and the
 gait box are one value each: every member has the same action size and the same map from [-1, 1]^d to
 forces. Bodies are built through the generator and compiled in memory (about 30 ms each).
@@ -26,6 +29,8 @@ PER_MASS = ('mass', 'friction_amplitude')
 PER_LINK = ('stiffness', 'damping', 'rest_length')
 SCALAR = ('friction_anisotropy',)
 RANGED = PER_MASS + PER_LINK + SCALAR
+# Drawn in stiffness's place, and turned into it: the generator takes stiffness.
+RESONANCE = 'resonance'
 FIXED = ('segments', 'gait_bounds')
 # Independent random streams, so training, evaluation and the held-out set never share a draw.
 TRAIN_STREAM, EVAL_STREAM, HELD_OUT_STREAM = 1, 2, 3
@@ -72,9 +77,11 @@ class Family:
     if not isinstance(spec, dict):
       raise FamilyError(f'{path}: a family is a JSON object of field ranges, got {type(spec).__name__}')
     self.path = path
-    unknown = sorted(set(spec) - set(RANGED) - set(FIXED))
+    unknown = sorted(set(spec) - set(RANGED) - set(FIXED) - {RESONANCE})
     if unknown:
-      raise FamilyError(f'{path}: unknown field(s) {unknown}; a family may set {sorted(RANGED + FIXED)}')
+      raise FamilyError(f'{path}: unknown field(s) {unknown}; a family may set {sorted(RANGED + FIXED + (RESONANCE,))}')
+    if RESONANCE in spec and 'stiffness' in spec:
+      raise FamilyError(f"{path}: resonance and stiffness both set the links' stiffness; give one of them")
     seg = spec.get('segments', 2)
     if isinstance(seg, dict):
       seg = seg.get('log', seg)
@@ -95,7 +102,7 @@ class Family:
         f'[-1, 1]^d to one gait box), got {gb!r}'
       )
     self.gait_bounds = [float(x) for x in gb]
-    self.ranges = {k: _range(path, k, spec[k]) for k in RANGED if k in spec}
+    self.ranges = {k: _range(path, k, spec[k]) for k in RANGED + (RESONANCE,) if k in spec}
     self.spec = dict(spec)
     self._scene = None
     self._check_corners()
@@ -113,7 +120,7 @@ class Family:
     return _parsed(cls, path, text)
 
   def count(self, name):
-    return self.segments if name in PER_MASS else (self.segments - 1 if name in PER_LINK else 1)
+    return self.segments if name in PER_MASS else (self.segments - 1 if name in PER_LINK + (RESONANCE,) else 1)
 
   def fields(self):
     """The flat names of a drawn body's parameters (episodes.csv's columns): mass_1 .. mass_N, stiffness_1 .."""
@@ -123,7 +130,9 @@ class Family:
     """One body's parameters from a numpy Generator: {field: value or list}; every field in RANGED."""
     out = {}
     for name in RANGED:
-      kind, lo, hi = self.ranges.get(name, ('fixed', _DEFAULTS[name], _DEFAULTS[name]))
+      # resonance is drawn in stiffness's place in the stream: a family that states stiffness draws as before
+      drawn = RESONANCE if name == 'stiffness' and RESONANCE in self.ranges else name
+      kind, lo, hi = self.ranges.get(drawn, ('fixed', _DEFAULTS[name], _DEFAULTS[name]))
       n = self.count(name)
       if kind == 'fixed':
         vals = [lo] * n
@@ -131,6 +140,8 @@ class Family:
         vals = rng.uniform(lo, hi, n).tolist()
       else:
         vals = np.exp(rng.uniform(math.log(lo), math.log(hi), n)).tolist()
+      if drawn == RESONANCE:  # the masses come first in RANGED
+        vals = stiffness_for(out['mass'], vals)
       out[name] = [round(v, 6) for v in vals] if name not in SCALAR else round(vals[0], 6)
     return out
 
@@ -151,7 +162,10 @@ class Family:
     what a learner told the body in training (the body-identification head) predicts."""
     out = []
     for name, (kind, lo, hi) in self._coded():
-      v = np.atleast_1d(np.asarray(params[name], np.float64))
+      if name == RESONANCE:
+        v = np.asarray(resonance_of(params['mass'], params['stiffness']))
+      else:
+        v = np.atleast_1d(np.asarray(params[name], np.float64))
       if kind == 'log':
         v, lo, hi = np.log(v), math.log(lo), math.log(hi)
       out += (2.0 * (v - lo) / (hi - lo) - 1.0).tolist()
@@ -211,8 +225,12 @@ class Family:
     at = lambda name, v: v if name in SCALAR else [v] * self.count(name)
 
     def build(params, what):
+      params = dict(_DEFAULTS, **params)
+      if RESONANCE in params:
+        mass = params['mass'] if isinstance(params['mass'], list) else at('mass', params['mass'])
+        params['stiffness'] = stiffness_for(mass, params.pop(RESONANCE))
       try:
-        self.physics(dict(_DEFAULTS, **params))
+        self.physics(params)
       except (ValueError, CrawlerModelError) as e:
         raise FamilyError(f'{self.path}: {what} gives no crawler: {e}') from None
 
@@ -234,6 +252,21 @@ def _parsed(cls, path, text):
   except ValueError as e:
     raise FamilyError(f'family file {path}: not JSON ({e})') from None
   return cls(spec, path)
+
+
+def reduced_masses(mass):
+  """Per link, the reduced mass m_j m_j+1 / (m_j + m_j+1) of the two masses it joins (kg)."""
+  return [a * b / (a + b) for a, b in zip(mass[:-1], mass[1:])]
+
+
+def stiffness_for(mass, resonance):
+  """Per link, the stiffness mu w^2 (N/m) that puts the link's two-mass resonance at w (rad/s)."""
+  return [mu * w * w for mu, w in zip(reduced_masses(mass), resonance)]
+
+
+def resonance_of(mass, stiffness):
+  """Per link, sqrt(k / mu) (rad/s): stiffness_for's inverse."""
+  return [math.sqrt(k / mu) for mu, k in zip(reduced_masses(mass), stiffness)]
 
 
 def rng(stream, seed):

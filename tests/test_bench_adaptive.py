@@ -71,3 +71,17 @@ def test_the_table_gives_the_body_identification_median_where_the_head_was_read(
   assert rows[0]['body_code_rms_1s'] == pytest.approx(0.4) and rows[0]['stiffness_code_error'] == pytest.approx(0.2)
   text = adaptive.write(rows, adaptive.summary(rows, []), recs, str(tmp_path / 'a.md'), [], 'cpu')
   assert '| 0.40 (0.20) |' in text
+
+
+def test_a_family_under_other_ranges_is_measured_on_the_held_out_bodies_of_another(tmp_path):
+  res = os.path.join(os.path.dirname(adaptive.FAMILY), 'crawler2_resonance.json')
+  out = tmp_path / 'page.md'
+  argv = ['--family', res, '--held-out', adaptive.FAMILY, '--records', str(tmp_path / 'r'), '--out', str(out)]
+  adaptive.main([*argv, '--root', str(tmp_path), '--table-only'])
+  text = out.read_text()
+  assert 'trains from scratch on `assets/families/crawler2_resonance.json`' in text
+  assert 'the drawn held-out bodies come from `assets/families/crawler2.json`' in text
+  assert not os.path.exists(os.path.join(os.path.dirname(res), 'crawler2_resonance_held_out'))
+  a = _args(tmp_path)
+  a.family = res
+  assert 'bodies=assets/families/crawler2_resonance.json' in adaptive.training_trials(a)[0].cmd

@@ -18,6 +18,7 @@ from pipeline import adaptation
 from pipeline.config import make_config
 
 FAMILY = os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'families', 'crawler2.json')
+RESONANCE = os.path.join(os.path.dirname(FAMILY), 'crawler2_resonance.json')
 
 
 def _family(tmp_path, **spec):
@@ -72,11 +73,40 @@ def test_a_drawn_body_is_the_generator_body_with_those_parameters(tmp_path):
     (dict(gait_bounds={'log': [0.3, 0.6]}), 'gait_bounds is one'),
     (dict(stiffness={'exp': [1, 2]}), 'stiffness: a dict range must be'),
     (dict(grip=1.0), r"unknown field\(s\) \['grip'\]"),
+    (dict(resonance={'log': [4, 80]}), 'resonance and stiffness both set'),
   ],
 )
 def test_a_bad_family_is_one_error_naming_the_field(tmp_path, spec, match):
   with pytest.raises(family.FamilyError, match=match):
     family.Family.load(_family(tmp_path, **spec))
+
+
+def test_a_resonance_family_draws_the_natural_frequency_and_turns_it_into_stiffness(tmp_path):
+  f = family.Family.load(RESONANCE)
+  draws = [f.draw(g) for g in [family.rng(family.TRAIN_STREAM, 1)] for _ in range(2000)]
+  m = np.array([d['mass'] for d in draws])
+  k = np.array([d['stiffness'][0] for d in draws])
+  w = np.sqrt(k * (m[:, 0] + m[:, 1]) / (m[:, 0] * m[:, 1]))  # two masses on a spring: sqrt(k / mu)
+  assert 4 - 1e-3 <= w.min() and w.max() <= 80 + 1e-3
+  # log-uniform on [4, 80]: the median near the geometric mean sqrt(320) = 17.9, log(80/60) / log(20) = 9.6%
+  # of the draws above 60 rad/s (stiff_body's 63); k log-uniform on [5, 500] puts 0.7% there
+  assert 16 < np.median(w) < 20 and 0.08 < (w > 60).mean() < 0.12
+  assert family.stiffness_for([0.2, 0.6], [40.0]) == pytest.approx([0.15 * 1600])  # mu = 0.12 / 0.8 kg
+  assert family.resonance_of([0.2, 0.6], [240.0]) == pytest.approx([40.0])
+  # drawn in stiffness's place in the stream: every other field is the stiffness family's draw
+  a, b = family.Family.load(FAMILY).draw(family.rng(1, 5)), f.draw(family.rng(1, 5))
+  assert a['stiffness'] != b['stiffness'] and dict(a, stiffness=0) == dict(b, stiffness=0)
+  ph = f.physics(draws[0])
+  assert ph.body.stiffness == draws[0]['stiffness'][0] and ph.body.mass_list == draws[0]['mass']
+  # the body code reads the resonance, of any body: stiff_body's sqrt(400 / 0.1) = 63.2 rad/s of log [4, 80]
+  assert f.coded_fields()[-1] == 'resonance_1' and 'stiffness_1' not in f.coded_fields()
+  stiff = crawler_env.load(os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'variants', 'stiff_body.xml'))
+  want = 2 * math.log(math.sqrt(400 / 0.1) / 4) / math.log(20) - 1
+  assert f.code(f.params_of(stiff.physics.body))[-1] == pytest.approx(want, abs=1e-5)
+  for spec, match in [([0.0, 80.0], 'resonance: must be > 0'), ([80.0, 4.0], 'resonance: the range .* is empty')]:
+    (tmp_path / 'r.json').write_text(json.dumps(dict(segments=2, resonance=spec)))
+    with pytest.raises(family.FamilyError, match=match):
+      family.Family.load(str(tmp_path / 'r.json'))
 
 
 def test_a_family_file_that_is_not_json_says_so(tmp_path):
