@@ -153,6 +153,11 @@ def _numeric(model, name, size, path):
   return np.array(model.numeric_data[adr : adr + n], dtype=float)
 
 
+# A link's resonance may turn by at most this many radians per timestep: semi-implicit Euler then runs the
+# spring about 5% fast (cos(w' dt) = 1 - (w dt)^2 / 2) and diverges at 2.
+SPRING_STEPS = 1.0
+
+
 class CrawlerBody:
   """What the simulator needs from an MJCF, read and checked once per model: N >= 2 masses on slide
   joints (N = the model's degrees of freedom), N - 1 tendon links and motors, a sensor pair per mass."""
@@ -178,6 +183,32 @@ class CrawlerBody:
       path,
       f'timestep {model.opt.timestep} must divide the {CONTROL_TIMESTEP} s control step',
     )
+    self._check_resolved(float(model.opt.timestep))
+
+  def _check_resolved(self, dt):
+    """The timestep resolves the body: each link's two-mass resonance sqrt(k / mu) within SPRING_STEPS of a
+    step, and the friction's steepest rate F_sigma (1 + N_f) / (8 eps_f m) below 1 / dt (explicit friction
+    stays non-oscillatory); a body past either runs without error and is silently wrong."""
+    m, path = self.mass_list, self.path
+    for tn, k, a, b in zip(link_names(self.n_masses), self.stiffnesses, m[:-1], m[1:]):
+      w = math.sqrt(k * (a + b) / (a * b))
+      _require(
+        w * dt <= SPRING_STEPS,
+        path,
+        f'tendon "{tn}": stiffness {k:g} N/m on masses {a:g} and {b:g} kg resonates at {w:.0f} rad/s, which '
+        f'the {dt:g} s timestep does not resolve (needs omega dt <= {SPRING_STEPS}: a smaller timestep or a '
+        'softer link)',
+      )
+    grip = max(1.0, self.grip_change[1]) if self.grip_change else 1.0
+    for nm, f_sigma, mass in zip(self.names, self.friction_amplitude, m):
+      rate = grip * f_sigma * (1 + self.anisotropy) / (8 * self.smoothing * mass)
+      _require(
+        rate * dt < 1,
+        path,
+        f'body "{nm}": friction {grip * f_sigma:g} N on {mass:g} kg switches at {rate:.0f} 1/s across eps_f = '
+        f'{self.smoothing:g} m/s, faster than the {dt:g} s timestep resolves (needs rate dt < 1: a smaller '
+        'timestep, a larger friction_smoothing or more mass)',
+      )
 
   def _read_joints(self, model):
     """The masses' bodies and slide joints; returns the joint ids, from the tail."""

@@ -160,3 +160,24 @@ def test_an_agent_of_another_body_is_one_clear_error(tmp_path):
   with pytest.raises(RunError, match=r'wm.enc_imu.0.weight is \(32, 20\) in the checkpoint and \(32, 30\) here'):
     load_weights(three, str(tmp_path))
   assert load_weights(two, str(tmp_path)) == dict(iteration=0)
+
+
+@pytest.mark.parametrize(
+  'kw, message',
+  [
+    # two 0.2 kg masses: mu = 0.1 kg, so k = 120,000 N/m resonates at sqrt(1.2e6) = 1095 rad/s, 1.1 rad a step
+    (
+      dict(stiffness=120_000.0),
+      'tendon "body_spring": stiffness 120000 N/m on masses 0.2 and 0.2 kg resonates at 1095',
+    ),
+    # F_sigma (1 + N_f) / (8 eps_f m) = 1 x 3 / (8 x 0.001 x 0.2) = 1875 1/s, 1.9 a step
+    (dict(friction_smoothing=0.001), 'body "base": friction 1 N on 0.2 kg switches at 1875 1/s'),
+  ],
+)
+def test_a_body_the_timestep_does_not_resolve_is_refused(tmp_path, kw, message):
+  with pytest.raises(CrawlerModelError, match='timestep') as e:
+    crawler_env.load(bodies.write(str(tmp_path / 'coarse.xml'), 2, **kw))
+  assert message in str(e.value)
+  # just inside both bounds: k = 80,000 N/m (894 rad/s, 0.89 a step), eps_f = 0.002 (937.5 1/s, 0.94 a step)
+  body = crawler_env.load(bodies.write(str(tmp_path / 'fine.xml'), 2, stiffness=80_000.0, friction_smoothing=0.002))
+  assert body.physics.body.stiffness == 80_000.0

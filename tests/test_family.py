@@ -103,7 +103,11 @@ def test_a_resonance_family_draws_the_natural_frequency_and_turns_it_into_stiffn
   stiff = crawler_env.load(os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'variants', 'stiff_body.xml'))
   want = 2 * math.log(math.sqrt(400 / 0.1) / 4) / math.log(20) - 1
   assert f.code(f.params_of(stiff.physics.body))[-1] == pytest.approx(want, abs=1e-5)
-  for spec, match in [([0.0, 80.0], 'resonance: must be > 0'), ([80.0, 4.0], 'resonance: the range .* is empty')]:
+  for spec, match in [
+    ([0.0, 80.0], 'resonance: must be > 0'),
+    ([80.0, 4.0], 'resonance: the range .* is empty'),
+    ([4.0, 5000.0], 'resonance = 5000 gives no crawler: .* resonates at 5000 rad/s'),  # 5 rad a 1 ms step
+  ]:
     (tmp_path / 'r.json').write_text(json.dumps(dict(segments=2, resonance=spec)))
     with pytest.raises(family.FamilyError, match=match):
       family.Family.load(str(tmp_path / 'r.json'))
