@@ -1,0 +1,163 @@
+"""Does a learner beat the schedule limit? Its fastest held-out episode replayed open loop, then polished.
+
+  python benchmarks/learned.py RUN [RUN ...] [--xml BODY] [--records docs/results/limits/learned]
+                               [--out docs/results-limits-learned.md] [--table-only]
+
+A trained agent's eval.json names its held-out seeds and each one's time. Its fastest episode is played
+again (deterministic: the same seed gives the same episode), and the gait actions it took are replayed open
+loop in the limit's simulator from rest (`limit.play`). The sensors' noise does not move the body and the
+evaluation has no process noise, so a deterministic episode is one open-loop schedule of the limit's own
+interface: one its searches could have found. The replay is then polished by the limit's whole-schedule
+CMA-ES (`limit.polish`). Target (a limit that holds): no learner's schedule, replayed or polished, is more
+than 2% under the limit. Each run leaves a record (--records, committed), skipped when it exists.
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+
+from bench.common import ROOT, command, fmt, repo_path
+from bench.runner import code_version
+
+RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits', 'learned')
+OUT = os.path.join(ROOT, 'docs', 'results-limits-learned.md')
+TARGET = 0.98  # as the limit's own check: at most 2% faster
+
+
+def fastest(run):
+  """(time, seed) of the fastest held-out episode in a run's eval.json that reached the goal."""
+  with open(os.path.join(run, 'eval.json')) as f:
+    ev = json.load(f)
+  timed = [(e['time_to_goal_s'], s) for e, s in zip(ev['all_episodes'], ev['seeds']) if e['time_to_goal_s']]
+  if not timed:
+    raise SystemExit(f'error: {run}: no held-out episode reached the goal; nothing to replay')
+  return min(timed)
+
+
+def play_episode(run, xml, seed):
+  """The run's evaluated checkpoint on one held-out seed, played again: (the Episode, its gait actions in
+  [-1, 1]^d per agent step, the run's config)."""
+  from crawler_env import gait
+  from pipeline import evaluation
+
+  with open(os.path.join(run, 'eval.json')) as f:
+    which = json.load(f).get('checkpoint', 'best').split()[0]
+  cfg, view, agent, *_ = evaluation.load_run(run, xml, None, [], which, seed)
+  (ep,) = evaluation.run_batch(agent, [view], [seed], None, None)
+  # from_unit's inverse (the actor's tanh keeps every action inside the box, where it is exact)
+  return ep, [gait.to_unit(g, view.low, view.high).tolist() for g in ep.gaits], cfg
+
+
+def trial(run, xml, path):
+  """One run's record: its fastest episode replayed and polished, against the body's limit."""
+  from baselines import limit
+  from crawler_env import crawler, rollout
+  from pipeline import references
+
+  t0 = time.time()
+  t_eval, seed = fastest(run)
+  ep, actions, cfg = play_episode(run, xml, seed)
+  t_agent = ep.summary['time_to_goal_s']
+  k, phase = cfg.world.action_repeat, cfg.world.gait_phase
+  body = cfg.world.xml or None
+  sim = limit.Sim(rollout.physics_for(body), phase)
+  sim.goal = cfg.world.goal
+  ok, steps, _ = limit.play(sim, actions, k)
+  replay_s = round(steps * crawler.CONTROL_TIMESTEP, 6) if ok else None
+  lim = references.limit_s(cfg, compute=False)
+  rec = dict(
+    run=repo_path(os.path.abspath(run)),
+    xml=repo_path(body) if body else 'default',
+    action_repeat=k,
+    gait_phase=phase,
+    seed=seed,
+    eval_s=t_eval,
+    agent_s=t_agent,
+    replay_s=replay_s,
+    limit_s=lim,
+    code=code_version(),
+    made=time.strftime('%Y-%m-%d %H:%M'),
+  )
+  if replay_s is not None:
+    res = dict(time_to_goal_s=replay_s, schedule=actions, action_repeat=k, gait_phase=phase, goal_m=cfg.world.goal)
+    pol = limit.polish(res, body)
+    rec.update(polished_s=pol['time_to_goal_s'], polish_evals=pol['polish_evals'], schedule=pol['schedule'])
+  for name in ('replay_s', 'polished_s'):
+    rec[name.replace('_s', '_over_limit')] = rec[name] / lim if rec.get(name) and lim else None
+  rec['trial_s'] = time.time() - t0
+  os.makedirs(os.path.dirname(path), exist_ok=True)
+  with open(path + '.tmp', 'w') as f:
+    json.dump(rec, f, indent=1)
+  os.replace(path + '.tmp', path)
+  return rec
+
+
+def record_name(run, xml=None):
+  """A record's file name: the run's path under runs/ (and the body, when --xml moves it)."""
+  rel = os.path.relpath(os.path.abspath(run), os.path.join(ROOT, 'runs'))
+  name = rel.replace(os.sep, '__')
+  return name + (f'__on__{os.path.splitext(os.path.basename(xml))[0]}' if xml else '') + '.json'
+
+
+def page(recs, argv, out):
+  lines = [
+    '# Learners against the schedule limit\n',
+    f'Made by `python benchmarks/learned.py RUN` for each run below (`{command("benchmarks/learned.py", argv)}` '
+    'rebuilds the page from the records in `docs/results/limits/learned/`). '
+    "Each trained agent's fastest held-out episode (the seed in its eval.json), played again, and its gait "
+    "actions replayed open loop in the limit's simulator from rest, then polished by the limit's whole-schedule "
+    f'CMA-ES. Target: replayed and polished / limit >= {TARGET} on every body (no learner more than 2% under '
+    'the limit). Times to the 0.5 m goal in s.\n',
+    '| run | body | seed | evaluated | replayed open loop | polished | limit | replayed / limit | polished / limit |',
+    '|---|---|---|---|---|---|---|---|---|',
+  ]
+  for r in sorted(recs, key=lambda r: (r['xml'], r['run'])):
+    lines.append(
+      f'| {r["run"]} | {r["xml"]} | {r["seed"]} | {fmt(r["eval_s"])} | {fmt(r["replay_s"])} | '
+      f'{fmt(r.get("polished_s"))} | {fmt(r["limit_s"])} | {fmt(r["replay_over_limit"])} | '
+      f'{fmt(r.get("polished_over_limit"))} |'
+    )
+  under = [r for r in recs if min(r['replay_over_limit'] or 9, r.get('polished_over_limit') or 9) < TARGET]
+  lines.append(
+    f'\nTarget {"missed" if under else "met"}: '
+    + (
+      ', '.join(f'{r["xml"]} ({fmt(r["polished_over_limit"])})' for r in under) + ' under the limit by more than 2%.'
+      if under
+      else 'no learner more than 2% under the limit.'
+    )
+  )
+  text = '\n'.join(lines) + '\n'
+  with open(out, 'w') as f:
+    f.write(text)
+  return text
+
+
+def main(argv=None):
+  argv = sys.argv[1:] if argv is None else argv
+  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('runs', nargs='*', help='trained agent run directories (each with eval.json)')
+  p.add_argument('--xml', help="the body (default: each run's own)")
+  p.add_argument('--records', default=RECORDS)
+  p.add_argument('--out', default=OUT)
+  p.add_argument('--table-only', action='store_true')
+  a = p.parse_args(argv)
+  if not a.table_only:
+    for run in a.runs:
+      path = os.path.join(a.records, record_name(run, a.xml))
+      if os.path.isfile(path):
+        print(f'skip    {run}: {repo_path(path)} exists', flush=True)
+        continue
+      r = trial(run, a.xml, path)
+      print(
+        f'ok      {run}: replayed {fmt(r["replay_s"])} s, polished {fmt(r.get("polished_s"))} s, '
+        f'limit {fmt(r["limit_s"])} s',
+        flush=True,
+      )
+  recs = []
+  for f in sorted(os.listdir(a.records)) if os.path.isdir(a.records) else []:
+    if f.endswith('.json'):
+      with open(os.path.join(a.records, f)) as fh:
+        recs.append(json.load(fh))
+  print(page(recs, [x for x in argv if x not in a.runs and x != '--table-only'] + ['--table-only'], a.out))
