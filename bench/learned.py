@@ -13,12 +13,13 @@ than 2% under the limit. Each run leaves a record (--records, committed), skippe
 """
 
 import argparse
-import json
 import os
 import sys
 import time
 
+import rundir
 from bench.common import ROOT, command, fmt, repo_path
+from bench.limits import load_limit_records
 from bench.runner import code_version
 
 RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits', 'learned')
@@ -26,24 +27,28 @@ OUT = os.path.join(ROOT, 'docs', 'results-limits-learned.md')
 TARGET = 0.98  # as the limit's own check: at most 2% faster
 
 
-def fastest(run):
-  """(time, seed) of the fastest held-out episode in a run's eval.json that reached the goal."""
-  with open(os.path.join(run, 'eval.json')) as f:
-    ev = json.load(f)
+def read_eval(run):
+  """A run's eval.json (one error if it has none, or a broken one)."""
+  ev = rundir.read_json(run, rundir.EVAL)
+  if ev is None:
+    raise SystemExit(f'error: {run}: no {rundir.EVAL}; evaluate the run first (evaluate.py RUN)')
+  return ev
+
+
+def fastest(ev, run):
+  """(time, seed) of the fastest held-out episode in an eval.json that reached the goal."""
   timed = [(e['time_to_goal_s'], s) for e, s in zip(ev['all_episodes'], ev['seeds']) if e['time_to_goal_s']]
   if not timed:
     raise SystemExit(f'error: {run}: no held-out episode reached the goal; nothing to replay')
   return min(timed)
 
 
-def play_episode(run, xml, seed):
-  """The run's evaluated checkpoint on one held-out seed, played again: (the Episode, its gait actions in
+def play_episode(run, xml, seed, which='best'):
+  """The run's checkpoint `which` on one held-out seed, played again: (the Episode, its gait actions in
   [-1, 1]^d per agent step, the run's config)."""
   from crawler_env import gait
   from pipeline import evaluation
 
-  with open(os.path.join(run, 'eval.json')) as f:
-    which = json.load(f).get('checkpoint', 'best').split()[0]
   cfg, view, agent, *_ = evaluation.load_run(run, xml, None, [], which, seed)
   (ep,) = evaluation.run_batch(agent, [view], [seed], None, None)
   # from_unit's inverse (the actor's tanh keeps every action inside the box, where it is exact)
@@ -57,8 +62,9 @@ def trial(run, xml, path):
   from pipeline import references
 
   t0 = time.time()
-  t_eval, seed = fastest(run)
-  ep, actions, cfg = play_episode(run, xml, seed)
+  ev = read_eval(run)
+  t_eval, seed = fastest(ev, run)
+  ep, actions, cfg = play_episode(run, xml, seed, ev.get('checkpoint', 'best').split()[0])
   t_agent = ep.summary['time_to_goal_s']
   k, phase = cfg.world.action_repeat, cfg.world.gait_phase
   body = cfg.world.xml or None
@@ -87,10 +93,7 @@ def trial(run, xml, path):
   for name in ('replay_s', 'polished_s'):
     rec[name.replace('_s', '_over_limit')] = rec[name] / lim if rec.get(name) and lim else None
   rec['trial_s'] = time.time() - t0
-  os.makedirs(os.path.dirname(path), exist_ok=True)
-  with open(path + '.tmp', 'w') as f:
-    json.dump(rec, f, indent=1)
-  os.replace(path + '.tmp', path)
+  rundir.write_json(os.path.dirname(path), os.path.basename(path), rec)
   return rec
 
 
@@ -119,7 +122,7 @@ def page(recs, argv, out):
       f'{fmt(r.get("polished_s"))} | {fmt(r["limit_s"])} | {fmt(r["replay_over_limit"])} | '
       f'{fmt(r.get("polished_over_limit"))} |'
     )
-  under = [r for r in recs if min(r['replay_over_limit'] or 9, r.get('polished_over_limit') or 9) < TARGET]
+  under = [r for r in recs if any(x and x < TARGET for x in (r['replay_over_limit'], r.get('polished_over_limit')))]
   lines.append(
     f'\nTarget {"missed" if under else "met"}: '
     + (
@@ -155,9 +158,5 @@ def main(argv=None):
         f'limit {fmt(r["limit_s"])} s',
         flush=True,
       )
-  recs = []
-  for f in sorted(os.listdir(a.records)) if os.path.isdir(a.records) else []:
-    if f.endswith('.json'):
-      with open(os.path.join(a.records, f)) as fh:
-        recs.append(json.load(fh))
+  recs = load_limit_records(a.records)
   print(page(recs, [x for x in argv if x not in a.runs and x != '--table-only'] + ['--table-only'], a.out))

@@ -153,6 +153,11 @@ def _numeric(model, name, size, path):
   return np.array(model.numeric_data[adr : adr + n], dtype=float)
 
 
+def reduced_masses(mass):
+  """Per link, the reduced mass m_j m_j+1 / (m_j + m_j+1) of the two masses it joins (kg)."""
+  return [a * b / (a + b) for a, b in zip(mass[:-1], mass[1:])]
+
+
 # A link's resonance may turn by at most this many radians per timestep: semi-implicit Euler then runs the
 # spring about 5% fast (cos(w' dt) = 1 - (w dt)^2 / 2) and diverges at 2.
 SPRING_STEPS = 1.0
@@ -190,8 +195,8 @@ class CrawlerBody:
     step, and the friction's steepest rate F_sigma (1 + N_f) / (8 eps_f m) below 1 / dt (explicit friction
     stays non-oscillatory); a body past either runs without error and is silently wrong."""
     m, path = self.mass_list, self.path
-    for tn, k, a, b in zip(link_names(self.n_masses), self.stiffnesses, m[:-1], m[1:]):
-      w = math.sqrt(k * (a + b) / (a * b))
+    for tn, k, mu, a, b in zip(link_names(self.n_masses), self.stiffnesses, reduced_masses(m), m[:-1], m[1:]):
+      w = math.sqrt(k / mu)
       _require(
         w * dt <= SPRING_STEPS,
         path,

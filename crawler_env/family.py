@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 
 from crawler_env import bodies
-from crawler_env.crawler import ASSETS_DIR, CrawlerModelError, Physics
+from crawler_env.crawler import ASSETS_DIR, CrawlerModelError, Physics, reduced_masses
 
 PER_MASS = ('mass', 'friction_amplitude')
 PER_LINK = ('stiffness', 'damping', 'rest_length')
@@ -252,11 +252,6 @@ def _parsed(cls, path, text):
   except ValueError as e:
     raise FamilyError(f'family file {path}: not JSON ({e})') from None
   return cls(spec, path)
-
-
-def reduced_masses(mass):
-  """Per link, the reduced mass m_j m_j+1 / (m_j + m_j+1) of the two masses it joins (kg)."""
-  return [a * b / (a + b) for a, b in zip(mass[:-1], mass[1:])]
 
 
 def stiffness_for(mass, resonance):

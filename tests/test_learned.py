@@ -1,7 +1,5 @@
 """benchmarks/learned.py: a deterministic evaluation episode is an open-loop schedule of the limit's interface."""
 
-import json
-
 import numpy as np
 import pytest
 
@@ -12,8 +10,7 @@ from crawler_env import rollout
 
 @pytest.mark.xdist_group('smoke_run')  # one worker builds the shared run
 def test_an_evaluation_episode_replayed_open_loop_covers_the_same_distance(smoke_run):
-  with open(f'{smoke_run}/eval.json') as f:
-    seed = json.load(f)['seeds'][0]
+  seed = learned.read_eval(smoke_run)['seeds'][0]
   ep, actions, cfg = learned.play_episode(smoke_run, None, seed)
   k = cfg.world.action_repeat
   assert len(actions) == len(ep.gaits) and np.all(np.abs(actions) <= 1)
