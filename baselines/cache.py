@@ -8,6 +8,7 @@ import hashlib
 import inspect
 import json
 import os
+import warnings
 
 import mujoco
 import numpy as np
@@ -75,6 +76,27 @@ def cached(kind, key, compute):
   out = compute()
   _write(os.path.join(cache_dir(), kind, key + '.json'), out)
   return out
+
+
+def entries(kind, prefix):
+  """Every stored entry whose key starts with prefix (the user's, then the shipped ones, a key once):
+  {key: entry}. A broken one is left out with a warning naming it."""
+  out = {}
+  for d in (os.path.join(cache_dir(), kind), os.path.join(SHIPPED_DIR, kind)):
+    for f in sorted(os.listdir(d)) if os.path.isdir(d) else []:
+      key = f[:-5]
+      if f.endswith('.json') and key.startswith(prefix) and key not in out:
+        entry = _read(os.path.join(d, f))
+        if entry is None:
+          warnings.warn(f'{os.path.join(d, f)}: not a readable JSON entry; left out', stacklevel=2)
+        else:
+          out[key] = entry
+  return out
+
+
+def keep(kind, key, out, shipped=False):
+  """Stores an entry under key in the user's cache, or with shipped=True in SHIPPED_DIR (committed)."""
+  _write(os.path.join(SHIPPED_DIR if shipped else cache_dir(), kind, key + '.json'), out, indent=1)
 
 
 def ship(kind, key, xml):

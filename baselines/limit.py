@@ -14,7 +14,8 @@ slower than the oracle. Evaluation has no process noise, so the schedule replaye
 
 The limit a run is measured against (`reference`, cached) is `strong`: the best of several stated
 searches (the receding search from several seeds at twice the budget, once with a terminal value, the
-repeat-10 schedule at repeat 1 with the absolute phase, then a whole-schedule CMA-ES polish of the best);
+repeat-10 schedule at repeat 1 with the absolute phase, then a whole-schedule CMA-ES polish of the best),
+and then any learner's schedule kept for the body (`learn`, benchmarks/learned.py) that arrives earlier;
 `--receding` runs the one receding-horizon search alone (uncached). Prints the time to goal and each
 search's, and writes the schedule (actions in [-1, 1]^d, one per agent step) as JSON.
 """
@@ -36,6 +37,7 @@ from crawler_env.agent_view import ACTION_REPEAT, TRAIN_TIME_LIMIT, AgentView, W
 CANDIDATES, ROUNDS, ELITES, LOOKAHEAD_S = 96, 4, 8, 0.3
 POLISH_EVALS = 3000
 RESTARTS = 3  # the strong limit's receding searches (seeds)
+LEARNED = 'learned'  # the cache kind of learners' schedules, folded into the limit
 
 
 class Sim:
@@ -293,12 +295,55 @@ def reference(
   **kwargs,
 ):
   """The limit's dict for a body and interface (`strong` at the given budgets), cached on disk by the
-  compiled model and the searches; compute=False: None where nothing is cached (no search)."""
+  compiled model and the searches, with the learners' kept schedules folded in (`fold_learned`);
+  compute=False: None where nothing is cached (no search)."""
   key = reference_key(xml, action_repeat, gait_phase, oracle_evals, restarts, polish_evals, **kwargs)
   opts = dict(_options(kwargs), oracle_evals=oracle_evals, restarts=restarts, polish_evals=polish_evals)
   if not compute:
-    return cache.lookup('limit', key)
-  return cache.cached('limit', key, lambda: strong(xml, action_repeat, gait_phase, **opts))
+    out = cache.lookup('limit', key)
+  else:
+    out = cache.cached('limit', key, lambda: strong(xml, action_repeat, gait_phase, **opts))
+  return out and fold_learned(out, xml, action_repeat, gait_phase, kwargs.get('numerics'))
+
+
+def learned_key(xml, action_repeat, gait_phase, numerics=None):
+  """The prefix of the kept learners' schedules of a body and interface: the compiled model, the interface."""
+  physics = rollout.physics_for(xml, **(numerics or {}))
+  return f'{cache.model_hash(physics)}-k{action_repeat}-{gait_phase}'
+
+
+def learn(xml, action_repeat, gait_phase, schedule, name, shipped=False, numerics=None, goal=crawler.GOAL_DISTANCE):
+  """Keeps a learner's open-loop schedule of a body and interface (benchmarks/learned.py), replayed here to its
+  time; reference() folds it into the limit from then on. Returns the time (None: it never arrives, not kept)."""
+  sim = Sim(rollout.physics_for(xml, **(numerics or {})), gait_phase, goal)
+  ok, steps, dist = play(sim, np.asarray(schedule, float), action_repeat)
+  if not ok or abs(goal - crawler.GOAL_DISTANCE) > 1e-12:
+    return None
+  t = round(steps * crawler.CONTROL_TIMESTEP, 6)
+  entry = dict(name=name, time_to_goal_s=t, distance_m=dist, schedule=np.asarray(schedule, float).tolist())
+  cache.keep(LEARNED, f'{learned_key(xml, action_repeat, gait_phase, numerics)}--{name}', entry, shipped)
+  return t
+
+
+def fold_learned(result, xml, action_repeat, gait_phase, numerics=None):
+  """result, or where a kept learner's schedule arrives earlier (each replayed here from rest, so an entry
+  of other physics code counts at its time today) that schedule, with the search named in `searches`."""
+  kept = cache.entries(LEARNED, learned_key(xml, action_repeat, gait_phase, numerics) + '--')
+  if not kept:
+    return result
+  sim, best = Sim(rollout.physics_for(xml, **(numerics or {})), gait_phase), None
+  for entry in kept.values():
+    schedule = np.asarray(entry['schedule'], float)
+    ok, steps, dist = play(sim, schedule, action_repeat)
+    if ok and (best is None or steps < best[0]):
+      best = steps, dist, schedule, entry['name']
+  out = dict(result)
+  t = None if best is None else round(best[0] * crawler.CONTROL_TIMESTEP, 6)
+  out['searches'] = [*result.get('searches', []), dict(name=f"learners' schedules ({len(kept)})", time_to_goal_s=t)]
+  if t is not None and (result['time_to_goal_s'] is None or t < result['time_to_goal_s']):
+    n = int(math.ceil(best[0] / action_repeat))
+    out.update(time_to_goal_s=t, distance_m=best[1], schedule=best[2][:n].tolist(), source='learner', learner=best[3])
+  return out
 
 
 def replay(result, world=None):

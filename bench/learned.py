@@ -9,7 +9,9 @@ loop in the limit's simulator from rest (`limit.play`). The sensors' noise does 
 evaluation has no process noise, so a deterministic episode is one open-loop schedule of the limit's own
 interface: one its searches could have found. The replay is then polished by the limit's whole-schedule
 CMA-ES (`limit.polish`). Target (a limit that holds): no learner's schedule, replayed or polished, is more
-than 2% under the limit. Each run leaves a record (--records, committed), skipped when it exists.
+than 2% under the limit. Each run leaves a record (--records, committed), skipped when it exists. A
+polished schedule faster than the body's limit is kept (baselines/shipped/learned/, committed) and
+`limit.reference` folds it in: the limit is the fastest schedule known, whoever found it.
 """
 
 import argparse
@@ -92,9 +94,36 @@ def trial(run, xml, path):
     rec.update(polished_s=pol['time_to_goal_s'], polish_evals=pol['polish_evals'], schedule=pol['schedule'])
   for name in ('replay_s', 'polished_s'):
     rec[name.replace('_s', '_over_limit')] = rec[name] / lim if rec.get(name) and lim else None
+  rec['goal_m'] = cfg.world.goal
   rec['trial_s'] = time.time() - t0
   rundir.write_json(os.path.dirname(path), os.path.basename(path), rec)
   return rec
+
+
+def fold(rec, name):
+  """Keeps a record's polished schedule in baselines/shipped/learned/ where it beats the body's limit today,
+  so `limit.reference` is that schedule from then on. Returns its time where kept, else None."""
+  from baselines import limit
+
+  body = None if rec['xml'] == 'default' else os.path.join(ROOT, rec['xml'])
+  k, phase = rec['action_repeat'], rec['gait_phase']
+  now = limit.reference(body, k, phase, compute=False)
+  if not rec.get('polished_s') or now is None or now['time_to_goal_s'] is None:
+    return None
+  from crawler_env.crawler import GOAL_DISTANCE
+
+  if rec['polished_s'] >= now['time_to_goal_s'] or abs(rec.get('goal_m', GOAL_DISTANCE) - GOAL_DISTANCE) > 1e-12:
+    return None
+  return limit.learn(body, k, phase, rec['schedule'], name[: -len('.json')], shipped=True)
+
+
+def limit_now(rec):
+  """The body's limit today (with every kept learner's schedule folded in), or None where none is stored."""
+  from baselines import limit
+
+  body = None if rec['xml'] == 'default' else os.path.join(ROOT, rec['xml'])
+  r = limit.reference(body, rec['action_repeat'], rec['gait_phase'], compute=False)
+  return r and r['time_to_goal_s']
 
 
 def record_name(run, xml=None):
@@ -104,7 +133,9 @@ def record_name(run, xml=None):
   return name + (f'__on__{os.path.splitext(os.path.basename(xml))[0]}' if xml else '') + '.json'
 
 
-def page(recs, argv, out):
+def page(recs, argv, out, now=None):
+  """The page; now: {run: the body's limit today}, where a kept schedule has moved it."""
+  now = now or {}
   lines = [
     '# Learners against the schedule limit\n',
     f'Made by `python benchmarks/learned.py RUN` for each run below (`{command("benchmarks/learned.py", argv)}` '
@@ -112,15 +143,18 @@ def page(recs, argv, out):
     "Each trained agent's fastest held-out episode (the seed in its eval.json), played again, and its gait "
     "actions replayed open loop in the limit's simulator from rest, then polished by the limit's whole-schedule "
     f'CMA-ES. Target: replayed and polished / limit >= {TARGET} on every body (no learner more than 2% under '
-    'the limit). Times to the 0.5 m goal in s.\n',
-    '| run | body | seed | evaluated | replayed open loop | polished | limit | replayed / limit | polished / limit |',
-    '|---|---|---|---|---|---|---|---|---|',
+    'the limit it was measured against, "limit then"). A polished schedule faster than the limit is kept '
+    '(`baselines/shipped/learned/`) and `limit.reference` folds it in: "limit now" is the limit every table '
+    'divides by today. Times to the 0.5 m goal in s.\n',
+    '| run | body | seed | evaluated | replayed open loop | polished | limit then | replayed / limit | '
+    'polished / limit | limit now |',
+    '|---|---|---|---|---|---|---|---|---|---|',
   ]
   for r in sorted(recs, key=lambda r: (r['xml'], r['run'])):
     lines.append(
       f'| {r["run"]} | {r["xml"]} | {r["seed"]} | {fmt(r["eval_s"])} | {fmt(r["replay_s"])} | '
       f'{fmt(r.get("polished_s"))} | {fmt(r["limit_s"])} | {fmt(r["replay_over_limit"])} | '
-      f'{fmt(r.get("polished_over_limit"))} |'
+      f'{fmt(r.get("polished_over_limit"))} | {fmt(now.get(r["run"], r["limit_s"]))} |'
     )
   under = [r for r in recs if any(x and x < TARGET for x in (r['replay_over_limit'], r.get('polished_over_limit')))]
   lines.append(
@@ -158,5 +192,11 @@ def main(argv=None):
         f'limit {fmt(r["limit_s"])} s',
         flush=True,
       )
+  names = sorted(f for f in os.listdir(a.records) if f.endswith('.json')) if os.path.isdir(a.records) else []
   recs = load_limit_records(a.records)
-  print(page(recs, [x for x in argv if x not in a.runs and x != '--table-only'] + ['--table-only'], a.out))
+  for name, r in zip(names, recs):
+    t = None if a.table_only else fold(r, name)
+    if t is not None:
+      print(f'kept    {r["run"]}: {fmt(t)} s, under the limit; the limit from now on', flush=True)
+  now = {r['run']: limit_now(r) for r in recs}
+  print(page(recs, [x for x in argv if x not in a.runs and x != '--table-only'] + ['--table-only'], a.out, now))

@@ -9,7 +9,8 @@ default, the literal preset's `k1-absolute` and its repeat-10 counterpart on the
   being the limit before (`yardstick_s`);
 - the limit (`limit.reference`, cached: `limit.strong`): the best of the receding search at twice the
   budget from 3 seeds, once with a terminal value, at repeat 1 with the absolute phase the repeat-10
-  schedule replayed, then the whole-schedule polish of the best (each search's time in the record);
+  schedule replayed, then the whole-schedule polish of the best, and any learner's kept schedule that
+  arrives earlier (each search's time in the record);
 - an independent check: a second whole-schedule CMA-ES started from the strong limit's own schedule, with
   another seed and twice the step size. Target: it finds nothing more than 2% faster on every body.
 Each trial writes a small record (--records, committed) and is skipped when its record exists, so a stop
@@ -124,13 +125,15 @@ def table(recs, argv):
     '"strong": the limit every `/ limit` in the tables divides by (`limit.reference`, `limit.strong`), the '
     'best of the receding '
     'search at 192 candidates from 3 seeds, once with a terminal value, at repeat 1 with the absolute phase '
-    'the repeat-10 schedule replayed, then a whole-schedule CMA-ES polish of the best. "check": an independent '
+    'the repeat-10 schedule replayed, then a whole-schedule CMA-ES polish of the best, and a schedule a learner '
+    'found where it arrives earlier ("learners", `benchmarks/learned.py`, kept in `baselines/shipped/learned/`). '
+    '"check": an independent '
     f"whole-schedule CMA-ES started from the strong limit's schedule (seed {CHECK['seed']}, step size "
     f"{CHECK['sigma0']} against the polish's 0.1); target: check / strong >= {TARGET} on every body (nothing "
     'more than 2% faster).\n',
     '| body | interface | receding | 48 / 96 / 192 candidates | receding x3 seeds (best) | terminal value | '
-    'repeat-10 replayed | polish | strong | check | check / strong | strong / receding | wall (s) |',
-    '|---|---|---|---|---|---|---|---|---|---|---|---|---|',
+    'repeat-10 replayed | polish | learners | strong | check | check / strong | strong / receding | wall (s) |',
+    '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|',
   ]
   for r in recs:
     budgets = ' / '.join(fmt(b['time_to_goal_s']) for b in r['budgets'])
@@ -140,7 +143,8 @@ def table(recs, argv):
     lines.append(
       f'| {r["body"]} | k{r["action_repeat"]} {r["gait_phase"]} | {fmt(r["yardstick_s"])} | {budgets} | '
       f'{fmt(_search(r, "receding seed"))} | {fmt(_search(r, "receding, terminal"))} | '
-      f'{fmt(_search(r, "repeat-10"))} | {fmt(_search(r, "whole-schedule"))} | {fmt(r["strong_s"])} | '
+      f'{fmt(_search(r, "repeat-10"))} | {fmt(_search(r, "whole-schedule"))} | {fmt(_search(r, "learners"))} | '
+      f'{fmt(r["strong_s"])} | '
       f'{fmt(r.get("check_s"))} | {fmt(ratio, 3)}{met} | {fmt(sy, 3)} | {fmt(r["trial_s"], 0)} |'
     )
   return '\n'.join(lines) + '\n'

@@ -1,5 +1,7 @@
 """benchmarks/learned.py: a deterministic evaluation episode is an open-loop schedule of the limit's interface."""
 
+import os
+
 import numpy as np
 import pytest
 
@@ -38,3 +40,28 @@ def test_the_page_says_which_body_a_learner_beats_by_more_than_two_percent(tmp_p
   assert 'Target met' in learned.page(held, [], str(tmp_path / 'p.md'))
   text = learned.page([*held, rec('b.xml', 1.57, 1.56)], [], str(tmp_path / 'p.md'))
   assert 'Target missed: b.xml (0.96)' in text and '| 1.57 | 1.56 | 1.62 | 0.97 | 0.96 |' in text
+
+
+def test_a_polished_schedule_under_the_limit_is_kept_and_becomes_the_limit(tmp_path, monkeypatch):
+  from baselines import cache
+
+  good = limit.reference()  # the shipped default-body limit
+  monkeypatch.setenv('CRAWLER_CACHE', str(tmp_path / 'user'))
+  monkeypatch.setattr(cache, 'SHIPPED_DIR', str(tmp_path / 'shipped'))
+  cache.keep('limit', limit.reference_key(), dict(good, time_to_goal_s=1.5))  # a limit 16% slower than known
+  t = good['time_to_goal_s']
+  rec = dict(run='runs/a', xml='default', action_repeat=10, gait_phase='continuous', polished_s=t, limit_s=1.5)
+  rec.update(schedule=good['schedule'], goal_m=0.5)
+  assert learned.fold(dict(rec, goal_m=0.4), 'a.json') is None  # another goal: not the references'
+  assert learned.fold(rec, 'a.json') == t and os.path.isfile(
+    tmp_path / 'shipped' / 'learned' / (f'{limit.learned_key(None, 10, "continuous")}--a.json')
+  )
+  assert learned.limit_now(rec) == t and limit.reference(compute=False)['learner'] == 'a'
+  assert learned.fold(rec, 'a.json') is None  # the limit already: nothing more kept
+  text = learned.page(
+    [dict(rec, seed=1, eval_s=t, replay_s=t, replay_over_limit=t / 1.5, polished_over_limit=t / 1.5)],
+    [],
+    str(tmp_path / 'p.md'),
+    {'runs/a': t},
+  )
+  assert f'| {t / 1.5:.2f} | {t / 1.5:.2f} | {t:.2f} |' in text and 'Target missed: default' in text

@@ -255,3 +255,34 @@ def test_the_limit_a_run_reads_is_the_best_of_its_stated_searches_and_is_cached(
   assert replay_time(r, WorldConfig()) == pytest.approx(r['time_to_goal_s'], abs=1e-9)
   assert limit.reference(None, 10, 'continuous', compute=False, **budgets) == r  # read back, not searched again
   assert limit.reference(None, 10, 'continuous', compute=False, **dict(budgets, restarts=2)) is None  # another key
+
+
+def test_a_learners_faster_schedule_is_folded_into_the_limit_and_a_slower_one_is_not(tmp_path, monkeypatch):
+  from baselines import cache
+
+  good = limit.reference()  # the shipped default-body limit, 1.29 s
+  o = oracle.reference(None, 600)['gait_params_first']  # the shipped speed oracle's fixed gait, 3.69 s
+  monkeypatch.setenv('CRAWLER_CACHE', str(tmp_path / 'user'))
+  monkeypatch.setattr(cache, 'SHIPPED_DIR', str(tmp_path / 'shipped'))
+  cache.keep('limit', limit.reference_key(), dict(good, time_to_goal_s=2.0))  # a search that found 2.0 s
+  assert limit.reference(compute=False)['time_to_goal_s'] == 2.0  # nothing kept yet
+
+  assert limit.learn(None, 10, 'continuous', good['schedule'], 'run-a') == good['time_to_goal_s']
+  sim = limit.Sim(limit.rollout.physics_for(None))
+  fixed = limit.gait.to_unit(np.array(o), sim.low, sim.high)
+  assert limit.learn(None, 10, 'continuous', [fixed] * 60, 'run-b', shipped=True) == pytest.approx(3.69)
+  d = len(fixed)
+  assert limit.learn(None, 10, 'continuous', np.zeros((30, d)), 'run-c') is None  # never arrives: not kept
+  (tmp_path / 'user' / 'learned' / f'{limit.learned_key(None, 10, "continuous")}--run-d.json').write_text('{')
+  with pytest.warns(UserWarning, match='run-d.json: not a readable JSON entry'):
+    r = limit.reference(compute=False)
+  assert r['time_to_goal_s'] == good['time_to_goal_s'] and r['source'] == 'learner' and r['learner'] == 'run-a'
+  assert r['searches'][-1] == dict(name="learners' schedules (2)", time_to_goal_s=good['time_to_goal_s'])
+  assert replay_time(r, WorldConfig()) == pytest.approx(good['time_to_goal_s'], abs=1e-9)
+  assert len(r['schedule']) == round(good['time_to_goal_s'] / 0.1)
+  assert cache.entries('learned', limit.learned_key(None, 5, 'continuous')) == {}  # another interface's own
+
+  cache.keep('limit', limit.reference_key(), dict(good, time_to_goal_s=1.0))  # a search faster than any kept
+  r = limit.reference(compute=False)
+  assert r['time_to_goal_s'] == 1.0 and r['source'] == good['source']
+  assert r['searches'][-1]['time_to_goal_s'] == good['time_to_goal_s']  # stated, not taken
