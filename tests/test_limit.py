@@ -286,3 +286,21 @@ def test_a_learners_faster_schedule_is_folded_into_the_limit_and_a_slower_one_is
   r = limit.reference(compute=False)
   assert r['time_to_goal_s'] == 1.0 and r['source'] == good['source']
   assert r['searches'][-1]['time_to_goal_s'] == good['time_to_goal_s']  # stated, not taken
+
+
+def test_every_kept_learner_schedule_replays_to_its_time_and_bounds_its_bodys_limit():
+  from baselines import cache
+  from bench.common import shipped_bodies
+
+  folder = os.path.join(cache.SHIPPED_DIR, limit.LEARNED)
+  kept = sorted(os.listdir(folder))
+  assert kept, 'benchmarks/learned.py keeps the sticky_ground schedules that beat the searches'
+  bodies = {limit.learned_key(xml or None, 10, 'continuous'): xml for xml in shipped_bodies().values()}
+  for f in kept:
+    prefix = f.split('--')[0]
+    assert prefix in bodies, f'{f}: no shipped body at repeat 10 has that compiled model'
+    with open(os.path.join(folder, f)) as fh:
+      entry = json.load(fh)
+    world = WorldConfig(xml=bodies[prefix])
+    assert replay_time(entry, world) == pytest.approx(entry['time_to_goal_s'], abs=1e-9), f
+    assert limit.reference(bodies[prefix] or None, compute=False)['time_to_goal_s'] <= entry['time_to_goal_s']
