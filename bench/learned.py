@@ -165,10 +165,20 @@ def page(recs, argv, out, now=None):
       else 'no learner more than 2% under the limit.'
     )
   )
+  below = [r for r in recs if _under(r, now.get(r['run'], r['limit_s']))]
+  lines.append(
+    'Against the limit now (each schedule under the limit then is kept and folded in): '
+    + (', '.join(f'{r["run"]} under it by more than 2%' for r in below) if below else 'none more than 2% under it.')
+  )
   text = '\n'.join(lines) + '\n'
   with open(out, 'w') as f:
     f.write(text)
   return text
+
+
+def _under(rec, lim):
+  """Whether the record's replayed or polished schedule is more than 2% under lim."""
+  return bool(lim) and any(x and x / lim < TARGET for x in (rec['replay_s'], rec.get('polished_s')))
 
 
 def main(argv=None):

@@ -65,3 +65,11 @@ def test_a_polished_schedule_under_the_limit_is_kept_and_becomes_the_limit(tmp_p
     {'runs/a': t},
   )
   assert f'| {t / 1.5:.2f} | {t / 1.5:.2f} | {t:.2f} |' in text and 'Target missed: default' in text
+  assert 'Against the limit now (each schedule under the limit then is kept and folded in): none' in text
+  text = learned.page(
+    [dict(rec, seed=1, eval_s=t, replay_s=t, replay_over_limit=t / 1.5, polished_over_limit=t / 1.5)],
+    [],
+    str(tmp_path / 'p.md'),
+    {'runs/a': 1.5},
+  )  # nothing kept: the limit now is the limit then
+  assert 'limit now (each schedule under the limit then is kept and folded in): runs/a under it by more' in text
