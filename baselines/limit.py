@@ -306,32 +306,36 @@ def reference(
   return out and fold_learned(out, xml, action_repeat, gait_phase, kwargs.get('numerics'))
 
 
-def learned_key(xml, action_repeat, gait_phase, numerics=None):
+def learned_key(xml, action_repeat, gait_phase, numerics=None, physics=None):
   """The prefix of the kept learners' schedules of a body and interface: the compiled model, the interface."""
-  physics = rollout.physics_for(xml, **(numerics or {}))
+  physics = physics or rollout.physics_for(xml, **(numerics or {}))
   return f'{cache.model_hash(physics)}-k{action_repeat}-{gait_phase}'
 
 
 def learn(xml, action_repeat, gait_phase, schedule, name, shipped=False, numerics=None, goal=crawler.GOAL_DISTANCE):
   """Keeps a learner's open-loop schedule of a body and interface (benchmarks/learned.py), replayed here to its
   time; reference() folds it into the limit from then on. Returns the time (None: it never arrives, not kept)."""
-  sim = Sim(rollout.physics_for(xml, **(numerics or {})), gait_phase, goal)
-  ok, steps, dist = play(sim, np.asarray(schedule, float), action_repeat)
-  if not ok or abs(goal - crawler.GOAL_DISTANCE) > 1e-12:
+  if abs(goal - crawler.GOAL_DISTANCE) > 1e-12:
+    return None  # the limit is made for the references' goal
+  physics = rollout.physics_for(xml, **(numerics or {}))
+  key = learned_key(xml, action_repeat, gait_phase, physics=physics)
+  ok, steps, dist = play(Sim(physics, gait_phase, goal), np.asarray(schedule, float), action_repeat)
+  if not ok:
     return None
   t = round(steps * crawler.CONTROL_TIMESTEP, 6)
   entry = dict(name=name, time_to_goal_s=t, distance_m=dist, schedule=np.asarray(schedule, float).tolist())
-  cache.keep(LEARNED, f'{learned_key(xml, action_repeat, gait_phase, numerics)}--{name}', entry, shipped)
+  cache.keep(LEARNED, f'{key}--{name}', entry, shipped)
   return t
 
 
 def fold_learned(result, xml, action_repeat, gait_phase, numerics=None):
   """result, or where a kept learner's schedule arrives earlier (each replayed here from rest, so an entry
   of other physics code counts at its time today) that schedule, with the search named in `searches`."""
-  kept = cache.entries(LEARNED, learned_key(xml, action_repeat, gait_phase, numerics) + '--')
+  physics = rollout.physics_for(xml, **(numerics or {}))
+  kept = cache.entries(LEARNED, learned_key(xml, action_repeat, gait_phase, physics=physics) + '--')
   if not kept:
     return result
-  sim, best = Sim(rollout.physics_for(xml, **(numerics or {})), gait_phase), None
+  sim, best = Sim(physics, gait_phase), None
   for entry in kept.values():
     schedule = np.asarray(entry['schedule'], float)
     ok, steps, dist = play(sim, schedule, action_repeat)

@@ -100,13 +100,17 @@ def trial(run, xml, path):
   return rec
 
 
+def _body(rec):
+  """A record's body as limit.reference takes it (None: the default body)."""
+  return None if rec['xml'] == 'default' else os.path.join(ROOT, rec['xml'])
+
+
 def fold(rec, name):
   """Keeps a record's polished schedule in baselines/shipped/learned/ where it beats the body's limit today,
   so `limit.reference` is that schedule from then on. Returns its time where kept, else None."""
   from baselines import limit
 
-  body = None if rec['xml'] == 'default' else os.path.join(ROOT, rec['xml'])
-  k, phase = rec['action_repeat'], rec['gait_phase']
+  body, k, phase = _body(rec), rec['action_repeat'], rec['gait_phase']
   now = limit.reference(body, k, phase, compute=False)
   if not rec.get('polished_s') or now is None or now['time_to_goal_s'] is None:
     return None
@@ -121,8 +125,7 @@ def limit_now(rec):
   """The body's limit today (with every kept learner's schedule folded in), or None where none is stored."""
   from baselines import limit
 
-  body = None if rec['xml'] == 'default' else os.path.join(ROOT, rec['xml'])
-  r = limit.reference(body, rec['action_repeat'], rec['gait_phase'], compute=False)
+  r = limit.reference(_body(rec), rec['action_repeat'], rec['gait_phase'], compute=False)
   return r and r['time_to_goal_s']
 
 
