@@ -8,8 +8,10 @@ checkpoint every --eval-every control steps. DreamerV3's own recipe for proprioc
 ships it: the S model, replay ratio 0.5 (its DMC setting) and sheeprl's defaults otherwise; --set adds any
 sheeprl override. Each checkpoint is then evaluated in order by the protocol (`crawler_env/protocol.py`),
 the greedy action of its player through `AgentView`; the best is kept (`best.ckpt`), the others removed.
-Writes eval.json, progress.json (the evaluations, wall-clock from the checkpoints' times) and
-episodes.csv-free sheeprl logs under DIR/sheeprl.
+A stopped trial goes on: run the same command on the same DIR and sheeprl resumes from the last whole
+checkpoint (its replay buffer saved beside it), or, when training had finished, only the evaluation runs.
+Writes eval.json, progress.json (the evaluations, wall-clock of training from the checkpoints' times,
+without the work a stop threw away) and sheeprl's logs under DIR/logs.
 """
 
 import argparse
@@ -36,6 +38,7 @@ SHEEPRL = '0.8.4'  # the version the comparison's records were made with (pyproj
 # DreamerV3's proprioceptive recipe in sheeprl: the S model, replay ratio 0.5 (exp dreamer_v3_dmc_*).
 RECIPE = ('algo=dreamer_v3_S', 'algo.replay_ratio=0.5')
 BEST = 'best.ckpt'
+SEGMENTS = 'segments.json'  # the trial's sheeprl overrides and the start of each run of it (one per resume)
 
 
 def overrides(xml, seed, agent_steps, every, extra=()):
@@ -59,7 +62,7 @@ def overrides(xml, seed, agent_steps, every, extra=()):
     f'checkpoint.every={every}',
     'checkpoint.keep_last=100000',
     'checkpoint.save_last=True',
-    'buffer.checkpoint=False',
+    'buffer.checkpoint=True',  # a resumed run trains on the buffer it had
     'buffer.memmap=False',
     'fabric.accelerator=cpu',
     'fabric.devices=1',
@@ -72,12 +75,61 @@ def overrides(xml, seed, agent_steps, every, extra=()):
 
 
 def checkpoints(logdir):
-  """[(agent steps, path)] of the run's checkpoints, in order."""
+  """[(agent steps, path)] of the run's checkpoints, in order (over every resumed run of it)."""
   out = []
   for p in glob.glob(os.path.join(logdir, 'logs', 'runs', 'sheeprl', 'run', '*', 'checkpoint', 'ckpt_*_0.ckpt')):
     m = re.search(r'ckpt_(\d+)_0\.ckpt$', p)
     out.append((int(m.group(1)), p))
   return sorted(out)
+
+
+def remove_checkpoint(path):
+  """A checkpoint and its replay buffer's file."""
+  from sheeprl.utils import fs
+
+  fs.remove_checkpoint(path, os.path.dirname(path))
+
+
+def whole(ckpts):
+  """The checkpoints less a last one that a stop cut off while it was written (removed)."""
+  import torch
+
+  while ckpts:
+    try:
+      torch.load(ckpts[-1][1], map_location='cpu', weights_only=False)
+      return ckpts
+    except Exception:  # a truncated file: the checkpoint before it is where the run goes on
+      remove_checkpoint(ckpts.pop()[1])
+  return ckpts
+
+
+def training_clock(starts, ckpts):
+  """{path: seconds of training up to that checkpoint}: each run's time from its start to the checkpoint,
+  after the earlier runs' time up to their last checkpoint (what came after it was thrown away and redone)."""
+  starts = sorted(starts)
+  run_of = lambda t: max([i for i, s in enumerate(starts) if s <= t], default=0)
+  mtimes = {p: os.path.getmtime(p) for _, p in ckpts}
+  done = [0.0] * len(starts)
+  for p, t in mtimes.items():
+    i = run_of(t)
+    done[i] = max(done[i], t - starts[i])
+  return {p: sum(done[: run_of(t)]) + t - starts[run_of(t)] for p, t in mtimes.items()}
+
+
+def segments(logdir, args):
+  """The trial's record of its runs; a DIR holding a run with other overrides is one error."""
+  path = os.path.join(logdir, SEGMENTS)
+  if not os.path.isfile(path):
+    if checkpoints(logdir):
+      raise ValueError(f'{logdir} holds sheeprl checkpoints of an unknown run; remove it or use another --logdir')
+    return dict(overrides=args, starts=[])
+  with open(path) as f:
+    segs = json.load(f)
+  if segs['overrides'] != args:
+    changed = sorted(set(segs['overrides']) ^ set(args))
+    msg = f'{logdir} holds a DreamerV3 run with other settings ({", ".join(changed)})'
+    raise ValueError(f'{msg}; remove it or run the command that made it')
+  return segs
 
 
 def load_player(path, n):
@@ -148,22 +200,24 @@ def train(
   os.makedirs(logdir, exist_ok=True)
   oracle_s, limit_s = refs or (oracle.reference(xml)['time_to_goal_s'], limit.reference(xml)['time_to_goal_s'])
   k = AgentView(WorldConfig(xml=xml or ''), seed=0, record=False).K
-  cmd = [
-    sys.executable,
-    '-m',
-    'sheeprl',
-    *overrides(xml and os.path.abspath(xml), seed, env_steps // k, max(eval_every // k, 1), extra),
-  ]
-  env = dict(os.environ, OMP_NUM_THREADS=os.environ.get('OMP_NUM_THREADS', '1'), HYDRA_FULL_ERROR='1')
-  t0 = time.time()
-  with open(os.path.join(logdir, 'sheeprl.log'), 'w') as f:
-    rc = subprocess.run(cmd, cwd=logdir, env=env, stdout=f, stderr=subprocess.STDOUT).returncode
-  wall = time.time() - t0
-  if rc != 0:
-    raise RuntimeError(f'sheeprl failed ({rc}); see {os.path.join(logdir, "sheeprl.log")}')
-  ckpts = checkpoints(logdir)
+  agent_steps = env_steps // k
+  args = overrides(xml and os.path.abspath(xml), seed, agent_steps, max(eval_every // k, 1), extra)
+  segs = segments(logdir, args)
+  ckpts = whole(checkpoints(logdir))
+  if not ckpts or ckpts[-1][0] < agent_steps:  # else training finished and a stop came in the evaluation
+    resume = [f'checkpoint.resume_from={ckpts[-1][1]}'] if ckpts else []
+    segs['starts'].append(time.time())
+    rundir.write_json(logdir, SEGMENTS, segs)
+    cmd = [sys.executable, '-m', 'sheeprl', *args, *resume]
+    env = dict(os.environ, OMP_NUM_THREADS=os.environ.get('OMP_NUM_THREADS', '1'), HYDRA_FULL_ERROR='1')
+    with open(os.path.join(logdir, 'sheeprl.log'), 'a') as f:
+      rc = subprocess.run(cmd, cwd=logdir, env=env, stdout=f, stderr=subprocess.STDOUT).returncode
+    if rc != 0:
+      raise RuntimeError(f'sheeprl failed ({rc}); see {os.path.join(logdir, "sheeprl.log")}')
+    ckpts = checkpoints(logdir)
   if not ckpts:
     raise RuntimeError(f'sheeprl wrote no checkpoint under {logdir}/logs')
+  clock = training_clock(segs['starts'], ckpts)
   progress = dict(
     dict.fromkeys(MILESTONES), oracle_time_to_goal_s=oracle_s, limit_time_to_goal_s=limit_s, evaluations=[]
   )
@@ -173,15 +227,13 @@ def train(
   for steps, path in ckpts:
     current['evaluate'] = evaluator(path, xml, eval_time_limit, oracle_s, limit_s)
     _, st, sel, better = select(steps * k)
-    protocol.note(progress, st, oracle_s, limit_s, env_steps=steps * k, wall_s=os.path.getmtime(path) - t0)
+    protocol.note(progress, st, oracle_s, limit_s, env_steps=steps * k, wall_s=clock[path])
     if better:
       shutil.copy(path, os.path.join(logdir, BEST))
       shutil.copy(
         os.path.join(os.path.dirname(os.path.dirname(path)), 'config.yaml'), os.path.join(logdir, 'config.yaml')
       )
       best.update(env_steps=steps * k, selection=sel)
-  for _, path in ckpts:
-    os.remove(path)  # the best is kept beside config.yaml; the others are large and measured
   os.makedirs(os.path.join(logdir, 'checkpoint'), exist_ok=True)
   kept = os.path.join(logdir, 'checkpoint', BEST)
   shutil.move(os.path.join(logdir, BEST), kept)  # sheeprl finds a checkpoint's config one folder up
@@ -208,10 +260,13 @@ def train(
     **robust,
     all_episodes=results,
     env_steps=ckpts[-1][0] * k,
-    wall_s=wall,
+    wall_s=clock[ckpts[-1][1]],
+    runs=len(segs['starts']),  # 1 unless a stop came in its training
   )
   rundir.write_json(logdir, rundir.PROGRESS, progress)
-  rundir.write_json(logdir, rundir.EVAL, out)  # last: a sweep treats a directory with eval.json as finished
+  rundir.write_json(logdir, rundir.EVAL, out)  # a sweep treats a directory with eval.json as finished
+  for _, path in ckpts:
+    remove_checkpoint(path)  # measured, and large; the best is kept beside config.yaml
   return out
 
 
@@ -228,7 +283,7 @@ def main(argv=None):
   a = p.parse_args(argv)
   try:
     out = train(a.logdir, a.xml, a.seed, a.env_steps, a.eval_every, a.eval_time_limit, a.final_time_limit, a.extra)
-  except crawler_env.CrawlerModelError as e:
+  except (crawler_env.CrawlerModelError, ValueError) as e:  # a broken body, a folder holding another run
     raise SystemExit(f'error: {e}') from None
   print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'limit_ratio', 'checkpoint_env_steps')}))
 

@@ -200,6 +200,7 @@ def plan(a):
             f'dreamerv3/{body}/{s}',
             d('dreamerv3', body, f'seed{s}'),
             python('-m', 'baselines.dreamerv3', '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args),
+            resumable=True,  # hours on a CPU: a stop loses only what came after its last checkpoint
           )
         )
       if body != 'default':

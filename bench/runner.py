@@ -2,7 +2,10 @@
 
 A trial is a command that fills a run directory. It runs wherever the scheduler puts it, in a
 node-local temporary directory that is removed when it ends; the files it produced come back to the
-driver as the trial's result (through Ray on a cluster), so nodes need no shared filesystem. In a
+driver as the trial's result (through Ray on a cluster), so nodes need no shared filesystem. A
+resumable trial (hours long: DreamerV3 on a CPU) runs on this machine in `partial/` of its driver-side
+directory instead, which outlives a stop: the same command run again goes on from what it left there, and
+the folder is removed once the trial has landed. In a
 command, `{run}` stands for that temporary run directory, `{in:NAME}` for a copy of the input run
 directory NAME sent along with the trial (e.g. the agent an adaptation starts from), and `{python}`
 for the node's Python. A trial whose driver-side directory already holds eval.json is finished and
@@ -49,6 +52,7 @@ INPUTS = (
 )
 CONNECT_TIMEOUT_S = 10.0
 TRIAL_INFO = 'trial.json'  # written by the driver as a trial lands: its seconds and the commit it started from
+PARTIAL = 'partial'  # a resumable trial's run directory, inside its driver-side one
 
 
 @dataclasses.dataclass
@@ -58,6 +62,7 @@ class Trial:
   cmd: list  # with {run}, {in:NAME} and {python} placeholders
   inputs: dict = dataclasses.field(default_factory=dict)  # NAME -> a driver-side run directory
   outputs: tuple = OUTPUTS
+  resumable: bool = False  # its command goes on from a run directory that an earlier, stopped run left
 
   def finished(self):
     return os.path.isfile(os.path.join(self.run_dir, 'eval.json'))
@@ -103,13 +108,15 @@ def unpack(files, run_dir):
     atomic_write(os.path.join(run_dir, n), data)
 
 
-def execute(cmd, inputs, outputs, cwd=None, cpus=None):
+def execute(cmd, inputs, outputs, cwd=None, cpus=None, scratch=None):
   """Runs a trial command in a fresh temporary directory on this node; returns (exit code, seconds,
-  {file: bytes} of the outputs and trial.log). The directory is removed before returning."""
+  {file: bytes} of the outputs and trial.log). The directory is removed before returning. scratch: a
+  run directory on this node to use instead, kept (for the command to resume from) unless it succeeds."""
   tmp = tempfile.mkdtemp(prefix='crawler-trial-')
+  rc = None
   try:
-    run = os.path.join(tmp, 'run')
-    os.makedirs(run)
+    run = scratch or os.path.join(tmp, 'run')
+    os.makedirs(run, exist_ok=True)
     subs = {'{run}': run, '{python}': sys.executable}
     for name, files in inputs.items():
       unpack(files, os.path.join(tmp, 'in', name))
@@ -121,11 +128,19 @@ def execute(cmd, inputs, outputs, cwd=None, cpus=None):
       args.append(c)
     env = dict(os.environ, OMP_NUM_THREADS=str(cpus)) if cpus else None
     t = time.time()
-    with open(os.path.join(run, 'trial.log'), 'w') as f:
+    with open(os.path.join(run, 'trial.log'), 'a' if scratch else 'w') as f:
       rc = subprocess.run(args, cwd=cwd or os.getcwd(), stdout=f, stderr=subprocess.STDOUT, env=env).returncode
     return rc, time.time() - t, pack(run, tuple(outputs) + ('trial.log',))
   finally:
     shutil.rmtree(tmp, ignore_errors=True)
+    if scratch and rc == 0:
+      shutil.rmtree(scratch, ignore_errors=True)
+
+
+def scratch(trial, local=True):
+  """Where a trial runs on this machine: its partial/ folder if it is resumable and runs here, else None
+  (a temporary directory)."""
+  return os.path.join(os.path.abspath(trial.run_dir), PARTIAL) if trial.resumable and local else None
 
 
 def _inputs(trial):
@@ -149,7 +164,7 @@ def run_trial(trial, cwd=None, cpus=None):
   if trial.finished():
     return trial.name, 'skipped', 'eval.json present'
   code = code_version()
-  return _land(trial, code, *execute(trial.cmd, _inputs(trial), trial.outputs, cwd, cpus))
+  return _land(trial, code, *execute(trial.cmd, _inputs(trial), trial.outputs, cwd, cpus, scratch(trial)))
 
 
 def check_address(address, timeout=CONNECT_TIMEOUT_S):
@@ -207,7 +222,9 @@ def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None)
     if t.finished():
       yield t.name, 'skipped', 'eval.json present'
     else:
-      pending[remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial)] = t
+      # On a cluster the node is anyone's: a resumable trial resumes only on a local Ray.
+      where = scratch(t, local=address is None)
+      pending[remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial, where)] = t
   while pending:
     (ref,), _ = ray.wait(list(pending), num_returns=1)
     t = pending.pop(ref)

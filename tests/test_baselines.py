@@ -82,6 +82,26 @@ def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engin
     ray.shutdown()
 
 
+def test_a_resumable_trial_goes_on_from_what_its_stopped_run_left(tmp_path):
+  from bench.runner import scratch
+
+  # The command counts its runs in its run directory and stops (fails) on its first.
+  count = (
+    "import json, os, sys; p = os.path.join(sys.argv[1], 'n');"
+    " n = int(open(p).read()) + 1 if os.path.exists(p) else 1; open(p, 'w').write(str(n));"
+    " n < 2 and sys.exit('stopped'); json.dump({'runs': n}, open(os.path.join(sys.argv[1], 'eval.json'), 'w'))"
+  )
+  trial = lambda name, resumable: Trial(name, str(tmp_path / name), python('-c', count, '{run}'), resumable=resumable)
+  run = lambda t: [s for _, s, _ in run_trials([t], engine='serial', cpus_per_trial=1, cwd=ROOT)]
+  assert run(trial('r', True)) == ['failed'] and (tmp_path / 'r' / 'partial' / 'n').read_text() == '1'
+  assert run(trial('r', True)) == ['ok'] and json.load(open(tmp_path / 'r' / 'eval.json')) == {'runs': 2}
+  assert not (tmp_path / 'r' / 'partial').exists()  # landed: what it left is gone
+  assert run(trial('t', False)) == run(trial('t', False)) == ['failed']  # another trial starts afresh each time
+  # Ray runs it in the same folder on this machine; a cluster's node is anyone's, so there it starts afresh.
+  assert scratch(trial('r', True)) == str(tmp_path / 'r' / 'partial') and scratch(trial('r', True), local=False) is None
+  assert scratch(trial('t', False)) is None
+
+
 def test_compare_quick_writes_the_table(tmp_path):
   out_md = tmp_path / 'table.md'
   # On Ray: two trials side by side, one core each, as the comparison runs.

@@ -57,18 +57,54 @@ def test_an_sb3_peer_trains_and_is_measured_by_the_protocol(algo, tmp_path, call
   assert out['method'] == algo and os.path.isfile(os.path.join(logdir, sb3.BEST)) and out['grad_steps_per_s'] > 0
 
 
-def test_sheeprl_dreamerv3_trains_and_is_measured_by_the_protocol(tmp_path, calls):
+def test_sheeprl_dreamerv3_trains_and_is_measured_by_the_protocol(tmp_path, calls, monkeypatch):
+  import subprocess
+
   from baselines import dreamerv3
 
   logdir = str(tmp_path / 'dv3')
   tiny = ['algo=dreamer_v3_XS', 'algo.learning_starts=150', 'algo.replay_ratio=0.05']
-  out = dreamerv3.train(logdir, env_steps=2000, eval_every=1000, extra=tiny, refs=(3.69, 1.33), **SMALL)
+  run = lambda **k: dreamerv3.train(logdir, env_steps=2000, eval_every=1000, refs=(3.69, 1.33), **SMALL, **k)
+  # Stopped after its checkpoint at 100 of 200 agent steps, while it wrote the next one (cut short): the same
+  # call goes on from the last whole checkpoint with its replay buffer.
+  real = subprocess.run
+
+  def stopped(cmd, **kw):
+    real([c.replace('algo.total_steps=200', 'algo.total_steps=100') for c in cmd], **kw)
+    raise KeyboardInterrupt
+
+  monkeypatch.setattr(subprocess, 'run', stopped)
+  with pytest.raises(KeyboardInterrupt):
+    run(extra=tiny)
+  monkeypatch.setattr(subprocess, 'run', real)
+  ((steps, first),) = dreamerv3.checkpoints(logdir)
+  buffer = first.replace('/checkpoint/', '/checkpoint_buffers/')[: -len('_0.ckpt')] + '_buffer_rank_0.pt'
+  assert steps == 100 and os.path.isfile(buffer)
+  with open(first, 'rb') as f, open(first.replace('ckpt_100_0', 'ckpt_150_0'), 'wb') as cut:
+    cut.write(f.read(4096))
+  out = run(extra=tiny)
   check(out, calls, logdir, 2)
+  assert out['runs'] == 2 and out['env_steps'] == 2000 and 'ValueError' not in open(logdir + '/sheeprl.log').read()
   assert out['method'] == 'dreamerv3' and out['sheeprl'] == dreamerv3.SHEEPRL
   assert os.path.isfile(os.path.join(logdir, out['checkpoint'])) and not dreamerv3.checkpoints(logdir)
   # The kept checkpoint acts as it was measured: the same seeds give the same episodes.
   again = dreamerv3.evaluator(os.path.join(logdir, out['checkpoint']), time_limit=1.0)([123, 124, 125])
   assert [e['distance_m'] for e in again] == pytest.approx([e['distance_m'] for e in out['all_episodes']], abs=1e-12)
+  with pytest.raises(ValueError, match='other settings .*algo.horizon=5'):
+    run(extra=[*tiny, 'algo.horizon=5'])  # what the folder holds is not this run
+
+
+def test_a_resumed_trial_counts_training_time_without_what_a_stop_threw_away(tmp_path):
+  from baselines.dreamerv3 import training_clock
+
+  # Runs started at 100 s and 1,000 s; the first wrote checkpoints at 150 and 200 s and was stopped later.
+  paths = {}
+  for name, t in (('a', 150), ('b', 200), ('c', 1100)):
+    paths[name] = str(tmp_path / name)
+    open(paths[name], 'w').close()
+    os.utime(paths[name], (t, t))
+  clock = training_clock([1000.0, 100.0], [(1, paths['a']), (2, paths['b']), (3, paths['c'])])
+  assert clock == {paths['a']: 50.0, paths['b']: 100.0, paths['c']: 200.0}
 
 
 def test_a_peer_named_wrong_is_one_error():
@@ -165,6 +201,8 @@ def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(t
   assert '--set gradient_steps=4 --set batch_size=256' in cmd['sac/default/0']
   assert '--set train_freq=8 --set gradient_steps=5 --set batch_size=512' in cmd['crossq/soft_body/1']
   assert '--set' not in cmd['ppo/default/0'] and '--set' not in cmd['dreamerv3/default/0']
+  # DreamerV3's hours-long trials go on after a stop; the others are rerun whole.
+  assert {t.name.split('/')[0] for t in p1 + p2 if t.resumable} == {'dreamerv3'}
   # --methods runs a part (the CPU's share while DreamerV3 waits for a GPU); an unknown name is one error.
   part, _, _ = compare.plan(argparse.Namespace(**dict(vars(a), methods='limit,sac,tqc')))
   assert {t.name.split('/')[0] for t in part} == {'limit', 'sac', 'tqc'}
