@@ -107,13 +107,13 @@ def training_clock(starts, ckpts):
   """{path: seconds of training up to that checkpoint}: each run's time from its start to the checkpoint,
   after the earlier runs' time up to their last checkpoint (what came after it was thrown away and redone)."""
   starts = sorted(starts)
-  run_of = lambda t: max([i for i, s in enumerate(starts) if s <= t], default=0)
-  mtimes = {p: os.path.getmtime(p) for _, p in ckpts}
-  done = [0.0] * len(starts)
-  for p, t in mtimes.items():
-    i = run_of(t)
-    done[i] = max(done[i], t - starts[i])
-  return {p: sum(done[: run_of(t)]) + t - starts[run_of(t)] for p, t in mtimes.items()}
+  since = {}  # path: (its run, seconds into that run)
+  for _, p in ckpts:
+    t = os.path.getmtime(p)
+    i = max([j for j, s in enumerate(starts) if s <= t], default=0)
+    since[p] = i, t - starts[i]
+  done = [max([d for j, d in since.values() if j == i], default=0.0) for i in range(len(starts))]
+  return {p: sum(done[:i]) + d for p, (i, d) in since.items()}
 
 
 def segments(logdir, args):
