@@ -53,6 +53,7 @@ INPUTS = (
 CONNECT_TIMEOUT_S = 10.0
 TRIAL_INFO = 'trial.json'  # written by the driver as a trial lands: its seconds and the commit it started from
 PARTIAL = 'partial'  # a resumable trial's run directory, inside its driver-side one
+RUNS = 'runs.json'  # in partial/: when each of its runs started and ended, so trial.json counts them all
 
 
 @dataclasses.dataclass
@@ -111,7 +112,8 @@ def unpack(files, run_dir):
 def execute(cmd, inputs, outputs, cwd=None, cpus=None, scratch=None):
   """Runs a trial command in a fresh temporary directory on this node; returns (exit code, seconds,
   {file: bytes} of the outputs and trial.log). The directory is removed before returning. scratch: a
-  run directory on this node to use instead, kept (for the command to resume from) unless it succeeds."""
+  run directory on this node to use instead, kept (for the command to resume from) unless it succeeds;
+  the seconds are then those of every run in it."""
   tmp = tempfile.mkdtemp(prefix='crawler-trial-')
   rc = None
   try:
@@ -127,14 +129,35 @@ def execute(cmd, inputs, outputs, cwd=None, cpus=None, scratch=None):
         c = c.replace(k, v)
       args.append(c)
     env = dict(os.environ, OMP_NUM_THREADS=str(cpus)) if cpus else None
-    t = time.time()
+    runs = _runs(scratch) if scratch else []
+    runs.append([time.time(), None])
+    scratch and _keep_runs(scratch, runs)
     with open(os.path.join(run, 'trial.log'), 'a' if scratch else 'w') as f:
       rc = subprocess.run(args, cwd=cwd or os.getcwd(), stdout=f, stderr=subprocess.STDOUT, env=env).returncode
-    return rc, time.time() - t, pack(run, tuple(outputs) + ('trial.log',))
+    runs[-1][1] = time.time()
+    scratch and _keep_runs(scratch, runs)
+    return rc, sum(b - a for a, b in runs), pack(run, tuple(outputs) + ('trial.log',))
   finally:
     shutil.rmtree(tmp, ignore_errors=True)
     if scratch and rc == 0:
       shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _runs(scratch):
+  """[[start, end]] of the earlier runs in a resumable trial's folder. A run that a stop killed never
+  wrote its end: it ended at its log's last line."""
+  try:
+    with open(os.path.join(scratch, RUNS)) as f:
+      runs = json.load(f)
+  except (OSError, ValueError):
+    return []
+  log = os.path.join(scratch, 'trial.log')
+  last = os.path.getmtime(log) if os.path.exists(log) else None
+  return [[a, b if b is not None else max(a, last or a)] for a, b in runs]
+
+
+def _keep_runs(scratch, runs):
+  atomic_write(os.path.join(scratch, RUNS), json.dumps(runs).encode())
 
 
 def scratch(trial, local=True):
