@@ -129,13 +129,14 @@ def execute(cmd, inputs, outputs, cwd=None, cpus=None, scratch=None):
         c = c.replace(k, v)
       args.append(c)
     env = dict(os.environ, OMP_NUM_THREADS=str(cpus)) if cpus else None
-    runs = _runs(scratch) if scratch else []
-    runs.append([time.time(), None])
-    scratch and _keep_runs(scratch, runs)
+    runs = [*_runs(scratch), [time.time(), None]] if scratch else [[time.time(), None]]
+    if scratch:
+      _keep_runs(scratch, runs)
     with open(os.path.join(run, 'trial.log'), 'a' if scratch else 'w') as f:
       rc = subprocess.run(args, cwd=cwd or os.getcwd(), stdout=f, stderr=subprocess.STDOUT, env=env).returncode
     runs[-1][1] = time.time()
-    scratch and _keep_runs(scratch, runs)
+    if scratch:
+      _keep_runs(scratch, runs)
     return rc, sum(b - a for a, b in runs), pack(run, tuple(outputs) + ('trial.log',))
   finally:
     shutil.rmtree(tmp, ignore_errors=True)
