@@ -51,6 +51,7 @@ from pipeline.config import make_config
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
 # Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 480 alone).
 ITERATIONS = 120
+SEEDS, VARIANT_SEEDS = 5, 3  # per learner: on the default body, on each other body
 LEARNERS = ('agent', 'adapt', 'sac', 'ppo', 'crossq', 'tqc', 'dreamerv3')  # evaluated during training
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', *LEARNERS[1:])
 SB3_PEERS = ('sac', 'ppo', 'crossq', 'tqc')
@@ -370,15 +371,28 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
   return text
 
 
-def table_argv(argv):
-  """The command that writes the same page and runs nothing: argv without what selects or runs trials."""
+def whole(a):
+  """The whole comparison a part run belongs to: every method and body at the comparison's seed counts (in a
+  part run --seeds and --variant-seeds select seeds, as --methods and --bodies select rows)."""
+  n = 1 if a.quick else None
+  return argparse.Namespace(
+    **dict(vars(a), methods=None, bodies=None, seeds=n or SEEDS, variant_seeds=n or VARIANT_SEEDS)
+  )
+
+
+def table_argv(argv, part=True):
+  """The command that writes the same page and runs nothing: argv without what runs trials and, for a part
+  run, without what selects them."""
+  flags = ('--engine', '--address', '--cpus-per-trial')
+  if part:
+    flags += ('--methods', '--bodies', '--seeds', '--variant-seeds')
   out, skip = [], False
   for x in argv:
     if skip:
       skip = False
-    elif x in ('--methods', '--bodies', '--engine', '--address', '--cpus-per-trial'):
+    elif x in flags:
       skip = True
-    elif not x.startswith(('--methods=', '--bodies=', '--engine=', '--address=', '--cpus-per-trial=', '--table-only')):
+    elif not x.startswith(tuple(f + '=' for f in flags) + ('--table-only',)):
       out.append(x)
   return [*out, '--table-only']
 
@@ -391,8 +405,8 @@ def main(argv=None):
   )
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'compare'))
   p.add_argument('--records', help='trial records (default docs/results/trials; with --quick ROOT/records)')
-  p.add_argument('--seeds', type=int, default=5)
-  p.add_argument('--variant-seeds', type=int, default=3)
+  p.add_argument('--seeds', type=int, default=SEEDS)
+  p.add_argument('--variant-seeds', type=int, default=VARIANT_SEEDS)
   p.add_argument(
     '--iterations',
     type=int,
@@ -428,16 +442,15 @@ def main(argv=None):
   )
   a.out = a.out or os.path.join(ROOT, 'docs', 'results-compare-equal.md' if a.equal else 'results-compare.md')
   p1, p2, budget = plan(a)
-  # The page shows every trial's record, whichever --methods and --bodies this call runs: a part run writes
-  # the whole comparison's table (what --table-only would), so it never drops another part's rows.
-  whole = argparse.Namespace(**dict(vars(a), methods=None, bodies=None))
+  # The page shows every trial's record, whichever --methods, --bodies and seeds this call runs: a part run
+  # writes the whole comparison's table (what --table-only would), so it never drops another part's rows.
   part = bool(a.methods or a.bodies)
-  every = plan(whole) if part else (p1, p2, budget)
+  every = plan(whole(a)) if part else (p1, p2, budget)
   figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare-equal' if a.equal else 'compare')
   shown = os.path.relpath(records, ROOT) if os.path.abspath(records).startswith(ROOT + os.sep) else records
   os.makedirs(figdir, exist_ok=True)
-  names = list(bodies(whole))
-  page_argv = table_argv(argv) if part or a.table_only else argv
+  names = list(bodies(whole(a)))
+  page_argv = table_argv(argv, part) if part or a.table_only else argv
 
   def write_page():
     trials = every[0] + every[1]

@@ -223,6 +223,28 @@ def test_compare_quick_writes_the_table(tmp_path):
   )
 
 
+def test_a_part_run_with_fewer_seeds_writes_the_page_of_every_seed():
+  import argparse
+
+  from bench.compare import plan, table_argv, whole
+
+  a = argparse.Namespace(
+    quick=False, equal=False, iterations=0, root='/r', methods='agent,adapt', bodies='default,stiff_body',
+    seeds=3, variant_seeds=2, sb3_on_variants=False,
+  )  # fmt: skip
+  names = lambda ns: {t.name for t in plan(ns)[0] + plan(ns)[1]}
+  assert 'agent/default/2' in names(a) and 'agent/default/3' not in names(a) and 'agent/stiff_body/2' not in names(a)
+  w = whole(a)
+  assert (w.methods, w.bodies, w.seeds, w.variant_seeds) == (None, None, 5, 3)
+  assert {'agent/default/4', 'agent/stiff_body/2', 'adapt/sticky_ground/2', 'sac/default/4'} <= names(w)
+  part = ['--equal', '--methods', 'agent', '--seeds', '3', '--variant-seeds=2', '--engine', 'serial']
+  assert table_argv(part) == ['--equal', '--table-only']
+  # Without --methods or --bodies, --seeds names the comparison itself, and --table-only keeps it.
+  whole_run = ['--equal', '--seeds', '3', '--table-only']
+  assert table_argv(whole_run, part=False) == whole_run
+  assert whole(argparse.Namespace(**dict(vars(a), quick=True))).seeds == 1
+
+
 def test_commands_in_docs_are_relative_to_the_repository():
   from bench.common import command
 
