@@ -55,6 +55,12 @@ SEEDS, VARIANT_SEEDS = 5, 3  # per learner: on the default body, on each other b
 LEARNERS = ('agent', 'adapt', 'sac', 'ppo', 'crossq', 'tqc', 'dreamerv3')  # evaluated during training
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', *LEARNERS[1:])
 SB3_PEERS = ('sac', 'ppo', 'crossq', 'tqc')
+EQUAL_LEAD = (
+  "Every learner on equal terms (one evaluation protocol for all, SAC, CrossQ and TQC at their sweep's best "
+  'setting, DreamerV3): `docs/results-compare-equal.md`, made by `python benchmarks/compare.py --equal`. Here the '
+  'SAC, PPO and random-gait rows are records made before that protocol (one episode, seed 123, of the last '
+  'policy; docs/baselines.md).'
+)
 
 
 def bodies(a):
@@ -297,7 +303,7 @@ def cost(recs):
   )
 
 
-def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), records='docs/results/trials'):
+def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), records='docs/results/trials', lead=''):
   lines = [
     '| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | robust (s) | '
     f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | grad steps / s |',
@@ -335,6 +341,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
       'figures (the same held-out seeds from a randomised start with the training process noise on; "–": '
       'records made before it); zero-shot '
       'trials do not train.\n\n'
+      + (lead + '\n\n' if lead else '')
       + text
       + f'\n\n{cost(recs)}'
       + (f' Trials still to run: {", ".join(missing)}.' if missing else '')
@@ -450,6 +457,8 @@ def main(argv=None):
   shown = os.path.relpath(records, ROOT) if os.path.abspath(records).startswith(ROOT + os.sep) else records
   os.makedirs(figdir, exist_ok=True)
   names = list(bodies(whole(a)))
+  # The committed default page's SAC, PPO and random rows predate the one protocol; the equal page is made by it.
+  lead = '' if a.equal or a.quick else EQUAL_LEAD
   page_argv = table_argv(argv, part) if part or a.table_only else argv
 
   def write_page():
@@ -457,7 +466,7 @@ def main(argv=None):
     recs = read_records(records, trials)
     missing = [t.name for t in trials if t.name not in recs]
     print(f'records {len(recs)} of {len(trials)} trials; missing: {", ".join(missing) or "none"}', flush=True)
-    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, page_argv, names, missing, shown))
+    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, page_argv, names, missing, shown, lead))
 
   if a.table_only:
     write_page()
@@ -485,7 +494,7 @@ def main(argv=None):
   if part:
     write_page()
   else:
-    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, records=shown))
+    print(write(table(recs, names), recs, a.out, figdir, a.root, budget, argv, names, records=shown, lead=lead))
 
 
 if __name__ == '__main__':
