@@ -452,11 +452,12 @@ def main(argv=None):
   # The page shows every trial's record, whichever --methods, --bodies and seeds this call runs: a part run
   # writes the whole comparison's table (what --table-only would), so it never drops another part's rows.
   part = bool(a.methods or a.bodies)
-  every = plan(whole(a)) if part else (p1, p2, budget)
+  full = whole(a)
+  every = plan(full) if part else (p1, p2, budget)
   figdir = os.path.join(os.path.dirname(os.path.abspath(a.out)), 'figures', 'compare-equal' if a.equal else 'compare')
   shown = os.path.relpath(records, ROOT) if os.path.abspath(records).startswith(ROOT + os.sep) else records
   os.makedirs(figdir, exist_ok=True)
-  names = list(bodies(whole(a)))
+  names = list(bodies(full))
   # The committed default page's SAC, PPO and random rows predate the one protocol; the equal page is made by it.
   lead = '' if a.equal or a.quick else EQUAL_LEAD
   page_argv = table_argv(argv, part) if part or a.table_only else argv
