@@ -29,6 +29,7 @@ import numpy as np
 import crawler_env
 import rundir
 from baselines import limit, oracle
+from baselines.cache import model_hash
 from crawler_env import protocol
 from crawler_env.agent_view import MILESTONES, AgentView, WorldConfig, flat_obs, time_ratio
 from crawler_env.gym_env import GAIT_ENV_ID
@@ -38,7 +39,8 @@ SHEEPRL = '0.8.4'  # the version the comparison's records were made with (pyproj
 # DreamerV3's proprioceptive recipe in sheeprl: the S model, replay ratio 0.5 (exp dreamer_v3_dmc_*).
 RECIPE = ('algo=dreamer_v3_S', 'algo.replay_ratio=0.5')
 BEST = 'best.ckpt'
-SEGMENTS = 'segments.json'  # the trial's sheeprl overrides and the start of each run of it (one per resume)
+SEGMENTS = 'segments.json'  # the trial's sheeprl overrides, its body and the start of each run (one per resume)
+BODY = '+env.wrapper.xml='  # the body's path: it moves with the repository's copy (a Ray worker's, each session)
 
 
 def overrides(xml, seed, agent_steps, every, extra=()):
@@ -116,20 +118,37 @@ def training_clock(starts, ckpts):
   return {p: sum(done[:i]) + d for p, (i, d) in since.items()}
 
 
-def segments(logdir, args):
-  """The trial's record of its runs; a DIR holding a run with other overrides is one error."""
+def segments(logdir, args, body):
+  """The trial's record of its runs; a DIR holding a run with other overrides, or of another body (by its
+  compiled model: the path it is read from may move), is one error."""
   path = os.path.join(logdir, SEGMENTS)
   if not os.path.isfile(path):
     if checkpoints(logdir):
       raise ValueError(f'{logdir} holds sheeprl checkpoints of an unknown run; remove it or use another --logdir')
-    return dict(overrides=args, starts=[])
+    return dict(overrides=args, body=body, starts=[])
   with open(path) as f:
     segs = json.load(f)
-  if segs['overrides'] != args:
-    changed = sorted(set(segs['overrides']) ^ set(args))
+  settings = lambda o: [a for a in o if not a.startswith(BODY)]
+  if settings(segs['overrides']) != settings(args):
+    changed = sorted(set(settings(segs['overrides'])) ^ set(settings(args)))
     msg = f'{logdir} holds a DreamerV3 run with other settings ({", ".join(changed)})'
     raise ValueError(f'{msg}; remove it or run the command that made it')
+  if segs.setdefault('body', body) != body:  # a record without one predates the check
+    raise ValueError(f'{logdir} holds a DreamerV3 run of another body; remove it or pass the body that made it')
+  segs['overrides'] = args
   return segs
+
+
+def relocate(logdir, xml):
+  """Points the run's saved configurations at the body where it is now: a resumed sheeprl run and its
+  player take the body's path from the configuration of the checkpoint, not from the command line."""
+  from omegaconf import OmegaConf
+
+  for p in glob.glob(os.path.join(logdir, 'logs', 'runs', 'sheeprl', 'run', '*', 'config.yaml')):
+    cfg = OmegaConf.load(p)
+    if cfg.env.wrapper.get('xml') != xml:
+      cfg.env.wrapper.xml = xml
+      OmegaConf.save(cfg, p)
 
 
 def load_player(path, n):
@@ -194,15 +213,16 @@ def train(
   """Trains DreamerV3 for env_steps control steps, then measures its checkpoints by the protocol; returns
   eval.json."""
   protocol.check_held_out(protocol.HELD_OUT_SEED, final_episodes, select_episodes)
-  if xml:
-    crawler_env.load(xml)  # a broken body is one error before sheeprl starts
+  body = model_hash(crawler_env.load(xml).physics)  # a broken body is one error before sheeprl starts
   logdir = os.path.abspath(logdir)
   os.makedirs(logdir, exist_ok=True)
   oracle_s, limit_s = refs or (oracle.reference(xml)['time_to_goal_s'], limit.reference(xml)['time_to_goal_s'])
   k = AgentView(WorldConfig(xml=xml or ''), seed=0, record=False).K
   agent_steps = env_steps // k
-  args = overrides(xml and os.path.abspath(xml), seed, agent_steps, max(eval_every // k, 1), extra)
-  segs = segments(logdir, args)
+  where = xml and os.path.abspath(xml)
+  args = overrides(where, seed, agent_steps, max(eval_every // k, 1), extra)
+  segs = segments(logdir, args, body)
+  relocate(logdir, where or '')
   ckpts = whole(checkpoints(logdir))
   if not ckpts or ckpts[-1][0] < agent_steps:  # else training finished and a stop came in the evaluation
     resume = [f'checkpoint.resume_from={ckpts[-1][1]}'] if ckpts else []

@@ -58,13 +58,19 @@ def test_an_sb3_peer_trains_and_is_measured_by_the_protocol(algo, tmp_path, call
 
 
 def test_sheeprl_dreamerv3_trains_and_is_measured_by_the_protocol(tmp_path, calls, monkeypatch):
+  import shutil
   import subprocess
 
   from baselines import dreamerv3
+  from crawler_env.crawler import ASSETS_DIR
 
   logdir = str(tmp_path / 'dv3')
   tiny = ['algo=dreamer_v3_XS', 'algo.learning_starts=150', 'algo.replay_ratio=0.05']
-  run = lambda **k: dreamerv3.train(logdir, env_steps=2000, eval_every=1000, refs=(3.69, 1.33), **SMALL, **k)
+  run = lambda xml, **k: dreamerv3.train(logdir, xml, env_steps=2000, eval_every=1000, refs=(3.69, 1.33), **SMALL, **k)
+  # The body is read from a copy of the repository that moves between the runs of a trial (a Ray worker's).
+  os.makedirs(tmp_path / 'a')
+  for f in ('crawler.xml', 'scene.xml'):
+    shutil.copy(os.path.join(ASSETS_DIR, f), tmp_path / 'a' / f)
   # Stopped after its checkpoint at 100 of 200 agent steps, while it wrote the next one (cut short): the same
   # call goes on from the last whole checkpoint with its replay buffer.
   real = subprocess.run
@@ -75,14 +81,17 @@ def test_sheeprl_dreamerv3_trains_and_is_measured_by_the_protocol(tmp_path, call
 
   monkeypatch.setattr(subprocess, 'run', stopped)
   with pytest.raises(KeyboardInterrupt):
-    run(extra=tiny)
+    run(str(tmp_path / 'a' / 'crawler.xml'), extra=tiny)
   monkeypatch.setattr(subprocess, 'run', real)
   ((steps, first),) = dreamerv3.checkpoints(logdir)
   buffer = first.replace('/checkpoint/', '/checkpoint_buffers/')[: -len('_0.ckpt')] + '_buffer_rank_0.pt'
   assert steps == 100 and os.path.isfile(buffer)
   with open(first, 'rb') as f, open(first.replace('ckpt_100_0', 'ckpt_150_0'), 'wb') as cut:
     cut.write(f.read(4096))
-  out = run(extra=tiny)
+  shutil.move(tmp_path / 'a', tmp_path / 'b')
+  with pytest.raises(ValueError, match='another body'):
+    run(os.path.join(ASSETS_DIR, 'variants', 'soft_body.xml'), extra=tiny)
+  out = run(str(tmp_path / 'b' / 'crawler.xml'), extra=tiny)
   check(out, calls, logdir, 2)
   assert out['runs'] == 2 and out['env_steps'] == 2000  # two runs: 0-100 agent steps, then 100-200
   assert out['method'] == 'dreamerv3' and out['sheeprl'] == dreamerv3.SHEEPRL
@@ -91,7 +100,7 @@ def test_sheeprl_dreamerv3_trains_and_is_measured_by_the_protocol(tmp_path, call
   again = dreamerv3.evaluator(os.path.join(logdir, out['checkpoint']), time_limit=1.0)([123, 124, 125])
   assert [e['distance_m'] for e in again] == pytest.approx([e['distance_m'] for e in out['all_episodes']], abs=1e-12)
   with pytest.raises(ValueError, match='other settings .*algo.horizon=5'):
-    run(extra=[*tiny, 'algo.horizon=5'])  # what the folder holds is not this run
+    run(str(tmp_path / 'b' / 'crawler.xml'), extra=[*tiny, 'algo.horizon=5'])  # what the folder holds is not this run
 
 
 def test_a_resumed_trial_counts_training_time_without_what_a_stop_threw_away(tmp_path):
