@@ -146,15 +146,19 @@ def execute(cmd, inputs, outputs, cwd=None, cpus=None, scratch=None):
 
 def _runs(scratch):
   """[[start, end]] of the earlier runs in a resumable trial's folder. A run that a stop killed never
-  wrote its end: it ended at its log's last line."""
+  wrote its end: it ended at the last file it wrote (its log, a checkpoint) before the next run began."""
   try:
     with open(os.path.join(scratch, RUNS)) as f:
       runs = json.load(f)
   except (OSError, ValueError):
     return []
-  log = os.path.join(scratch, 'trial.log')
-  last = os.path.getmtime(log) if os.path.exists(log) else None
-  return [[a, b if b is not None else max(a, last or a)] for a, b in runs]
+  written = [
+    os.path.getmtime(os.path.join(d, n)) for d, _, names in os.walk(scratch) for n in names if n != RUNS
+  ]  # a DreamerV3 trial's own log stays empty while sheeprl writes its log and checkpoints
+  nexts = [a for a, _ in runs[1:]] + [float('inf')]
+  return [
+    [a, b if b is not None else max([t for t in written if a <= t < n], default=a)] for (a, b), n in zip(runs, nexts)
+  ]
 
 
 def _keep_runs(scratch, runs):

@@ -94,14 +94,21 @@ def test_a_resumable_trial_goes_on_from_what_its_stopped_run_left(tmp_path):
   trial = lambda name, resumable: Trial(name, str(tmp_path / name), python('-c', count, '{run}'), resumable=resumable)
   run = lambda t: [s for _, s, _ in run_trials([t], engine='serial', cpus_per_trial=1, cwd=ROOT)]
   assert run(trial('r', True)) == ['failed'] and (tmp_path / 'r' / 'partial' / 'n').read_text() == '1'
-  # A run before these that a stop killed: it never wrote its end, and its log's last line came 40 s in.
-  runs = json.load(open(tmp_path / 'r' / 'partial' / 'runs.json'))
-  (a, b), log = runs[0], tmp_path / 'r' / 'partial' / 'trial.log'
-  json.dump([[a - 100.0, None], [a, b]], open(tmp_path / 'r' / 'partial' / 'runs.json', 'w'))
+  # A run before these that a stop killed: it never wrote its end; its log's last line came 40 s in and the
+  # last file it wrote (a checkpoint in a subfolder) 70 s in; the log's line 10 s in is the earlier run's.
+  part = tmp_path / 'r' / 'partial'
+  runs = json.load(open(part / 'runs.json'))
+  (a, b), log, ckpt = runs[0], part / 'trial.log', part / 'logs' / 'ckpt'
+  json.dump([[a - 200.0, None], [a - 100.0, None], [a, b]], open(part / 'runs.json', 'w'))
+  os.makedirs(ckpt.parent)
+  ckpt.write_text('')
+  os.utime(ckpt, (a - 30.0, a - 30.0))
   os.utime(log, (a - 60.0, a - 60.0))
+  (part / 'early').write_text('')
+  os.utime(part / 'early', (a - 190.0, a - 190.0))
   assert run(trial('r', True)) == ['ok'] and json.load(open(tmp_path / 'r' / 'eval.json')) == {'runs': 2}
-  # trial.json counts every run: 40 s killed, then the two that ended (well under a second each here).
-  assert json.load(open(tmp_path / 'r' / 'trial.json'))['seconds'] == pytest.approx(40.0 + (b - a), abs=1.0)
+  # trial.json counts every run: 10 s and 70 s killed, then the two that ended (well under a second each).
+  assert json.load(open(tmp_path / 'r' / 'trial.json'))['seconds'] == pytest.approx(10.0 + 70.0 + (b - a), abs=1.0)
   assert not (tmp_path / 'r' / 'partial').exists()  # landed: what it left is gone
   assert run(trial('t', False)) == run(trial('t', False)) == ['failed']  # another trial starts afresh each time
   # Ray runs it in the same folder on this machine; a cluster's node is anyone's, so there it starts afresh.
