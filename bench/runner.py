@@ -13,6 +13,7 @@ skipped; a failed trial is reported and does not stop the others.
 """
 
 import dataclasses
+import fcntl
 import json
 import os
 import shutil
@@ -54,6 +55,7 @@ CONNECT_TIMEOUT_S = 10.0
 TRIAL_INFO = 'trial.json'  # written by the driver as a trial lands: its seconds and the commit it started from
 PARTIAL = 'partial'  # a resumable trial's run directory, inside its driver-side one
 RUNS = 'runs.json'  # in partial/: when each of its runs started and ended, so trial.json counts them all
+LOCK = '.lock'  # in partial/: held by the run in progress (and its command), so two never share the folder
 
 
 @dataclasses.dataclass
@@ -113,7 +115,11 @@ def execute(cmd, inputs, outputs, cwd=None, cpus=None, scratch=None):
   """Runs a trial command in a fresh temporary directory on this node; returns (exit code, seconds,
   {file: bytes} of the outputs and trial.log). The directory is removed before returning. scratch: a
   run directory on this node to use instead, kept (for the command to resume from) unless it succeeds;
-  the seconds are then those of every run in it."""
+  the seconds are then those of every run in it. A scratch folder that another process is running in (a
+  comparison still going from an earlier session) is left to it: exit code 1, and nothing touched."""
+  lock = _hold(scratch) if scratch else None
+  if lock is False:
+    return 1, 0.0, {'trial.log': f'another process is running this trial in {scratch}; left to it'.encode()}
   tmp = tempfile.mkdtemp(prefix='crawler-trial-')
   rc = None
   try:
@@ -132,8 +138,11 @@ def execute(cmd, inputs, outputs, cwd=None, cpus=None, scratch=None):
     runs = [*_runs(scratch), [time.time(), None]] if scratch else [[time.time(), None]]
     if scratch:
       _keep_runs(scratch, runs)
+    held = (lock.fileno(),) if lock else ()  # the command holds it too: a stray one outliving its parent
     with open(os.path.join(run, 'trial.log'), 'a' if scratch else 'w') as f:
-      rc = subprocess.run(args, cwd=cwd or os.getcwd(), stdout=f, stderr=subprocess.STDOUT, env=env).returncode
+      rc = subprocess.run(
+        args, cwd=cwd or os.getcwd(), stdout=f, stderr=subprocess.STDOUT, env=env, pass_fds=held
+      ).returncode
     runs[-1][1] = time.time()
     if scratch:
       _keep_runs(scratch, runs)
@@ -142,6 +151,20 @@ def execute(cmd, inputs, outputs, cwd=None, cpus=None, scratch=None):
     shutil.rmtree(tmp, ignore_errors=True)
     if scratch and rc == 0:
       shutil.rmtree(scratch, ignore_errors=True)
+    if lock:
+      lock.close()
+
+
+def _hold(scratch):
+  """The scratch folder's lock, open and held; False when another process holds it."""
+  os.makedirs(scratch, exist_ok=True)
+  f = open(os.path.join(scratch, LOCK), 'w')
+  try:
+    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+  except BlockingIOError:
+    f.close()
+    return False
+  return f
 
 
 def _runs(scratch):
@@ -153,7 +176,7 @@ def _runs(scratch):
   except (OSError, ValueError):
     return []
   written = [
-    os.path.getmtime(os.path.join(d, n)) for d, _, names in os.walk(scratch) for n in names if n != RUNS
+    os.path.getmtime(os.path.join(d, n)) for d, _, names in os.walk(scratch) for n in names if n not in (RUNS, LOCK)
   ]  # a DreamerV3 trial's own log stays empty while sheeprl writes its log and checkpoints
   nexts = [a for a, _ in runs[1:]] + [float('inf')]
   return [

@@ -83,6 +83,8 @@ def test_sweep_reports_failures_runs_the_rest_and_skips_finished(tmp_path, engin
 
 
 def test_a_resumable_trial_goes_on_from_what_its_stopped_run_left(tmp_path):
+  import fcntl
+
   from bench.runner import scratch
 
   # The command counts its runs in its run directory and stops (fails) on its first.
@@ -94,6 +96,14 @@ def test_a_resumable_trial_goes_on_from_what_its_stopped_run_left(tmp_path):
   trial = lambda name, resumable: Trial(name, str(tmp_path / name), python('-c', count, '{run}'), resumable=resumable)
   run = lambda t: [s for _, s, _ in run_trials([t], engine='serial', cpus_per_trial=1, cwd=ROOT)]
   assert run(trial('r', True)) == ['failed'] and (tmp_path / 'r' / 'partial' / 'n').read_text() == '1'
+  # While another process runs in the folder (a comparison still going), the trial is left to it.
+  with open(tmp_path / 'r' / 'partial' / '.lock', 'w') as held:
+    fcntl.flock(held, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    ((_, status, detail),) = run_trials([trial('r', True)], engine='serial', cpus_per_trial=1, cwd=ROOT)
+  assert status == 'failed' and 'another process is running this trial' in detail
+  assert (tmp_path / 'r' / 'partial' / 'n').read_text() == '1' and len(
+    json.load(open(tmp_path / 'r' / 'partial' / 'runs.json'))
+  ) == 1
   # A run before these that a stop killed: it never wrote its end; its log's last line came 40 s in and the
   # last file it wrote (a checkpoint in a subfolder) 70 s in; the log's line 10 s in is the earlier run's.
   part = tmp_path / 'r' / 'partial'
