@@ -128,9 +128,9 @@ def segments(logdir, args, body):
     return dict(overrides=args, body=body, starts=[])
   with open(path) as f:
     segs = json.load(f)
-  settings = lambda o: [a for a in o if not a.startswith(BODY)]
-  if settings(segs['overrides']) != settings(args):
-    changed = sorted(set(settings(segs['overrides'])) ^ set(settings(args)))
+  was, now = ([a for a in o if not a.startswith(BODY)] for o in (segs['overrides'], args))
+  if was != now:
+    changed = sorted(set(was) ^ set(now))
     msg = f'{logdir} holds a DreamerV3 run with other settings ({", ".join(changed)})'
     raise ValueError(f'{msg}; remove it or run the command that made it')
   if segs.setdefault('body', body) != body:  # a record without one predates the check
