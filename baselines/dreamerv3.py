@@ -1,13 +1,14 @@
 """sheeprl's DreamerV3, unmodified, on the agent's gym id; its checkpoints measured by the one protocol.
 
   python -m baselines.dreamerv3 --logdir DIR [--xml FILE] [--seed 0] [--env-steps 12000] [--eval-every 2000]
-                                [--set algo.replay_ratio=0.5 ...]
+                                [--accelerator cpu|gpu] [--set algo.replay_ratio=0.5 ...]
 Runs `python -m sheeprl exp=dreamer_v3 env=gym env.id=crawler_env:crawler_env/CrawlerGait-v0` with the
 body (`env.wrapper.xml`), the training world (`env.wrapper.train=True`), the budget in agent steps and a
-checkpoint every --eval-every control steps. DreamerV3's own recipe for proprioceptive control as sheeprl
-ships it: the S model, replay ratio 0.5 (its DMC setting) and sheeprl's defaults otherwise; --set adds any
-sheeprl override. Each checkpoint is then evaluated in order by the protocol (`crawler_env/protocol.py`),
-the greedy action of its player through `AgentView`; the best is kept (`best.ckpt`), the others removed.
+checkpoint every --eval-every control steps, trained on the CPU or on one CUDA GPU (--accelerator gpu).
+DreamerV3's own recipe for proprioceptive control as sheeprl ships it: the S model, replay ratio 0.5 (its
+DMC setting) and sheeprl's defaults otherwise; --set adds any sheeprl override. Each checkpoint is then
+evaluated in order by the protocol (`crawler_env/protocol.py`), on the CPU, the greedy action of its player
+through `AgentView`; the best is kept (`best.ckpt`), the others removed.
 A stopped trial goes on: run the same command on the same DIR and sheeprl resumes from the last whole
 checkpoint (its replay buffer saved beside it), or, when training had finished, only the evaluation runs.
 Writes eval.json, progress.json (the evaluations, wall-clock of training from the checkpoints' times,
@@ -41,9 +42,10 @@ RECIPE = ('algo=dreamer_v3_S', 'algo.replay_ratio=0.5')
 BEST = 'best.ckpt'
 SEGMENTS = 'segments.json'  # the trial's sheeprl overrides, its body and the start of each run (one per resume)
 BODY = '+env.wrapper.xml='  # the body's path: it moves with the repository's copy (a Ray worker's, each session)
+ACCELERATORS = ('cpu', 'gpu')  # sheeprl's fabric.accelerator for training; evaluation runs on the CPU
 
 
-def overrides(xml, seed, agent_steps, every, extra=()):
+def overrides(xml, seed, agent_steps, every, extra=(), accelerator='cpu'):
   """sheeprl's command-line overrides for one trial."""
   return [
     'exp=dreamer_v3',
@@ -66,7 +68,7 @@ def overrides(xml, seed, agent_steps, every, extra=()):
     'checkpoint.save_last=True',
     'buffer.checkpoint=True',  # a resumed run trains on the buffer it had
     'buffer.memmap=False',
-    'fabric.accelerator=cpu',
+    f'fabric.accelerator={accelerator}',
     'fabric.devices=1',
     'metric.log_level=0',
     f'seed={seed}',
@@ -74,6 +76,17 @@ def overrides(xml, seed, agent_steps, every, extra=()):
     'run_name=run',
     *extra,
   ]
+
+
+def check_accelerator(accelerator):
+  """One clear error, before sheeprl starts, for an accelerator it would not train on."""
+  if accelerator not in ACCELERATORS:
+    raise ValueError(f'unknown accelerator {accelerator!r}; DreamerV3 trains on {" or ".join(ACCELERATORS)}')
+  if accelerator == 'gpu':
+    import torch
+
+    if not torch.cuda.is_available():
+      raise ValueError(f'--accelerator gpu, but torch {torch.__version__} sees no CUDA GPU here')
 
 
 def checkpoints(logdir):
@@ -209,10 +222,12 @@ def train(
   select_episodes=protocol.SELECT_EPISODES,
   final_episodes=protocol.FINAL_EPISODES,
   refs=None,
+  accelerator='cpu',
 ):
   """Trains DreamerV3 for env_steps control steps, then measures its checkpoints by the protocol; returns
   eval.json."""
   protocol.check_held_out(protocol.HELD_OUT_SEED, final_episodes, select_episodes)
+  check_accelerator(accelerator)
   body = model_hash(crawler_env.load(xml).physics)  # a broken body is one error before sheeprl starts
   logdir = os.path.abspath(logdir)
   os.makedirs(logdir, exist_ok=True)
@@ -220,7 +235,7 @@ def train(
   k = AgentView(WorldConfig(xml=xml or ''), seed=0, record=False).K
   agent_steps = env_steps // k
   where = xml and os.path.abspath(xml)
-  args = overrides(where, seed, agent_steps, max(eval_every // k, 1), extra)
+  args = overrides(where, seed, agent_steps, max(eval_every // k, 1), extra, accelerator)
   segs = segments(logdir, args, body)
   relocate(logdir, where or '')
   ckpts = whole(checkpoints(logdir))
@@ -269,6 +284,7 @@ def train(
     xml=xml or 'default',
     sheeprl=SHEEPRL,
     settings=list(RECIPE) + list(extra),
+    accelerator=accelerator,  # where it trained: its wall-clock is that device's
     reached_goal=med is not None,
     mean_speed_mps=st['median_speed_mps'],
     oracle_ratio=time_ratio(med, oracle_s),
@@ -299,11 +315,22 @@ def main(argv=None):
   p.add_argument('--eval-every', type=int, default=2_000)
   p.add_argument('--eval-time-limit', type=float, default=20.0)
   p.add_argument('--final-time-limit', type=float)
+  p.add_argument('--accelerator', default='cpu', choices=ACCELERATORS, help='where sheeprl trains (default cpu)')
   p.add_argument('--set', dest='extra', action='append', default=[], metavar='KEY=VALUE', help='a sheeprl override')
   a = p.parse_args(argv)
   try:
-    out = train(a.logdir, a.xml, a.seed, a.env_steps, a.eval_every, a.eval_time_limit, a.final_time_limit, a.extra)
-  except (crawler_env.CrawlerModelError, ValueError) as e:  # a broken body, a folder holding another run
+    out = train(
+      a.logdir,
+      a.xml,
+      a.seed,
+      a.env_steps,
+      a.eval_every,
+      a.eval_time_limit,
+      a.final_time_limit,
+      a.extra,
+      accelerator=a.accelerator,
+    )
+  except (crawler_env.CrawlerModelError, ValueError) as e:  # a broken body, another run's folder, no GPU
     raise SystemExit(f'error: {e}') from None
   print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'limit_ratio', 'checkpoint_env_steps')}))
 

@@ -120,6 +120,8 @@ def plan(a):
   sb3_args += world_limit
   oracle_evals = '24' if a.quick else '600'
   d = lambda *p: os.path.join(a.root, *p)
+  gpu = getattr(a, 'dreamerv3_accelerator', 'cpu') == 'gpu'
+  dv3 = ['--accelerator', 'gpu'] if gpu else []  # left out of the record's key: where, not what
   p1, p2 = [], []
   settings = peer_settings(a) if equal else {}
   # The smoke agent's limit budgets in --quick; named in full otherwise, so a limit record made by the one
@@ -206,8 +208,9 @@ def plan(a):
           Trial(
             f'dreamerv3/{body}/{s}',
             d('dreamerv3', body, f'seed{s}'),
-            python('-m', 'baselines.dreamerv3', '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args),
+            python('-m', 'baselines.dreamerv3', '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args, *dv3),
             resumable=True,  # hours on a CPU: a stop loses only what came after its last checkpoint
+            gpus=a.gpus_per_trial if gpu else 0.0,
           )
         )
       if body != 'default':
@@ -289,6 +292,7 @@ def table(recs, names):
           seeds_within_limit=sum(bool(n) for n in within) if learner else None,
           wall_s_to_within_limit=reached(within, 'wall_s'),
           grad_steps_per_s=median_time([r['progress'].get('grad_steps_per_s') for r in runs]),
+          seeds_on_gpu=sum(r['eval'].get('accelerator') == 'gpu' for r in runs),
         )
       )
   return rows
@@ -301,6 +305,12 @@ def cost(recs):
     f'Trial time: {total:.0f} min over {len(recs) - untimed} timed records, {side_by_side:.0f} min two side by side '
     'on 2 cores (one thread each)' + (f'; {untimed} records carry no time.' if untimed else '.')
   )
+
+
+def on_gpu(row):
+  """The method cell's note for seeds trained on a GPU (their wall-clock is not this machine's)."""
+  n = row.get('seeds_on_gpu')
+  return f' (GPU: {n}/{row["seeds"]} seeds)' if n else ''
 
 
 def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), records='docs/results/trials', lead=''):
@@ -317,7 +327,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
     )
     seeds = seed_times(r['seed_times_s']) if r['seeds'] > 1 else ''
     lines.append(
-      f'| {r["method"]} | {r["body"]} | {fmt(r["time_to_goal_s"]) if r["time_to_goal_s"] else "fails"} | '
+      f'| {r["method"]}{on_gpu(r)} | {r["body"]} | {fmt(r["time_to_goal_s"]) if r["time_to_goal_s"] else "fails"} | '
       f'{seeds} | {fmt(r["oracle_ratio"])} | {fmt(r["limit_ratio"])} | {r["seeds_reaching"]}/{r["seeds"]} | '
       f'{robust_cell(r)} | '
       f'{within} | {fmt(r["wall_s_to_within_limit"], 0)} | {fmt(r["grad_steps_per_s"])} |'
@@ -327,8 +337,8 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
   with open(out_md, 'w') as f:
     f.write(
       '# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` from the trial records '
-      f'in `{records}/` (each made on this 2-core machine; a record is reused while its command and '
-      f'body are unchanged). Env-step budget per learning trial: {budget:,} control steps '
+      f'in `{records}/` (each made on this 2-core machine unless its row names a GPU; a record is reused while '
+      f'its command and body are unchanged). Env-step budget per learning trial: {budget:,} control steps '
       '(the box centre needs none; random gaits spend the same budget one 20 s episode each). '
       + MEDIAN_NOTE
       + " Time to goal from each trial's final "
@@ -390,7 +400,7 @@ def whole(a):
 def table_argv(argv, part=True):
   """The command that writes the same page and runs nothing: argv without what runs trials and, for a part
   run, without what selects them."""
-  flags = ('--engine', '--address', '--cpus-per-trial')
+  flags = ('--engine', '--address', '--cpus-per-trial', '--dreamerv3-accelerator', '--gpus-per-trial')
   if part:
     flags += ('--methods', '--bodies', '--seeds', '--variant-seeds')
   out, skip = [], False
@@ -433,6 +443,13 @@ def main(argv=None):
   p.add_argument('--address', help='Ray cluster address (default: a local Ray)')
   # One thread per trial: two trials side by side on two cores do 1.5x the work of one on both.
   p.add_argument('--cpus-per-trial', type=int, default=1)
+  p.add_argument(
+    '--dreamerv3-accelerator',
+    default='cpu',
+    choices=['cpu', 'gpu'],
+    help='where DreamerV3 trains (its records are the same trials either way and say where; default cpu)',
+  )
+  p.add_argument('--gpus-per-trial', type=float, default=1.0, help="on Ray, a GPU DreamerV3 trial's share of a GPU")
   p.add_argument('--out', help='the page (default docs/results-compare.md; --equal: docs/results-compare-equal.md)')
   p.add_argument(
     '--table-only',

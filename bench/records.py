@@ -54,12 +54,20 @@ def seed_times(times):
   return ', '.join('fails' if t is None else f'{t:.2f}' for t in times)
 
 
+WHERE = ('--accelerator',)  # a trial command's options that pick a device, left out of its key
+
+
 def trial_key(trial):
   """What makes a record reusable: the trial's command (preset, budget, seed, body path), the compiled
   body it ran on and, for a training trial, the config its preset and overrides resolve to (so a
   preset whose values change is not reused under its old name)."""
   neutral = {f'{k}={v}' for k, v in NEUTRAL.items()}
-  key = dict(cmd=' '.join(c for c in trial.cmd[1:] if c not in neutral), body_hash=_body_hash(trial.cmd))
+  cmd = [c for c in trial.cmd[1:] if c not in neutral]
+  for flag in WHERE:  # where a trial ran is not what it computed: the record says where
+    while flag in cmd:
+      i = cmd.index(flag)
+      del cmd[i : i + 2]
+  key = dict(cmd=' '.join(cmd), body_hash=_body_hash(trial.cmd))
   if '--preset' in trial.cmd:
     preset = trial.cmd[trial.cmd.index('--preset') + 1]
     overrides = [c for c in trial.cmd if '=' in c and not c.startswith('-') and '{' not in c]

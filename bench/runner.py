@@ -52,6 +52,8 @@ INPUTS = (
   'progress.json',
 )
 CONNECT_TIMEOUT_S = 10.0
+# What the code sent to Ray workers leaves out: history, environments and run outputs.
+EXCLUDES = ['.git', '.venv*', 'runs', '*.pt', '*.mp4', '__pycache__', '*.egg-info', 'tb', '.pytest_cache']
 TRIAL_INFO = 'trial.json'  # written by the driver as a trial lands: its seconds and the commit it started from
 PARTIAL = 'partial'  # a resumable trial's run directory, inside its driver-side one
 RUNS = 'runs.json'  # in partial/: when each of its runs started and ended, so trial.json counts them all
@@ -262,10 +264,7 @@ def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None)
       address=address,
       include_dashboard=False,
       log_to_driver=False,
-      runtime_env=dict(
-        working_dir=cwd,
-        excludes=['.git', '.venv*', 'runs', '*.pt', '*.mp4', '__pycache__', '*.egg-info', 'tb', '.pytest_cache'],
-      ),
+      runtime_env=dict(working_dir=cwd, excludes=EXCLUDES),
     )
   remote = ray.remote(num_cpus=cpus_per_trial)(execute)
   pending, code = {}, code_version()  # every trial is submitted now, from this commit
@@ -275,7 +274,8 @@ def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None)
     else:
       # On a cluster the node is anyone's: a resumable trial resumes only on a local Ray.
       where = scratch(t, local=address is None)
-      pending[remote.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial, where)] = t
+      task = remote.options(num_gpus=t.gpus) if t.gpus else remote
+      pending[task.remote(t.cmd, _inputs(t), t.outputs, None, cpus_per_trial, where)] = t
   while pending:
     (ref,), _ = ray.wait(list(pending), num_returns=1)
     t = pending.pop(ref)

@@ -46,16 +46,27 @@ def _trials(tmp_path):
 def test_ray_trials_land_as_they_end(tmp_path):
   import ray
 
-  from bench.runner import iter_trials
+  from bench.runner import EXCLUDES, iter_trials
 
-  write = "import json, sys, time; time.sleep(float(sys.argv[2])); json.dump({}, open(sys.argv[1], 'w'))"
+  # A local Ray holding one GPU (declared: this machine has none) lends it to the trial that asks for a share.
+  ray.init(
+    num_gpus=1, include_dashboard=False, log_to_driver=False, runtime_env=dict(working_dir=ROOT, excludes=EXCLUDES)
+  )
+  write = (
+    'import json, os, sys, time; time.sleep(float(sys.argv[2]));'
+    " json.dump({'cuda': os.environ.get('CUDA_VISIBLE_DEVICES')}, open(sys.argv[1], 'w'))"
+  )
   slow = Trial('slow', str(tmp_path / 'slow'), python('-c', write, '{run}/eval.json', '6'))
-  fast = Trial('fast', str(tmp_path / 'fast'), python('-c', write, '{run}/eval.json', '0'))
-  it = iter_trials([slow, fast], engine='ray', cpus_per_trial=1, cwd=ROOT)
-  first = next(it)
-  assert first[:2] == ('fast', 'ok') and fast.finished() and not slow.finished()  # landed, the other still runs
-  assert [x[:2] for x in it] == [('slow', 'ok')] and slow.finished()
-  ray.shutdown()
+  fast = Trial('fast', str(tmp_path / 'fast'), python('-c', write, '{run}/eval.json', '0'), gpus=0.5)
+  try:
+    it = iter_trials([slow, fast], engine='ray', cpus_per_trial=1, cwd=ROOT)
+    first = next(it)
+    assert first[:2] == ('fast', 'ok') and fast.finished() and not slow.finished()  # landed, the other still runs
+    assert [x[:2] for x in it] == [('slow', 'ok')] and slow.finished()
+  finally:
+    ray.shutdown()
+  assert json.load(open(tmp_path / 'fast' / 'eval.json'))['cuda'] == '0'
+  assert json.load(open(tmp_path / 'slow' / 'eval.json'))['cuda'] in (None, '')
   # The driver timed each trial from start to end on its node.
   assert json.load(open(tmp_path / 'slow' / 'trial.json'))['seconds'] == pytest.approx(6.0, abs=3.0)
   assert json.load(open(tmp_path / 'fast' / 'trial.json'))['seconds'] < 3.0

@@ -103,6 +103,20 @@ def test_sheeprl_dreamerv3_trains_and_is_measured_by_the_protocol(tmp_path, call
     run(str(tmp_path / 'b' / 'crawler.xml'), extra=[*tiny, 'algo.horizon=5'])  # what the folder holds is not this run
 
 
+def test_dreamerv3_on_a_gpu_that_is_not_there_is_one_error_before_anything_is_written(tmp_path, monkeypatch):
+  import torch
+
+  from baselines import dreamerv3
+
+  monkeypatch.setattr(torch.cuda, 'is_available', lambda: False)  # the same on a machine that has one
+  with pytest.raises(SystemExit, match='--accelerator gpu, but torch .* sees no CUDA GPU here'):
+    dreamerv3.main(['--logdir', str(tmp_path / 'dv3'), '--accelerator', 'gpu'])
+  assert not (tmp_path / 'dv3').exists()
+  # Where one is, sheeprl trains there, and only the accelerator differs from a CPU trial's overrides.
+  cpu, gpu = (dreamerv3.overrides('b.xml', 0, 500, 200, accelerator=x) for x in ('cpu', 'gpu'))
+  assert sorted(set(cpu) ^ set(gpu)) == ['fabric.accelerator=cpu', 'fabric.accelerator=gpu'] and len(gpu) == len(cpu)
+
+
 def test_a_resumed_trial_counts_training_time_without_what_a_stop_threw_away(tmp_path):
   from baselines.dreamerv3 import training_clock
 
@@ -212,6 +226,16 @@ def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(t
   assert '--set' not in cmd['ppo/default/0'] and '--set' not in cmd['dreamerv3/default/0']
   # DreamerV3's hours-long trials go on after a stop; the others are rerun whole.
   assert {t.name.split('/')[0] for t in p1 + p2 if t.resumable} == {'dreamerv3'}
+  assert not any(t.gpus for t in p1 + p2)
+  # On a GPU DreamerV3 trains there, each trial with its share of one; its records serve the CPU's plan too.
+  g1, _, _ = compare.plan(argparse.Namespace(**dict(vars(a), dreamerv3_accelerator='gpu', gpus_per_trial=0.25)))
+  gpu = {t.name: t for t in g1}
+  assert {n for n, t in gpu.items() if t.gpus == 0.25} == {n for n in gpu if n.startswith('dreamerv3/')}
+  assert ' '.join(gpu['dreamerv3/soft_body/1'].cmd).endswith('--eval-time-limit 20.0 --accelerator gpu')
+  cpu = {t.name: t for t in p1}
+  assert (
+    all(trial_key(gpu[n]) == trial_key(cpu[n]) for n in gpu) and gpu['sac/default/0'].cmd == cpu['sac/default/0'].cmd
+  )
   # --methods runs a part (the CPU's share while DreamerV3 waits for a GPU); an unknown name is one error.
   part, _, _ = compare.plan(argparse.Namespace(**dict(vars(a), methods='limit,sac,tqc')))
   assert {t.name.split('/')[0] for t in part} == {'limit', 'sac', 'tqc'}
