@@ -319,17 +319,7 @@ def main(argv=None):
   p.add_argument('--set', dest='extra', action='append', default=[], metavar='KEY=VALUE', help='a sheeprl override')
   a = p.parse_args(argv)
   try:
-    out = train(
-      a.logdir,
-      a.xml,
-      a.seed,
-      a.env_steps,
-      a.eval_every,
-      a.eval_time_limit,
-      a.final_time_limit,
-      a.extra,
-      accelerator=a.accelerator,
-    )
+    out = train(**vars(a))  # the options are named as train's parameters
   except (crawler_env.CrawlerModelError, ValueError) as e:  # a broken body, another run's folder, no GPU
     raise SystemExit(f'error: {e}') from None
   print(json.dumps({k: out[k] for k in ('reached_goal', 'time_to_goal_s', 'limit_ratio', 'checkpoint_env_steps')}))
