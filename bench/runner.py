@@ -68,6 +68,7 @@ class Trial:
   inputs: dict = dataclasses.field(default_factory=dict)  # NAME -> a driver-side run directory
   outputs: tuple = OUTPUTS
   resumable: bool = False  # its command goes on from a run directory that an earlier, stopped run left
+  gpus: float = 0.0  # on Ray, the share of one GPU it asks for
 
   def finished(self):
     return os.path.isfile(os.path.join(self.run_dir, 'eval.json'))
