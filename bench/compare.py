@@ -32,6 +32,7 @@ from agent import plots
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import (
   WITHIN,
+  code_note,
   milestone,
   reached,
   read_record,
@@ -334,6 +335,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
     )
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
+  note = code_note(recs.values())
   with open(out_md, 'w') as f:
     f.write(
       '# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` from the trial records '
@@ -355,6 +357,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
       + text
       + f'\n\n{cost(recs)}'
       + (f' Trials still to run: {", ".join(missing)}.' if missing else '')
+      + (f'\n\n{note}' if note else '')
       + f'\n\nFigures: `{rel}/`. JSON: `{os.path.basename(out_md)[:-3]}.json`.\n'
     )
   rundir.write_json(os.path.dirname(os.path.abspath(out_md)), os.path.basename(out_md)[:-3] + '.json', rows)

@@ -26,6 +26,7 @@ import sys
 import time
 
 from bench.common import ROOT, command, fmt
+from bench.records import code_note
 from bench.runner import code_version
 
 RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits')
@@ -147,7 +148,8 @@ def table(recs, argv):
       f'{fmt(r["strong_s"])} | '
       f'{fmt(r.get("check_s"))} | {fmt(ratio, 3)}{met} | {fmt(sy, 3)} | {fmt(r["trial_s"], 0)} |'
     )
-  return '\n'.join(lines) + '\n'
+  note = code_note(recs)
+  return '\n'.join(lines) + '\n' + (f'\n{note}\n' if note else '')
 
 
 def _body_order():

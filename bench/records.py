@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import re
+import subprocess
 
 import numpy as np
 
@@ -46,6 +47,9 @@ NEUTRAL = dict(
 )
 # (overlap changes how a step runs, not its numbers: trials run at threads=1, where it never applies. The
 # limit's budgets change the yardstick, not the trial: the tables divide by the current limit, `limit_of`.)
+# What a record's figures depend on: the world, the learners and the references' searches.
+PRODUCERS = ('crawler_env', 'agent', 'pipeline', 'baselines', 'assets', 'train.py', 'evaluate.py')
+PEERS = ('baselines/sb3.py', 'baselines/dreamerv3.py')  # each makes only its own records
 WITHIN = 1.5  # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
 
 
@@ -305,9 +309,54 @@ def reached(milestones, field):
 def write_page(out, heading, table, rows, recs):
   """A benchmark's page: its heading paragraph, the table and the trial time; its rows as JSON beside it."""
   total, side_by_side, _ = trial_minutes(recs)
+  note = code_note(recs.values())
   with open(out, 'w') as f:
-    f.write(f'{heading}\n\n{table}\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n')
+    f.write(
+      f'{heading}\n\n{table}\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n'
+      + (f'\n{note}\n' if note else '')
+    )
   rundir.write_json(os.path.dirname(os.path.abspath(out)), os.path.basename(out)[:-3] + '.json', rows)
+
+
+def producers(rec):
+  """The paths a record's figures depend on: PRODUCERS without the peers' modules its command does not run."""
+  key = rec.get('key')
+  cmd = key.get('cmd', '') if isinstance(key, dict) else ''
+  return (*PRODUCERS, *(f':!{m}' for m in PEERS if f'-m {m[:-3].replace("/", ".")} ' not in f'{cmd} '))
+
+
+def code_note(recs, root=ROOT):
+  """A page's sentence on the code its records were made by: how many by this checkout's (their producers
+  unchanged since the commit a record names), and when the rest were made ('' outside git or without records)."""
+  git = lambda *a: subprocess.run(['git', *a], cwd=root, capture_output=True, text=True)
+  made = [(r.get('code'), producers(r)) for r in recs]
+  lasts = {git('log', '-1', '--format=%cs %h', '--', *p).stdout.strip() for _, p in made}
+  if not made or '' in lasts:  # outside git
+    return ''
+  same = {
+    (c, p): not c.endswith('+') and git('diff', '--quiet', c, 'HEAD', '--', *p).returncode == 0
+    for c, p in set(made)
+    if c
+  }
+  date = {c: git('log', '-1', '--format=%cs', c).stdout.strip() for c, _ in same if not c.endswith('+')}
+  old = [date[c] for c, p in made if c and not same[c, p] and date.get(c)]
+  n, k = len(made), sum(bool(c) and same[c, p] for c, p in made)
+  lost = sum(bool(c) and not c.endswith('+') and not date[c] for c, _ in made)  # a commit this history lacks
+  dirty = sum(bool(c) and c.endswith('+') for c, _ in made)
+  unnamed = sum(not c for c, _ in made)
+  what = f"this checkout's {', '.join(PRODUCERS)} (a peer's module only for its own records)"
+  if k == n:
+    return f"Code: all {n} records were made by {what}, unchanged since each record's commit."
+  d, h = max(lasts).split()
+  parts = [f'{len(old)} at commits from {min(old)} to {max(old)}' if old else '']
+  parts += [f'{lost} at commits not in this history' if lost else '']
+  parts += [f'{dirty} with uncommitted changes' if dirty else '']
+  parts += [f'{unnamed} before records named their commit' if unnamed else '']
+  return (
+    f"Code: {k} of {n} records were made by {what}, unchanged since each one's commit; the other {n - k} by "
+    f'code that differs from it (last changed at {h}, {d}) and were not rerun since: '
+    f"{'; '.join(p for p in parts if p)}. Their figures are that code's."
+  )
 
 
 def trial_minutes(recs, parallel=2):

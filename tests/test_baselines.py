@@ -407,3 +407,44 @@ def test_a_finished_run_of_other_work_is_set_aside_not_recorded(tmp_path, capsys
     'time_to_goal_s': 2.0
   }
   assert not os.path.exists(tmp_path / 'run.stale1') and read_record(str(tmp_path / 'records'), trial('2.5'))
+
+
+def test_a_page_says_which_records_the_code_it_stands_beside_made(tmp_path, monkeypatch):
+  from bench.records import code_note
+
+  git = lambda *a: subprocess.run(['git', *a], cwd=tmp_path, capture_output=True, text=True, check=True).stdout.strip()
+  git('init', '-q')
+  git('config', 'user.email', 't@t')
+  git('config', 'user.name', 't')
+
+  def commit(path, text, date):
+    (tmp_path / path).parent.mkdir(exist_ok=True)
+    (tmp_path / path).write_text(text)
+    git('add', '.')
+    env = dict(os.environ, GIT_COMMITTER_DATE=f'{date}T12:00:00', GIT_AUTHOR_DATE=f'{date}T12:00:00')
+    subprocess.run(['git', 'commit', '-qm', path], cwd=tmp_path, env=env, check=True)
+    return git('rev-parse', 'HEAD')
+
+  a = commit('agent/x.py', 'a = 1\n', '2026-12-01')
+  b = commit('crawler_env/y.py', 'b = 1\n', '2026-12-03')
+  c = commit('agent/x.py', 'a = 2\n', '2026-12-05')  # the learner's last change
+  d = commit('docs/z.md', 'words\n', '2026-12-07')  # docs only: its records are this code's
+  e = commit('baselines/dreamerv3.py', 'x = 1\n', '2026-12-09')  # one peer's module: only its records change
+  sb3, dv3 = (dict(cmd=f'-m baselines.{m} --logdir {{run}}') for m in ('sb3', 'dreamerv3'))
+  what = (
+    "this checkout's crawler_env, agent, pipeline, baselines, assets, train.py, evaluate.py (a peer's module "
+    'only for its own records)'
+  )
+  assert code_note([dict(code=c), dict(code=d, key=sb3), dict(code=e, key=dv3)], root=tmp_path) == (
+    f"Code: all 3 records were made by {what}, unchanged since each record's commit."
+  )
+  recs = [dict(code=x) for x in (a, b, b, c, d, d + '+', '0' * 40)] + [{}, dict(code=d, key=dv3)]
+  assert code_note(recs, root=tmp_path) == (
+    f"Code: 2 of 9 records were made by {what}, unchanged since each one's commit; the other 7 by code that "
+    f'differs from it (last changed at {e[:7]}, 2026-12-09) and were not rerun since: 4 at commits from '
+    '2026-12-01 to 2026-12-07; 1 at commits not in this history; 1 with uncommitted changes; 1 before records '
+    "named their commit. Their figures are that code's."
+  )
+  monkeypatch.setenv('GIT_CEILING_DIRECTORIES', str(tmp_path))  # git looks no further up than the test's folder
+  (tmp_path / 'plain' / 'inner').mkdir(parents=True)
+  assert code_note(recs, root=tmp_path / 'plain' / 'inner') == '' and code_note([], root=tmp_path) == ''
