@@ -161,13 +161,13 @@ class ACWorker:
   def step(self, wm, inputs):
     """Starts the actor-critic step on inputs under wm's current weights (sent before this returns)."""
     assert not self.busy, 'one step at a time'
-    batch, idx, start, noise, imit = inputs
+    batch, idx, start, noise = inputs
     # All the step reads of the batch: the gait clocks, and is_first for its (batch, length) shape.
     reads = {k: batch[k] for k in ('clock', 'phase', 'is_first') if k in batch}
     with torch.no_grad():
       for shared, live in zip(self.weights, wm.state_dict().values()):
         shared.copy_(live)
-    self._send('step', _arrays((reads, idx, start, noise, imit)))
+    self._send('step', _arrays((reads, idx, start, noise)))
     self.busy = True
 
   def result(self):

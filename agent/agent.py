@@ -7,8 +7,8 @@ import numpy as np
 import torch
 
 from agent.ac_worker import ACWorker
-from agent.behavior import ActorCritic, actor_critic_loss, group_divisor, imagined_returns
-from agent.planner import LatentPlanner
+from agent.behavior import ActorCritic, actor_critic_loss, imagined_returns
+from agent.config import MODEL_INPUTS
 from agent.world_model import WorldModel
 
 
@@ -106,30 +106,11 @@ class GaitForces:
     return forces
 
 
-class GaitAmplitudes:
-  """Unit gait actions (N, d) -> (N, d - n): the offset, each harmonic's amplitude sqrt(A_k^2 + B_k^2) over
-  the larger of its bounds, then the rest (dphi, omega) as they are; a gait and its copy shifted in phase map
-  to one point. spec: the interface's gait (GaitForces)."""
-
-  def __init__(self, spec, device):
-    self.low = torch.as_tensor(spec['low'], dtype=torch.float32, device=device)
-    self.high = torch.as_tensor(spec['high'], dtype=torch.float32, device=device)
-    self.n = (len(spec['low']) - 2) // 2
-    n = self.n
-    self.scale = torch.maximum(self.low.abs(), self.high.abs())[1 : 2 * n + 1].reshape(2, n).amax(0)
-
-  def __call__(self, action):
-    n = self.n
-    p = unit_params(action, self.low, self.high)
-    amp = (p[:, 1 : n + 1].pow(2) + p[:, n + 1 : 2 * n + 1].pow(2) + 1e-8).sqrt() / self.scale
-    return torch.cat([action[:, :1], amp, action[:, 2 * n + 1 :]], -1)
-
-
 class Agent:
   """initial / policy for acting; train for one gradient step; state_dict for checkpoints.
 
   gait_spec (the interface's gait, see GaitForces) is needed only when cfg.model_input == 'force';
-  masses (the body's, tail to head) only when cfg.ground (equal masses if not given); body_dim (the size of
+  masses (the body's, tail to head) only when cfg.ground.on (equal masses if not given); body_dim (the size of
   a family's body code) only when cfg.body_id > 0, whose batches then carry 'body'.
   """
 
@@ -140,27 +121,14 @@ class Agent:
     self._init_args = (cfg, imu_dim, tof_dim, act_dim, dt, str(device), gait_spec, links, masses, body_dim)
     self.device = torch.device(device)
     self.act_dim = act_dim
-    if cfg.model_input not in ('action', 'force'):
-      raise ValueError(f"model_input must be 'action' or 'force', got {cfg.model_input!r}")
-    if cfg.act_latent not in ('sample', 'mean'):
-      raise ValueError(f"act_latent must be 'sample' or 'mean', got {cfg.act_latent!r}")
-    if cfg.act not in ('actor', 'plan'):
-      raise ValueError(f"act must be 'actor' or 'plan', got {cfg.act!r}")
+    if cfg.model_input not in MODEL_INPUTS:
+      raise ValueError(f'model_input must be one of {MODEL_INPUTS}, got {cfg.model_input!r}')
     self.force_input = cfg.model_input == 'force'
     if self.force_input:
       if gait_spec is None:
         raise ValueError("model_input='force' needs the interface's gait_spec")
       self.gait = GaitForces(gait_spec, self.device)
     self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
-    if cfg.adv_scale not in ('batch', 'sequence'):
-      raise ValueError(f"adv_scale must be 'batch' or 'sequence', got {cfg.adv_scale!r}")
-    if cfg.imitate_space not in ('action', 'amplitude'):
-      raise ValueError(f"imitate_space must be 'action' or 'amplitude', got {cfg.imitate_space!r}")
-    self._amplitude = None
-    if cfg.imitate > 0 and cfg.imitate_space == 'amplitude':
-      if gait_spec is None:
-        raise ValueError("imitate_space='amplitude' needs the interface's gait_spec (its parameters' bounds)")
-      self._amplitude = GaitAmplitudes(gait_spec, self.device)
     model_in = self.gait.size if self.force_input else act_dim
     self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses, body_dim).to(self.device)
     self._worker = None  # train_many(overlap=True)'s actor-critic process
@@ -170,20 +138,9 @@ class Agent:
     self.actor_opt = torch.optim.Adam(self.ac.actor.parameters(), lr=cfg.actor_lr, eps=1e-6)
     self.critic_opt = torch.optim.Adam(self.ac.critic.parameters(), lr=cfg.critic_lr, eps=1e-6)
     self.norm = dict(imu=RunningNorm(imu_dim), tof=RunningNorm(tof_dim))
-    self._since_start = cfg.start_steps  # agent steps since an episode start (none seen yet: past the window)
+    self._since_start = cfg.ground.start_steps  # agent steps since an episode start (none seen yet: past the window)
     self.updates = 0
     self.timing = dict(world_model_s=0.0, actor_critic_s=0.0)  # seconds spent in train(), by part
-    self.planner = LatentPlanner(
-      self.wm,
-      self.ac.actor,
-      self.ac.critic,
-      cfg.plan_horizon,
-      cfg.plan_candidates,
-      cfg.plan_rounds,
-      cfg.plan_elites,
-      gamma=cfg.gamma,
-      gait=self.gait if self.force_input else None,
-    )
 
   # Acting.
   def initial(self, n=1):
@@ -199,7 +156,7 @@ class Agent:
       self.wm.dec_tof.set_norm(self.norm['tof'].mean, self.norm['tof'].std)
       if self.wm.imu_physics is not None:
         self.wm.imu_physics.set_norm(self.norm['imu'].mean, self.norm['imu'].std)
-      if self.cfg.start_offsets and self._since_start <= self.cfg.start_steps:
+      if self.cfg.ground.start_offsets and self._since_start <= self.cfg.ground.start_steps:
         # The reset repeats one reading per mass; a step after it holds K distinct ones.
         self.wm.dec_tof.observe_start(obs['tof'], 1 if start else self.wm.dec_tof.k)
 
@@ -209,8 +166,8 @@ class Agent:
   def policy(self, obs, carry, is_first, mode='sample'):
     """Action in [-1, 1]^d for one observation; carry holds the filtered latent and last action.
 
-    mode: 'sample' (exploring), 'mode' (deterministic: the actor's mode, or with cfg.act = 'plan' the
-    latent planner's pick; filtering as cfg.act_latent says), 'random' (uniform in the box) or 'corners'
+    mode: 'sample' (exploring), 'mode' (deterministic: the actor's mode; the latent still filters with a
+    posterior sample), 'random' (uniform in the box) or 'corners'
     (each dimension -1 or 1 at random: bang-bang forces, which slide a body that small forces do not).
     """
     batch = {k: np.asarray(v)[None] for k, v in obs.items()}
@@ -236,21 +193,16 @@ class Agent:
     first = self._tensor(np.asarray(is_first, np.float32))
     # The model's input for the step that led here: the forces it applied (in the observation) or the action.
     model_in = self._tensor(obs['u']) if self.force_input else carry['action']
-    sample = mode != 'mode' or self.cfg.act_latent == 'sample'
     if noise is not None:
       noise = self._tensor(noise)
       assert noise.shape == (n, self.wm.noise_size), noise.shape
-    state, _, _ = self.wm.obs_step(carry['state'], model_in, imu, tof, first, sample=sample, noise=noise)
+    state, _, _ = self.wm.obs_step(carry['state'], model_in, imu, tof, first, noise=noise)
     feat = self.wm.feat(state)
     out = dict(state=state)
     if mode in RANDOM_MODES:
       action = random_actions(mode, n, self.act_dim, self.phase_dims, device=self.device)
-    elif mode == 'mode' and self.cfg.act == 'plan':
-      assert n == 1, 'the planner acts for one episode at a time'
-      gait = {k: obs[k][0] for k in ('clock', 'phase')} if self.force_input else None
-      action, out['plan'] = self.planner(state, None if is_first[0] else carry.get('plan'), gait)
     elif mode == 'mode':
-      action = self.ac.acting_actor.mode(feat)
+      action = self.ac.actor.mode(feat)
     else:
       action = self.ac.actor.sample(feat)[0]
     out['action'] = action
@@ -281,7 +233,7 @@ class Agent:
         out[-1].update(self._ac_result(worker))
       out.append(metrics)
       if inputs is None:
-        metrics.update({k: float('nan') for k in self.ac_metrics})
+        metrics.update({k: float('nan') for k in ActorCritic.METRICS})
       elif worker is not None:
         if not sent:  # the worker continues from this agent's actor-critic, whatever happened to it since
           worker.load(self.ac_state())
@@ -294,11 +246,6 @@ class Agent:
     if sent:
       self.load_ac_state(worker.state())
     return out
-
-  @property
-  def ac_metrics(self):
-    """The names of an actor-critic step's metrics."""
-    return ActorCritic.METRICS + (('imitate_loss',) if self.cfg.imitate > 0 else ())
 
   def _ac_worker(self, threads):
     if self._worker is None or self._worker.threads != threads:
@@ -347,53 +294,23 @@ class Agent:
     noise = [
       (torch.randn(m, self.act_dim, device=dev), torch.randn(m, self.wm.latent, device=dev)) for _ in range(cfg.horizon)
     ]
-    return batch, idx, start, noise, self._imitation(batch, states)
-
-  def _imitation(self, batch, states):
-    """The teacher's steps of a batch for the imitation term: the posterior features where the teacher
-    acted and the action it took there (step t + 1 holds the action taken at step t's state); None when the
-    term is off or the batch holds no teacher step."""
-    if self.cfg.imitate <= 0:
-      return None
-    if 'teacher' not in batch:
-      raise ValueError("imitate > 0 needs batches that mark the teacher's steps ('teacher'; teacher_episodes > 0)")
-    start = batch.get('is_start', batch['is_first'])
-    mask = (batch['teacher'][:, 1:, 0] > 0.5) & (start[:, 1:] < 0.5)
-    if not bool(mask.any()):
-      return None
-    feat = self.wm.feat({k: v.detach() for k, v in states.items()})[:, :-1]
-    return dict(feat=feat[mask], action=batch['prev_action'][:, 1:][mask])
+    return batch, idx, start, noise
 
   def ac_step(self, wm, inputs):
     """The actor-critic's update in imagination under world model wm; its metrics."""
     cfg = self.cfg
-    batch, idx, start, noise, imit = inputs
+    batch, idx, start, noise = inputs
     t1 = time.perf_counter()
     live = wm is self.wm
     if live:
       wm.requires_grad_(False)
-    imagine = wm.imagine_fused if cfg.fused else wm.imagine
     policy = self._imagination_policy(batch, idx, iter([a for a, _ in noise]))
-    traj = imagine(policy, start, cfg.horizon, noise=[z for _, z in noise])
+    traj = wm.imagine_fused(policy, start, cfg.horizon, noise=[z for _, z in noise])
     ret, weight = imagined_returns(self.ac.target, traj, cfg.gamma, cfg.lam)
     scale = self.ac.norm.update(ret)
     divisor = self.ac.norm.divisor()
-    if cfg.adv_scale == 'sequence':  # each start's replayed sequence is its group
-      b, t = batch['is_first'].shape[:2]
-      seq = torch.arange(b * t, device=ret.device) // t
-      divisor = group_divisor(ret, seq if idx is None else seq[idx])
     losses, ac_metrics = actor_critic_loss(self.ac, traj, ret, weight, divisor, cfg.entropy)
     ac_metrics['ret_scale'] = scale
-    if cfg.imitate > 0:
-      bc = float('nan')
-      if imit is not None:  # the mode acting plays, toward the teacher's action
-        mode, target = self.ac.actor.mode(imit['feat']), imit['action']
-        if self._amplitude is not None:
-          mode, target = self._amplitude(mode), self._amplitude(target)
-        loss = (mode - target).pow(2).sum(-1).mean()
-        losses['actor'] = losses['actor'] + cfg.imitate * loss
-        bc = float(loss.detach())
-      ac_metrics['imitate_loss'] = bc
     if live:
       wm.requires_grad_(True)
     self.actor_opt.zero_grad(set_to_none=True)

@@ -45,17 +45,6 @@ class ReturnNormalizer:
     self.scale = d['scale']
 
 
-def group_divisor(returns, groups):
-  """max(1, P95 - P5) of each group's returns, per start: returns (H, N), groups (N,) integer ids; (N,)."""
-  out = torch.ones(returns.shape[1], device=returns.device)
-  for g in torch.unique(groups):
-    cols = groups == g
-    flat = returns[:, cols].detach().flatten().float()
-    spread = torch.quantile(flat, 0.95) - torch.quantile(flat, 0.05)
-    out[cols] = spread.clamp(min=1.0)
-  return out
-
-
 class Actor(nn.Module):
   """pi(a | S, h): tanh-squashed Gaussian on [-1, 1]^d (the trainer maps it to the env's bounds)."""
 
@@ -105,7 +94,7 @@ class Critic(nn.Module):
 
 
 class ActorCritic(nn.Module):
-  """Actor, critic, slow target critic, optionally a slow actor for acting, and the return normaliser
+  """Actor, critic, slow target critic and the return normaliser
   (updated by the caller)."""
 
   METRICS = (
@@ -130,22 +119,12 @@ class ActorCritic(nn.Module):
     self.actor = Actor(feat, act_dim, cfg.ac_hidden)
     self.critic = Critic(feat, cfg.ac_hidden)
     self.target = copy.deepcopy(self.critic).requires_grad_(False)
-    if cfg.actor_ema > 0:  # only then, so checkpoints without it load unchanged
-      self.actor_avg = copy.deepcopy(self.actor).requires_grad_(False)
-    self.norm = ReturnNormalizer(cfg.return_norm_decay)
-
-  @property
-  def acting_actor(self):
-    """The actor deterministic acting uses: its Polyak average where cfg.actor_ema > 0."""
-    return self.actor_avg if self.cfg.actor_ema > 0 else self.actor
+    self.norm = ReturnNormalizer()  # DreamerV3's decay, 0.99
 
   def update_target(self):
     with torch.no_grad():
       for p, t in zip(self.critic.parameters(), self.target.parameters()):
         t.lerp_(p, self.cfg.critic_ema)
-      if self.cfg.actor_ema > 0:
-        for p, t in zip(self.actor.parameters(), self.actor_avg.parameters()):
-          t.lerp_(p, self.cfg.actor_ema)
 
 
 def imagined_returns(target, traj, gamma, lam):

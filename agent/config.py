@@ -7,6 +7,49 @@ puts the three behind one `field=value` namespace and holds the presets.
 
 import dataclasses
 
+# The values of the learner's fields with a closed set of them.
+MODEL_INPUTS = ('action', 'force')  # model_input
+KL_MODES = ('dreamer', 'paper')  # kl
+IMU_FORMS = ('free', 'newton')  # ground.imu_form
+
+
+@dataclasses.dataclass
+class GroundConfig:
+  """The grounded physical block (`agent/ground.py`), switched by `on`: s1 the centre of mass, s2 the strains,
+  a physical TOF decoder and a Kalman-style posterior. The other fields are its best variant
+  (`docs/results-latent.md`)."""
+
+  on: bool = False
+  # Initial gain (0-1, learned) of a direct correction of s1 by the TOF's centre-of-mass innovation; 0: s1
+  # moves by the corrected velocities only.
+  position_gain: float = 0.1
+  # The TOF offsets are the mean reading at episode starts (the crawler at rest, x = 0), not learned.
+  start_offsets: bool = True
+  # With start_offsets: the readings of this many agent steps after a start join the mean (0: the reset's
+  # only; it repeats one reading K times). The crawler moves millimetres in the first step.
+  start_steps: int = 1
+  # Weight of a physical IMU term (PhysicalIMU: each mass's mean reading from the strains, their rates, the
+  # forces and friction) beside the MLP decoder; 0: none. It reads the forces: model_input='force'.
+  imu_physics: float = 1.0
+  # Its form: 'free' (a linear map per mass, friction of all velocities) or 'newton' (equal and opposite link
+  # and motor pulls over the body's masses; friction of each mass's own velocity).
+  imu_form: str = 'newton'
+  imu_spring: float = 100.0  # N/m, the Newton form's starting spring (its pull sets s2's sign early)
+  # Metres per unit of s2 (the strain; m/s per unit of w2) and the scale of F2's output (units of w2 per s^2
+  # per unit): a strain that swings centimetres each agent step needs both to be followed.
+  strain_unit: float = 0.1
+  f2_scale: float = 100.0
+
+  @classmethod
+  def bare(cls, on=True):
+    """The block with none of its refinements (the first grounded variant measured): no position gain, learned
+    offsets, no IMU term, s2 in centimetres, F2 unscaled."""
+    return cls(on, 0.0, False, 0, 0.0, 'free', 10.0, 0.01, 1.0)
+
+  def refinements(self):
+    """{field: value} of the group but its switch: the variant it names."""
+    return {k: v for k, v in dataclasses.asdict(self).items() if k != 'on'}
+
 
 @dataclasses.dataclass
 class LearnerConfig:
@@ -14,30 +57,10 @@ class LearnerConfig:
 
   # World model.
   deter: int = 512  # GRU output (recurrent state h)
-  hidden: int = 100  # state transition, encoder, decoder layers
-  recurrent_in: int = 100  # input projection of the GRU (1 layer)
+  hidden: int = 100  # state transition, encoder, decoder layers; the GRU's input projection (1 layer)
   reward_hidden: int = 200
   embed: int = 16  # size of each of A_t (IMU) and Z_t (TOF)
-  ground: bool = False  # s1, s2 the centre of mass and strains: a physical TOF decoder, a Kalman-style posterior
-  # Grounded: initial gain (0-1, learned) of a direct correction of s1 by the TOF's centre-of-mass innovation;
-  # 0: s1 moves by the corrected velocities only.
-  position_gain: float = 0.0
-  # Grounded: the TOF offsets are the mean reading at episode starts (the crawler at rest, x = 0), not learned.
-  start_offsets: bool = False
-  # With start_offsets: the readings of this many agent steps after a start join the mean (0: the reset's
-  # only; it repeats one reading K times). The crawler moves millimetres in the first step.
-  start_steps: int = 0
-  # Grounded, force-fed: weight of a physical IMU term (PhysicalIMU: each mass's mean reading from the strains,
-  # their rates, the forces and friction, coefficients learned) beside the MLP decoder; 0: none.
-  imu_physics: float = 0.0
-  # Its form: 'free' (a linear map per mass, friction of all velocities) or 'newton' (equal and opposite link
-  # and motor pulls over the body's masses; friction of each mass's own velocity).
-  imu_form: str = 'free'
-  imu_spring: float = 10.0  # N/m, the Newton form's starting spring (its pull sets s2's sign early)
-  # Grounded: metres per unit of s2 (the strain; m/s per unit of w2) and the scale of F2's output (units of w2
-  # per s^2 per unit): a strain that swings centimetres each agent step needs both to be followed.
-  strain_unit: float = 0.01
-  f2_scale: float = 1.0
+  ground: GroundConfig = dataclasses.field(default_factory=GroundConfig)
   # Weight of a body-identification head (training only): the features predict the drawn body's varying
   # parameters on [-1, 1], told by a family run's replay, so the recurrent state must tell bodies apart;
   # acting never sees them. 0: none.
@@ -49,12 +72,6 @@ class LearnerConfig:
   beta_pred: float = 1.0  # beta2 on reconstruction + reward + continuation NLL
   model_lr: float = 1e-4
   min_std: float = 0.05
-  act_latent: str = 'sample'  # deterministic acting filters with a posterior 'sample' or its 'mean'
-  act: str = 'actor'  # deterministic acting: the actor's mode, or 'plan' (latent CEM, agent/planner.py)
-  plan_horizon: int = 5  # agent steps the planner looks ahead
-  plan_candidates: int = 64
-  plan_rounds: int = 3
-  plan_elites: int = 8
   # Actor-critic (paper: 200 x 2 layers, lr 5e-5 / 8e-5, H = 15, eta = 1e-4).
   ac_hidden: int = 200
   actor_lr: float = 5e-5
@@ -63,27 +80,12 @@ class LearnerConfig:
   gamma: float = 0.95  # per agent step (0.1 s): ~2 s of look-ahead, the paper's goal time scale
   lam: float = 0.95
   entropy: float = 1e-4
-  return_norm_decay: float = 0.99
   critic_ema: float = 0.02  # slow target critic for the lambda-return bootstrap
-  actor_ema: float = 0.0  # > 0: deterministic acting uses a Polyak average of the actor (rate per step)
-  # Weight of an imitation term on the actor: its mode regressed onto the actions of the replay's teacher
-  # steps (teacher_episodes) at their posterior states, beside the imagined return's gradient; 0: none.
-  imitate: float = 0.0
-  # What it regresses: 'action' (every gait parameter) or 'amplitude' (the offset, each harmonic's amplitude
-  # sqrt(A_k^2 + B_k^2) and the rest, so that a gait and its phase-shifted copy are one target).
-  imitate_space: str = 'action'
-  # What the actor's advantages are divided by: max(1, S), S the imagined returns' P95 - P5, an EMA over
-  # batches ('batch', DreamerV3) or, per start, that of the starts from its own replayed sequence in this
-  # batch ('sequence': one episode, so one body of a family; a slow body's returns are then not measured
-  # against a fast body's).
-  adv_scale: str = 'batch'
   imag_starts: int = 512  # posterior states the imagination starts from (subsampled)
   grad_clip: float = 100.0
   ac_warmup: int = 0  # gradient steps of world model alone before the actor-critic starts
   model_input: str = 'action'  # what the GRU and F2 get: 'action' (gait parameters) or 'force' (u, the paper)
   kl: str = 'dreamer'  # KL direction: 'dreamer' (DreamerV3) or 'paper' (KL[prior || post])
-  fused: bool = True  # batched encoders, priors and decoders (same maths as the per-step loop)
-  compile: bool = False  # torch.compile the fused loops' step cells (needs a C++ compiler)
   # Replay (paper: batch 32 x 64).
   batch: int = 32
   seq_len: int = 64

@@ -6,11 +6,11 @@ updates: F1(w1, w2) for the rigid motion (translation invariant), F2(s2, w1, w2,
 internal motion. A body of N masses has N - 1 links and an internal block per link: S = (s1, w1,
 s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
 
-Grounded (cfg.ground): s1 is the centre of mass's displacement in POSITION_UNIT, s2 each link's strain in
-STRAIN_UNIT, because the TOF decoder is the physics' own map (`PhysicalTOF`: distance = offset - each
-mass's displacement) and the posterior corrects the prior's kinematics by the TOF innovation (the reading
-minus what the prior expects), as a Kalman filter would. The rest of the model is translation invariant:
-the GRU and the IMU decoder never see s1.
+Grounded (cfg.ground.on, `agent/ground.py`): s1 is the centre of mass's displacement in POSITION_UNIT, s2
+each link's strain in ground.strain_unit, because the TOF decoder is the physics' own map (`PhysicalTOF`:
+distance = offset - each mass's displacement) and the posterior corrects the prior's kinematics by the TOF
+innovation (the reading minus what the prior expects), as a Kalman filter would. The rest of the model is
+translation invariant: the GRU and the IMU decoder never see s1.
 """
 
 import torch
@@ -18,11 +18,11 @@ import torch.nn.functional as F
 from torch import nn
 from torch.distributions import kl_divergence
 
+from agent.config import KL_MODES
+from agent.ground import PhysicalIMU, PhysicalTOF
 from agent.nets import GaussianHead, gaussian, mlp, sg
 
 PHYS = 4  # (s1, w1, s2, w2) on the two-mass body
-POSITION_UNIT = 0.1  # m per unit of a grounded s1 (m/s per unit of w1): a 0.5 m crawl spans 5 units
-STRAIN_UNIT = 0.01  # m per unit of a grounded s2 (m/s per unit of w2): strains are centimetres
 
 
 def phys_size(links):
@@ -30,218 +30,22 @@ def phys_size(links):
   return 2 + 2 * links
 
 
-def com_offsets(masses):
-  """C (N, N - 1): each mass's displacement minus the centre of mass's, per unit strain of each link
-  (link j joins masses j and j + 1; x_i = x_0 + sum_{j < i} strain_j)."""
-  m = torch.as_tensor(masses, dtype=torch.float64)
-  m = m / m.sum()
-  n = len(m)
-  i, j = torch.arange(n)[:, None], torch.arange(n - 1)[None, :]
-  behind = torch.flip(torch.cumsum(torch.flip(m, [0]), 0), [0])[1:]  # sum_{k > j} m_k
-  return ((j < i).double() - behind[None, :]).float()
-
-
-def mass_kinematics(s, links, C, strain_unit=STRAIN_UNIT):
-  """Each mass's displacement (m) and step-mean velocity (m/s), (..., N) each, from a grounded latent s."""
-  s1, w1 = s[..., 0:1], s[..., 1:2]
-  s2, w2 = s[..., 2 : 2 + links], s[..., 2 + links : 2 + 2 * links]
-  return POSITION_UNIT * s1 + strain_unit * s2 @ C.T, POSITION_UNIT * w1 + strain_unit * w2 @ C.T
-
-
-class PhysicalTOF(nn.Module):
-  """The TOF readings as the physics makes them, normalised like the observations.
-
-  Reading k of mass i in an agent step (K of them, k = K - 1 the newest) is offset_i - x_i(t - lag_k), with
-  x_i = POSITION_UNIT s1 + STRAIN_UNIT (C s2)_i and, over the step, x_i(t - lag) = x_i - lag v_i, v_i the
-  same map of (w1, w2). Only the offsets are learned (set from the first readings of the first batch), or
-  with learned=False they are the running mean of the readings at episode starts (`observe_start`).
-  """
-
-  def __init__(self, masses, tof_dim, dt, learned=True, strain_unit=STRAIN_UNIT):
-    super().__init__()
-    n = len(masses)
-    self.strain_unit = float(strain_unit)
-    if tof_dim % n:
-      raise ValueError(f'tof_dim {tof_dim} is not a multiple of the {n} masses')
-    k = tof_dim // n
-    self.n, self.k, self.links = n, k, n - 1
-    self.register_buffer('C', com_offsets(masses))
-    m = torch.as_tensor(masses, dtype=torch.float32)
-    self.register_buffer('weight', m / m.sum())  # each mass's share of the centre of mass
-    lag = (k - 1 - torch.arange(k, dtype=torch.float32)) * (dt / k)
-    self.register_buffer('lag', lag.repeat_interleave(n))  # readings are reading-major: k * n + i
-    self.register_buffer('mass', torch.arange(tof_dim) % n)
-    if learned:
-      self.offset = nn.Parameter(torch.zeros(n))
-    else:
-      self.register_buffer('offset', torch.zeros(n))
-    self.register_buffer('starts', torch.tensor(0.0))  # episode starts averaged into the offsets
-    self.register_buffer('mean', torch.zeros(tof_dim))
-    self.register_buffer('std', torch.ones(tof_dim))
-    self.register_buffer('ready', torch.tensor(False))
-
-  def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
-    # Checkpoints made before `weight` and `starts` lack them: the first comes from the body's masses, as C
-    # does; the second counts nothing there.
-    state_dict.setdefault(prefix + 'weight', self.weight.clone())
-    state_dict.setdefault(prefix + 'starts', torch.tensor(0.0))
-    super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
-
-  def set_norm(self, mean, std):
-    self.mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
-    self.std.copy_(torch.as_tensor(std, dtype=torch.float32))
-
-  def kinematics(self, s):
-    """Each mass's displacement (m) and mean velocity over the step (m/s), (..., N) each."""
-    return mass_kinematics(s, self.links, self.C, self.strain_unit)
-
-  def raw(self, s):
-    x, v = self.kinematics(s)
-    return self.offset[self.mass] - x[..., self.mass] + self.lag * v[..., self.mass]
-
-  def forward(self, s):
-    return (self.raw(s) - self.mean) / self.std
-
-  def com_innovation(self, innov):
-    """The centre of mass's displacement (POSITION_UNITs, (..., 1)) that a normalised TOF innovation (reading
-    minus prediction, (..., D)) says the prediction missed: each mass's mean over its readings, mass-weighted."""
-    dx = -(innov * self.std).reshape(*innov.shape[:-1], self.k, self.n).mean(-2)
-    return (dx @ self.weight)[..., None] / POSITION_UNIT
-
-  @torch.no_grad()
-  def observe_start(self, tof, distinct=1):
-    """Raw readings (D,) of the crawler at (or within millimetres of) rest, x = 0, into the offsets' running
-    mean, weighted by how many distinct readings per mass they hold: a reset repeats one reading K times
-    (distinct=1), a step's K readings are K."""
-    self.starts += distinct  # readings per mass averaged so far
-    mean = torch.as_tensor(tof, dtype=torch.float32).reshape(self.k, self.n).mean(0)
-    self.offset += (mean - self.offset) * (distinct / self.starts)
-    self.ready.fill_(True)
-
-  @torch.no_grad()
-  def start(self, tof, is_start):
-    """Offsets from the readings at the batch's episode starts (the crawler at rest, x = 0), once, at the
-    first batch that has one; tof normalised (B, T, D)."""
-    if bool(self.ready) or not bool(is_start.any()):
-      return
-    raw = tof * self.std + self.mean
-    self.offset.copy_(raw[is_start.bool()].reshape(-1, self.k, self.n).mean((0, 1)))
-    self.ready.fill_(True)
-
-
-ACC_UNIT = 100.0  # m/s^2 per unit of a physical IMU coefficient: Adam's steps (~lr each) reach B_u / m in a few hundred
-FRICTION_UNIT = 10.0  # m/s^2 per unit of the friction network's output (F_sigma / m is 5 on the default body)
-# The Newton form's link coefficients: Adam's steps of ~lr = 1e-4 move a spring by ~1 N/m (50 on the paper's
-# body, 400 on the stiffest shipped one) and a damper by ~0.01 N s/m.
-SPRING_UNIT = 1e4  # N/m per unit
-DAMPER_UNIT = 100.0  # N s/m per unit
-
-
-def incidence(n):
-  """D (N, N - 1): link j (and motor j) pushes its rear mass j by +1 and its front mass j + 1 by -1 per unit
-  of its pull (a stretched spring's, or the motor's +B_u u)."""
-  D = torch.zeros(n, n - 1)
-  j = torch.arange(n - 1)
-  D[j, j], D[j + 1, j] = 1.0, -1.0
-  return D
-
-
-IMU_FORMS = ('free', 'newton')
-
-
-class PhysicalIMU(nn.Module):
-  """Each mass's mean accelerometer reading over an agent step as the physics makes it (m_i a_i = the links'
-  spring and damper forces + the actuators' + friction), from the step-mean strains (s2 - dt w2 / 2 under the
-  grounded model's semi-implicit step), their rates and the step's mean forces, plus a bias and friction.
-
-  form='free': a learned linear map of those (a coefficient per mass and input) and a friction network of
-  all the masses' velocities. form='newton': Newton's third law and the body's masses: each link pulls
-  its two masses equally and oppositely (K_j strain_j + B_j rate_j, incidence D), each motor likewise
-  (gain x its force, started at 1: the model is fed the force), divided by each mass; friction a network of
-  each mass's own velocity (and which mass it is). Only K >= 0, B >= 0 (a spring and a damper pull back),
-  the gains and the biases are learned, and no network sees the strain, so s2 must carry the strain, with
-  its sign, that the spring's share of the readings shows.
-  """
-
-  def __init__(self, masses, imu_dim, force_dim, dt, hidden, strain_unit=STRAIN_UNIT, form='free', spring=10.0):
-    super().__init__()
-    n = len(masses)
-    self.strain_unit = float(strain_unit)
-    if form not in IMU_FORMS:
-      raise ValueError(f'imu_form must be one of {IMU_FORMS}, got {form!r}')
-    if imu_dim % n:
-      raise ValueError(f'imu_dim {imu_dim} is not a multiple of the {n} masses')
-    self.n, self.k, self.links, self.dt, self.form = n, imu_dim // n, n - 1, dt, form
-    if force_dim % self.k:
-      raise ValueError(f'force_dim {force_dim} is not a multiple of the {self.k} readings per step')
-    self.actuators = force_dim // self.k
-    self.register_buffer('C', com_offsets(masses))
-    self.bias = nn.Parameter(torch.zeros(n))
-    if form == 'newton':
-      if self.actuators != self.links:
-        raise ValueError(f'the Newton form needs a motor per link: {self.actuators} motors, {self.links} links')
-      self.register_buffer('D', incidence(n))
-      self.register_buffer('inv_mass', 1.0 / torch.as_tensor(masses, dtype=torch.float32))
-      self.register_buffer('which', torch.eye(n))
-      # A spring and a damper pull back, so each enters by its magnitude; the spring starts at `spring` N/m,
-      # the damper at 0.1 N s/m.
-      self.spring = nn.Parameter(torch.full((self.links,), float(spring) / SPRING_UNIT))
-      self.damper = nn.Parameter(torch.full((self.links,), 1e-3))
-      self.gain = nn.Parameter(torch.ones(self.links))
-      self.friction = mlp(1 + n, hidden, 2, 1)
-    else:
-      self.strain = nn.Parameter(torch.zeros(n, self.links))
-      self.rate = nn.Parameter(torch.zeros(n, self.links))
-      self.force = nn.Parameter(torch.zeros(n, self.actuators))
-      self.friction = mlp(n, hidden, 2, n)
-    self.register_buffer('mean', torch.zeros(imu_dim))
-    self.register_buffer('std', torch.ones(imu_dim))
-
-  def set_norm(self, mean, std):
-    self.mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
-    self.std.copy_(torch.as_tensor(std, dtype=torch.float32))
-
-  def forward(self, s, u):
-    """Mean reading (m/s^2) of each mass over the step, (..., N); s the latent, u the step's forces (N),
-    time-major (reading k, actuator j at k * actuators + j)."""
-    L = self.links
-    s2, w2 = s[..., 2 : 2 + L], s[..., 2 + L : 2 + 2 * L]
-    strain = s2 - 0.5 * self.dt * w2  # in s2's units: the step's mean, positions advanced by the new rates
-    _, v = mass_kinematics(s, L, self.C, self.strain_unit)
-    ubar = u.reshape(*u.shape[:-1], self.k, self.actuators).mean(-2)
-    if self.form == 'newton':
-      su = self.strain_unit  # the links' pulls (N) from metres and m/s
-      pull = SPRING_UNIT * self.spring.abs() * su * strain + DAMPER_UNIT * self.damper.abs() * su * w2
-      pull = pull + self.gain * ubar
-      own = torch.cat([v[..., None], self.which.expand(*v.shape, self.n)], -1)  # each mass's velocity, its id
-      fric = self.friction(own)[..., 0]
-      return (pull @ self.D.T) * self.inv_mass + ACC_UNIT * self.bias + FRICTION_UNIT * fric
-    lin = strain @ self.strain.T + w2 @ self.rate.T + ubar @ self.force.T + self.bias
-    return ACC_UNIT * lin + FRICTION_UNIT * self.friction(v)
-
-  def loss(self, s, u, imu):
-    """0.5 sum over masses of the squared error of the step's mean reading, in the readings' normalised
-    units and weighted K-fold (the mean holds K readings); imu normalised (..., D)."""
-    raw = (imu * self.std + self.mean).reshape(*imu.shape[:-1], self.k, self.n).mean(-2)
-    scale = self.std.reshape(self.k, self.n).mean(0)
-    return 0.5 * self.k * ((self(s, u) - raw) / scale).pow(2).sum(-1).mean()
-
-
 class WorldModel(nn.Module):
   def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None, body_dim=0):
     super().__init__()
     self.cfg, self.dt, self.act_dim, self.links = cfg, dt, act_dim, int(links)
     self.phys = phys_size(self.links)
+    self.f2_scale = cfg.ground.f2_scale if cfg.ground.on else 1.0
     self.latent = self.phys + cfg.free_latent
-    self.grounded = bool(cfg.ground)
+    self.grounded = bool(cfg.ground.on)
     self._in = 1 if self.grounded else 0  # the GRU and the IMU decoder skip a grounded s1
     h, e = cfg.hidden, cfg.embed
     self.enc_imu = mlp(imu_dim, h, 2)
     self.enc_imu_head = GaussianHead(h, e, cfg.min_std)
     self.enc_tof = mlp(tof_dim, h, 2)
     self.enc_tof_head = GaussianHead(h, e, cfg.min_std)
-    self.rnn_in = mlp(self.latent - self._in + act_dim, cfg.recurrent_in, 1)
-    self.gru = nn.GRUCell(cfg.recurrent_in, cfg.deter)
+    self.rnn_in = mlp(self.latent - self._in + act_dim, h, 1)
+    self.gru = nn.GRUCell(h, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
     L = self.links
     # Grounded, F1 sees what F2 sees (but s1): a 0.1 s step's mean friction depends on the step's motion.
@@ -253,43 +57,27 @@ class WorldModel(nn.Module):
     self.post_net = mlp(cfg.deter + 2 * e, h, 1)
     self.post_head = GaussianHead(h, self.latent, cfg.min_std)
     self.position_gain = None
-    if self.grounded and cfg.position_gain > 0:
-      if not cfg.position_gain < 1:
-        raise ValueError(f'position_gain must be in [0, 1), got {cfg.position_gain}')
-      g = torch.tensor(float(cfg.position_gain))
+    gr = cfg.ground
+    if self.grounded and gr.position_gain > 0:
+      g = torch.tensor(float(gr.position_gain))
       self.position_gain = nn.Parameter(torch.log(g / (1 - g)))  # a logit: the gain stays in (0, 1)
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     masses = masses or [1.0] * (self.links + 1)
     if self.grounded:
-      self.dec_tof = PhysicalTOF(masses, tof_dim, dt, learned=not cfg.start_offsets, strain_unit=cfg.strain_unit)
+      self.dec_tof = PhysicalTOF(masses, tof_dim, dt, learned=not gr.start_offsets, strain_unit=gr.strain_unit)
     else:
       self.dec_tof = mlp(feat, h, 2, tof_dim)
     self.imu_physics = None
-    if cfg.imu_form not in IMU_FORMS:  # refused even with the term off: a typo must not pass silently
-      raise ValueError(f'imu_form must be one of {IMU_FORMS}, got {cfg.imu_form!r}')
-    if cfg.imu_physics:
-      if not (self.grounded and cfg.model_input == 'force'):
-        raise ValueError("imu_physics needs ground=True and model_input='force' (the decoder reads the forces)")
-      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, cfg.strain_unit, cfg.imu_form, cfg.imu_spring)
+    if self.grounded and gr.imu_physics:
+      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, gr.strain_unit, gr.imu_form, gr.imu_spring)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_body = None
-    if cfg.body_id < 0:
-      raise ValueError(f'body_id is a loss weight, >= 0; got {cfg.body_id}')
     if cfg.body_id and body_dim:
       self.dec_body = mlp(feat, h, 2, body_dim)
 
-    # Per-step cells of the fused loops, optionally compiled; noise is drawn outside so that a compiled
-    # cell consumes the same random numbers as the plain loop.
-    self._obs_cell, self._img_cell = self._obs_cell_impl, self._img_cell_impl
-    self._obs_cell_ground = self._obs_cell_grounded
-    if cfg.compile:
-      self._obs_cell = torch.compile(self._obs_cell_impl, dynamic=False)
-      self._obs_cell_ground = torch.compile(self._obs_cell_grounded, dynamic=False)
-      self._img_cell = torch.compile(self._img_cell_impl, dynamic=False)
-
-  def _obs_cell_impl(self, h, s, a, a_emb, z_emb, eps):
+  def _obs_cell(self, h, s, a, a_emb, z_emb, eps):
     h = self.gru(self._rnn(s, a), h)
     mean, std = self.posterior(h, a_emb, z_emb)
     return h, mean, std, mean + std * eps
@@ -308,7 +96,7 @@ class WorldModel(nn.Module):
     """A grounded posterior's mean with s1 = 0 where an episode starts (start: (B, 1) of 0/1)."""
     return torch.cat([mean[..., :1] * (1.0 - start), mean[..., 1:]], -1)
 
-  def _img_cell_impl(self, h, s, a, eps):
+  def _img_cell(self, h, s, a, eps):
     h = self.gru(self._rnn(s, a), h)
     mean, std = self.prior(h, s, a)
     return h, mean + std * eps
@@ -353,7 +141,7 @@ class WorldModel(nn.Module):
     free = s_prev[..., P:]
     rest = torch.cat([s2, w1, w2, action, free], -1)
     w1n = w1 + self.f1(rest if self.grounded else torch.cat([w1, w2], -1)) * self.dt
-    w2n = w2 + self.f2(rest) * (self.dt * self.cfg.f2_scale)
+    w2n = w2 + self.f2(rest) * (self.dt * self.f2_scale)
     v1, v2 = (w1n, w2n) if self.grounded else (w1, w2)
     return torch.cat([s1 + v1 * self.dt, w1n, s2 + v2 * self.dt, w2n], -1)
 
@@ -488,7 +276,7 @@ class WorldModel(nn.Module):
       acts.append(a)
       if self.grounded:
         z_eps, eps = noise[t, :, e : 2 * e], noise[t, :, 2 * e :]
-        h, mean, std, s = self._obs_cell_ground(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps, start[:, t, None], 1 - k)
+        h, mean, std, s = self._obs_cell_grounded(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps, start[:, t, None], 1 - k)
       else:
         h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e :])
       hs.append(h)
@@ -523,12 +311,13 @@ class WorldModel(nn.Module):
     cfg = self.cfg
     B = batch['reward'].shape[0]
     state = state or self.initial(B)
-    observe = self.observe_fused if cfg.fused else self.observe
     inputs = batch['u'] if cfg.model_input == 'force' else batch['prev_action']
     is_start = batch.get('is_start', batch['is_first'])
     if self.grounded:
       self.dec_tof.start(batch['tof'], is_start)
-    states, prior, post, last = observe(state, inputs, batch['imu'], batch['tof'], batch['is_first'], is_start)
+    states, prior, post, last = self.observe_fused(
+      state, inputs, batch['imu'], batch['tof'], batch['is_first'], is_start
+    )
     kl_dyn, kl_rep = kl_terms(prior, post, cfg.kl)
     loss_dyn = torch.clamp(kl_dyn, min=cfg.free_bits).mean()
     loss_rep = torch.clamp(kl_rep, min=cfg.free_bits).mean()
@@ -545,7 +334,7 @@ class WorldModel(nn.Module):
     phys = None
     if self.imu_physics is not None:
       phys = self.imu_physics.loss(states['s'], inputs, batch['imu'])
-      pred = pred + cfg.imu_physics * phys
+      pred = pred + cfg.ground.imu_physics * phys
     total = cfg.beta_dyn * loss_dyn + cfg.beta_rep * loss_rep + cfg.beta_pred * pred
     metrics = dict(
       kl_dyn=kl_dyn.mean(),
@@ -565,9 +354,6 @@ class WorldModel(nn.Module):
     if body is not None:
       metrics['body_nll'] = body
     return total, states, {k: float(v.detach()) for k, v in metrics.items()}, last
-
-
-KL_MODES = ('dreamer', 'paper')
 
 
 def kl_terms(prior, post, mode='dreamer'):

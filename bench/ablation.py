@@ -3,7 +3,7 @@
   python benchmarks/ablation.py [--seeds 3] [--root runs/ablation] [--engine auto|ray|serial]
                                 [--cpus-per-trial 1] [--out docs/results-ablation.md] [--quick]
                                 [--records docs/results/ablation] [--only default/literal,...]
-Every row trains with the `cpu60` preset's networks and budget of gradient steps (60 x 25) and env
+Every row trains with the `cpu` preset's networks and budget of gradient steps (60 x 25) and env
 steps (26,000 control steps: agent steps per iteration and prefill scale with the action repeat), so
 that only the interface switches differ. Rows: `literal` (action repeat 1, absolute gait phase, GRU
 fed u, latent exactly (s1, w1, s2, w2), the paper's KL direction); one switch each from it towards
@@ -54,19 +54,39 @@ ROWS = {
 EASY_ROWS = ('literal', 'project (cpu preset)')
 
 
+# The cpu preset as the ablation was made with (commit d369e6c's): 60 iterations, training episodes that end
+# at the goal, no selection seeds, the paper's entropy scale and a uniform prefill.
+CPU60 = [
+  'iterations=60',
+  'model_input=action',
+  'train_goal=0.0',
+  'train_time_limit=20.0',
+  'eval_time_limit=0.0',
+  'select_episodes=0',
+  'entropy=0.0001',
+  'prefill_gaits=uniform',
+]
+
+
 def overrides(row, quick=False):
-  """The row's field=value list: cpu preset, literal switches, the row's switch, budget in control steps."""
-  cfg = make_config('smoke' if quick else 'cpu60')
+  """The row's field=value list: the ablation's base, literal switches, the row's switch, budget in control
+  steps."""
+  base = [] if quick else CPU60
+  cfg = make_config('smoke' if quick else 'cpu', base)
   sw = dict(LITERAL, **ROWS[row])
   k = sw['action_repeat']
   # The cpu preset counts agent steps of 10 control steps; keep its control-step budget at any repeat.
   per_iter = cfg.run.env_steps_per_iter * cfg.world.action_repeat // k
   prefill = max(cfg.run.prefill * cfg.world.action_repeat // k, cfg.learner.seq_len + 1)
-  return [f'{f}={v}' for f, v in sw.items()] + [
-    f'env_steps_per_iter={per_iter}',
-    f'prefill={prefill}',
-    f'eval_every={2 if quick else 30}',
-  ]
+  return (
+    base
+    + [f'{f}={v}' for f, v in sw.items()]
+    + [
+      f'env_steps_per_iter={per_iter}',
+      f'prefill={prefill}',
+      f'eval_every={2 if quick else 30}',
+    ]
+  )
 
 
 def plan(a, only=None):
@@ -87,7 +107,7 @@ def plan(a, only=None):
               '--logdir',
               '{run}',
               '--preset',
-              'smoke' if a.quick else 'cpu60',
+              'smoke' if a.quick else 'cpu',
               '--seed',
               str(s),
               '--xml',

@@ -1,6 +1,6 @@
 """One agent for a family of bodies, measured zero-shot on bodies it never saw.
 
-  python benchmarks/adaptive.py [--seeds 3] [--preset cpu] [--family assets/families/crawler2.json] [--drawn 8]
+  python benchmarks/adaptive.py [--seeds 3] [--preset family] [--family assets/families/crawler2.json] [--drawn 8]
                                 [--held-out FAMILY]
                                 [--root runs/adaptive] [--records docs/results/adaptive]
                                 [--out docs/results-adaptive.md] [--phase train|all] [--engine auto|ray|serial]
@@ -18,7 +18,6 @@ them) and, for a shipped body, the specialist trained on it (its record in docs/
 finished trial leaves a record in --records; a rerun runs only what is missing. Prints, does not assert.
 """
 
-import argparse
 import concurrent.futures
 import fnmatch
 import os
@@ -28,7 +27,7 @@ import numpy as np
 
 import rundir
 from bench import records as rec_mod
-from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
+from bench.common import ROOT, command, fmt, repo_path, shipped_bodies, trial_parser
 from bench.records import limit_of, read_records, run_phase, write_page
 from bench.runner import Trial, python, train_command
 from crawler_env import family as fam
@@ -36,6 +35,7 @@ from crawler_env.agent_view import time_ratio
 from crawler_env.stats import MEDIAN_NOTE, median_time
 
 HARD = ('soft_body', 'heavy_body', 'sticky_ground', 'stiff_body')
+SPECIALIST = 'cpu'  # the per-body benchmark's recipe, whose records hold each shipped body's specialist
 FAMILY = os.path.join(ROOT, 'assets', 'families', 'crawler2.json')
 TARGET_MEDIAN, TARGET_EACH, TARGET_DEFAULT = 1.3, 2.0, 1.25
 BODIES_RECORDS = os.path.join(ROOT, 'docs', 'results', 'bodies')
@@ -47,9 +47,10 @@ def held_out_dir(family_path):
   return os.path.join(os.path.dirname(family_path), f'{stem}_held_out')
 
 
-def held_out(family_path, n):
-  """{name: xml} of the held-out set: the hard bodies, grip_change, n drawn bodies (their files written
-  when missing or stale), the default body."""
+def held_out(family_path, n, write=True):
+  """{name: xml} of the held-out set: the hard bodies, grip_change, n drawn bodies, the default body. The
+  drawn bodies' files are written where missing or stale; with write=False a missing or stale one is an
+  error and nothing is written."""
   known = shipped_bodies()
   out = {b: known[b] for b in HARD}
   out['grip_change'] = known['grip_change']
@@ -57,17 +58,15 @@ def held_out(family_path, n):
   folder = held_out_dir(family_path)
   for k, params in enumerate(fam.held_out(family, n)):
     path = os.path.join(folder, f'drawn{k}.xml')
+    fresh = family.text(params, path, f'Held-out body {k}: drawn on the held-out stream')
     text = None
     if os.path.isfile(path):
       with open(path) as f:
         text = f.read()
-    family.write(params, path + '.new', f'Held-out body {k}: drawn on the held-out stream')
-    with open(path + '.new') as f:
-      fresh = f.read()
     if fresh != text:
-      os.replace(path + '.new', path)
-    else:
-      os.remove(path + '.new')
+      if not write:
+        raise ValueError(f'{path} is missing or not what {family_path} draws: run benchmarks/adaptive.py')
+      rundir.atomic_write(path, fresh)
     out[f'drawn{k}'] = path
   out['default'] = known['default']
   return out
@@ -153,7 +152,7 @@ def table(recs, bodies, preset, seeds, limits=None):
     adapt = [r['eval'].get('adaptation', {}) for r in runs]
     zs = [recs[n] for n in (f'zeroshot/{body}/{s}' for s in range(seeds)) if n in recs]
     zs_med = median_time([r['eval']['time_to_goal_s'] for r in zs]) if zs else None
-    sp_med = specialist(body, preset, seeds) if body in shipped_bodies() else None
+    sp_med = specialist(body, SPECIALIST, seeds) if body in shipped_bodies() else None
     lat = [r['eval'].get('latent', {}) for r in runs]  # a body-identification head's errors, where it has one
     rows.append(
       dict(
@@ -337,21 +336,13 @@ def figure(rows, path):
 
 def main(argv=None):
   argv = sys.argv[1:] if argv is None else argv
-  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--seeds', type=int, default=3)
-  p.add_argument('--preset', default='cpu')
+  p = trial_parser(__doc__, 'adaptive')
+  p.add_argument('--preset', default='family', help='the recipe each family agent trains with (default family)')
   p.add_argument('--family', default=FAMILY)
   p.add_argument('--drawn', type=int, default=8)
   p.add_argument('--held-out', help='the family whose held-out stream draws the --drawn bodies (default --family)')
-  p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'adaptive'))
-  p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'adaptive'))
-  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-adaptive.md'))
   p.add_argument('--figure', default=os.path.join(ROOT, 'docs', 'figures', 'adaptive', 'speed.png'))
   p.add_argument('--phase', default='all', choices=['train', 'all'], help='train: phase 1 only')
-  p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
-  p.add_argument('--address')
-  p.add_argument('--cpus-per-trial', type=int, default=1)
-  p.add_argument('--table-only', action='store_true', help='write the table from the records, run nothing')
   p.add_argument(
     '--only', help="comma-separated trial-name patterns to run (e.g. 'heldout/*/cpu/2'); the table shows all"
   )

@@ -14,12 +14,11 @@ first evaluation within 1.5x and 1.25x of the limit. A body whose limit search f
 shows `none` for the limit and the distance the learner's median episode travelled. Prints, does not assert.
 """
 
-import argparse
 import os
 import sys
 
 import crawler_env
-from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
+from bench.common import command, fmt, repo_path, shipped_bodies, trial_parser
 from bench.records import (
   limit_of,
   milestone,
@@ -172,17 +171,9 @@ def write(rows, recs, out, argv, preset):
 
 def main(argv=None):
   argv = sys.argv[1:] if argv is None else argv
-  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--seeds', type=int, default=3)
+  p = trial_parser(__doc__, 'bodies')
   p.add_argument('--preset', default='cpu')
   p.add_argument('--bodies', help=f'comma-separated (default: {",".join(BODIES)})')
-  p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'bodies'))
-  p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'bodies'))
-  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-bodies.md'))
-  p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
-  p.add_argument('--address')
-  p.add_argument('--cpus-per-trial', type=int, default=1)
-  p.add_argument('--table-only', action='store_true', help='write the table from the records, run nothing')
   p.add_argument('--only', help='comma-separated trial names (body/preset/seed) to run; the table shows all')
   p.add_argument('overrides', nargs='*', help='field=value for every trial')
   a = p.parse_args(argv)

@@ -34,3 +34,21 @@ def command(script, argv):
       a = f'{k}={repo_path(v)}'
     args.append(repo_path(a))
   return ' '.join(['python', script, *args])
+
+
+def trial_parser(doc, name, seeds=3, records=None, out=None, cpus=True):
+  """The options every trial benchmark's main shares: --seeds, --root (runs/NAME), --records
+  (docs/results/NAME), --out (docs/results-NAME.md), --engine, --address, --cpus-per-trial, --table-only."""
+  import argparse
+
+  p = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+  p.add_argument('--seeds', type=int, default=seeds)
+  p.add_argument('--root', default=os.path.join(ROOT, 'runs', name), help='run directories (default runs/NAME)')
+  p.add_argument('--records', default=records or os.path.join(ROOT, 'docs', 'results', name), help='trial records')
+  p.add_argument('--out', default=out or os.path.join(ROOT, 'docs', f'results-{name}.md'), help='the page')
+  p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
+  p.add_argument('--address', help='Ray cluster address (default: a local Ray)')
+  if cpus:
+    p.add_argument('--cpus-per-trial', type=int, default=1)
+  p.add_argument('--table-only', action='store_true', help='write the page from the records, run nothing')
+  return p

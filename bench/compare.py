@@ -9,7 +9,8 @@ per body, and on the hard bodies the default-body agent zero-shot and adapted (`
 and evaluation cadence): the `cpu` agent, every peer on every body (SAC, CrossQ and TQC at their sweep's best
 setting, `benchmarks/peers.py`; PPO at the library's; sheeprl's DreamerV3), records in
 docs/results/compare-equal/ and the page docs/results-compare-equal.md; the comparison without it is the
-one whose records docs/results/trials/ holds (the `cpu480` agent, SAC and PPO on the default body).
+one whose records docs/results/trials/ holds (the agent of the cpu preset before the one recipe, SAC and PPO on
+the default body).
 Each trial fills a run directory under --root and leaves a small record (its eval summary, milestones
 and evaluation curve) in --records, committed with the project: a rerun, in this clone or a fresh one,
 reuses every record made by the same command on the same compiled body and runs only the missing
@@ -28,7 +29,6 @@ import sys
 import numpy as np
 
 import rundir
-from agent import plots
 from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import (
   WITHIN,
@@ -47,6 +47,7 @@ from bench.records import (
 from bench.runner import Trial, python
 from crawler_env.agent_view import WorldConfig
 from crawler_env.stats import MEDIAN_NOTE, median_time
+from pipeline import plots
 from pipeline.config import make_config
 
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
@@ -87,21 +88,27 @@ def peer_settings(a):
   return {algo: [x for k, v in sets.items() for x in ('--set', f'{k}={v}')] for algo, sets in best.items()}
 
 
+# The cpu preset before the one recipe, which the comparison without --equal was made with: the GRU fed the
+# gait parameters, training episodes ending after 20 s, the paper's entropy scale, a uniform prefill.
+CPU480 = ['model_input=action', 'train_time_limit=20.0', 'entropy=0.0001', 'prefill_gaits=uniform']
+
+
 def plan(a):
   """Two phases of trials: phase 2 (zero-shot, adaptation) needs phase 1's default-body agents."""
   equal = getattr(a, 'equal', False)
-  # The comparison's records were made with the cpu preset of before the one recipe (cpu480); on equal
+  # The comparison's records were made with the cpu preset of before the one recipe (CPU480); on equal
   # terms the agent is the one recipe, trained to the same budget.
-  preset = 'smoke' if a.quick else ('cpu' if equal else 'cpu480')
+  preset = 'smoke' if a.quick else 'cpu'
+  base = CPU480 if not (equal or a.quick) else []
   n = a.iterations or (0 if a.quick else ITERATIONS)
-  cfg = make_config(preset, [f'iterations={n}'] if n else [])
+  cfg = make_config(preset, base + ([f'iterations={n}'] if n else []))
   run = cfg.run
   if equal:  # the preset's own evaluation cadence and selection, which every peer gets too
     agent_args = ['--preset', preset, f'iterations={run.iterations}']
   else:
     # The best checkpoint picked on each evaluation's own seeds (select_episodes=0), as when these records were
     # made: training is the same either way, and at one evaluation per iteration confirming each costs more.
-    agent_args = ['--preset', preset, 'eval_every=1', f'iterations={run.iterations}', 'select_episodes=0']
+    agent_args = ['--preset', preset, *base, 'eval_every=1', f'iterations={run.iterations}', 'select_episodes=0']
   budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
   every = run.eval_every * run.env_steps_per_iter * cfg.world.action_repeat if equal else budget // 20
   eval_limit = run.eval_time_limit if equal and run.eval_time_limit else cfg.world.time_limit

@@ -1,11 +1,11 @@
-"""The grounded latent beside the plain one: `--preset cpu ground=True` trained from scratch on a body, side
+"""The grounded latent beside the plain one: `--preset cpu ground.on=true` trained from scratch on a body, side
 by side with the bodies benchmark's `cpu` trials of that body.
 
   python benchmarks/latent.py [--seeds 3] [--body default] [--root runs/latent] [--records docs/results/latent]
                               [--plain docs/results/bodies] [--out docs/results-latent.md]
                               [--engine auto|ray|serial] [--variants pg0.1,so-pg0.1,so1-pg0.1] [--table-only]
                               [field=value ...]
-Each grounded trial is a bodies-benchmark trial with ground=True (one thread, 20 held-out seeds), its record
+Each grounded trial is a bodies-benchmark trial with ground.on=true (one thread, 20 held-out seeds), its record
 in --records. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
 medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit residual of
 the true centre of mass on the filtered s1, of the strain on s2 (fraction of its range), the open-loop
@@ -19,53 +19,50 @@ import argparse
 import os
 import sys
 
+from agent.config import GroundConfig
 from bench import bodies
-from bench.common import ROOT, command, fmt
+from bench.common import ROOT, command, fmt, trial_parser
 from bench.records import limit_of, read_records, run_phase, seed_cells, write_page
 from crawler_env.stats import MEDIAN_NOTE, median_time
 
 HORIZONS = ('0.5', '1', '2')
 
 
-# The grounded variants, each a table row: (name, overrides beside ground=True, tag in trial names and run dirs).
-SO1 = ['start_offsets=True', 'start_steps=1', 'position_gain=0.1']  # the filter every IMU-term variant builds on
-SCALED = ['strain_unit=0.1', 'f2_scale=100']  # s2 in decimetres, F2's output scaled
-NEWTON = [*SO1, 'imu_physics=1', 'imu_form=newton']
-VARIANTS = (
-  ('grounded (`cpu ground=True`)', [], ''),
-  ('grounded, position gain (`cpu ground=True position_gain=0.1`)', ['position_gain=0.1'], 'pg0.1'),
+# The grounded variants, each a table row: (name, the group's fields beside ground.on=true, tag in trial names
+# and run dirs). Each row names every field of the group: the group's defaults are the last row.
+FIRST = GroundConfig.bare().refinements()
+SO1 = dict(start_offsets=True, start_steps=1, position_gain=0.1)  # the filter every IMU-term variant builds on
+SCALED = dict(strain_unit=0.1, f2_scale=100)  # s2 in decimetres, F2's output scaled
+NEWTON = dict(SO1, imu_physics=1, imu_form='newton')
+_ROWS = (
+  ('grounded (`ground.on=true`, none of the rest)', {}, ''),
+  ('grounded, position gain (`position_gain=0.1`)', dict(position_gain=0.1), 'pg0.1'),
   (
-    'grounded, start offsets, position gain (`cpu ground=True start_offsets=True position_gain=0.1`)',
-    ['start_offsets=True', 'position_gain=0.1'],
+    'grounded, start offsets, position gain (`start_offsets=True position_gain=0.1`)',
+    dict(start_offsets=True, position_gain=0.1),
     'so-pg0.1',
   ),
-  (
-    'grounded, start offsets over the first step too, position gain (`... start_offsets=True start_steps=1 '
-    'position_gain=0.1`)',
-    SO1,
-    'so1-pg0.1',
-  ),
-  ('and the physical IMU term (`... imu_physics=1`)', [*SO1, 'imu_physics=1'], 'so1-pg0.1-ip1'),
+  ('grounded, start offsets over the first step too, position gain (`... start_steps=1`)', SO1, 'so1-pg0.1'),
+  ('and the physical IMU term (`... imu_physics=1`)', dict(SO1, imu_physics=1), 'so1-pg0.1-ip1'),
   (
     'and s2 in decimetres with F2 scaled (`... imu_physics=1 strain_unit=0.1 f2_scale=100`)',
-    [*SO1, 'imu_physics=1', *SCALED],
+    dict(SO1, imu_physics=1, **SCALED),
     'so1-pg0.1-ip1-su0.1-f100',
   ),
+  ("and the IMU term in Newton's form (`... imu_form=newton`)", dict(NEWTON, **SCALED), 'so1-pg0.1-ipn1-su0.1-f100'),
   (
-    "and the IMU term in Newton's form (`... imu_physics=1 imu_form=newton strain_unit=0.1 f2_scale=100`)",
-    [*NEWTON, *SCALED],
-    'so1-pg0.1-ipn1-su0.1-f100',
-  ),
-  (
-    'and its spring started at 100 N/m (`... imu_form=newton imu_spring=100 strain_unit=0.1 f2_scale=100`)',
-    [*NEWTON, 'imu_spring=100', *SCALED],
+    "and its spring started at 100 N/m (`... imu_spring=100`): the group's defaults",
+    dict(NEWTON, imu_spring=100, **SCALED),
     'so1-pg0.1-ipn1-k100-su0.1-f100',
   ),
+)
+VARIANTS = tuple(
+  (name, [f'ground.{k}={v}' for k, v in dict(FIRST, **fields).items()], tag) for name, fields, tag in _ROWS
 )
 
 
 def plan(a, grounded=True, variant=(), tag=''):
-  extra = ['ground=True', *variant] if grounded else []
+  extra = ['ground.on=true', *variant] if grounded else []
   ns = argparse.Namespace(bodies=a.body, seeds=a.seeds, preset='cpu', root=a.root, overrides=extra + a.overrides)
   trials = bodies.plan(ns)
   if tag:  # cpu-TAG: its own records and run directories
@@ -144,7 +141,7 @@ def write(rows, recs, out, argv):
     (
       '# The grounded latent beside the plain one\n\nMade by `'
       + command('benchmarks/latent.py', argv)
-      + '` from the trial records in `docs/results/latent/` (grounded: `--preset cpu ground=True`) and '
+      + '` from the trial records in `docs/results/latent/` (grounded: `--preset cpu ground.on=true`) and '
       '`docs/results/bodies/` (plain: `--preset cpu`), each trained from scratch on this 2-core machine (one '
       'thread per trial, two side by side) and evaluated on 20 held-out sensor-noise seeds; medians over seeds. '
       + MEDIAN_NOTE
@@ -169,17 +166,10 @@ def write(rows, recs, out, argv):
 
 def main(argv=None):
   argv = sys.argv[1:] if argv is None else argv
-  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--seeds', type=int, default=3)
+  p = trial_parser(__doc__, 'latent', cpus=False)
   p.add_argument('--body', default='default')
-  p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'latent'))
-  p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'latent'))
   p.add_argument('--plain', default=os.path.join(ROOT, 'docs', 'results', 'bodies'))
   p.add_argument('--plain-seeds', type=int, default=5, help="the plain model's seeds read from --plain")
-  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-latent.md'))
-  p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
-  p.add_argument('--address')
-  p.add_argument('--table-only', action='store_true')
   p.add_argument(
     '--variants',
     type=lambda x: x.split(','),

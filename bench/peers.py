@@ -18,7 +18,7 @@ import argparse
 import os
 import sys
 
-from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
+from bench.common import ROOT, command, fmt, repo_path, shipped_bodies, trial_parser
 from bench.records import (
   limit_of,
   milestone,
@@ -139,16 +139,8 @@ def write(rows, recs, out, argv):
 
 def main(argv=None):
   argv = sys.argv[1:] if argv is None else argv
-  p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-  p.add_argument('--seeds', type=int, default=1)
+  p = trial_parser(__doc__, 'peers', seeds=1, records=RECORDS)
   p.add_argument('--algos', default=','.join(SWEEP))
-  p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'peers'))
-  p.add_argument('--records', default=RECORDS)
-  p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-peers.md'))
-  p.add_argument('--engine', default='auto', choices=['auto', 'ray', 'serial'])
-  p.add_argument('--address')
-  p.add_argument('--cpus-per-trial', type=int, default=1)
-  p.add_argument('--table-only', action='store_true', help='write the table from the records, run nothing')
   a = p.parse_args(argv)
   trials = plan(a)
   try:

@@ -11,6 +11,7 @@ import subprocess
 import numpy as np
 
 import rundir
+from agent.config import GroundConfig
 from baselines import cache
 from bench.common import ROOT
 from bench.runner import TRIAL_INFO, code_version, iter_trials
@@ -19,34 +20,68 @@ from crawler_env.agent_view import LIMIT_MILESTONES, time_ratio
 from crawler_env.stats import median_time
 from pipeline.config import make_config
 
-# Config fields added after records were made, at the value that reproduces the earlier behaviour: at
-# that value they are left out of a key's command and config, so those records stay valid.
-NEUTRAL = dict(
-  select_episodes=0,
-  prefill_gaits='uniform',
-  ground=False,
-  bodies='',
-  overlap=True,
-  position_gain=0.0,
-  start_offsets=False,
-  start_steps=0,
-  limit_restarts=3,
-  limit_polish=3000,
-  imu_physics=0.0,
-  imu_form='free',
-  imu_spring=10.0,
-  strain_unit=0.01,
-  f2_scale=1.0,
-  body_id=0.0,
+# Config fields a record's stored config may name that the code no longer has: each with the value the code
+# now always computes with (a record made at another value ran an idea since removed: it is no current work),
+# and fields renamed into a group. A field added later takes its default, which must reproduce what ran before.
+# None: any value (a field read only with its switch on, the switch named beside it).
+REMOVED = dict(
+  fused=True,
+  compile=False,
+  return_norm_decay=0.99,
+  act='actor',
+  plan_horizon=None,
+  plan_candidates=None,
+  plan_rounds=None,
+  plan_elites=None,
+  actor_ema=0.0,
+  imitate=0.0,
+  imitate_space=None,
+  adv_scale='batch',
+  act_latent='sample',
   explore_episodes=0.0,
   body_replay=0.0,
-  teacher_episodes=0.0,
-  imitate=0.0,
-  imitate_space='action',
-  adv_scale='batch',
 )
-# (overlap changes how a step runs, not its numbers: trials run at threads=1, where it never applies. The
-# limit's budgets change the yardstick, not the trial: the tables divide by the current limit, `limit_of`.)
+RENAMED = dict(
+  ground='ground.on',
+  position_gain='ground.position_gain',
+  start_offsets='ground.start_offsets',
+  start_steps='ground.start_steps',
+  imu_physics='ground.imu_physics',
+  imu_form='ground.imu_form',
+  imu_spring='ground.imu_spring',
+  strain_unit='ground.strain_unit',
+  f2_scale='ground.f2_scale',
+)
+# Old flat ground fields at their old defaults (the bare block), which the group's defaults no longer are.
+OLD_GROUND = GroundConfig.bare().refinements()
+# A body is named by the key's body_hash (the compiled body, or the family file's text), not by its path.
+BODY_FIELDS = ('xml', 'bodies')
+
+
+def canonical(flat):
+  """A flat config (field: value) as the work it names, in today's field names, or None where it ran an idea
+  the code no longer has: renamed fields mapped, removed fields dropped at the value the code now computes
+  with, the body's path and (with the ground block off) the group's fields left out."""
+  out = {}
+  for k, v in flat.items():
+    if k in REMOVED:
+      if v != REMOVED[k] and REMOVED[k] is not None:
+        return None
+      continue
+    out[RENAMED.get(k, k)] = v
+  # recurrent_in was the GRU's input projection; the code now sizes it as `hidden`.
+  if 'recurrent_in' in out and out.pop('recurrent_in') != out.get('hidden'):
+    return None
+  if any(k in OLD_GROUND for k in flat) and 'ground.on' in out:  # a stored config from before the group
+    defaults = {f'ground.{k}': v for k, v in OLD_GROUND.items()}
+    out = {**defaults, **out}
+  for k in BODY_FIELDS:
+    out.pop(k, None)
+  if not out.get('ground.on', False):
+    out = {k: v for k, v in out.items() if not k.startswith('ground.')}
+  return out
+
+
 # What a record's figures depend on: the world, the learners and the references' searches.
 PRODUCERS = ('crawler_env', 'agent', 'pipeline', 'baselines', 'assets', 'train.py', 'evaluate.py')
 PEERS = ('baselines/sb3.py', 'baselines/dreamerv3.py')  # each makes only its own records
@@ -61,12 +96,17 @@ def seed_times(times):
 WHERE = ('--accelerator',)  # a trial command's options that pick a device, left out of its key
 
 
+def overrides_of(cmd):
+  """train.py's field=value items of a command: bare, not a flag's value (a peer's `--set name=value` is its
+  own)."""
+  return [c for i, c in enumerate(cmd) if '=' in c and not c.startswith('-') and not (i and cmd[i - 1] == '--set')]
+
+
 def trial_key(trial):
-  """What makes a record reusable: the trial's command (preset, budget, seed, body path), the compiled
-  body it ran on and, for a training trial, the config its preset and overrides resolve to (so a
-  preset whose values change is not reused under its old name)."""
-  neutral = {f'{k}={v}' for k, v in NEUTRAL.items()}
-  cmd = [c for c in trial.cmd[1:] if c not in neutral]
+  """What makes a record reusable: the trial's command (budget, seed, body path), the compiled body it ran on
+  and, for a training trial, the flat config its preset and overrides resolve to, which the record keeps
+  (so a record resolves by what it ran, not by a preset's name)."""
+  cmd = list(trial.cmd[1:])
   for flag in WHERE:  # where a trial ran is not what it computed: the record says where
     while flag in cmd:
       i = cmd.index(flag)
@@ -74,13 +114,8 @@ def trial_key(trial):
   key = dict(cmd=' '.join(cmd), body_hash=_body_hash(trial.cmd))
   if '--preset' in trial.cmd:
     preset = trial.cmd[trial.cmd.index('--preset') + 1]
-    overrides = [c for c in trial.cmd if '=' in c and not c.startswith('-') and '{' not in c]
-    cfg = make_config(preset, overrides).to_dict()
-    cfg = {
-      part: {k: v for k, v in fields.items() if not (k in NEUTRAL and v == NEUTRAL[k])} for part, fields in cfg.items()
-    }
-    text = json.dumps(cfg, sort_keys=True)
-    key['config_hash'] = hashlib.sha256(text.encode()).hexdigest()[:16]
+    over = [c for c in overrides_of(trial.cmd) if '{' not in c]
+    key['config'] = make_config(preset, over).flat()
   return key
 
 
@@ -95,16 +130,17 @@ def _body_hash(cmd):
 
 
 def same_work(a, b):
-  """Whether two record keys name the same work: a training trial's preset name is left out, as its config
-  hash already names what the preset resolves to (a preset renamed with its values unchanged keeps its
-  records)."""
-
-  def plain(key):
-    if 'config_hash' not in key:
-      return key
-    return dict(key, cmd=re.sub(r'--preset \S+ ?', '', key['cmd']).strip())
-
-  return plain(a) == plain(b)
+  """Whether two record keys name the same work: the same body and command and, for a training trial, the
+  same config (`canonical`), whatever preset and overrides spelled it."""
+  if a.get('body_hash') != b.get('body_hash') or ('config' in a) != ('config' in b):
+    return False
+  if 'config' not in a:
+    return a['cmd'] == b['cmd']
+  plain = lambda key: [
+    c for c in re.sub(r'--preset \S+ ?', '', key['cmd']).split() if c not in overrides_of(key['cmd'].split())
+  ]
+  ca, cb = canonical(a['config']), canonical(b['config'])
+  return ca is not None and ca == cb and plain(a) == plain(b)
 
 
 def record_path(records, name):
@@ -134,8 +170,7 @@ def limit_of(rec):
   from pipeline import references
 
   cmd = rec['key']['cmd'].split()
-  # train.py's field=value overrides: bare, not a flag's value (a peer's `--set name=value` is its own)
-  over = [c for i, c in enumerate(cmd) if '=' in c and not c.startswith('-') and not cmd[i - 1].startswith('-')]
+  over = overrides_of(cmd)
   if any(c.startswith('bodies=') for c in cmd):
     return None  # a family has no one body
   xml = cmd[cmd.index('--xml') + 1] if '--xml' in cmd else ''
@@ -143,10 +178,16 @@ def limit_of(rec):
     over += [f'gait_phase={cmd[cmd.index("--gait-phase") + 1]}']
   if '--action-repeat' in cmd:
     over += [f'action_repeat={cmd[cmd.index("--action-repeat") + 1]}']
-  preset = cmd[cmd.index('--preset') + 1] if '--preset' in cmd else 'cpu'  # peers: the agent's interface
+  stored = rec['key'].get('config')
   try:
-    cfg = make_config(preset, [*over, f'xml={xml}'])
-  except (ValueError, KeyError, TypeError):
+    if stored is not None:  # what the trial ran, whatever its preset's name was
+      cfg = make_config()
+      known = cfg.flat()
+      cfg.set(**{k: v for k, v in (canonical(stored) or {}).items() if k in known}, xml=xml)
+    else:  # a record from before records kept their config, or a peer's (the agent's interface)
+      preset = cmd[cmd.index('--preset') + 1] if '--preset' in cmd else 'cpu'
+      cfg = make_config(preset, [*over, f'xml={xml}'])
+  except (ValueError, KeyError, TypeError, rundir.RunError):
     return None
   return references.limit_s(cfg, compute=False)
 

@@ -257,6 +257,7 @@ def iter_trials(trials, engine='auto', address=None, cpus_per_trial=2, cwd=None)
     for t in trials:
       yield run_trial(t, cwd, cpus_per_trial)
     return
+  os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')  # a benchmark reports nothing to Ray's servers
   import ray
 
   check_address(address)

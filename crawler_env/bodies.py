@@ -218,19 +218,28 @@ def _motors_and_sensors(n):
   return out
 
 
-def write(path, segments=2, **kw):
-  """Writes generate(...) to path, including the shipped scene by a path relative to it."""
+def text_for(path, segments=2, **kw):
+  """generate(...) as the file at path holds it: the shipped scene included by a path relative to it."""
   scene = os.path.join(ASSETS_DIR, 'scene.xml')
   folder = os.path.dirname(os.path.abspath(path))
   try:
     rel = os.path.relpath(scene, folder)
   except ValueError:  # another drive
     rel = scene
-  text = generate(segments, scene=rel.replace(os.sep, '/'), **kw)
-  os.makedirs(folder, exist_ok=True)
+  return generate(segments, scene=rel.replace(os.sep, '/'), **kw)
+
+
+def save(path, text):
+  """Writes an MJCF text to path (its folder made as needed); returns path."""
+  os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
   with open(path, 'w') as f:
     f.write(text)
   return path
+
+
+def write(path, segments=2, **kw):
+  """Writes text_for(path, ...) to path."""
+  return save(path, text_for(path, segments, **kw))
 
 
 def main(argv=None):

@@ -207,17 +207,17 @@ class Family:
       raise CrawlerModelError(f'{self.path}: a drawn body does not compile: {e}') from None
     return Physics.from_crawler_model(model, f'{self.path} (drawn body {params})')
 
-  def write(self, params, path, note='a body drawn'):
-    """A drawn body as an MJCF file (including the shipped scene), for tools that take a path; its first
+  def text(self, params, path, note='a body drawn'):
+    """The MJCF text of a drawn body as the file at path holds it (including the shipped scene); its first
     comment names the family and the parameters."""
-    bodies.write(path, self.segments, gait_bounds=self.gait_bounds, model='crawler_family', **params)
-    with open(path) as f:
-      text = f.read()
+    text = bodies.text_for(path, self.segments, gait_bounds=self.gait_bounds, model='crawler_family', **params)
     drawn = ', '.join(f'{k} = {v}' for k, v in params.items())
     head = f'<!-- {note} from the family {os.path.basename(self.path)}, by crawler_env/family.py:\n     {drawn}. -->'
-    with open(path, 'w') as f:
-      f.write(head + text[text.index('-->') + 3 :])
-    return path
+    return head + text[text.index('-->') + 3 :]
+
+  def write(self, params, path, note='a body drawn'):
+    """A drawn body as an MJCF file, for tools that take a path (`text`)."""
+    return bodies.save(path, self.text(params, path, note))
 
   def _check_corners(self):
     """Each field at each end of its range (the others at the generator's defaults), then every field at its

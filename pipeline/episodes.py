@@ -116,7 +116,6 @@ def acting_batch(agent, seeds, width=EVAL_BATCH):
   episode's latent draws come from a generator seeded with its seed."""
   assert len(seeds) <= width, (len(seeds), width)
   gens = [torch.Generator().manual_seed(int(s)) for s in seeds]
-  sample = agent.cfg.act_latent == 'sample'
   carry, zero = None, None
 
   def act(obs, first):
@@ -126,12 +125,10 @@ def acting_batch(agent, seeds, width=EVAL_BATCH):
       zero = {k: np.zeros_like(v) for k, v in obs[0].items()}
     rows = [o if o is not None else zero for o in obs] + [zero] * (width - len(obs))
     batch = {k: np.stack([r[k] for r in rows]) for k in zero}
-    noise = None
-    if sample:
-      noise = torch.zeros(width, agent.wm.noise_size)
-      for i, (g, o) in enumerate(zip(gens, obs)):
-        if o is not None:
-          noise[i] = torch.randn(agent.wm.noise_size, generator=g)
+    noise = torch.zeros(width, agent.wm.noise_size)
+    for i, (g, o) in enumerate(zip(gens, obs)):
+      if o is not None:
+        noise[i] = torch.randn(agent.wm.noise_size, generator=g)
     actions, carry = agent.policy_batch(batch, carry, [first] * width, 'mode', noise)
     return actions[: len(obs)]
 

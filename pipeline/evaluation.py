@@ -7,16 +7,15 @@ import os
 import numpy as np
 
 import rundir
-from agent import forecast, plots
 from baselines import limit
 from crawler_env import gait, protocol
 from crawler_env.agent_view import time_ratio
 from crawler_env.crawler import check_goal
 from crawler_env.family import Family
 from crawler_env.stats import median_index
-from pipeline import adaptation, latent, references
-from pipeline.config import load_config
-from pipeline.episodes import EVAL_BATCH, load_weights, make_agent, make_view, run_batch, run_seeded
+from pipeline import adaptation, forecast, latent, plots, references
+from pipeline.config import load_config, validate
+from pipeline.episodes import EVAL_BATCH, load_weights, make_agent, make_view, run_batch
 from pipeline.profiling import Stopwatch
 
 # What the commands print of eval.json.
@@ -36,21 +35,18 @@ SHOWN = (
 
 def evaluate_agent(agent, cfg, seeds, oracle_s=None, limit_s=None, views=None, curves=None, robust=False):
   """Summaries of one deterministic episode per seed (sensor noise and latent draws from the seed),
-  stepped together EVAL_BATCH at a time (with the planner, one after another); views: a list of cfg's
+  stepped together EVAL_BATCH at a time; views: a list of cfg's
   views to reuse, extended as needed; curves, if a list, gets each episode's (t, centre of mass);
   robust: the robustness evaluation's world (a randomised start, the training process noise)."""
   seeds = list(seeds)
   views = views if views is not None else []
-  width = 1 if cfg.learner.act == 'plan' else EVAL_BATCH
+  width = EVAL_BATCH
   while len(views) < min(width, len(seeds)):
     views.append(make_view(cfg, seeds[len(views)], robust=robust))
   out = []
   for i in range(0, len(seeds), width):
     chunk = seeds[i : i + width]
-    if width == 1:
-      episodes = [run_seeded(agent, views[0], chunk[0], oracle_s=oracle_s, limit_s=limit_s)]
-    else:
-      episodes = run_batch(agent, views[: len(chunk)], chunk, oracle_s, limit_s)
+    episodes = run_batch(agent, views[: len(chunk)], chunk, oracle_s, limit_s)
     for ep in episodes:
       out.append(ep.summary)
       if curves is not None:
@@ -79,6 +75,7 @@ def load_run(logdir, xml, goal, overrides, checkpoint, seed):
     cfg.world.xml, cfg.world.bodies = os.path.abspath(xml), ''
   if goal is not None:
     cfg.world.goal = check_goal(goal)
+  validate(cfg, training=False)
   which = checkpoint or cfg.run.final
   view = make_view(cfg, seed)
   agent = make_agent(cfg, view, family)
@@ -108,7 +105,7 @@ def evaluate_run(
   """Evaluates the run's 'best' (default: the run's `final` setting) or 'last' checkpoint over `episodes`
   seeds (default: the run's final_episodes) from `seed` on; writes eval.json, gait.mp4 (the median
   episode) and figures into out_dir (default logdir); returns eval.json's dict. overrides: `field=value`
-  items for the run's config, e.g. act=plan or act_latent=mean (how the deterministic policy acts).
+  items for the run's config, e.g. video=false.
   profile: a dict that gets the seconds of each part (episodes, the shown episode with video frames,
   figures). forecast_video: also write forecast.mp4 (a grounded model's forecast from forecast_start s)."""
   watch = Stopwatch()
@@ -123,19 +120,13 @@ def evaluate_run(
       raise ValueError(f'episodes must be >= 1, got {n}')
     refs = references.for_run(cfg)
   with watch('final_episodes_s'):
-    curves = []
-    run_seeds = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, [view], curves)
-    seeds, results, stats = protocol.final(run_seeds, n, seed, cfg.run.select_episodes)
+    seeds, results, stats, curves = _held_out_episodes(agent, cfg, view, refs, n, seed)
   with watch('final_robust_episodes_s'):
-    run_robust = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, robust=True)
-    robust = protocol.robustness(run_robust, seeds, refs.limit_s)
+    robust = _robustness(agent, cfg, refs, seeds)
   with watch('final_latent_s'):
     lat = latent.measure(agent, cfg, seeds, forecast_start, family=family)
   with watch('final_adaptation_s'):
-    # The limit's schedule replayed once, for the adaptation's yardstick and the figures.
-    lim = limit.replay(refs.limit, cfg.world) if refs.limit_s is not None else None
-    lim_curve = None if lim is None else (lim.trace.t, lim.trace.s1)
-    adapt = adaptation.measure(curves, view.dt, cfg.world.goal, refs.limit_s, lim_curve)
+    lim, adapt = _adaptation(cfg, view, refs, curves)
   mi = median_index(results)
   with watch('video_s'):
     shown = _show(agent, cfg, view, refs, seeds[mi], out_dir)
@@ -144,8 +135,40 @@ def evaluate_run(
     _figures(agent, cfg, view, shown, refs, lim, runs or [logdir], seed, out_dir, forecast_start)
     if forecast_video:
       lat['video'] = latent.forecast_video(os.path.join(out_dir, 'forecast.mp4'), agent, cfg, seed + 1, forecast_start)
+  out = _summary(cfg, view, refs, shown, stats, robust, lat, adapt, which, counters, seeds, results)
+  if profile is not None:
+    profile.update(watch.seconds)
+  # Written last: a sweep treats a directory with eval.json as finished.
+  rundir.write_json(out_dir, rundir.EVAL, out)
+  return out
+
+
+def _held_out_episodes(agent, cfg, view, refs, n, seed):
+  """The protocol's final evaluation: (seeds, each episode's summary, their stats, each one's centre-of-mass
+  curve)."""
+  curves = []
+  run_seeds = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, [view], curves)
+  seeds, results, stats = protocol.final(run_seeds, n, seed, cfg.run.select_episodes)
+  return seeds, results, stats, curves
+
+
+def _robustness(agent, cfg, refs, seeds):
+  """The same seeds from a randomised start with the training process noise on."""
+  run_robust = lambda s: evaluate_agent(agent, cfg, s, refs.oracle_s, refs.limit_s, robust=True)
+  return protocol.robustness(run_robust, seeds, refs.limit_s)
+
+
+def _adaptation(cfg, view, refs, curves):
+  """(the limit's schedule replayed once or None, eval.json's `adaptation`: speed against time)."""
+  lim = limit.replay(refs.limit, cfg.world) if refs.limit_s is not None else None
+  lim_curve = None if lim is None else (lim.trace.t, lim.trace.s1)
+  return lim, adaptation.measure(curves, view.dt, cfg.world.goal, refs.limit_s, lim_curve)
+
+
+def _summary(cfg, view, refs, shown, stats, robust, lat, adapt, which, counters, seeds, results):
+  """eval.json's dict."""
   med = stats['time_to_goal_s']
-  out = dict(
+  return dict(
     shown.summary,
     **stats,
     method='agent',
@@ -162,28 +185,18 @@ def evaluate_run(
     **robust,
     latent=lat,
     adaptation=adapt,
-    act=cfg.learner.act,
-    act_latent=cfg.learner.act_latent,
     shown_episode_seed=shown.seed,
     shown_episode_time_s=shown.summary['time_to_goal_s'],
     all_episodes=results,
     gait_param_names=gait.names((view.act_dim - 2) // 2),
   )
-  if profile is not None:
-    profile.update(watch.seconds)
-  # Written last: a sweep treats a directory with eval.json as finished.
-  rundir.write_json(out_dir, rundir.EVAL, out)
-  return out
 
 
 def _show(agent, cfg, view, refs, seed, out_dir):
   """The median episode run again (deterministic, as evaluate_agent ran it) with frames; its video, if
   the run makes one."""
   view.render_every = 2 if cfg.run.video else 0
-  if cfg.learner.act == 'plan':
-    ep = run_seeded(agent, view, seed, oracle_s=refs.oracle_s, limit_s=refs.limit_s)
-  else:
-    (ep,) = run_batch(agent, [view], [seed], refs.oracle_s, refs.limit_s)
+  (ep,) = run_batch(agent, [view], [seed], refs.oracle_s, refs.limit_s)
   summary, steps, trace = ep.summary, ep.steps, ep.trace
   frames, view.render_every = view.frames, 0
   if frames:

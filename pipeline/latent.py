@@ -10,17 +10,17 @@ import dataclasses
 
 import numpy as np
 
-from agent.forecast import open_loop, step_rows
-from agent.world_model import POSITION_UNIT
+from agent.ground import POSITION_UNIT
 from pipeline.episodes import make_view, run_batch
+from pipeline.forecast import open_loop, step_rows
 
 FORECAST_DISTANCE = 1.5  # m of centre-of-mass travel: past any horizon, short of the TOF wall (2 m)
 START_S = 0.5  # the forecast starts from the posterior after this much of the episode
 HORIZONS_S = (0.5, 1.0, 2.0)
 IDENTIFY_S = (0.5, 1.0, 2.0)  # s since the episode's start at which the body-identification head is read
 UNGROUNDED = (
-  "this run's world model has no grounded physical block (ground=False): its s1, s2 are not positions, so "
-  'there is no forecast crawler to draw; train with ground=True'
+  "this run's world model has no grounded physical block (ground.on=false): its s1, s2 are not positions, so "
+  'there is no forecast crawler to draw; train with ground.on=true'
 )
 
 

@@ -21,8 +21,7 @@ from crawler_env import protocol
 from crawler_env.agent_view import MILESTONES, note_milestones, time_ratio
 from crawler_env.family import Family
 from pipeline import latent, references
-from pipeline.config import load_config, make_config
-from pipeline.curriculum import BodyReplay
+from pipeline.config import DEFAULT_PRESET, PREFILL_MODES, load_config, make_config, validate
 from pipeline.episodes import load_weights, make_agent, make_view, seed_all
 from pipeline.evaluation import evaluate_agent, evaluate_run
 from pipeline.profiling import Stopwatch
@@ -51,47 +50,18 @@ def _numpy(x):
   return x
 
 
-# prefill_gaits -> the agent's acting mode while the replay fills.
-PREFILL_MODES = dict(uniform='random', corners='corners')
-
 # The parts of a run's wall-clock, in profile.json's order.
 PROFILE = ('references_s', 'env_s', 'policy_s', 'replay_s', 'evaluation_s', 'checkpoint_s', 'logging_s')
-
-
-def validate(cfg):
-  """Raises ValueError naming the first run setting that cannot work, before any work starts."""
-  run, imitate = cfg.run, cfg.learner.imitate
-  if not (np.isfinite(run.eval_time_limit) and run.eval_time_limit >= 0):
-    raise ValueError(f'eval_time_limit must be a finite number of seconds >= 0, got {run.eval_time_limit}')
-  protocol.check_selection(run.eval_episodes, run.select_episodes)
-  protocol.check_held_out(protocol.HELD_OUT_SEED, run.final_episodes, run.select_episodes)
-  if run.prefill_gaits not in PREFILL_MODES:
-    raise ValueError(f'prefill_gaits must be one of {sorted(PREFILL_MODES)}, got {run.prefill_gaits!r}')
-  if not 0 <= run.explore_episodes <= 1:
-    raise ValueError(f'explore_episodes is a fraction of the training episodes, in [0, 1]; got {run.explore_episodes}')
-  if not 0 <= run.teacher_episodes <= 1:
-    raise ValueError(f'teacher_episodes is a fraction of the training episodes, in [0, 1]; got {run.teacher_episodes}')
-  if not 0 <= run.body_replay < 1:
-    raise ValueError(f'body_replay is a fraction of the training episodes, in [0, 1); got {run.body_replay}')
-  if not (np.isfinite(imitate) and imitate >= 0):
-    raise ValueError(f'imitate is a loss weight, a finite number >= 0; got {imitate}')
-  if imitate > 0 and not run.teacher_episodes:
-    raise ValueError('imitate > 0 learns from teacher episodes: set teacher_episodes > 0')
-
-
-def _mean(values):
-  values = [v for v in values if not np.isnan(v)]
-  return float(np.mean(values)) if values else float('nan')
 
 
 class Trainer:
   """Collect with the actor, train the world model and actor-critic, log, evaluate, checkpoint.
 
-  refs: the run's yardsticks (`references.for_run`), asked for before the trainer is built; without
-  them evaluations have no ratios. watch: the Stopwatch the run's profile is kept in."""
+  cfg: a config `validate` passed (`train` checks it; the trainer does not again). refs: the run's
+  yardsticks (`references.for_run`), asked for before the trainer is built; without them evaluations have no
+  ratios. watch: the Stopwatch the run's profile is kept in."""
 
   def __init__(self, cfg, logdir, refs=None, resume=False, init_from=None, watch=None):
-    validate(cfg)
     self.cfg, self.logdir = cfg, logdir
     run = cfg.run
     refs = refs or references.References()
@@ -113,10 +83,6 @@ class Trainer:
     self.body = self.agent.wm.dec_body is not None
     if self.body:
       own = dict(own, body=self.view.body_code.size)
-    # The imitation term learns from the steps the teacher played.
-    self.marks_teacher = cfg.learner.imitate > 0
-    if self.marks_teacher:
-      own = dict(own, teacher=1)
     self.replay = Replay(cfg.learner.replay_capacity, dict(self.view.obs_dims, prev_action=self.view.act_dim, **own))
     self.rng = np.random.default_rng(run.seed)
     self.counters = dict(iteration=0, env_steps=0, agent_steps=0, grad_steps=0, episodes=0, wall_s=0.0)
@@ -129,12 +95,8 @@ class Trainer:
     )
     # The episode in progress: from the checkpoint on resume, else started at the end of __init__.
     self.obs, self.carry, self.first, self.ep_ret = None, None, True, 0.0
-    self.exploring = False  # this episode plays the prefill's random gaits (explore_episodes)
     self.teacher = Teacher() if run.teacher_episodes else None
     self.playback = None  # this episode's teacher schedule (teacher_episodes)
-    if run.body_replay and not self.view.family:
-      raise ValueError('body_replay needs a family (bodies=FILE): one body has nothing to revisit')
-    self.curriculum = BodyReplay(run.body_replay, run.seed) if run.body_replay else None
     self.actor_episode, self.com0 = False, 0.0  # whether the episode scores its body; its start's centre of mass
     self.t0, self.wall0 = time.time(), self.counters['wall_s']  # the wall clock this process adds to
     # A gait slower than eval_time_limit is no candidate for the best checkpoint: its evaluations stop
@@ -181,13 +143,10 @@ class Trainer:
       carry=self.carry,
       first=self.first,
       ep_ret=self.ep_ret,
-      exploring=self.exploring,
       actor_episode=self.actor_episode,
       com0=self.com0,
       playback=self.playback and self.playback.state_dict(),
     )
-    if self.curriculum:
-      episode['curriculum'] = self.curriculum.state_dict()
     state = dict(
       agent=self.agent.state_dict(),
       replay=self.replay.state_dict(),
@@ -245,11 +204,8 @@ class Trainer:
           state={k: v.to(dev) for k, v in ep['carry']['state'].items()}, action=ep['carry']['action'].to(dev)
         )
         self.first, self.ep_ret = bool(ep['first']), float(ep['ep_ret'])
-        self.exploring = bool(ep.get('exploring', False))
         self.playback = Playback.from_state(ep['playback']) if ep.get('playback') else None
         self.actor_episode, self.com0 = bool(ep.get('actor_episode', False)), float(ep.get('com0', 0.0))
-        if self.curriculum:
-          self.curriculum.load_state_dict(ep['curriculum'])
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as e:
       raise RunError(
         f'checkpoint in {self.logdir} does not fit this version or config: '
@@ -269,33 +225,27 @@ class Trainer:
     step = dict(obs, prev_action=prev_action, reward=reward, is_first=float(first), is_terminal=float(terminal))
     if self.body:
       step['body'] = self.view.body_code
-    if self.marks_teacher:
-      step['teacher'] = float(self.playback is not None)
     self.replay.add(step)
 
   def _start_episode(self):
-    # The curriculum chooses among the actor's bodies, once the prefill's random gaits are done.
     actor = len(self.replay) >= self.cfg.run.prefill or self.pretrained
-    body = self.curriculum.choose() if self.curriculum and actor else None
-    self.obs, self.carry, self.first, self.ep_ret = self.view.reset(body), self.agent.initial(), True, 0.0
+    self.obs, self.carry, self.first, self.ep_ret = self.view.reset(), self.agent.initial(), True, 0.0
     self.com0 = float(self.view.physics.center_of_mass()[0])
-    # Drawn only when asked for, so that a run without exploring or teacher episodes keeps its random numbers.
-    filled = len(self.replay) >= self.cfg.run.prefill
-    explore, teach = self.cfg.run.explore_episodes, self.cfg.run.teacher_episodes
-    self.exploring = bool(explore) and filled and self.rng.random() < explore
+    # Drawn only when asked for, so that a run without teacher episodes keeps its random numbers.
+    teach = self.cfg.run.teacher_episodes
     self.playback = None
-    if teach and not self.exploring and filled and self.rng.random() < teach:
+    if teach and len(self.replay) >= self.cfg.run.prefill and self.rng.random() < teach:
       with self.watch('teacher_s'):
         self.playback = Playback(self.teacher.schedule(self.view))
-    self.actor_episode = actor and not self.exploring and self.playback is None
+    self.actor_episode = actor and self.playback is None
     self._add(self.obs, np.zeros(self.view.act_dim), 0.0, True, False)
 
   @property
   def played(self):
-    """Who played the episode in progress: 'actor', 'prefill' (random gaits), 'explore' or 'teacher'."""
+    """Who played the episode in progress: 'actor', 'prefill' (random gaits) or 'teacher'."""
     if self.playback is not None:
       return 'teacher'
-    return 'explore' if self.exploring else 'actor' if self.actor_episode else 'prefill'
+    return 'actor' if self.actor_episode else 'prefill'
 
   def _wall(self):
     return self.wall0 + time.time() - self.t0
@@ -305,7 +255,7 @@ class Trainer:
     for _ in range(n):
       # A fresh agent fills the replay with random gaits; a pretrained one already has a gait to try.
       prefill = len(self.replay) < self.cfg.run.prefill and not self.pretrained
-      mode = PREFILL_MODES[self.cfg.run.prefill_gaits] if prefill or self.exploring else 'sample'
+      mode = PREFILL_MODES[self.cfg.run.prefill_gaits] if prefill else 'sample'
       if self.playback is not None:
         action = self.playback.next()  # the actor's carry is not needed: the next episode resets it
       else:
@@ -325,9 +275,6 @@ class Trainer:
           (c['env_steps'], self._wall(), self.ep_ret, self.view.physics.data.time, bool(success), *body, self.played)
         )
         rundir.append_episode(self.logdir, self.episodes[-1])
-        if self.curriculum and self.actor_episode:
-          travel = self.view.physics.center_of_mass()[0] - self.com0
-          self.curriculum.update(self.view.body_params, travel / max(self.view.physics.data.time, 1e-9))
         self._start_episode()
 
   def evaluate(self, episodes=None, seeds=None):
@@ -360,8 +307,7 @@ class Trainer:
         episodes=c['episodes'],
         wall_s=c['wall_s'],
       )
-      # A batch without teacher steps has no imitation loss: that one is the mean over the steps that have it.
-      row.update({k: float((_mean if k == 'imitate_loss' else np.mean)([m[k] for m in ms])) for k in ms[0]})
+      row.update({k: float(np.mean([m[k] for m in ms])) for k in ms[0]})
       recent = self.episodes[-20:]
       row['train_return'] = float(np.mean([e[2] for e in recent])) if recent else float('nan')
       row['train_success'] = float(np.mean([e[4] for e in recent])) if recent else float('nan')
@@ -443,43 +389,52 @@ class Trainer:
 
 
 def train(
+  *,
   logdir=None,
   resume=None,
-  preset='paper',
+  preset=DEFAULT_PRESET,
   overrides=None,
   xml=None,
   seed=None,
   device=None,
   init_from=None,
   final_eval=True,
+  overwrite=False,
 ):
   """Trains a new run in logdir (or continues the run in resume) and, unless final_eval is off,
-  evaluates it (eval.json, figures, video). Returns the eval summary or None."""
+  evaluates it (eval.json, figures, video). Returns the eval summary or None.
+
+  A directory that holds a run is refused unless overwrite (which replaces it); one that another process
+  is training in is refused always."""
+  if resume and logdir:
+    raise RunError('give a new run directory (logdir) or a run to resume, not both')
   if resume:
     logdir, cfg = resume, load_config(resume, overrides)
   else:
     if not logdir:
-      raise ValueError('a run directory (logdir) or a run to resume is required')
+      raise RunError('a run directory (logdir) or a run to resume is required')
     cfg = make_config(preset, overrides).set(xml=xml, seed=seed, device=device)
     if cfg.world.xml:
       cfg.world.xml = os.path.abspath(cfg.world.xml)
-      crawler_env.load(cfg.world.xml)  # fail fast on a broken body, before any work
     if cfg.world.bodies:
       cfg.world.bodies = os.path.abspath(cfg.world.bodies)
+  validate(cfg)
+  if not resume:
+    if cfg.world.xml:
+      crawler_env.load(cfg.world.xml)  # fail fast on a broken body, before any work
+    if cfg.world.bodies:
       fam = Family.load(cfg.world.bodies)  # fail fast on a broken family, naming the field
       if cfg.learner.body_id and not fam.coded_fields():
-        raise ValueError(f'body_id: every field of {cfg.world.bodies} is fixed; there is no body to identify')
-      if cfg.learner.ground:
-        raise ValueError("ground=True reads one body's masses; a family's masses vary (train it with ground=False)")
-    elif cfg.learner.body_id:
-      raise ValueError('body_id needs a family (bodies=FILE): one body has nothing to identify')
-    elif cfg.run.body_replay:
-      raise ValueError('body_replay needs a family (bodies=FILE): one body has nothing to revisit')
+        raise RunError(f'body_id: every field of {cfg.world.bodies} is fixed; there is no body to identify')
     if init_from:
       rundir.load_checkpoint(init_from)  # fail fast on a broken source run
   if cfg.run.device.startswith('cuda') and not torch.cuda.is_available():
-    raise ValueError('--device cuda requested but torch sees no CUDA device')
-  validate(cfg)
+    raise RunError('--device cuda requested but torch sees no CUDA device')
+  with rundir.claim(logdir, new=not resume, overwrite=overwrite):
+    return _train(cfg, logdir, bool(resume), init_from, final_eval)
+
+
+def _train(cfg, logdir, resume, init_from, final_eval):
   t0 = time.perf_counter()
   watch = Stopwatch(*PROFILE)
   with watch('references_s'):
@@ -490,7 +445,7 @@ def train(
       'without a schedule limit (its ratios stay empty; eval.json gives the distance travelled, distance_m)',
       file=sys.stderr,
     )
-  trainer = Trainer(cfg, logdir, refs, resume=bool(resume), init_from=init_from, watch=watch)
+  trainer = Trainer(cfg, logdir, refs, resume=resume, init_from=init_from, watch=watch)
   trainer.run()
   profile = dict(trainer.time_profile(), training_total_s=time.perf_counter() - t0)
   out = None

@@ -6,10 +6,12 @@ when the latest is unreadable; every other problem is one `RunError` naming the 
 """
 
 import csv
+import fcntl
 import io
 import json
 import os
 import pickle
+import shutil
 import warnings
 import zipfile
 
@@ -23,8 +25,8 @@ LAYOUT = 2  # checkpoint layout version; bumped when the saved structure changes
 _REQUIRED = ('layout', 'agent', 'counters')
 
 
-class RunError(RuntimeError):
-  """A run directory, config or checkpoint that cannot be used."""
+class RunError(ValueError):
+  """A run directory, config or checkpoint that cannot be used (a ValueError: a bad value given to a run)."""
 
 
 def atomic_write(path, data):
@@ -35,6 +37,65 @@ def atomic_write(path, data):
     f.flush()
     os.fsync(f.fileno())
   os.replace(tmp, path)
+
+
+# Claiming a directory.
+LOCK = '.lock'
+RUN_FILES = (CONFIG, CHECKPOINT, PREVIOUS, BEST, METRICS)  # any of these: the directory holds a run
+
+
+def holds_run(run_dir):
+  return any(os.path.exists(os.path.join(run_dir, f)) for f in RUN_FILES)
+
+
+class Claim:
+  """This process's hold on a run directory: an exclusive lock on its .lock file (flock, so the kernel lets
+  go of it when the process ends, killed or not), released by close()."""
+
+  def __init__(self, run_dir):
+    os.makedirs(run_dir, exist_ok=True)
+    self.run_dir = run_dir
+    self._f = open(os.path.join(run_dir, LOCK), 'a+')
+    try:
+      fcntl.flock(self._f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+      self._f.close()
+      raise RunError(f'{run_dir} is in use by another process (it holds the lock on {LOCK})') from None
+    self._f.seek(0)
+    self._f.truncate()
+    self._f.write(f'{os.getpid()}\n')
+    self._f.flush()
+
+  def close(self):
+    if not self._f.closed:
+      fcntl.flock(self._f, fcntl.LOCK_UN)
+      self._f.close()
+
+  def __enter__(self):
+    return self
+
+  def __exit__(self, *exc):
+    self.close()
+
+
+def claim(run_dir, new, overwrite=False):
+  """Takes the lock on run_dir for a new run (new=True) or for going on with the one it holds. A new run in a
+  directory that holds one is refused unless overwrite, which first removes everything in it."""
+  c = Claim(run_dir)
+  try:
+    if new and holds_run(run_dir):
+      if not overwrite:
+        raise RunError(f'{run_dir} already holds a run: --resume {run_dir} goes on with it, --overwrite replaces it')
+      for name in os.listdir(run_dir):
+        if name != LOCK:
+          path = os.path.join(run_dir, name)
+          shutil.rmtree(path) if os.path.isdir(path) and not os.path.islink(path) else os.remove(path)
+    elif not new and not os.path.isfile(os.path.join(run_dir, CONFIG)):
+      raise RunError(f'{run_dir} is not a run directory (no {CONFIG})')
+  except BaseException:
+    c.close()
+    raise
+  return c
 
 
 # Config.

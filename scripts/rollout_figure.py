@@ -8,7 +8,7 @@ import argparse
 import numpy as np
 
 import crawler_env
-from agent import plots
+from pipeline import plots
 
 
 def main():

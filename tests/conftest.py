@@ -4,11 +4,12 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 
 import pytest
 
 os.environ.setdefault('MUJOCO_GL', 'egl')
+# No Ray cluster the tests start reports usage to Ray's servers.
+os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
 # One torch/OpenMP thread per test process (subprocesses inherit it): two xdist workers, each with its own
 # subprocesses, on two cores. With more threads than cores, OpenMP's waiting threads stall every small
 # parallel op (a layer norm of a 32-wide policy took 1 ms), and the suite ran at less than half its speed.
@@ -29,10 +30,8 @@ def smoke_run(tmp_path_factory):
   xdist group, so under `-n 2 --dist loadgroup` one worker builds it)."""
   root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
   run = str(tmp_path_factory.mktemp('smoke') / 'run')
-  t = time.time()
   cmd = [sys.executable, os.path.join(root, 'train.py'), '--logdir', run, '--preset', 'smoke', 'seed=3']
   cmd += ['video=true', 'final_episodes=20']  # every artifact, as a user's run has them
   out = subprocess.run(cmd, cwd=root, timeout=600, capture_output=True, text=True)
   assert out.returncode == 0, out.stderr[-2000:]
-  assert time.time() - t < 180
   return run

@@ -11,12 +11,12 @@ from pipeline.config import make_config
 
 
 def _cfg(row):
-  return make_config('cpu60', ablation.overrides(row))
+  return make_config('cpu', ablation.overrides(row))
 
 
 @pytest.mark.parametrize('row', list(ablation.ROWS))
 def test_every_row_has_the_cpu_presets_budget(row):
-  cfg, cpu = _cfg(row), make_config('cpu60')
+  cfg, cpu = _cfg(row), make_config('cpu', ablation.CPU60)
   control = lambda c: (c.run.prefill + c.run.iterations * c.run.env_steps_per_iter) * c.world.action_repeat
   assert control(cfg) == control(cpu) == 26_000
   assert cfg.run.iterations * cfg.run.grad_steps_per_iter == 1_500

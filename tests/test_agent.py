@@ -1,6 +1,5 @@
 """The learner's maths: shapes, gradients, KL terms, lambda-returns, normaliser, kinematic prior."""
 
-import copy
 import os
 
 import numpy as np
@@ -189,31 +188,8 @@ def test_one_agent_train_step_reduces_nothing_to_nan():
   assert action.shape == (ACT,) and np.abs(action).max() <= 1
 
 
-def test_averaged_actor_is_a_polyak_average_and_acts():
-  cfg = small_cfg(actor_ema=0.25, ac_warmup=0)
-  torch.manual_seed(0)
-  agent = Agent(cfg, IMU, TOF, ACT, DT)
-  before = [p.detach().clone() for p in agent.ac.actor_avg.parameters()]
-  b = {k: v.numpy() for k, v in batch(4, 8).items()}
-  agent.train(b)
-  for old, avg, new in zip(before, agent.ac.actor_avg.parameters(), agent.ac.actor.parameters()):
-    torch.testing.assert_close(avg, old + 0.25 * (new - old))
-  assert any(not torch.equal(a, n) for a, n in zip(agent.ac.actor_avg.parameters(), agent.ac.actor.parameters()))
-  obs = dict(imu=np.zeros(IMU), tof=np.zeros(TOF))
-  torch.manual_seed(1)
-  action, carry = agent.policy(obs, agent.initial(), True, mode='mode')
-  expected = agent.ac.actor_avg.mode(agent.wm.feat(carry['state']))[0].numpy()
-  np.testing.assert_allclose(action, expected, rtol=1e-6)
-  # Saved and loaded with the agent; a config without it builds no averaged actor.
-  other = Agent(cfg, IMU, TOF, ACT, DT)
-  other.load_state_dict(agent.state_dict())
-  for p, q in zip(agent.ac.actor_avg.parameters(), other.ac.actor_avg.parameters()):
-    torch.testing.assert_close(p, q)
-  assert not hasattr(Agent(small_cfg(), IMU, TOF, ACT, DT).ac, 'actor_avg')
-
-
 def test_forecast_rows_survive_an_episode_ending_inside_an_agent_step():
-  from agent.forecast import step_rows
+  from pipeline.forecast import step_rows
 
   np.testing.assert_array_equal(step_rows(4, 10, 41), [0, 10, 20, 30])
   np.testing.assert_array_equal(step_rows(5, 10, 35), [0, 10, 20, 30, 34])
@@ -232,10 +208,18 @@ def _numpy_batch(cfg, seed):
   )
 
 
+def per_step(agent):
+  """The agent with the world model's per-step loops (the reference maths) in place of the fused ones."""
+  agent.wm.observe_fused, agent.wm.imagine_fused = agent.wm.observe, agent.wm.imagine
+  return agent
+
+
 def _train_metrics(fused, steps=2):
-  cfg = small_cfg(fused=fused, ac_warmup=0)
+  cfg = small_cfg(ac_warmup=0)
   torch.manual_seed(0)
   agent = Agent(cfg, IMU, TOF, ACT, DT)
+  if not fused:
+    per_step(agent)
   batch = _numpy_batch(cfg, 0)
   torch.manual_seed(1)
   return [agent.train(batch) for _ in range(steps)], agent
@@ -289,77 +273,6 @@ def test_paper_kl_direction_and_stop_gradients():
   assert d_dyn[0].item() != pytest.approx(expected, rel=1e-3)  # the other direction differs
   with pytest.raises(ValueError, match='kl'):
     kl_terms((p_mean, p_std), (q_mean, q_std), 'reverse')
-
-
-def test_latent_planner_scores_by_hand_and_never_picks_worse_than_the_actor():
-  torch.manual_seed(0)
-  agent = Agent(
-    small_cfg(act='plan', plan_horizon=3, plan_candidates=16, plan_rounds=2, plan_elites=4), IMU, TOF, ACT, DT
-  )
-  wm, ac = agent.wm, agent.ac
-  state = {k: v + 0.1 for k, v in wm.initial(1).items()}
-  plans = torch.rand(5, 3, ACT) * 2 - 1
-  planner = agent.planner
-  # Hand-rolled: r1 + g c1 r2 + g^2 c1 c2 r3 + g^3 c1 c2 c3 v(s3), the prior's mean at every step.
-  expected = []
-  for p in plans:
-    s, total, alive = state, 0.0, 1.0
-    for t in range(3):
-      s, _ = wm.img_step(s, p[t : t + 1], sample=False)
-      f = wm.feat(s)
-      total += alive * 0.95**t * wm.dec_reward(f)[0, 0].item()
-      alive *= torch.sigmoid(wm.dec_cont(f))[0, 0].item()
-    expected.append(total + alive * 0.95**3 * ac.critic(wm.feat(s))[0].item())
-  np.testing.assert_allclose(planner.score(state, plans).detach().numpy(), expected, rtol=1e-5, atol=1e-6)
-  action, plan = planner(state)
-  assert action.shape == (1, ACT) and plan.shape == (3, ACT) and torch.all(plan.abs() <= 1)
-  own = planner.actor_plan(state)
-  assert planner.score(state, plan[None])[0] >= planner.score(state, own[None])[0] - 1e-6
-  obs = dict(imu=np.zeros(IMU), tof=np.zeros(TOF))
-  for k in agent.norm:
-    agent.norm[k].update(np.zeros(IMU))
-  a, carry = agent.policy(obs, agent.initial(), True, 'mode')
-  assert a.shape == (ACT,) and carry['plan'].shape == (3, ACT)
-
-
-@pytest.mark.parametrize('phase', ['continuous', 'absolute'])
-def test_a_force_fed_planner_scores_the_forces_its_gait_applies_from_the_clock(phase):
-  from agent.agent import GaitForces
-
-  spec = dict(low=[-0.6, -0.6, -0.6, -0.6, -0.6, 0], high=[0.6] * 5 + [40], phase=phase, control_dt=0.01, repeat=10)
-  torch.manual_seed(0)
-  cfg = small_cfg(act='plan', model_input='force', plan_horizon=3, plan_candidates=16, plan_rounds=2, plan_elites=4)
-  agent = Agent(cfg, IMU, TOF, 6, DT, gait_spec=spec)
-  wm, ac, planner = agent.wm, agent.ac, agent.planner
-  state = {k: v + 0.1 for k, v in wm.initial(1).items()}
-  plans, gait = torch.rand(4, 3, 6) * 2 - 1, dict(clock=np.array([0.7]), phase=np.array([2.5]))
-  forces = GaitForces(spec, 'cpu')
-  # Hand-rolled: each step's forces from the clock and phase the plan's earlier steps left.
-  expected = []
-  for p in plans:
-    s, total, alive = state, 0.0, 1.0
-    clock, ph = torch.tensor([[0.7]]), torch.tensor([[2.5]])
-    for t in range(3):
-      u, clock, ph = forces(p[t : t + 1], clock, ph)
-      s, _ = wm.img_step(s, u, sample=False)
-      f = wm.feat(s)
-      total += alive * 0.95**t * wm.dec_reward(f)[0, 0].item()
-      alive *= torch.sigmoid(wm.dec_cont(f))[0, 0].item()
-    expected.append(total + alive * 0.95**3 * ac.critic(wm.feat(s))[0].item())
-  np.testing.assert_allclose(planner.score(state, plans, gait).numpy(), expected, rtol=1e-5, atol=1e-6)
-  # Another clock is another set of forces, so another score.
-  other = planner.score(state, plans, dict(clock=np.array([0.0]), phase=np.array([0.0]))).numpy()
-  assert np.abs(other - np.array(expected)).max() > 1e-4
-  action, plan = planner(state, None, gait)
-  own = planner.actor_plan(state, gait)
-  assert planner.score(state, plan[None], gait)[0] >= planner.score(state, own[None], gait)[0] - 1e-6
-  with pytest.raises(ValueError, match='clock'):
-    planner(state)
-  for k in agent.norm:
-    agent.norm[k].update(np.zeros(IMU))
-  obs = dict(imu=np.zeros(IMU), tof=np.zeros(TOF), u=np.zeros(10), clock=np.array([0.7]), phase=np.array([2.5]))
-  a, carry = agent.policy(obs, agent.initial(), True, 'mode')
-  assert a.shape == (6,) and carry['plan'].shape == (3, 6)
 
 
 def test_a_batch_row_depends_on_its_own_inputs_and_noise_only():
@@ -420,49 +333,12 @@ def _teacher_batch(cfg, seed):
   return b
 
 
-def test_imitation_adds_its_weight_times_the_teacher_steps_squared_error_to_the_actors_gradient():
-  cfg = small_cfg(imitate=3.0, ac_warmup=0, grad_clip=1e9)
-  torch.manual_seed(0)
-  agent = Agent(cfg, IMU, TOF, ACT, DT)
-  batch = agent.to_batch(_teacher_batch(cfg, 0))
-  _, states, _, _ = agent.wm.loss(batch)
-  inputs = agent._ac_inputs(batch, states)
-  imit = inputs[-1]
-  # The pairs by hand: the state at step t, the action stored at t + 1 (taken there), where t + 1 is the
-  # teacher's and not an episode's first step (is_first = eye(B, T, 3): row b starts at b + 3).
-  feat = agent.wm.feat({k: v.detach() for k, v in states.items()})
-  pairs = [(b, t) for b in range(0, cfg.batch, 2) for t in range(2, cfg.seq_len - 1) if t + 1 != b + 3]
-  assert len(imit['action']) == len(pairs)
-  torch.testing.assert_close(imit['feat'], torch.stack([feat[b, t] for b, t in pairs]), rtol=0, atol=0)
-  torch.testing.assert_close(imit['action'], torch.stack([batch['prev_action'][b, t + 1] for b, t in pairs]))
-
-  def grads(agent, imit):
-    agent.ac_step(agent.wm, (*inputs[:-1], imit))
-    return [p.grad.clone() for p in agent.ac.actor.parameters()]
-
-  ref = copy.deepcopy(agent)
-  mse = (torch.tanh(ref.ac.actor.dist(imit['feat']).mean) - imit['action']).pow(2).sum(-1).mean()
-  want = torch.autograd.grad(mse, list(ref.ac.actor.parameters()))
-  on, off = copy.deepcopy(agent), copy.deepcopy(agent)
-  with_term, without = grads(on, imit), grads(off, None)
-  for g1, g0, w in zip(with_term, without, want):
-    torch.testing.assert_close(g1 - g0, 3.0 * w, rtol=1e-4, atol=1e-6)
-  metrics = agent.ac_step(agent.wm, inputs)
-  assert metrics['imitate_loss'] == pytest.approx(float(mse.detach()), rel=1e-6)
-  # A batch without teacher steps adds nothing and says so; one without the marks is refused.
-  none = dict(batch, teacher=torch.zeros_like(batch['teacher']))
-  assert agent._imitation(none, states) is None
-  with pytest.raises(ValueError, match='teacher'):
-    agent._imitation({k: v for k, v in batch.items() if k != 'teacher'}, states)
-
-
-@pytest.mark.parametrize('imitate,adv_scale', [(0.0, 'batch'), (2.0, 'batch'), (0.0, 'sequence')])
-def test_overlapped_updates_give_the_sequential_steps_numbers(imitate, adv_scale):
+def test_overlapped_updates_give_the_sequential_steps_numbers():
   """Step t's actor-critic update beside step t + 1's model update (train_many(overlap=True)) gives the
   metrics and weights of one step after another, bit for bit, warm-up included, and leaves torch's generator
-  where they leave it (the imitation term's inputs and the per-sequence advantage scale too)."""
-  cfg = small_cfg(ac_warmup=1, imitate=imitate, adv_scale=adv_scale)
-  make = _teacher_batch if imitate else _numpy_batch
+  where they leave it."""
+  cfg = small_cfg(ac_warmup=1)
+  make = _numpy_batch
 
   def run(overlap):
     torch.manual_seed(3)
@@ -475,8 +351,6 @@ def test_overlapped_updates_give_the_sequential_steps_numbers(imitate, adv_scale
   model_only = lambda m: {k: v for k, v in m.items() if np.isfinite(v)}
   assert model_only(seq[0]) == model_only(ovl[0]) and seq[1:] == ovl[1:]
   assert len(seq[1]) > len(model_only(seq[0]))  # the later steps carry the actor-critic's metrics too
-  assert ('imitate_loss' in seq[0]) == bool(imitate)
-  assert not imitate or all(np.isfinite(m['imitate_loss']) for m in seq[1:])
   for (n, p), q in zip([*a.wm.named_parameters(), *a.ac.named_parameters()], [*b.wm.parameters(), *b.ac.parameters()]):
     assert torch.equal(p, q), n
   # The optimisers' moments and the return scale came back from the worker as the sequential steps left them.
@@ -516,73 +390,5 @@ def test_the_body_head_adds_its_weighted_squared_error_and_nothing_else():
   assert float(total - without) == pytest.approx(2.0 * cfg.beta_pred * float(by_hand), rel=1e-5)
   total.backward()
   assert sum(p.grad.abs().sum() for p in wm.gru.parameters()) > 0  # it shapes the recurrent state
-  # No family, no head; a negative weight is refused.
+  # No family, no head.
   assert WorldModel(cfg, IMU, TOF, ACT, DT).dec_body is None
-  with pytest.raises(ValueError, match='body_id is a loss weight'):
-    WorldModel(small_cfg(body_id=-1.0), IMU, TOF, ACT, DT, body_dim=3)
-
-
-def test_imitation_in_amplitude_space_makes_a_phase_shifted_gait_the_same_target():
-  from agent.agent import GaitAmplitudes
-
-  spec = dict(low=[-0.6, 0, -0.6, -0.6, -0.6, 0], high=[0.6, 0.6, 0.6, 0.6, 0.6, 40])
-  unit = lambda p: torch.tensor([[2 * (v - lo) / (hi - lo) - 1 for v, lo, hi in zip(p, spec['low'], spec['high'])]])
-  amp = GaitAmplitudes(spec, 'cpu')
-  # A0, A1, A2, B1, B2, omega: A1 sin + B1 cos at amplitude 0.6, a quarter period apart; A2 = B2 = 0.3.
-  a, b = amp(unit([0.1, 0.6, 0.3, 0.0, 0.3, 20])), amp(unit([0.1, 0.0, -0.3, 0.6, -0.3, 20]))
-  want = [2 * 0.1 / 1.2, 1.0, np.sqrt(0.18) / 0.6, 0.0]
-  torch.testing.assert_close(a, torch.tensor([want], dtype=torch.float32), atol=1e-4, rtol=0)
-  torch.testing.assert_close(a, b, atol=1e-4, rtol=0)
-  cfg = small_cfg(imitate=1.0, imitate_space='amplitude', ac_warmup=0)
-  torch.manual_seed(0)
-  agent = Agent(cfg, IMU, TOF, 6, DT, gait_spec=spec)
-  batch = agent.to_batch(_teacher_batch(cfg, 0))
-  _, states, _, _ = agent.wm.loss(batch)
-  inputs = agent._ac_inputs(batch, states)
-  mode = agent.ac.actor.mode(inputs[-1]['feat'])
-  want = (amp(mode) - amp(inputs[-1]['action'])).pow(2).sum(-1).mean()
-  assert agent.ac_step(agent.wm, inputs)['imitate_loss'] == pytest.approx(float(want.detach()), rel=1e-5)
-  with pytest.raises(ValueError, match='gait_spec'):
-    Agent(cfg, IMU, TOF, 6, DT)
-
-
-def test_group_divisor_by_hand():
-  from agent.behavior import group_divisor
-
-  ret = torch.tensor([[0.0, 10.0, 0.1, 5.0], [4.0, 2.0, 0.3, -3.0]])
-  groups = torch.tensor([0, 0, 1, 2])
-  # Group 0 holds 0, 10, 4, 2: linear quantiles P95 = 4 + 0.85 * 6 = 9.1 (sorted 0 2 4 10, position 2.85),
-  # P5 = 0 + 0.15 * 2 = 0.3. Group 1's spread (0.18) is under 1; group 2's is 0.9 * 8 = 7.2.
-  want = [8.8, 8.8, 1.0, 7.2]
-  torch.testing.assert_close(group_divisor(ret, groups), torch.tensor(want), atol=1e-5, rtol=0)
-
-
-def test_sequence_advantage_scale_divides_each_start_by_its_own_sequences_spread(monkeypatch):
-  import agent.agent as agent_mod
-
-  cfg = small_cfg(adv_scale='sequence', ac_warmup=0)
-  torch.manual_seed(0)
-  agent = Agent(cfg, IMU, TOF, ACT, DT)
-  batch = agent.to_batch(_numpy_batch(cfg, 0))
-  _, states, _, _ = agent.wm.loss(batch)
-  inputs = agent._ac_inputs(batch, states)
-  seen = {}
-  real = agent_mod.actor_critic_loss
-
-  def spy(ac, traj, ret, weight, divisor, entropy):
-    seen.update(ret=ret.detach().numpy(), divisor=divisor)
-    return real(ac, traj, ret, weight, divisor, entropy)
-
-  monkeypatch.setattr(agent_mod, 'actor_critic_loss', spy)
-  agent.ac_step(agent.wm, inputs)
-  idx = inputs[1]
-  seq = (np.arange(cfg.batch * cfg.seq_len) // cfg.seq_len) if idx is None else idx.numpy() // cfg.seq_len
-  ret = seen['ret']
-  want = np.ones(ret.shape[1])
-  for g in np.unique(seq):
-    v = ret[:, seq == g].ravel()
-    want[seq == g] = max(1.0, np.percentile(v, 95) - np.percentile(v, 5))
-  np.testing.assert_allclose(seen['divisor'].numpy(), want, rtol=1e-5)
-  assert len(np.unique(seq)) > 1 and np.ptp(want) > 0  # more than one scale in the batch
-  with pytest.raises(ValueError, match='adv_scale'):
-    Agent(small_cfg(adv_scale='episode'), IMU, TOF, ACT, DT)

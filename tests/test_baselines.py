@@ -285,7 +285,7 @@ def test_commands_in_docs_are_relative_to_the_repository():
 
 
 def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
-  from bench.records import trial_key
+  from bench.records import same_work, trial_key
   from bench.runner import Trial, python
   from pipeline import config
 
@@ -295,16 +295,49 @@ def test_a_record_key_follows_what_the_preset_resolves_to(monkeypatch):
     python('train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml', '--preset', 'smoke', 'eval_every=1'),
   )
   before = trial_key(trial)
-  assert len(before['config_hash']) == 16 and before == trial_key(trial)
+  assert before['config'] == config.make_config('smoke', ['eval_every=1']).flat() and before == trial_key(trial)
   monkeypatch.setitem(config.PRESETS, 'smoke', dict(config.PRESETS['smoke'], iterations=5))
   after = trial_key(trial)
-  assert after['cmd'] == before['cmd'] and after['config_hash'] != before['config_hash']
+  assert after['cmd'] == before['cmd'] and after['config']['iterations'] == 5 and not same_work(before, after)
+
+
+def test_a_record_resolves_by_its_stored_config_not_a_presets_name():
+  """A record names the config it ran; a trial spelled by another preset and overrides that resolves to the same
+  config is the same work. A stored config from before a field was removed or renamed into a group still
+  resolves where the removed field is at the value the code now computes with, and not where it ran an idea
+  since removed."""
+  from bench.records import same_work, trial_key
+  from bench.runner import Trial, python
+  from pipeline.config import make_config
+
+  key = lambda preset, *extra: trial_key(
+    Trial('agent/default/0', '/tmp/x', python('train.py', '--xml', 'assets/crawler.xml', '--preset', preset, *extra))
+  )
+  family = key('family', 'iterations=120')
+  spelled = key('cpu', 'bodies=x.json', 'train_goal=0.5', 'iterations=120', 'body_id=1', 'teacher_episodes=0.25')
+  assert same_work(family, spelled)  # the family preset is the cpu preset with these fields
+  assert not same_work(family, key('family', 'iterations=121'))
+  assert not same_work(family, dict(family, cmd=family['cmd'] + ' --seed 1'))  # another seed, another trial
+  # A record made before version 1.0: the old flat fields, the removed switches at their off values.
+  old = {k: v for k, v in make_config('cpu').flat().items() if not k.startswith('ground.')}
+  old.update(ground=False, position_gain=0.0, fused=True, compile=False, imitate=0.0, act='actor', recurrent_in=100)
+  now = key('cpu')
+  assert same_work(dict(now, config=old), now)
+  assert not same_work(dict(now, config=dict(old, imitate=1.0)), now)  # it ran the imitation term
+  assert not same_work(dict(now, config=dict(old, recurrent_in=64)), now)  # a GRU input the code no longer has
+  grounded = key('cpu', 'ground.on=true', 'model_input=force')
+  flat = dict(old, ground=True, model_input='force', position_gain=0.1, start_offsets=True, start_steps=1)
+  flat.update(imu_physics=1.0, imu_form='newton', imu_spring=100.0, strain_unit=0.1, f2_scale=100.0)
+  assert same_work(dict(grounded, config=flat), grounded)  # the group's defaults are that variant
+  assert not same_work(dict(grounded, config=dict(flat, position_gain=0.0)), grounded)
 
 
 def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
-  from bench.learning import config_hash
+  from benchmark_scripts import load
+
   from pipeline import config
 
+  config_hash = load('learning').config_hash
   a = config_hash('smoke', [])
   assert a == config_hash('smoke', []) and a != config_hash('smoke', ['entropy=0.001'])
   monkeypatch.setitem(config.PRESETS, 'smoke', dict(config.PRESETS['smoke'], iterations=5))
@@ -312,11 +345,11 @@ def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):
 
 
 def test_throughput_times_the_force_fed_step_and_its_parts():
-  from bench.learning import throughput
+  from benchmark_scripts import load
 
   # The cpu preset feeds the model forces, which needs the interface's gait; the benchmark builds the agent as
   # train.py does, so it times that preset's step.
-  first, rate, ms = throughput('smoke', ['model_input=force'], 3)
+  first, rate, ms = load('learning').throughput('smoke', ['model_input=force'], 3)
   assert first > 0 and rate > 0 and ms['world_model_s'] > 0 and ms['actor_critic_s'] > 0
   assert (ms['world_model_s'] + ms['actor_critic_s']) / 1000 <= 1.0 / rate  # both parts lie inside a step
 
@@ -324,10 +357,12 @@ def test_throughput_times_the_force_fed_step_and_its_parts():
 def test_a_wall_entry_carries_its_own_overrides():
   import argparse
 
-  from bench.learning import config_hash, wall_trials
+  from benchmark_scripts import load
 
+  learning = load('learning')
+  config_hash = learning.config_hash
   a = argparse.Namespace(presets='smoke,smoke:entropy=0.001:kl=paper', seeds=2, root='/r', overrides=['iterations=3'])
-  presets, trials = wall_trials(a)
+  presets, trials = learning.wall_trials(a)
   assert presets == ['smoke', 'smoke:entropy=0.001:kl=paper'] and len(trials) == 4
   base, own = trials[0], trials[2]
   assert base.cmd[-2:] == ['threads=1', 'iterations=3'] and own.cmd[-3:] == [
@@ -337,35 +372,6 @@ def test_a_wall_entry_carries_its_own_overrides():
   ]
   assert own.run_dir == f'/r/smoke-{config_hash("smoke", ["iterations=3", "entropy=0.001", "kl=paper"])}/seed0'
   assert base.run_dir.startswith(f'/r/smoke-{config_hash("smoke", ["iterations=3"])}/') and base.run_dir != own.run_dir
-
-
-def test_a_switch_at_its_earlier_behaviour_keeps_a_record_key():
-  from bench.records import trial_key
-  from bench.runner import Trial, python
-
-  cmd = lambda *extra: Trial(
-    'agent/default/0',
-    '/tmp/x',
-    python('train.py', '--logdir', '{run}', '--xml', 'assets/crawler.xml', '--preset', 'cpu', 'iterations=120', *extra),
-  )
-  old = trial_key(cmd('select_episodes=0'))
-  assert 'select_episodes' not in old['cmd']
-  assert trial_key(cmd()) != old  # the cpu preset selects on 20 seeds
-  assert trial_key(cmd('select_episodes=8'))['config_hash'] != old['config_hash']
-
-
-def test_a_renamed_preset_with_the_same_values_keeps_its_records():
-  from bench.records import same_work, trial_key
-  from bench.runner import Trial, python
-
-  key = lambda preset, *extra: trial_key(
-    Trial('agent/default/0', '/tmp/x', python('train.py', '--xml', 'assets/crawler.xml', '--preset', preset, *extra))
-  )
-  # cpu480 is the cpu preset of before the one recipe: the comparison's records were made as `--preset cpu`.
-  old = dict(key('cpu480', 'iterations=120'), cmd='train.py --xml assets/crawler.xml --preset cpu iterations=120')
-  assert same_work(old, key('cpu480', 'iterations=120'))
-  assert not same_work(old, key('cpu', 'iterations=120'))  # today's cpu resolves to another config
-  assert not same_work(old, key('cpu480', 'iterations=121'))
 
 
 def test_the_committed_comparison_is_this_codes():

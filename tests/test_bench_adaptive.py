@@ -14,7 +14,7 @@ def _args(tmp_path):
 
 
 def test_the_held_out_set_and_the_trials(tmp_path):
-  bodies = adaptive.held_out(adaptive.FAMILY, 8)
+  bodies = adaptive.held_out(adaptive.FAMILY, 8, write=False)  # the committed files, checked, not rewritten
   assert list(bodies)[:5] == [*adaptive.HARD, 'grip_change'] and list(bodies)[-1] == 'default'
   drawn = [b for b in bodies if b.startswith('drawn')]
   assert len(drawn) == 8 and all(os.path.isfile(bodies[b]) for b in drawn)

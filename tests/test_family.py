@@ -194,10 +194,10 @@ def test_episodes_csv_has_each_episodes_body(tmp_path):
 def test_training_refuses_a_grounded_family_and_a_broken_one_before_any_work(tmp_path):
   from pipeline.trainer import train
 
-  with pytest.raises(ValueError, match="a family's masses vary"):
-    train(str(tmp_path / 'a'), preset='smoke', overrides=[f'bodies={FAMILY}', 'ground=True'])
+  with pytest.raises(rundir.RunError, match='a family.s masses vary'):
+    train(logdir=str(tmp_path / 'a'), preset='smoke', overrides=[f'bodies={FAMILY}', 'ground.on=true'])
   with pytest.raises(family.FamilyError, match='mass: the range'):
-    train(str(tmp_path / 'b'), preset='smoke', overrides=[f'bodies={_family(tmp_path, mass=[1, 0.5])}'])
+    train(logdir=str(tmp_path / 'b'), preset='smoke', overrides=[f'bodies={_family(tmp_path, mass=[1, 0.5])}'])
   assert not os.path.exists(tmp_path / 'a') and not os.path.exists(tmp_path / 'b')
 
 
@@ -285,10 +285,10 @@ def test_a_body_id_run_stores_each_steps_body_code_and_keeps_its_head_on_one_bod
   assert lat['body_code_fields'] == fam.coded_fields() and set(lat['body_code_rms']) == {'0.5', '1', '2'}
   assert all(np.isfinite(v) for v in lat['body_code_rms'].values())
   with pytest.raises(ValueError, match='body_id needs a family'):
-    train(str(tmp_path / 'one'), preset='smoke', overrides=['body_id=1'])
+    train(logdir=str(tmp_path / 'one'), preset='smoke', overrides=['body_id=1'])
   with pytest.raises(ValueError, match='every field .* is fixed'):
     fixed = _family(tmp_path, mass=0.2, stiffness=50)
-    train(str(tmp_path / 'fixed'), preset='smoke', overrides=[f'bodies={fixed}', 'body_id=1'])
+    train(logdir=str(tmp_path / 'fixed'), preset='smoke', overrides=[f'bodies={fixed}', 'body_id=1'])
 
 
 def test_any_compiled_body_is_coded_by_the_family_and_a_drawn_one_round_trips():

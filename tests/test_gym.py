@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from gymnasium.utils.env_checker import check_env
 
 from crawler_env.gym_env import ENV_ID, GAIT_ENV_ID
@@ -95,6 +96,8 @@ def test_stable_baselines3_trains(algo):
   env = gym.make(ENV_ID, time_limit=0.5)
   kw = dict(n_steps=64, batch_size=32, n_epochs=1) if algo == 'PPO' else dict(learning_starts=32, batch_size=32)
   model = getattr(sb3, algo)('MlpPolicy', env, seed=0, device='cpu', **kw)
+  before = [p.detach().clone() for p in model.policy.parameters()]
   model.learn(total_timesteps=128)
-  action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
-  assert env.action_space.contains(action)
+  # It stepped the env for its budget and its updates moved the policy.
+  assert model.num_timesteps == 128
+  assert any(not torch.equal(a, b) for a, b in zip(before, model.policy.parameters()))

@@ -2,10 +2,12 @@
 
 import numpy as np
 import pytest
+from benchmark_scripts import load
 
-from bench import imagination
 from crawler_env.agent_view import run_episode
 from pipeline.evaluation import load_run
+
+imagination = load('imagination')
 
 
 @pytest.mark.xdist_group('smoke_run')  # one worker builds the shared run

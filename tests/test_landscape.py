@@ -8,12 +8,14 @@ import sys
 
 import numpy as np
 import pytest
+from benchmark_scripts import load
 
 import crawler_env
 from baselines import oracle
-from bench import landscape
 from crawler_env import rollout
 from crawler_env.agent_view import time_ratio
+
+landscape = load('landscape')
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LANDSCAPE = os.path.join(ROOT, 'benchmarks', 'landscape.py')

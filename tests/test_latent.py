@@ -1,6 +1,7 @@
 """The grounded latent: the physical TOF decoder against MuJoCo's rangefinders, translation invariance,
 the fit and forecast measures, forecast.mp4 on a smoke run."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -10,11 +11,14 @@ import numpy as np
 import pytest
 import torch
 
-from agent.forecast import open_loop
-from agent.world_model import POSITION_UNIT, STRAIN_UNIT, PhysicalTOF, WorldModel, com_offsets
+from agent.config import GroundConfig
+from agent.ground import POSITION_UNIT, STRAIN_UNIT, PhysicalTOF, com_offsets
+from agent.world_model import WorldModel
 from crawler_env.agent_view import AgentView, WorldConfig
 from pipeline import latent
-from pipeline.config import make_config
+from pipeline.config import make_config, validate
+from pipeline.forecast import open_loop
+from rundir import RunError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GAIT = np.array([0.2, 0.9, 0.8, -0.9, -0.8, 0.3])  # in [-1, 1]^6: a gait that crawls
@@ -83,8 +87,19 @@ def test_step_mean_strain_by_hand():
   assert latent._strain_fit(strain[[0, 2, 4, 5], None], s2, 1) > 0.1
 
 
+# The grounded block with none of its refinements: each test turns on the one it checks.
+BARE = GroundConfig.bare().refinements()
+
+
+def bare(**kw):
+  """Overrides of the bare grounded block with kw's group fields (and any other field) set."""
+  group = {f.name for f in dataclasses.fields(GroundConfig)}
+  fields = {('ground.' + k if k in group else k): v for k, v in dict(BARE, **kw).items()}
+  return ['ground.on=true'] + [f'{k}={v}' for k, v in fields.items()]
+
+
 def _model(**kw):
-  cfg = make_config('smoke', ['ground=True'] + [f'{k}={v}' for k, v in kw.items()]).learner
+  cfg = make_config('smoke', bare(**kw)).learner
   torch.manual_seed(0)
   return WorldModel(cfg, 20, 20, 6, 0.1, masses=[1.0, 2.0])
 
@@ -123,9 +138,11 @@ def test_fused_grounded_step_gives_the_plain_steps_losses(ground):
 
   results = []
   for fused in (False, True):
-    cfg = make_config('smoke', [f'fused={fused}', f'ground={ground}', 'ac_warmup=0']).learner
+    cfg = make_config('smoke', [f'ground.on={ground}', 'ground.imu_physics=0', 'ac_warmup=0']).learner
     torch.manual_seed(0)
     agent = Agent(cfg, 20, 20, 6, 0.1, masses=[1.0, 1.0])
+    if not fused:  # the per-step loops, the reference maths
+      agent.wm.observe_fused, agent.wm.imagine_fused = agent.wm.observe, agent.wm.imagine
     rng = np.random.default_rng(0)
     B, T = cfg.batch, cfg.seq_len
     batch = dict(
@@ -166,7 +183,7 @@ def test_a_start_past_the_episode_is_clamped_and_said():
 @pytest.fixture(scope='module')
 def grounded_run(tmp_path_factory):
   run = str(tmp_path_factory.mktemp('grounded') / 'run')
-  cmd = [sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', run, '--preset', 'smoke', 'ground=True', 'seed=2']
+  cmd = [sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', run, '--preset', 'smoke', *bare(), 'seed=2']
   out = subprocess.run(cmd + ['--no-eval'], capture_output=True, text=True, timeout=600, cwd=ROOT)
   assert out.returncode == 0, out.stderr[-2000:]
   return run
@@ -211,7 +228,7 @@ def test_an_ungrounded_run_has_no_forecast_crawler(smoke_run, tmp_path):
   from pipeline.evaluation import evaluate_run
 
   run = smoke_run
-  with pytest.raises(ValueError, match=r'no grounded physical block \(ground=False\).*ground=True'):
+  with pytest.raises(ValueError, match=r'no grounded physical block \(ground.on=false\).*ground.on=true'):
     evaluate_run(run, episodes=2, out_dir=str(tmp_path / 'e'), forecast_video=True)
   assert not os.path.exists(tmp_path / 'e' / 'eval.json')
   cmd = [sys.executable, os.path.join(ROOT, 'evaluate.py'), run, '--episodes', '2', '--forecast']
@@ -221,7 +238,7 @@ def test_an_ungrounded_run_has_no_forecast_crawler(smoke_run, tmp_path):
     text=True,
     cwd=ROOT,
   )
-  assert out.returncode != 0 and out.stderr.strip().count('\n') == 0 and 'ground=True' in out.stderr
+  assert out.returncode != 0 and out.stderr.strip().count('\n') == 0 and 'ground.on=true' in out.stderr
 
 
 def test_an_episode_start_pins_s1_and_sets_the_offsets():
@@ -291,8 +308,8 @@ def test_the_position_gain_moves_s1_by_the_gain_times_the_tof_centre_of_mass_inn
   torch.testing.assert_close(m_on[0, 0], m_off[0, 0] + shift[0, 0])
   torch.testing.assert_close(m_on[1], m_off[1])  # a reset sets the positions on their own
   torch.testing.assert_close(m_on[:, 1:], m_off[:, 1:])
-  with pytest.raises(ValueError, match='position_gain must be in'):
-    _model(position_gain=1.0)
+  with pytest.raises(RunError, match=r'ground.position_gain must be in \[0, 1\), got 1.0'):
+    validate(make_config('smoke', bare(position_gain=1.0)))
 
 
 def test_a_grounded_checkpoint_from_before_the_mass_shares_still_loads():
@@ -317,7 +334,7 @@ def test_start_offsets_are_the_mean_reading_at_episode_starts_and_not_learned(tm
   assert float(wm.dec_tof.starts) == 3
 
   # The trainer hands the agent each episode's first reading as a start, and only that.
-  t = Trainer(make_config('smoke', ['ground=True', 'start_offsets=True']), str(tmp_path / 'r'))
+  t = Trainer(make_config('smoke', bare(start_offsets=True)), str(tmp_path / 'r'))
   dec = t.agent.wm.dec_tof
   first = t.obs['tof'].reshape(-1, 2).mean(0)
   np.testing.assert_allclose(dec.offset.numpy(), first, rtol=1e-6)
@@ -335,7 +352,7 @@ def test_start_steps_add_the_first_steps_readings_to_the_offsets_weighted_by_dis
   np.testing.assert_allclose(wm.dec_tof.offset.numpy(), [(2.0 + 10 * 1.0) / 11, (2.0 + 10 * 1.5) / 11], rtol=1e-6)
   assert float(wm.dec_tof.starts) == 11
 
-  t = Trainer(make_config('smoke', ['ground=True', 'start_offsets=True', 'start_steps=1']), str(tmp_path / 'r'))
+  t = Trainer(make_config('smoke', bare(start_offsets=True, start_steps=1)), str(tmp_path / 'r'))
   dec, k = t.agent.wm.dec_tof, t.agent.wm.dec_tof.k
   seen = [t.obs['tof']]
   add = t._add
@@ -347,7 +364,7 @@ def test_start_steps_add_the_first_steps_readings_to_the_offsets_weighted_by_dis
 
 
 def _imu_decoder(masses, imu_dim, force_dim, form='free'):
-  from agent.world_model import PhysicalIMU
+  from agent.ground import PhysicalIMU
 
   dec = PhysicalIMU(masses, imu_dim, force_dim, 0.1, 8, form=form)
   dec.friction = torch.nn.Identity()  # friction(v) = v: shows the velocities it is handed
@@ -362,7 +379,7 @@ class _OwnFriction(torch.nn.Module):
 
 
 def test_physical_imu_newton_form_by_hand():
-  from agent.world_model import ACC_UNIT, FRICTION_UNIT
+  from agent.ground import ACC_UNIT, FRICTION_UNIT
 
   dec = _imu_decoder([1.0, 3.0], 4, 2, form='newton')
   dec.friction = _OwnFriction()
@@ -400,29 +417,29 @@ def test_physical_imu_newton_form_by_hand():
 
 
 def test_physical_imu_newton_form_starts_its_spring_where_told():
-  from agent.world_model import SPRING_UNIT, PhysicalIMU
+  from agent.ground import SPRING_UNIT, PhysicalIMU
 
   dec = PhysicalIMU([0.2, 0.2], 4, 2, 0.1, 8, form='newton', spring=100.0)
   assert SPRING_UNIT * float(dec.spring.detach().abs()) == pytest.approx(100.0)
   assert float(dec.damper.detach()) * 100.0 == pytest.approx(0.1) and float(dec.gain.detach()) == 1.0
-  cfg = make_config('smoke', ['ground=True', 'model_input=force', 'imu_physics=1', 'imu_form=newton', 'imu_spring=40'])
+  cfg = make_config('smoke', bare(model_input='force', imu_physics=1, imu_form='newton', imu_spring=40))
   wm = WorldModel(cfg.learner, 20, 20, 10, 0.1, masses=[0.2, 0.2])  # fed the K = 10 forces of a step
   assert SPRING_UNIT * float(wm.imu_physics.spring.detach().abs()) == pytest.approx(40.0)
 
 
 def test_physical_imu_newton_form_refuses_a_body_without_a_motor_per_link():
-  from agent.world_model import PhysicalIMU
+  from agent.ground import PhysicalIMU
 
   with pytest.raises(ValueError, match='a motor per link: 2 motors, 1 links'):
     PhysicalIMU([1.0, 1.0], 4, 4, 0.1, 8, form='newton')
   with pytest.raises(ValueError, match=r"imu_form must be one of \('free', 'newton'\), got 'hooke'"):
     PhysicalIMU([1.0, 1.0], 4, 2, 0.1, 8, form='hooke')
-  with pytest.raises(ValueError, match="got 'neuton'"):  # also with the term off
-    _model(imu_form='neuton')
+  with pytest.raises(RunError, match="ground.imu_form must be one of .'free', 'newton'., got 'neuton'"):
+    validate(make_config('smoke', bare(imu_form='neuton')))  # also with the term off
 
 
 def test_physical_imu_by_hand():
-  from agent.world_model import ACC_UNIT, FRICTION_UNIT
+  from agent.ground import ACC_UNIT, FRICTION_UNIT
 
   # Masses 1 and 3 kg, K = 2 readings a step, one actuator.
   dec = _imu_decoder([1.0, 3.0], 4, 2)
@@ -452,7 +469,7 @@ def test_physical_imu_with_the_bodys_physics_reads_what_the_accelerometers_read(
   step's mean friction (computed here from the simulator's velocities) is taken out: the map's signs, units
   and the readings' timing are the physics'. Its one approximation, the step-mean strain as the mean of the
   step's end points, is measured beside it."""
-  from agent.world_model import ACC_UNIT, DAMPER_UNIT, SPRING_UNIT
+  from agent.ground import ACC_UNIT, DAMPER_UNIT, SPRING_UNIT
   from crawler_env import friction
 
   view = AgentView(WorldConfig(), seed=0, sensor_noise=False)

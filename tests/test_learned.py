@@ -4,10 +4,12 @@ import os
 
 import numpy as np
 import pytest
+from benchmark_scripts import load
 
 from baselines import limit
-from bench import learned
 from crawler_env import rollout
+
+learned = load('learned')
 
 
 @pytest.mark.xdist_group('smoke_run')  # one worker builds the shared run

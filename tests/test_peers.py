@@ -4,9 +4,11 @@ one protocol: its selection ran on the selection seeds, its figure on the held-o
 import json
 import os
 
+import numpy as np
 import pytest
 
 from crawler_env import protocol
+from crawler_env.stats import median_index
 
 SMALL = dict(eval_time_limit=1.0, final_time_limit=1.0, eval_episodes=2, select_episodes=3, final_episodes=3)
 
@@ -42,7 +44,10 @@ def check(out, seen, logdir, evaluations):
   at = [e['env_steps'] for e in json.load(open(os.path.join(logdir, 'progress.json')))['evaluations']]
   # Every 1,000 control steps (a 20 s episode's last agent step may hold fewer than 10 of them).
   assert at == pytest.approx([1000 * (i + 1) for i in range(evaluations)], abs=10) and out['checkpoint_env_steps'] in at
-  assert abs(out['distance_m']) < 0.5 and out['time_to_goal_s'] is None  # 1 s episodes never arrive
+  # The summary is the held-out episodes': the distance the median one shows, the fraction that arrived.
+  ep = out['all_episodes']
+  assert out['distance_m'] == ep[median_index(ep)]['distance_m'] != 0.0
+  assert out['reached_goal_fraction'] == np.mean([e['time_to_goal_s'] is not None for e in ep])
   assert json.load(open(os.path.join(logdir, 'eval.json')))['seeds'] == out['seeds']
 
 

@@ -136,7 +136,7 @@ def test_the_agent_reports_its_best_checkpoint_not_its_last(tmp_path, monkeypatc
     return [dict(s, time_to_goal_s=t) for s in real(self, seeds=seeds)]
 
   monkeypatch.setattr(tr.Trainer, 'evaluate', planted)
-  ev = tr.train(str(tmp_path / 'run'), preset='smoke', overrides=['final_episodes=2', 'video=false'])
+  ev = tr.train(logdir=str(tmp_path / 'run'), preset='smoke', overrides=['final_episodes=2', 'video=false'])
   assert ev['checkpoint'] == 'best' and ev['checkpoint_iteration'] == 2 and ev['seeds'] == [123, 124]
 
 

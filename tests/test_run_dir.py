@@ -129,7 +129,7 @@ def test_agent_package_imports_without_the_simulator():
     '  importlib.import_module("agent." + m)\n'
     'print(sorted(mods))\n',
   )
-  for m in ('agent', 'behavior', 'config', 'forecast', 'plots', 'replay', 'world_model'):
+  for m in ('agent', 'ac_worker', 'behavior', 'config', 'ground', 'nets', 'replay', 'world_model'):
     assert f"'{m}'" in out
 
 
@@ -139,3 +139,45 @@ def test_run_directory_io_knows_neither_world_nor_learner():
     'import rundir\nprint(rundir.CHECKPOINT, rundir.LAYOUT)\n',
   )
   assert out.split() == ['checkpoint.pt', str(rundir.LAYOUT)]
+
+
+def test_a_directory_holding_a_run_is_refused_unless_overwritten(tmp_path):
+  """A new run into a finished one names --resume and --overwrite and changes nothing; overwrite empties it."""
+  from pipeline.trainer import train
+
+  run = tmp_path / 'run'
+  run.mkdir()
+  (run / rundir.CONFIG).write_text('{}')
+  (run / rundir.METRICS).write_text('step\n1\n')
+  (run / 'gait.mp4').write_bytes(b'old')
+  with pytest.raises(
+    rundir.RunError, match=r'already holds a run: --resume .* goes on with it, --overwrite replaces it'
+  ):
+    train(logdir=str(run), preset='smoke')
+  assert (run / rundir.METRICS).read_text() == 'step\n1\n' and (run / 'gait.mp4').exists()
+  with rundir.claim(str(run), new=True, overwrite=True):
+    assert sorted(os.listdir(run)) == [rundir.LOCK]
+  with rundir.claim(str(run), new=True):  # an empty directory, or a new one, is free to use
+    pass
+  with pytest.raises(rundir.RunError, match='is not a run directory'):
+    rundir.claim(str(tmp_path / 'none'), new=False)
+
+
+def test_a_directory_in_use_is_refused_and_a_killed_run_leaves_no_stuck_lock(tmp_path):
+  import signal
+  import subprocess
+  import sys
+
+  run = str(tmp_path / 'run')
+  hold = f'import rundir, time; c = rundir.claim({run!r}, new=True); print("held", flush=True); time.sleep(60)'
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  proc = subprocess.Popen([sys.executable, '-c', hold], cwd=root, stdout=subprocess.PIPE, text=True)
+  try:
+    assert proc.stdout.readline().strip() == 'held'
+    with pytest.raises(rundir.RunError, match='is in use by another process'):
+      rundir.claim(run, new=True)
+  finally:
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+  with rundir.claim(run, new=True):  # the kernel let go of the dead process's lock
+    pass

@@ -19,6 +19,8 @@ MAY_IMPORT = {
   'pipeline': {'crawler_env', 'agent', 'rundir', 'baselines'},
   'bench': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
   'scripts': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
+  # The doors of bench/, and the benchmarks that back no page and hold their own code.
+  'benchmarks': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline', 'bench'},
 }
 # Names of other libraries' objects that are public by their own documentation.
 ALLOWED_PRIVATE = {'_replace', '_asdict', '_fields', '_make', '_exit'}
@@ -116,12 +118,14 @@ def test_each_package_imports_only_its_layer():
 
 
 def test_tests_import_packages_not_doors():
-  """A test reaches benchmark code through `bench`, whose imports the layer rule sees, not a script."""
+  """A test reaches benchmark code through `bench`, or a benchmark script that holds its own code through
+  `tests/benchmark_scripts.py` (the layer rule sees both), never a door by another road."""
   mods = modules()
   doors = set(SCRIPTS) | {m for m in mods if m.startswith('benchmarks.')}
   tests = os.path.join(ROOT, 'tests')
   for f in sorted(os.listdir(tests)):
-    if f.endswith('.py') and f != os.path.basename(__file__):  # this file names the pattern it looks for
+    # This file names the pattern it looks for; benchmark_scripts.py is the one loader of scripts.
+    if f.endswith('.py') and f not in (os.path.basename(__file__), 'benchmark_scripts.py'):
       text = open(os.path.join(tests, f)).read()
       assert not re.search(r'import_module\([\'"](benchmarks|train|evaluate)\b|spec_from_file_location', text), f
       assert not imports(os.path.join(tests, f), mods) & doors, f

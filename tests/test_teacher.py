@@ -12,7 +12,7 @@ import crawler_env
 import rundir
 from baselines import limit
 from pipeline import teacher
-from pipeline.config import make_config
+from pipeline.config import make_config, validate
 from pipeline.trainer import Trainer
 
 FAMILY = os.path.join(os.path.dirname(crawler_env.DEFAULT_XML), 'families', 'crawler2.json')
@@ -81,7 +81,7 @@ def test_one_body_is_searched_once_and_off_nothing_changes(tmp_path):
   assert rundir.read_csv(os.path.join(off.logdir, rundir.EPISODES))[-1]['played'] == 'actor'
   assert not np.allclose(acts, a[: len(acts)])  # the actor's own gait
   with pytest.raises(ValueError, match='teacher_episodes'):
-    Trainer(make_config('smoke', ['teacher_episodes=1.5']), str(tmp_path / 'bad'))
+    validate(make_config('smoke', ['teacher_episodes=1.5']))
 
 
 def test_a_run_resumed_inside_a_teacher_episode_plays_the_rest_of_it(tmp_path):
@@ -100,27 +100,3 @@ def test_a_run_resumed_inside_a_teacher_episode_plays_the_rest_of_it(tmp_path):
   got = again.replay.state_dict()['prev_action'][start:-1]
   assert len(rest) == 3
   np.testing.assert_array_equal(got, rest)
-
-
-def test_imitation_marks_the_teacher_steps_and_needs_teacher_episodes(tmp_path):
-  tr = _after_prefill(tmp_path, 'imit', ['train_time_limit=0.5', 'teacher_episodes=1', 'imitate=1'])
-  start = len(tr.replay)  # the teacher episode's reset is step start - 1
-  _episode_actions(tr)
-  marks = tr.replay.state_dict()['teacher'][:, 0]
-  assert marks[: start - 1].tolist() == [0.0] * (start - 1)  # the prefill's random gaits
-  assert marks[start - 1 :].tolist() == [1.0] * (len(marks) - start + 1)
-  batch = tr.agent.to_batch(tr.replay.sample(4, 8, np.random.default_rng(0)))
-  _, states, _, _ = tr.agent.wm.loss(batch)
-  assert len(tr.agent._imitation(batch, states)['action']) > 0
-  assert 'teacher' not in _after_prefill(tmp_path, 'plain', ['train_time_limit=0.5']).replay.keys
-  with pytest.raises(ValueError, match='teacher_episodes > 0'):
-    Trainer(make_config('smoke', ['imitate=1']), str(tmp_path / 'bad'))
-  with pytest.raises(ValueError, match='imitate'):
-    Trainer(make_config('smoke', ['imitate=-1', 'teacher_episodes=0.5']), str(tmp_path / 'bad2'))
-
-
-def test_an_iterations_metric_is_the_mean_of_the_steps_that_have_it():
-  from pipeline.trainer import _mean
-
-  assert _mean([1.0, float('nan'), 3.0]) == 2.0  # a batch without teacher steps has no imitation loss
-  assert np.isnan(_mean([float('nan')] * 2)) and _mean([0.5]) == 0.5

@@ -125,7 +125,7 @@ def test_evaluation_is_reproducible_and_takes_a_goal(smoke_run, tmp_path):
   assert r.returncode != 0 and 'goal must be a positive' in r.stderr and 'Traceback' not in r.stderr
 
 
-def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
+def test_a_killed_run_resumed_is_the_uninterrupted_run_row_for_row(tmp_path):
   run = str(tmp_path / 'run')
   args = ['--logdir', run, '--preset', 'smoke', 'iterations=400', 'eval_every=1000', '--no-eval']
   proc = subprocess.Popen(
@@ -160,6 +160,12 @@ def test_resume_after_kill_continues_counters_and_metrics(tmp_path):
   grad = [int(r['grad_steps']) for r in rows]
   assert grad == [2 * i for i in range(1, target + 1)]
   assert torch.load(os.path.join(run, 'checkpoint.pt'), weights_only=True)['counters']['iteration'] == target
+  # Row for row the run that was never killed, wall-clock aside.
+  full = str(tmp_path / 'full')
+  out = _train('--logdir', full, '--preset', 'smoke', f'iterations={target}', 'eval_every=1000', '--no-eval')
+  assert out.returncode == 0, out.stderr[-2000:]
+  assert _table(os.path.join(full, 'metrics.csv')) == _table(os.path.join(run, 'metrics.csv'))
+  assert _table(os.path.join(full, 'episodes.csv')) == _table(os.path.join(run, 'episodes.csv'))
 
 
 def test_corrupt_checkpoint_gives_clear_error(tmp_path):
@@ -205,7 +211,6 @@ def test_a_body_no_schedule_moves_trains_and_says_so(tmp_path):
 LITERAL_SMOKE = [
   'deter=32',
   'hidden=32',
-  'recurrent_in=32',
   'reward_hidden=32',
   'ac_hidden=32',
   'embed=4',
@@ -290,7 +295,7 @@ def run_dir_rows(run, name):
 
 
 def test_eval_time_limit_cuts_only_the_evaluations_during_training(tmp_path):
-  from pipeline.config import make_config
+  from pipeline.config import make_config, validate
   from pipeline.episodes import make_view
   from pipeline.trainer import Trainer
 
@@ -308,11 +313,11 @@ def test_eval_time_limit_cuts_only_the_evaluations_during_training(tmp_path):
   final = make_view(cfg, 0)
   assert final.env.task.time_limit == 3.0  # the smoke world's limit, untouched
   with pytest.raises(ValueError, match='eval_time_limit'):
-    Trainer(make_config('smoke', ['eval_time_limit=nan']), str(tmp_path / 'bad'))
+    validate(make_config('smoke', ['eval_time_limit=nan']))
 
 
 def test_prefill_gaits_fill_the_replay_from_the_box_or_its_corners(tmp_path):
-  from pipeline.config import make_config
+  from pipeline.config import make_config, validate
   from pipeline.trainer import Trainer
 
   acts = {}
@@ -327,37 +332,12 @@ def test_prefill_gaits_fill_the_replay_from_the_box_or_its_corners(tmp_path):
   assert np.all(np.abs(acts['corners'][:, -1]) < 1)
   assert np.all(np.abs(acts['uniform']) < 1) and acts['uniform'].std() == pytest.approx(1 / np.sqrt(3), abs=0.1)
   with pytest.raises(ValueError, match='prefill_gaits'):
-    Trainer(make_config('smoke', ['prefill_gaits=edges']), str(tmp_path / 'bad'))
-
-
-def test_exploring_episodes_play_the_prefills_gaits_and_only_when_asked(tmp_path):
-  from pipeline.config import make_config
-  from pipeline.trainer import Trainer
-
-  def after_prefill(explore):
-    cfg = make_config('smoke', ['prefill_gaits=corners', 'seed=1', f'explore_episodes={explore}'])
-    trainer = Trainer(cfg, str(tmp_path / str(explore)))
-    trainer.collect(cfg.run.prefill - len(trainer.replay))
-    while not trainer.first:  # finish the prefill's last episode
-      trainer.collect(1)
-    start = len(trainer.replay)
-    state = trainer.rng.bit_generator.state
-    trainer.collect(40)
-    d = trainer.replay.state_dict()
-    return d['prev_action'][start:][d['is_first'][start:] == 0], trainer, state
-
-  acts, tr, _ = after_prefill(1.0)  # every episode explores: bang-bang amplitudes, as in the prefill
-  assert len(acts) > 30 and set(np.unique(acts[:, :-1])) == {-1.0, 1.0} and tr.exploring
-  acts, tr, state = after_prefill(0.0)  # none: the actor's gaits, and the run's random numbers untouched
-  assert not np.isin(acts[:, :-1], [-1.0, 1.0]).all() and not tr.exploring
-  assert tr.rng.bit_generator.state == state
-  with pytest.raises(ValueError, match='explore_episodes'):
-    Trainer(make_config('smoke', ['explore_episodes=1.5']), str(tmp_path / 'bad'))
+    validate(make_config('smoke', ['prefill_gaits=edges']))
 
 
 def test_the_trainer_evaluates_on_the_protocols_selection_seeds(tmp_path):
   from pipeline import trainer as tr
-  from pipeline.config import make_config
+  from pipeline.config import make_config, validate
 
   # The extra seeds of a selection continue the evaluation's own.
   trainer = tr.Trainer(make_config('smoke', ['select_episodes=3', 'eval_episodes=2']), str(tmp_path / 'run'))
@@ -365,9 +345,9 @@ def test_the_trainer_evaluates_on_the_protocols_selection_seeds(tmp_path):
   a, b = trainer.evaluate(episodes=3), trainer.evaluate(seeds=[10_002])
   assert a[2]['time_to_goal_s'] == b[0]['time_to_goal_s'] and a[2]['episode_return'] == b[0]['episode_return']
   with pytest.raises(ValueError, match='select_episodes'):
-    tr.Trainer(make_config('smoke', ['select_episodes=2', 'eval_episodes=2']), str(tmp_path / 'bad'))
+    validate(make_config('smoke', ['select_episodes=2', 'eval_episodes=2']))
   with pytest.raises(ValueError, match='overlap the selection seeds'):
-    tr.Trainer(make_config('smoke', ['final_episodes=10000']), str(tmp_path / 'bad2'))
+    validate(make_config('smoke', ['final_episodes=10000']))
 
 
 def test_two_cores_overlap_the_updates_and_one_does_not(tmp_path):
