@@ -52,3 +52,18 @@ def trial_parser(doc, name, seeds=3, records=None, out=None, cpus=True):
     p.add_argument('--cpus-per-trial', type=int, default=1)
   p.add_argument('--table-only', action='store_true', help='write the page from the records, run nothing')
   return p
+
+
+def script(name):
+  """benchmarks/NAME.py as the module `benchmarks_NAME` (loaded once): a benchmark that builds on another's
+  plan, and the tests, reach its code this way."""
+  import importlib.util
+  import sys
+
+  key = f'benchmarks_{name}'
+  if key not in sys.modules:
+    spec = importlib.util.spec_from_file_location(key, os.path.join(ROOT, 'benchmarks', f'{name}.py'))
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[key] = module
+    spec.loader.exec_module(module)
+  return sys.modules[key]

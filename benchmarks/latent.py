@@ -1,15 +1,201 @@
-"""The grounded latent (`--preset cpu ground.on=true`) beside the plain `cpu` model: speed, the latent's fit, forecasts.
+"""The grounded latent beside the plain one: `--preset cpu ground.on=true` trained from scratch on a body, side
+by side with the bodies benchmark's `cpu` trials of that body.
 
-`python benchmarks/latent.py --help` for its options; the code is `bench.latent`.
+  python benchmarks/latent.py [--seeds 3] [--body default] [--root runs/latent] [--records docs/results/latent]
+                              [--plain docs/results/bodies] [--out docs/results-latent.md]
+                              [--engine auto|ray|serial] [--variants pg0.1,so-pg0.1,so1-pg0.1] [--table-only]
+                              [field=value ...]
+Each grounded trial is a bodies-benchmark trial with ground.on=true (one thread, 20 held-out seeds), its record
+in --records. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
+medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit residual of
+the true centre of mass on the filtered s1, of the strain on s2 (fraction of its range), the open-loop
+centre-of-mass forecast error at 0.5, 1 and 2 s and the sensors' at 1 s. Plain records made before the
+latent was measured have no such figures; each cell says how many seeds it rests on. Targets (issue 26):
+residual <= 1 cm and <= 10%, forecast <= 1 cm at 1 s and <= 3 cm at 2 s, no slower than the plain model.
+Prints, does not assert.
 """
 
+import argparse
 import os
 import sys
 
 # bench/ is the repository's, not the installed package's: the scripts find it beside them.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bench.latent import main
+from agent.config import GroundConfig
+from bench.common import ROOT, command, fmt, script, trial_parser
+from bench.records import limit_of, read_records, run_phase, seed_cells, write_page
+from crawler_env.stats import MEDIAN_NOTE, median_time
+
+bodies = script('bodies')  # the same trials, one recipe per variant
+
+HORIZONS = ('0.5', '1', '2')
+
+
+# The grounded variants, each a table row: (name, the group's fields beside ground.on=true, tag in trial names
+# and run dirs). Each row names every field of the group: the group's defaults are the last row.
+FIRST = GroundConfig.bare().refinements()
+SO1 = dict(start_offsets=True, start_steps=1, position_gain=0.1)  # the filter every IMU-term variant builds on
+SCALED = dict(strain_unit=0.1, f2_scale=100)  # s2 in decimetres, F2's output scaled
+NEWTON = dict(SO1, imu_physics=1, imu_form='newton')
+_ROWS = (
+  ('grounded (`ground.on=true`, none of the rest)', {}, ''),
+  ('grounded, position gain (`position_gain=0.1`)', dict(position_gain=0.1), 'pg0.1'),
+  (
+    'grounded, start offsets, position gain (`start_offsets=True position_gain=0.1`)',
+    dict(start_offsets=True, position_gain=0.1),
+    'so-pg0.1',
+  ),
+  ('grounded, start offsets over the first step too, position gain (`... start_steps=1`)', SO1, 'so1-pg0.1'),
+  ('and the physical IMU term (`... imu_physics=1`)', dict(SO1, imu_physics=1), 'so1-pg0.1-ip1'),
+  (
+    'and s2 in decimetres with F2 scaled (`... imu_physics=1 strain_unit=0.1 f2_scale=100`)',
+    dict(SO1, imu_physics=1, **SCALED),
+    'so1-pg0.1-ip1-su0.1-f100',
+  ),
+  ("and the IMU term in Newton's form (`... imu_form=newton`)", dict(NEWTON, **SCALED), 'so1-pg0.1-ipn1-su0.1-f100'),
+  (
+    "and its spring started at 100 N/m (`... imu_spring=100`): the group's defaults",
+    dict(NEWTON, imu_spring=100, **SCALED),
+    'so1-pg0.1-ipn1-k100-su0.1-f100',
+  ),
+)
+VARIANTS = tuple(
+  (name, [f'ground.{k}={v}' for k, v in dict(FIRST, **fields).items()], tag) for name, fields, tag in _ROWS
+)
+
+
+def plan(a, grounded=True, variant=(), tag=''):
+  extra = ['ground.on=true', *variant] if grounded else []
+  ns = argparse.Namespace(bodies=a.body, seeds=a.seeds, preset='cpu', root=a.root, overrides=extra + a.overrides)
+  trials = bodies.plan(ns)
+  if tag:  # cpu-TAG: its own records and run directories
+    for t in trials:
+      body, preset, seed = t.name.split('/')
+      t.name = f'{body}/{preset}-{tag}/{seed}'
+      t.run_dir = os.path.join(a.root, body, f'{preset}-{tag}', f'seed{seed}')
+  return trials
+
+
+def _median(values):
+  values = [v for v in values if v is not None]
+  return median_time(values) if values else None
+
+
+def row(name, runs, limit_s=None):
+  """A table row from a model's records, against limit_s (default: the body's current limit, `limit_of`)."""
+  lim = limit_s if limit_s is not None else limit_of(runs[0]) if runs else None
+  out = dict(model=name, **seed_cells(runs, limit_s=lim), limit_s=lim)
+  lat = [r['eval'].get('latent') for r in runs]
+  lat = [x for x in lat if x]
+  out['latent_seeds'] = len(lat)
+  out['com_residual_m'] = _median([x['com_residual_m'] for x in lat])
+  out['strain_residual_of_range'] = _median([x['strain_residual_of_range'] for x in lat])
+  out['step_mean_strain_residual_of_range'] = _median([x.get('step_mean_strain_residual_of_range') for x in lat])
+  for h in HORIZONS:
+    out[f'com_error_{h}s_m'] = _median([x['forecast_com_error_m'].get(h) for x in lat])
+    out[f'com_drift_{h}s_m'] = _median([x.get('forecast_com_drift_m', {}).get(h) for x in lat])
+  sensors = sorted({s for x in lat for s in x['forecast_sensor_error']})
+  out['sensor_error_1s'] = {s: _median([x['forecast_sensor_error'][s].get('1') for x in lat]) for s in sensors}
+  out['train_wall_s'] = median_time([r['progress']['counters']['wall_s'] for r in runs]) if runs else None
+  return out
+
+
+def _cm(x):
+  return fmt(100 * x, 1) if x is not None else '–'
+
+
+def write(rows, recs, out, argv):
+  head = [
+    'model',
+    'seeds',
+    'median (s)',
+    '/ limit',
+    'latent seeds',
+    's1 residual (cm)',
+    's2 residual (% of range)',
+    's2 on the step-mean strain (%)',
+    *[f'COM forecast {h} s (cm)' for h in HORIZONS],
+    *[f'COM drift {h} s (cm)' for h in HORIZONS[1:]],
+    'sensors at 1 s (RMS)',
+    'training (s)',
+  ]
+  lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+  for r in rows:
+    sens = ', '.join(f'{k} {fmt(v)}' for k, v in r['sensor_error_1s'].items()) or '–'
+    s2, sm = r['strain_residual_of_range'], r['step_mean_strain_residual_of_range']
+    cells = [
+      r['model'],
+      str(r['seeds']),
+      fmt(r['time_to_goal_s']),
+      fmt(r['limit_ratio']),
+      str(r['latent_seeds']),
+      _cm(r['com_residual_m']),
+      fmt(100 * s2, 0) if s2 is not None else '–',
+      fmt(100 * sm, 0) if sm is not None else '–',
+      *[_cm(r[f'com_error_{h}s_m']) for h in HORIZONS],
+      *[_cm(r[f'com_drift_{h}s_m']) for h in HORIZONS[1:]],
+      sens,
+      fmt(r['train_wall_s'], 0),
+    ]
+    lines.append('| ' + ' | '.join(cells) + ' |')
+  text = '\n'.join(lines)
+  write_page(
+    out,
+    (
+      '# The grounded latent beside the plain one\n\nMade by `'
+      + command('benchmarks/latent.py', argv)
+      + '` from the trial records in `docs/results/latent/` (grounded: `--preset cpu ground.on=true`) and '
+      '`docs/results/bodies/` (plain: `--preset cpu`), each trained from scratch on this 2-core machine (one '
+      'thread per trial, two side by side) and evaluated on 20 held-out sensor-noise seeds; medians over seeds. '
+      + MEDIAN_NOTE
+      + ' The latent columns are eval.json\'s `latent` (docs/agent.md, "The grounded physical block"): RMS '
+      'residual of the affine fit of the true centre of mass on the filtered s1 over an episode, of the strain '
+      'on s2 as a fraction of its range (the strain at the agent step, and beside it the strain averaged over the '
+      "step's K control steps, what its mean readings carry; records made before it have none), the open-loop "
+      'centre-of-mass forecast error from a posterior at 0.5 s '
+      "(grounded: the model's own 0.1 m x s1; plain: s1 through the fit of the filtered episode), its drift (the "
+      "error in the distance travelled since the forecast's start, whatever the filter's error there; records "
+      'made before it have none), and the '
+      "sensors' RMS forecast error at 1 s against the noisy readings (0.2 is the sensors' noise). \"latent "
+      'seeds" counts the records that carry these figures (plain records made before them have none). '
+      'Targets: s1 residual <= 1 cm, s2 <= 10%, forecast <= 1 cm at 1 s and <= 3 cm at 2 s, the gait no slower.'
+    ),
+    text,
+    rows,
+    recs,
+  )
+  return text
+
+
+def main(argv=None):
+  argv = sys.argv[1:] if argv is None else argv
+  p = trial_parser(__doc__, 'latent', cpus=False)
+  p.add_argument('--body', default='default')
+  p.add_argument('--plain', default=os.path.join(ROOT, 'docs', 'results', 'bodies'))
+  p.add_argument('--plain-seeds', type=int, default=5, help="the plain model's seeds read from --plain")
+  p.add_argument(
+    '--variants',
+    type=lambda x: x.split(','),
+    help=f'tags of the grounded variants to run, comma-separated (default all: {[t for *_, t in VARIANTS]})',
+  )
+  p.add_argument('overrides', nargs='*')
+  a = p.parse_args(argv)
+  variants = [(name, plan(a, variant=v, tag=tag)) for name, v, tag in VARIANTS]
+  run = [t for (_, _, tag), (_, ts) in zip(VARIANTS, variants) if a.variants is None or tag in a.variants for t in ts]
+  try:
+    if not a.table_only:
+      run_phase(run, a.records, a.engine, a.address, method='agent')
+  except ConnectionError as e:
+    raise SystemExit(f'error: {e}') from None
+  plain = read_records(a.plain, plan(argparse.Namespace(**dict(vars(a), seeds=a.plain_seeds)), grounded=False))
+  rows, recs = [row('plain (`cpu`)', list(plain.values()))], {f'plain/{k}': v for k, v in plain.items()}
+  for name, trials in variants:
+    grounded = read_records(a.records, trials)
+    rows.append(row(name, list(grounded.values())))
+    recs.update(grounded)
+  print(write(rows, recs, a.out, argv))
+
 
 if __name__ == '__main__':
   main()

@@ -23,8 +23,7 @@ import time
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import rundir
-from bench.common import ROOT, command, fmt, repo_path
-from bench.limits import load_limit_records
+from bench.common import ROOT, command, fmt, repo_path, script
 from bench.runner import code_version
 
 RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits', 'learned')
@@ -209,7 +208,7 @@ def main(argv=None):
         flush=True,
       )
   names = sorted(f for f in os.listdir(a.records) if f.endswith('.json')) if os.path.isdir(a.records) else []
-  recs = load_limit_records(a.records)
+  recs = script('limits').load_limit_records(a.records)
   for name, r in zip(names, recs):
     t = None if a.table_only else fold(r, name)
     if t is not None:

@@ -4,10 +4,12 @@ import argparse
 import json
 
 import pytest
+from benchmark_scripts import load
 
 import rundir
-from bench import ablation
 from pipeline.config import make_config
+
+ablation = load('ablation')
 
 
 def _cfg(row):

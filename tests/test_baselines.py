@@ -171,7 +171,7 @@ def test_compare_quick_writes_the_table(tmp_path):
   assert limit_row['limit_ratio'] == 1.0 and oracle_row['limit_ratio'] > 1.5  # the schedule beats any fixed gait
   centre = next(x for x in rows if x['method'] == 'centre' and x['body'] == 'default')
   assert centre['time_to_goal_s'] is None or centre['oracle_ratio'] > 1.25  # the calibrated centre is slow
-  assert os.path.isfile(tmp_path / 'figures' / 'compare' / 'eval_time_default.png')
+  assert os.path.isfile(tmp_path / 'figures' / 'compare-equal' / 'eval_time_default.png')
   # A fresh clone has the records but no run directories: only trials whose record is unusable run again.
   records = tmp_path / 'records'
   shutil.copytree(tmp_path / 'runs' / 'records', records)
@@ -254,21 +254,23 @@ def test_compare_quick_writes_the_table(tmp_path):
 def test_a_part_run_with_fewer_seeds_writes_the_page_of_every_seed():
   import argparse
 
-  from bench.compare import plan, table_argv, whole
+  from benchmark_scripts import load
+
+  plan, table_argv, whole = load('compare').plan, load('compare').table_argv, load('compare').whole
 
   a = argparse.Namespace(
-    quick=False, equal=False, iterations=0, root='/r', methods='agent,adapt', bodies='default,stiff_body',
-    seeds=3, variant_seeds=2, sb3_on_variants=False,
+    quick=False, iterations=0, root='/r', methods='agent,adapt', bodies='default,stiff_body', seeds=3,
+    variant_seeds=2, peer_records=os.path.join(ROOT, 'docs', 'results', 'peers'),
   )  # fmt: skip
   names = lambda ns: {t.name for t in plan(ns)[0] + plan(ns)[1]}
   assert 'agent/default/2' in names(a) and 'agent/default/3' not in names(a) and 'agent/stiff_body/2' not in names(a)
   w = whole(a)
   assert (w.methods, w.bodies, w.seeds, w.variant_seeds) == (None, None, 5, 3)
   assert {'agent/default/4', 'agent/stiff_body/2', 'adapt/sticky_ground/2', 'sac/default/4'} <= names(w)
-  part = ['--equal', '--methods', 'agent', '--seeds', '3', '--variant-seeds=2', '--engine', 'serial']
-  assert table_argv(part) == ['--equal', '--table-only']
+  part = ['--root', 'r', '--methods', 'agent', '--seeds', '3', '--variant-seeds=2', '--engine', 'serial']
+  assert table_argv(part) == ['--root', 'r', '--table-only']
   # Without --methods or --bodies, --seeds names the comparison itself, and --table-only keeps it.
-  whole_run = ['--equal', '--seeds', '3', '--table-only']
+  whole_run = ['--seeds', '3', '--table-only']
   assert table_argv(whole_run, part=False) == whole_run
   assert whole(argparse.Namespace(**dict(vars(a), quick=True))).seeds == 1
 
@@ -375,19 +377,22 @@ def test_a_wall_entry_carries_its_own_overrides():
 
 
 def test_the_committed_comparison_is_this_codes():
-  """Every trial of `python benchmarks/compare.py` at its defaults has a usable committed record: a change
-  to what a trial runs must come with its rerun (or leave the old behaviour selectable and pinned)."""
+  """Every trial of `python benchmarks/compare.py` at its defaults has a usable committed record but DreamerV3's,
+  which await a GPU (docs/baselines.md): a change to what a trial runs must come with its rerun."""
   import argparse
 
-  from bench import compare
+  from benchmark_scripts import load
+
+  compare = load('compare')
   from bench.records import read_records
 
-  a = argparse.Namespace(
-    quick=False, root='runs/compare', seeds=5, variant_seeds=3, iterations=0, bodies=None, sb3_on_variants=False
-  )
+  a = argparse.Namespace(quick=False, root='runs/compare', seeds=5, variant_seeds=3, iterations=0, bodies=None)
   p1, p2, _ = compare.plan(a)
-  recs = read_records(os.path.join(ROOT, 'docs', 'results', 'trials'), p1 + p2)
-  assert len(p1) + len(p2) == 83 and sorted(recs) == sorted(t.name for t in p1 + p2)
+  recs = read_records(os.path.join(ROOT, compare.RECORDS), p1 + p2)
+  missing = sorted(t.name for t in p1 + p2 if t.name not in recs)
+  assert len(p1) + len(p2) == 158 and len(recs) == 141
+  seeds = lambda b: range(5 if b == 'default' else 3)
+  assert missing == sorted(f'dreamerv3/{b}/{s}' for b in ('default', *compare.HARD) for s in seeds(b))
 
 
 def test_a_finished_run_of_other_work_is_set_aside_not_recorded(tmp_path, capsys):

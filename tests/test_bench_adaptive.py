@@ -4,9 +4,11 @@ import argparse
 import os
 
 import pytest
+from benchmark_scripts import load
 
-from bench import adaptive
 from bench.common import ROOT
+
+adaptive = load('adaptive')
 
 
 def _args(tmp_path):

@@ -3,8 +3,9 @@
 import argparse
 
 import pytest
+from benchmark_scripts import load
 
-from bench import bodies
+bodies = load('bodies')
 
 
 def _args(tmp_path, **kw):
@@ -90,7 +91,7 @@ def test_table_only_reads_the_records_and_runs_nothing(tmp_path, capsys):
 
 
 def test_the_latent_table_takes_medians_over_the_records_that_measured_it():
-  from bench import latent as bench_latent
+  bench_latent = load('latent')
 
   def lat(res, e1):
     return dict(

@@ -1,8 +1,9 @@
 """benchmarks/readme.py finds the README's training line and splits it where training starts."""
 
 import pytest
+from benchmark_scripts import load
 
-from bench.readme import readme_command
+readme_command = load('readme').readme_command
 
 
 def test_the_readme_line_splits_into_install_and_training(tmp_path):
@@ -31,7 +32,7 @@ def test_the_shipped_readme_has_its_line():
 def test_the_table_gives_each_records_parts_and_ratios(tmp_path, monkeypatch):
   import json
 
-  from bench.readme import table
+  table = load('readme').table
   from pipeline import references
 
   rec = dict(

@@ -207,7 +207,9 @@ def test_a_cache_key_names_the_search_code(monkeypatch):
 
 
 def test_the_limits_table_marks_a_check_more_than_2_percent_faster_as_missed(tmp_path):
-  from bench import limits
+  from benchmark_scripts import load
+
+  limits = load('limits')
 
   def rec(body, strong, check):
     return dict(

@@ -149,7 +149,9 @@ def test_the_sweep_plans_three_settings_per_peer_and_tables_their_records(tmp_pa
   monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.25)  # the current limit, not the record's
   import argparse
 
-  from bench import peers
+  from benchmark_scripts import load
+
+  peers = load('peers')
 
   a = argparse.Namespace(seeds=2, algos='sac,crossq', root=str(tmp_path / 'runs'))
   trials = peers.plan(a)
@@ -180,18 +182,18 @@ def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(t
 
   monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.33)
 
-  from bench import compare, peers
+  from benchmark_scripts import load
+
+  compare, peers = load('compare'), load('peers')
   from bench.records import record_path, trial_key
 
   a = argparse.Namespace(
     quick=False,
-    equal=True,
     root=str(tmp_path),
     seeds=5,
     variant_seeds=3,
     iterations=0,
     bodies=None,
-    sb3_on_variants=False,
     peer_records=str(tmp_path / 'sweep'),
   )
   with pytest.raises(SystemExit, match='run `python benchmarks/peers.py` first'):

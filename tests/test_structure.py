@@ -19,7 +19,7 @@ MAY_IMPORT = {
   'pipeline': {'crawler_env', 'agent', 'rundir', 'baselines'},
   'bench': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
   'scripts': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline'},
-  # The doors of bench/, and the benchmarks that back no page and hold their own code.
+  # The benchmarks, each a script with its own code.
   'benchmarks': {'crawler_env', 'agent', 'rundir', 'baselines', 'pipeline', 'bench'},
 }
 # Names of other libraries' objects that are public by their own documentation.
@@ -118,7 +118,7 @@ def test_each_package_imports_only_its_layer():
 
 
 def test_tests_import_packages_not_doors():
-  """A test reaches benchmark code through `bench`, or a benchmark script that holds its own code through
+  """A test reaches the benchmarks' shared code through `bench` and a benchmark's own code through
   `tests/benchmark_scripts.py` (the layer rule sees both), never a door by another road."""
   mods = modules()
   doors = set(SCRIPTS) | {m for m in mods if m.startswith('benchmarks.')}
@@ -185,3 +185,18 @@ def test_private_use_finder_sees_one():
 @pytest.mark.parametrize('module', sorted(modules()))
 def test_no_module_uses_another_modules_private_names(module):
   assert private_uses(modules()[module]) == []
+
+
+def test_every_benchmark_script_runs_its_main():
+  """Each benchmarks/*.py is a command: run as a script it calls its main (a script without the block would
+  exit 0 having done nothing)."""
+  folder = os.path.join(ROOT, 'benchmarks')
+  for f in sorted(os.listdir(folder)):
+    if f.endswith('.py'):
+      tree = ast.parse(open(os.path.join(folder, f)).read())
+      mains = [
+        n
+        for n in tree.body
+        if isinstance(n, ast.If) and ast.unparse(n.test) == "__name__ == '__main__'" and 'main(' in ast.unparse(n)
+      ]
+      assert mains, f'benchmarks/{f} never calls its main'

@@ -6,7 +6,9 @@ import re
 import subprocess
 import sys
 
-from bench import summary
+from benchmark_scripts import load
+
+summary = load('summary')
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
