@@ -110,15 +110,28 @@ class Agent:
   """initial / policy for acting; train for one gradient step; state_dict for checkpoints.
 
   gait_spec (the interface's gait, see GaitForces) is needed only when cfg.model_input == 'force';
-  masses (the body's, tail to head) only when cfg.ground.on (equal masses if not given); body_dim (the size of
+  masses (the body's, tail to head) and strain_scale (m, the body's scale of strain: the grounded s2's unit
+  where ground.strain_unit is 0) only when cfg.ground.on (equal masses and 0.1 m if not given); body_dim (the size of
   a family's body code) only when cfg.body_id > 0, whose batches then carry 'body'.
   """
 
   def __init__(
-    self, cfg, imu_dim, tof_dim, act_dim, dt, device='cpu', gait_spec=None, links=1, masses=None, body_dim=0
+    self,
+    cfg,
+    imu_dim,
+    tof_dim,
+    act_dim,
+    dt,
+    device='cpu',
+    gait_spec=None,
+    links=1,
+    masses=None,
+    body_dim=0,
+    strain_scale=0.1,
   ):
     self.cfg = cfg
-    self._init_args = (cfg, imu_dim, tof_dim, act_dim, dt, str(device), gait_spec, links, masses, body_dim)
+    args = (cfg, imu_dim, tof_dim, act_dim, dt, str(device), gait_spec, links, masses, body_dim, strain_scale)
+    self._init_args = args
     self.device = torch.device(device)
     self.act_dim = act_dim
     if cfg.model_input not in MODEL_INPUTS:
@@ -130,7 +143,7 @@ class Agent:
       self.gait = GaitForces(gait_spec, self.device)
     self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
     model_in = self.gait.size if self.force_input else act_dim
-    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses, body_dim).to(self.device)
+    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses, body_dim, strain_scale).to(self.device)
     self._worker = None  # train_many(overlap=True)'s actor-critic process
     feat = self.wm.latent + cfg.deter
     self.ac = ActorCritic(cfg, feat, act_dim).to(self.device)

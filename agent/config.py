@@ -32,12 +32,13 @@ class GroundConfig:
   # forces and friction) beside the MLP decoder; 0: none. It reads the forces: model_input='force'.
   imu_physics: float = 1.0
   # Its form: 'free' (a linear map per mass, friction of all velocities) or 'newton' (equal and opposite link
-  # and motor pulls over the body's masses; friction of each mass's own velocity).
+  # and motor pulls over the body's masses; friction of each mass's own velocity and the step's forces).
   imu_form: str = 'newton'
   imu_spring: float = 100.0  # N/m, the Newton form's starting spring (its pull sets s2's sign early)
-  # Metres per unit of s2 (the strain; m/s per unit of w2) and the scale of F2's output (units of w2 per s^2
-  # per unit): a strain that swings centimetres each agent step needs both to be followed.
-  strain_unit: float = 0.1
+  # Metres per unit of s2 (the strain; m/s per unit of w2; 0: the body's strain scale, the strain at which a
+  # spring holds its motor's full force, 0.1 m on the paper's body, 1.25 cm on the stiff one) and the scale of
+  # F2's output (units of w2 per s^2 per unit): a strain that swings centimetres each step needs both.
+  strain_unit: float = 0.0
   f2_scale: float = 100.0
 
   @classmethod

@@ -140,7 +140,8 @@ class PhysicalIMU(nn.Module):
   all the masses' velocities. form='newton': Newton's third law and the body's masses: each link pulls
   its two masses equally and oppositely (K_j strain_j + B_j rate_j, incidence D), each motor likewise
   (gain x its force, started at 1: the model is fed the force), divided by each mass; friction a network of
-  each mass's own velocity (and which mass it is). Only K >= 0, B >= 0 (a spring and a damper pull back),
+  each mass's own velocity, which mass it is and the step's forces (a body that rings inside the step, as the
+  stiff ones do, rubs by more than its mean velocity says). Only K >= 0, B >= 0 (a spring and a damper pull back),
   the gains and the biases are learned, and no network sees the strain, so s2 must carry the strain, with
   its sign, that the spring's share of the readings shows.
   """
@@ -170,7 +171,7 @@ class PhysicalIMU(nn.Module):
       self.spring = nn.Parameter(torch.full((self.links,), float(spring) / SPRING_UNIT))
       self.damper = nn.Parameter(torch.full((self.links,), 1e-3))
       self.gain = nn.Parameter(torch.ones(self.links))
-      self.friction = mlp(1 + n, hidden, 2, 1)
+      self.friction = mlp(1 + n + force_dim, hidden, 2, 1)
     else:
       self.strain = nn.Parameter(torch.zeros(n, self.links))
       self.rate = nn.Parameter(torch.zeros(n, self.links))
@@ -195,7 +196,11 @@ class PhysicalIMU(nn.Module):
       su = self.strain_unit  # the links' pulls (N) from metres and m/s
       pull = SPRING_UNIT * self.spring.abs() * su * strain + DAMPER_UNIT * self.damper.abs() * su * w2
       pull = pull + self.gain * ubar
-      own = torch.cat([v[..., None], self.which.expand(*v.shape, self.n)], -1)  # each mass's velocity, its id
+      # Each mass's velocity, its id and the step's forces: a step's mean friction is not friction at the mean
+      # velocity where the body rings inside the step (the stiff bodies), and the forces set how it rings.
+      own = torch.cat(
+        [v[..., None], self.which.expand(*v.shape, self.n), u[..., None, :].expand(*v.shape, u.shape[-1])], -1
+      )
       fric = self.friction(own)[..., 0]
       return (pull @ self.D.T) * self.inv_mass + ACC_UNIT * self.bias + FRICTION_UNIT * fric
     lin = strain @ self.strain.T + w2 @ self.rate.T + ubar @ self.force.T + self.bias

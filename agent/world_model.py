@@ -7,9 +7,10 @@ internal motion. A body of N masses has N - 1 links and an internal block per li
 s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
 
 Grounded (cfg.ground.on, `agent/ground.py`): s1 is the centre of mass's displacement in POSITION_UNIT, s2
-each link's strain in ground.strain_unit, because the TOF decoder is the physics' own map (`PhysicalTOF`:
-distance = offset - each mass's displacement) and the posterior corrects the prior's kinematics by the TOF
-innovation (the reading minus what the prior expects), as a Kalman filter would. The rest of the model is
+each link's strain in ground.strain_unit (0: the body's strain scale), because the TOF decoder is the
+physics' own map (`PhysicalTOF`: distance = offset - each mass's displacement) and the posterior corrects
+the prior's kinematics by the TOF innovation (the reading minus what the prior expects), as a Kalman filter
+would. The rest of the model is
 translation invariant: the GRU and the IMU decoder never see s1.
 """
 
@@ -31,7 +32,7 @@ def phys_size(links):
 
 
 class WorldModel(nn.Module):
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None, body_dim=0):
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None, body_dim=0, strain_scale=0.1):
     super().__init__()
     self.cfg, self.dt, self.act_dim, self.links = cfg, dt, act_dim, int(links)
     self.phys = phys_size(self.links)
@@ -58,6 +59,7 @@ class WorldModel(nn.Module):
     self.post_head = GaussianHead(h, self.latent, cfg.min_std)
     self.position_gain = None
     gr = cfg.ground
+    self.strain_unit = gr.strain_unit or float(strain_scale)  # m per unit of a grounded s2
     if self.grounded and gr.position_gain > 0:
       g = torch.tensor(float(gr.position_gain))
       self.position_gain = nn.Parameter(torch.log(g / (1 - g)))  # a logit: the gain stays in (0, 1)
@@ -65,12 +67,12 @@ class WorldModel(nn.Module):
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     masses = masses or [1.0] * (self.links + 1)
     if self.grounded:
-      self.dec_tof = PhysicalTOF(masses, tof_dim, dt, learned=not gr.start_offsets, strain_unit=gr.strain_unit)
+      self.dec_tof = PhysicalTOF(masses, tof_dim, dt, learned=not gr.start_offsets, strain_unit=self.strain_unit)
     else:
       self.dec_tof = mlp(feat, h, 2, tof_dim)
     self.imu_physics = None
     if self.grounded and gr.imu_physics:
-      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, gr.strain_unit, gr.imu_form, gr.imu_spring)
+      self.imu_physics = PhysicalIMU(masses, imu_dim, act_dim, dt, h, self.strain_unit, gr.imu_form, gr.imu_spring)
     self.dec_reward = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_cont = mlp(feat, cfg.reward_hidden, 2, 1)
     self.dec_body = None

@@ -115,6 +115,7 @@ class AgentView:
     )
     self.rest_length = self.env.physics.body.rest_length
     self.masses = list(body.mass_list)  # kg, tail to head: a body constant, not a state
+    self.strain_scale = body.strain_scale  # m, the body's scale of strain (a constant, as the masses)
     self.record, self.render_every = record, 0
     self.frames, self._rows = [], []
 

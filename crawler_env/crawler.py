@@ -258,9 +258,10 @@ class CrawlerBody:
     obj, path, n = mujoco.mjtObj, self.path, self.n_masses
     motors = motor_names(n)
     _require(model.nu == n - 1, path, f'needs exactly {n - 1} actuator(s) ({", ".join(motors)}), has {model.nu}')
-    lo, hi = [], []
+    lo, hi, self.gears = [], [], []
     for mn, tn, t in zip(motors, link_names(n), tendons):
       a = _named_id(model, obj.mjOBJ_ACTUATOR, mn, path, 'actuator')
+      self.gears.append(abs(float(model.actuator_gear[a, 0])))
       _require(
         model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_TENDON and model.actuator_trnid[a, 0] == t,
         path,
@@ -334,6 +335,13 @@ class CrawlerBody:
   @property
   def n_act(self):
     return self.n_links
+
+  @property
+  def strain_scale(self):
+    """m: the strain at which a link's spring holds its motor's full force, at most the link's rest length (the
+    strain a soft link could not reach); the smallest over the links. 0.1 m on the paper's body."""
+    force = max(abs(x) for x in self.ctrl_range)
+    return min(min(force * g / k, r) for g, k, r in zip(self.gears, self.stiffnesses, self.rest_lengths))
 
   def gait_bounds(self, n_harmonics=gait.DEFAULT_HARMONICS):
     """(low, high) of the gait parameters on this body (with dphi where it has several actuators)."""

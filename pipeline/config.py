@@ -287,7 +287,6 @@ POSITIVE = (
   'critic_lr',
   'min_std',
   'grad_clip',
-  'ground.strain_unit',
   'ground.f2_scale',
 )
 NON_NEGATIVE = (
@@ -313,6 +312,7 @@ NON_NEGATIVE = (
   'ground.start_steps',
   'ground.imu_physics',
   'ground.imu_spring',
+  'ground.strain_unit',  # 0: the body's strain scale
 )
 FRACTIONS = ('gamma', 'lam', 'critic_ema', 'teacher_episodes')  # in [0, 1]
 

@@ -38,6 +38,7 @@ def make_agent(cfg, view, family=None):
     gait_spec=view.gait_spec,
     links=view.n_act,
     masses=view.masses,
+    strain_scale=view.strain_scale,
     body_dim=len(family.coded_fields()) if family and cfg.learner.body_id else 0,
   )
 

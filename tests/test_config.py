@@ -96,10 +96,10 @@ def _rows(path):
     return [{k: v for k, v in r.items() if k != 'wall_s'} for r in csv.DictReader(f)]
 
 
-def test_a_grounded_seed_gives_the_numbers_it_gave_before_the_group(tmp_path):
-  """The grounded block's group moved its fields and code, not its numbers: a fixed seed's metrics.csv equals
-  the one that commit f4ee308 (the flat fields: ground=true position_gain=0.1 start_offsets=true start_steps=1
-  imu_physics=1 imu_form=newton imu_spring=100 strain_unit=0.1 f2_scale=100) wrote, wall-clock aside."""
+def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path):
+  """A fixed seed of the grounded block writes the committed metrics.csv (tests/data), wall-clock aside: a
+  change to its numbers comes with a new reference. The group's move (version 1.0) kept f4ee308's numbers
+  exactly; the reference was remade when the IMU term's friction came to see the step's forces."""
   run = str(tmp_path / 'g')
   cmd = [sys.executable, 'train.py', '--logdir', run, '--preset', 'smoke', '--no-eval', 'seed=3']
   cmd += ['ground.on=true', 'model_input=force']

@@ -98,10 +98,10 @@ def bare(**kw):
   return ['ground.on=true'] + [f'{k}={v}' for k, v in fields.items()]
 
 
-def _model(**kw):
+def _model(strain_scale=0.1, **kw):
   cfg = make_config('smoke', bare(**kw)).learner
   torch.manual_seed(0)
-  return WorldModel(cfg, 20, 20, 6, 0.1, masses=[1.0, 2.0])
+  return WorldModel(cfg, 20, 20, 6, 0.1, masses=[1.0, 2.0], strain_scale=strain_scale)
 
 
 def test_grounded_model_is_translation_invariant():
@@ -372,10 +372,16 @@ def _imu_decoder(masses, imu_dim, force_dim, form='free'):
 
 
 class _OwnFriction(torch.nn.Module):
-  """The Newton form's friction given (v_i, one-hot i): v_i times (2 for the base, 1 for the head)."""
+  """The Newton form's friction given (v_i, one-hot i, the step's forces): v_i times (2 for the base, 1 for
+  the head), plus `per_newton` times the forces' sum."""
+
+  def __init__(self, masses=2, per_newton=0.0):
+    super().__init__()
+    self.masses, self.per_newton = masses, per_newton
 
   def forward(self, own):
-    return own[..., 0:1] * (1.0 + own[..., 1:2])
+    forces = own[..., 1 + self.masses :]
+    return own[..., 0:1] * (1.0 + own[..., 1:2]) + self.per_newton * forces.sum(-1, keepdim=True)
 
 
 def test_physical_imu_newton_form_by_hand():
@@ -397,6 +403,11 @@ def test_physical_imu_newton_form_by_hand():
   head = -1.6 / 3 + ACC_UNIT * 0.002 + FRICTION_UNIT * 0.105
   want = torch.tensor([[base, head]])
   torch.testing.assert_close(dec(s, u), want)
+  # Friction also sees the step's forces (u = 1 and 3 N): a body that rings inside the step rubs by more than
+  # its mean velocity says, and how much depends on the forcing.
+  dec.friction = _OwnFriction(per_newton=0.01)
+  torch.testing.assert_close(dec(s, u), want + FRICTION_UNIT * 0.04)
+  dec.friction = _OwnFriction()
   # A spring or a damper enters by its magnitude: a negative coefficient pulls as its positive one does.
   with torch.no_grad():
     dec.spring.neg_()
@@ -534,3 +545,22 @@ def test_strain_unit_and_f2_scale_set_the_strains_metres_and_its_rates_steps():
       steps.append(wm.kinematics(s, torch.zeros(1, 6))[0, 3])  # w2 after one step from rest
   torch.testing.assert_close(steps[1], 100.0 * steps[0])
   assert abs(float(steps[0])) > 0
+
+
+@pytest.mark.parametrize(
+  'body, scale',
+  # u_max = 5 N on every shipped body; k = 50 N/m (the paper's), 400 (stiff), 6.25 (soft: 0.8 m, more than
+  # its 0.1 m rest length), 50 per link (crawler4).
+  [('default', 0.1), ('stiff_body', 5 / 400), ('soft_body', 0.1), ('crawler4', 0.1), ('heavy_body', 0.1)],
+)
+def test_the_grounded_strain_unit_is_the_bodys_strain_scale_unless_set(body, scale):
+  from bench.common import shipped_bodies
+  from pipeline.episodes import make_agent, make_view
+
+  cfg = make_config('cpu', ['ground.on=true', f'xml={shipped_bodies()[body]}'])
+  view = make_view(cfg, seed=0)
+  assert view.strain_scale == pytest.approx(scale)
+  wm = make_agent(cfg, view).wm
+  assert wm.dec_tof.strain_unit == pytest.approx(scale) and wm.imu_physics.strain_unit == pytest.approx(scale)
+  assert _model(strain_scale=0.02).dec_tof.strain_unit == 0.01  # the bare block names its own 1 cm
+  assert _model(strain_scale=0.02, strain_unit=0).dec_tof.strain_unit == 0.02
