@@ -1,12 +1,13 @@
 """sheeprl's DreamerV3, unmodified, on the agent's gym id; its checkpoints measured by the one protocol.
 
   python -m baselines.dreamerv3 --logdir DIR [--xml FILE] [--seed 0] [--env-steps 12000] [--eval-every 2000]
-                                [--accelerator cpu|gpu] [--set algo.replay_ratio=0.5 ...]
+                                [--recipe size1m|S] [--accelerator cpu|gpu] [--set algo.horizon=15 ...]
 Runs `python -m sheeprl exp=dreamer_v3 env=gym env.id=crawler_env:crawler_env/CrawlerGait-v0` with the
 body (`env.wrapper.xml`), the training world (`env.wrapper.train=True`), the budget in agent steps and a
 checkpoint every --eval-every control steps, trained on the CPU or on one CUDA GPU (--accelerator gpu).
-DreamerV3's own recipe for proprioceptive control as sheeprl ships it: the S model, replay ratio 0.5 (its
-DMC setting) and sheeprl's defaults otherwise; --set adds any sheeprl override. Each checkpoint is then
+--recipe: `size1m` (default), DreamerV3's authors' setting for proprioceptive control in sheeprl's keys
+(RECIPES), or `S`, sheeprl's DMC setting (the S model at replay ratio 0.5; the GPU command); sheeprl's
+defaults otherwise; --set adds any sheeprl override. Each checkpoint is then
 evaluated in order by the protocol (`crawler_env/protocol.py`), on the CPU, the greedy action of its player
 through `AgentView`; the best is kept (`best.ckpt`), the others removed.
 A stopped trial goes on: run the same command on the same DIR and sheeprl resumes from the last whole
@@ -37,16 +38,37 @@ from crawler_env.gym_env import GAIT_ENV_ID
 from crawler_env.stats import median_index
 
 SHEEPRL = '0.8.4'  # the version the comparison's records were made with (pyproject's peers extra pins it)
-# DreamerV3's proprioceptive recipe in sheeprl: the S model, replay ratio 0.5 (exp dreamer_v3_dmc_*).
-RECIPE = ('algo=dreamer_v3_S', 'algo.replay_ratio=0.5')
+# DreamerV3's recipes in sheeprl's keys. size1m: its authors' for proprioceptive control (danijar/dreamerv3
+# configs.yaml, dmc_proprio with size1m at train ratio 1024): the RSSM's deter 512, hidden 64 and 4 classes,
+# 64 units a layer; train ratio 1024 is replayed steps per agent step, so at sheeprl's batch of 16 sequences of
+# 64 its replay ratio (gradient steps per agent step) is 1.0; learning starts with the agent's (after its 200
+# prefill agent steps, not sheeprl's 1,024). Layers per network: sheeprl's S (2); sheeprl has one depth for
+# every MLP, where the authors' heads have their own. S: sheeprl's DMC setting (exp dreamer_v3_dmc_*).
+RECIPES = dict(
+  size1m=(
+    'algo=dreamer_v3_S',
+    'algo.dense_units=64',
+    'algo.world_model.recurrent_model.recurrent_state_size=512',
+    'algo.world_model.transition_model.hidden_size=64',
+    'algo.world_model.representation_model.hidden_size=64',
+    'algo.world_model.discrete_size=4',
+    'algo.per_rank_batch_size=16',
+    'algo.per_rank_sequence_length=64',
+    'algo.replay_ratio=1.0',
+    'algo.learning_starts=200',
+  ),
+  S=('algo=dreamer_v3_S', 'algo.replay_ratio=0.5'),
+)
 BEST = 'best.ckpt'
 SEGMENTS = 'segments.json'  # the trial's sheeprl overrides, its body and the start of each run (one per resume)
 BODY = '+env.wrapper.xml='  # the body's path: it moves with the repository's copy (a Ray worker's, each session)
 ACCELERATORS = ('cpu', 'gpu')  # sheeprl's fabric.accelerator for training; evaluation runs on the CPU
 
 
-def overrides(xml, seed, agent_steps, every, extra=(), accelerator='cpu'):
+def overrides(xml, seed, agent_steps, every, extra=(), accelerator='cpu', recipe='size1m'):
   """sheeprl's command-line overrides for one trial."""
+  if recipe not in RECIPES:
+    raise ValueError(f'unknown recipe {recipe!r}; DreamerV3 runs {" or ".join(RECIPES)}')
   return [
     'exp=dreamer_v3',
     'env=gym',
@@ -57,7 +79,7 @@ def overrides(xml, seed, agent_steps, every, extra=(), accelerator='cpu'):
     'env.sync_env=True',
     'env.capture_video=False',
     'env.frame_stack=1',
-    *RECIPE,
+    *RECIPES[recipe],
     'algo.cnn_keys.encoder=[]',
     'algo.mlp_keys.encoder=[state]',
     'algo.cnn_keys.decoder=[]',
@@ -223,6 +245,7 @@ def train(
   final_episodes=protocol.FINAL_EPISODES,
   refs=None,
   accelerator='cpu',
+  recipe='size1m',
 ):
   """Trains DreamerV3 for env_steps control steps, then measures its checkpoints by the protocol; returns
   eval.json."""
@@ -235,7 +258,7 @@ def train(
   k = AgentView(WorldConfig(xml=xml or ''), seed=0, record=False).K
   agent_steps = env_steps // k
   where = xml and os.path.abspath(xml)
-  args = overrides(where, seed, agent_steps, max(eval_every // k, 1), extra, accelerator)
+  args = overrides(where, seed, agent_steps, max(eval_every // k, 1), extra, accelerator, recipe)
   segs = segments(logdir, args, body)
   relocate(logdir, where or '')
   ckpts = whole(checkpoints(logdir))
@@ -283,7 +306,8 @@ def train(
     method='dreamerv3',
     xml=xml or 'default',
     sheeprl=SHEEPRL,
-    settings=list(RECIPE) + list(extra),
+    recipe=recipe,
+    settings=list(RECIPES[recipe]) + list(extra),
     accelerator=accelerator,  # where it trained: its wall-clock is that device's
     reached_goal=med is not None,
     mean_speed_mps=st['median_speed_mps'],
@@ -315,6 +339,7 @@ def main(argv=None):
   p.add_argument('--eval-every', type=int, default=2_000)
   p.add_argument('--eval-time-limit', type=float, default=20.0)
   p.add_argument('--final-time-limit', type=float)
+  p.add_argument('--recipe', default='size1m', choices=list(RECIPES), help='the model and ratio (default size1m)')
   p.add_argument('--accelerator', default='cpu', choices=ACCELERATORS, help='where sheeprl trains (default cpu)')
   p.add_argument('--set', dest='extra', action='append', default=[], metavar='KEY=VALUE', help='a sheeprl override')
   a = p.parse_args(argv)

@@ -249,3 +249,26 @@ def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(t
   assert len(part) == 5 + 2 * (5 + 4 * 3)  # a limit per body, two learners' seeds
   with pytest.raises(SystemExit, match=r"unknown methods \['dreamer'\]"):
     compare.plan(argparse.Namespace(**dict(vars(a), methods='sac,dreamer')))
+
+
+def test_dreamerv3s_size1m_recipe_is_its_authors_proprioceptive_setting_in_sheeprls_keys():
+  """deter 512, hidden 64, 4 classes, 64 units, batch 16 x 64 at train ratio 1024 (replay ratio 1.0), learning
+  from the agent's 200 prefill steps on: what sheeprl composes from the recipe's overrides (docs/baselines.md)."""
+  import sheeprl
+  from hydra import compose, initialize_config_dir
+
+  from baselines import dreamerv3
+
+  configs = os.path.join(os.path.dirname(sheeprl.__file__), 'configs')
+  with initialize_config_dir(config_dir=configs, version_base='1.3'):
+    algo = compose(config_name='config', overrides=dreamerv3.overrides('b.xml', 0, 5000, 200)).algo
+    s = compose(config_name='config', overrides=dreamerv3.overrides('b.xml', 0, 5000, 200, recipe='S')).algo
+  wm = algo.world_model
+  got = (wm.recurrent_model.recurrent_state_size, wm.transition_model.hidden_size, wm.representation_model.hidden_size)
+  assert got == (512, 64, 64) and (wm.discrete_size, wm.stochastic_size, algo.dense_units) == (4, 32, 64)
+  assert (algo.per_rank_batch_size, algo.per_rank_sequence_length, algo.replay_ratio) == (16, 64, 1.0)
+  assert 1024 / (algo.per_rank_batch_size * algo.per_rank_sequence_length) == algo.replay_ratio
+  assert algo.learning_starts == 200 and algo.total_steps == 5000
+  assert (s.world_model.recurrent_model.recurrent_state_size, s.dense_units, s.replay_ratio) == (512, 512, 0.5)
+  with pytest.raises(ValueError, match='unknown recipe'):
+    dreamerv3.overrides('b.xml', 0, 5000, 200, recipe='XL')
