@@ -55,9 +55,14 @@ _ROWS = (
   ),
   ("and the IMU term in Newton's form (`... imu_form=newton`)", dict(NEWTON, **SCALED), 'so1-pg0.1-ipn1-su0.1-f100'),
   (
-    "and its spring started at 100 N/m (`... imu_spring=100`): the group's defaults",
+    'and its spring started at 100 N/m (`... imu_spring=100`)',
     dict(NEWTON, imu_spring=100, **SCALED),
     'so1-pg0.1-ipn1-k100-su0.1-f100',
+  ),
+  (
+    "and s2 in the body's strain scale (`... strain_unit=0`, 0.1 m here): the group's defaults",
+    dict(NEWTON, imu_spring=100, strain_unit=0, f2_scale=100),
+    'so1-pg0.1-ipn1-k100-su0-f100',
   ),
 )
 VARIANTS = tuple(

@@ -134,3 +134,14 @@ def test_limit_of_reads_the_current_limit_of_a_records_body_and_interface():
     lit['time_to_goal_s'] if lit else None
   )
   assert limit_of(rec('train.py --logdir {run} --preset no_such_preset')) is None
+
+
+def test_the_latent_pages_last_row_is_the_grounded_groups_defaults():
+  from agent.config import GroundConfig
+  from pipeline.config import make_config
+
+  name, overrides, _ = load('latent').VARIANTS[-1]
+  assert "the group's defaults" in name
+  assert make_config('cpu', ['ground.on=true', *overrides]).learner.ground == GroundConfig(on=True)
+  _, before, _ = load('latent').VARIANTS[-2]
+  assert make_config('cpu', ['ground.on=true', *before]).learner.ground != GroundConfig(on=True)
