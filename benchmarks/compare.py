@@ -53,6 +53,11 @@ from pipeline.config import make_config
 HARD = ('stiff_body', 'soft_body', 'heavy_body', 'sticky_ground')
 # Every learner's budget: 120 agent iterations of the cpu preset, 49,990 env steps (it trains 480 alone).
 ITERATIONS = 120
+# DreamerV3's budget in control steps: its size1m recipe took 2.8-3.0 s a gradient step here (one core beside a
+# training trial, 2026-12-24), so the comparison's 50,000 (4,800 gradient steps at ratio 1.0, about 4 hours)
+# would not fit a trial's 150 minutes; 25,000 (2,300 gradient steps, about 2 hours with its evaluations)
+# does. The ratio is the authors'; the budget is cut, and DreamerV3 is set beside the others at equal env steps.
+DREAMERV3_ENV_STEPS = 25_000
 SEEDS, VARIANT_SEEDS = 5, 3  # per learner: on the default body, on each other body
 LEARNERS = ('agent', 'adapt', 'sac', 'ppo', 'crossq', 'tqc', 'dreamerv3')  # evaluated during training
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', *LEARNERS[1:])
@@ -108,6 +113,7 @@ def plan(a):
     [] if cfg.world.time_limit == WorldConfig.time_limit else ['--final-time-limit', str(cfg.world.time_limit)]
   )
   sb3_args += world_limit
+  dv3_args = ['--env-steps', str(min(budget, DREAMERV3_ENV_STEPS)), *sb3_args[2:]]
   oracle_evals = '24' if a.quick else '600'
   d = lambda *p: os.path.join(a.root, *p)
   gpu = getattr(a, 'dreamerv3_accelerator', 'cpu') == 'gpu'
@@ -197,7 +203,7 @@ def plan(a):
           Trial(
             f'dreamerv3/{body}/{s}',
             d('dreamerv3', body, f'seed{s}'),
-            python('-m', 'baselines.dreamerv3', '--logdir', '{run}', '--xml', xml, '--seed', str(s), *sb3_args, *dv3),
+            python('-m', 'baselines.dreamerv3', '--logdir', '{run}', '--xml', xml, '--seed', str(s), *dv3_args, *dv3),
             resumable=True,  # hours on a CPU: a stop loses only what came after its last checkpoint
             gpus=a.gpus_per_trial if gpu else 0.0,
           )

@@ -226,8 +226,10 @@ def test_the_equal_comparison_runs_every_peer_at_its_sweeps_best_on_every_body(t
   # One budget and one evaluation cadence for every learner: the cpu agent's (an evaluation every 5 iterations).
   assert budget == 50_000 and '--preset cpu iterations=120' in cmd['agent/default/0']
   assert 'eval_every' not in cmd['agent/default/0'] and 'select_episodes' not in cmd['agent/default/0']
-  for m in ('sac', 'ppo', 'crossq', 'tqc', 'dreamerv3'):
+  for m in ('sac', 'ppo', 'crossq', 'tqc'):
     assert '--env-steps 50000 --eval-every 2000 --eval-time-limit 20.0' in cmd[f'{m}/heavy_body/2'], m
+  # DreamerV3 at its authors' ratio on a budget that fits a trial here, the same cadence.
+  assert '--env-steps 25000 --eval-every 2000 --eval-time-limit 20.0' in cmd['dreamerv3/heavy_body/2']
   assert '--set gradient_steps=4 --set batch_size=256' in cmd['sac/default/0']
   assert '--set train_freq=8 --set gradient_steps=5 --set batch_size=512' in cmd['crossq/soft_body/1']
   assert '--set' not in cmd['ppo/default/0'] and '--set' not in cmd['dreamerv3/default/0']
