@@ -87,6 +87,16 @@ class PhysicalTOF(nn.Module):
   def forward(self, s):
     return (self.raw(s) - self.mean) / self.std
 
+  def affine(self):
+    """(A (D, P), c (D,), g (D,)): forward(s) = s[..., :P] @ A.T + c and com_innovation(innov) = innov @ g, the
+    decoder and the filter's position update as the linear maps they are (one product each a step in the
+    filter's loop; P = 2 + 2 links)."""
+    Cm, lag = self.C[self.mass], self.lag[:, None]
+    pu, su = POSITION_UNIT, self.strain_unit
+    A = torch.cat([torch.full_like(lag, -pu), lag * pu, -su * Cm, lag * su * Cm], -1)
+    g = -self.std * self.weight[self.mass] / (self.k * pu)
+    return A / self.std[:, None], (self.offset[self.mass] - self.mean) / self.std, g
+
   def com_innovation(self, innov):
     """The centre of mass's displacement (POSITION_UNITs, (..., 1)) that a normalised TOF innovation (reading
     minus prediction, (..., D)) says the prediction missed: each mass's mean over its readings, mass-weighted."""

@@ -84,14 +84,17 @@ class WorldModel(nn.Module):
     mean, std = self.posterior(h, a_emb, z_emb)
     return h, mean, std, mean + std * eps
 
-  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, start, reset):
+  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, start, reset, tof_map):
+    """observe's grounded step, the TOF decoder and the position update as the linear maps `tof_map` (A, c, g)
+    of PhysicalTOF.affine; also returns the prior's kinematic mean."""
+    A, c, g = tof_map
     h = self.gru(self._rnn(s, a), h)
     kin = self.kinematics(s, a)
-    innov = tof - self.dec_tof(kin)
+    innov = tof - torch.addmm(c, kin, A.T)
     z_mean, z_std = self.enc_tof_head(self.enc_tof(innov))
-    mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin, reset, innov)
+    mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin, reset, innov, innov @ g[:, None])
     mean = self.pin(mean, start)
-    return h, mean, std, mean + std * eps
+    return h, mean, std, mean + std * eps, kin
 
   @staticmethod
   def pin(mean, start):
@@ -152,12 +155,13 @@ class WorldModel(nn.Module):
     mean, std = self.prior_head(self.prior_net(h))
     return torch.cat([self.kinematics(s_prev, action), mean[..., self.phys :]], -1), std
 
-  def posterior(self, h, a_emb, z_emb, kin=None, reset=None, innov=None):
+  def posterior(self, h, a_emb, z_emb, kin=None, reset=None, innov=None, com=None):
     """p(S_t | h_t, A_t, Z_t). Grounded, its physical mean is the prior's kinematics kin plus a correction of
     the velocities, which moves the positions by dt times as much (so w stays the step's mean velocity);
     only where the carry was reset (reset: (B, 1) of 0/1) are the positions corrected on their own. With a
     position gain, s1 also moves by gain x the TOF innovation's centre of mass (innov: the normalised
-    innovation), a Kalman filter's position update: what the velocities alone cannot undo once it is off."""
+    innovation; com: its centre of mass, where already computed), a Kalman filter's position update: what the
+    velocities alone cannot undo once it is off."""
     mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
     if kin is None:
       return mean, std
@@ -168,7 +172,8 @@ class WorldModel(nn.Module):
     ds1 = tied(d[..., 0:1], dw1)
     if self.position_gain is not None and innov is not None:
       keep = 1.0 if reset is None else 1.0 - reset
-      ds1 = ds1 + keep * torch.sigmoid(self.position_gain) * self.dec_tof.com_innovation(innov)
+      com = self.dec_tof.com_innovation(innov) if com is None else com
+      ds1 = ds1 + keep * torch.sigmoid(self.position_gain) * com
     corr = torch.cat([ds1, dw1, tied(d[..., 2 : 2 + L], dw2), dw2], -1)
     return torch.cat([kin + corr, mean[..., P:]], -1), std
 
@@ -269,8 +274,9 @@ class WorldModel(nn.Module):
       z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
     keep = 1.0 - is_first.float()
     start = (is_first if is_start is None else is_start).float()
+    tof_map = self.dec_tof.affine() if self.grounded else None
     h, s = state['h'], state['s']
-    hs, ss, s_prev, acts, post_m, post_s = [], [], [], [], [], []
+    hs, ss, s_prev, acts, post_m, post_s, kins = [], [], [], [], [], [], []
     for t in range(T):
       k = keep[:, t, None]
       h, s, a = h * k, s * k, actions[:, t] * k
@@ -278,7 +284,9 @@ class WorldModel(nn.Module):
       acts.append(a)
       if self.grounded:
         z_eps, eps = noise[t, :, e : 2 * e], noise[t, :, 2 * e :]
-        h, mean, std, s = self._obs_cell_grounded(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps, start[:, t, None], 1 - k)
+        cell = self._obs_cell_grounded(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps, start[:, t, None], 1 - k, tof_map)
+        h, mean, std, s, kin = cell
+        kins.append(kin)
       else:
         h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e :])
       hs.append(h)
@@ -286,7 +294,11 @@ class WorldModel(nn.Module):
       post_m.append(mean)
       post_s.append(std)
     stack = lambda xs: torch.stack(xs, 1)
-    prior = self.prior(stack(hs), stack(s_prev), stack(acts))
+    if self.grounded:  # the loop's kinematic means, not computed again
+      mean, std = self.prior_head(self.prior_net(stack(hs)))
+      prior = torch.cat([stack(kins), mean[..., self.phys :]], -1), std
+    else:
+      prior = self.prior(stack(hs), stack(s_prev), stack(acts))
     states = dict(h=stack(hs), s=stack(ss))
     return states, prior, (stack(post_m), stack(post_s)), dict(h=h, s=s)
 

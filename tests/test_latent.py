@@ -564,3 +564,18 @@ def test_the_grounded_strain_unit_is_the_bodys_strain_scale_unless_set(body, sca
   assert wm.dec_tof.strain_unit == pytest.approx(scale) and wm.imu_physics.strain_unit == pytest.approx(scale)
   assert _model(strain_scale=0.02).dec_tof.strain_unit == 0.01  # the bare block names its own 1 cm
   assert _model(strain_scale=0.02, strain_unit=0).dec_tof.strain_unit == 0.02
+
+
+def test_the_tof_decoders_affine_map_is_the_decoder_and_the_position_update():
+  """PhysicalTOF.affine (what the filter's loop uses) against forward and com_innovation, on a 3-mass body with
+  its own offsets and readings' norm."""
+  g = torch.Generator().manual_seed(0)
+  dec = PhysicalTOF([0.2, 0.3, 0.5], 12, 0.1, learned=True, strain_unit=0.0125)
+  with torch.no_grad():
+    dec.offset.copy_(torch.tensor([0.4, 0.5, 0.6]))
+  dec.set_norm(torch.rand(12, generator=g), 0.1 + torch.rand(12, generator=g))
+  s = torch.randn(64, 6 + 5, generator=g)  # (s1, w1, two strains, two rates) and free dims
+  innov = torch.randn(64, 12, generator=g)
+  A, c, gvec = dec.affine()
+  torch.testing.assert_close(s[:, :6] @ A.T + c, dec(s))
+  torch.testing.assert_close(innov @ gvec[:, None], dec.com_innovation(innov))
