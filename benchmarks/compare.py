@@ -63,6 +63,7 @@ LEARNERS = ('agent', 'adapt', 'sac', 'ppo', 'crossq', 'tqc', 'dreamerv3')  # eva
 METHODS = ('limit', 'oracle', 'centre', 'random', 'agent', 'zeroshot', *LEARNERS[1:])
 SB3_PEERS = ('sac', 'ppo', 'crossq', 'tqc')
 RECORDS = 'docs/results/compare-equal'
+CLOSE = 1.25  # the second milestone: the first evaluation within this ratio of the limit
 
 
 def bodies(a):
@@ -275,6 +276,7 @@ def table(recs, names):
         continue
       near = [r['progress'].get('first_near_oracle') for r in runs]
       within = [milestone(r, lim, WITHIN) for r in runs]
+      close = [milestone(r, lim, CLOSE) for r in runs]
       learner = m in LEARNERS
       rows.append(
         dict(
@@ -286,6 +288,8 @@ def table(recs, names):
           env_steps_to_within_limit=reached(within, 'env_steps'),
           seeds_within_limit=sum(bool(n) for n in within) if learner else None,
           wall_s_to_within_limit=reached(within, 'wall_s'),
+          env_steps_to_close_to_limit=reached(close, 'env_steps'),
+          seeds_close_to_limit=sum(bool(n) for n in close) if learner else None,
           grad_steps_per_s=median_time([r['progress'].get('grad_steps_per_s') for r in runs]),
           seeds_on_gpu=sum(r['eval'].get('accelerator') == 'gpu' for r in runs),
         )
@@ -311,21 +315,20 @@ def on_gpu(row):
 def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), records=RECORDS):
   lines = [
     '| method | body | median time to goal (s) | seeds (s) | / oracle | / limit | seeds reaching goal | robust (s) | '
-    f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | grad steps / s |',
-    '|' + '---|' * 11,
+    f'env steps to <= {WITHIN}x limit (seeds there) | wall-clock to it (s) | env steps to <= {CLOSE}x limit | '
+    'grad steps / s |',
+    '|' + '---|' * 12,
   ]
+  steps_cell = lambda r, n, key: '–' if r[n] is None else f'{fmt(r[key], 0)} ({r[n]}/{r["seeds"]})'
   for r in rows:
-    within = (
-      '–'
-      if r['seeds_within_limit'] is None
-      else f'{fmt(r["env_steps_to_within_limit"], 0)} ({r["seeds_within_limit"]}/{r["seeds"]})'
-    )
+    within = steps_cell(r, 'seeds_within_limit', 'env_steps_to_within_limit')
+    close = steps_cell(r, 'seeds_close_to_limit', 'env_steps_to_close_to_limit')
     seeds = seed_times(r['seed_times_s']) if r['seeds'] > 1 else ''
     lines.append(
       f'| {r["method"]}{on_gpu(r)} | {r["body"]} | {fmt(r["time_to_goal_s"]) if r["time_to_goal_s"] else "fails"} | '
       f'{seeds} | {fmt(r["oracle_ratio"])} | {fmt(r["limit_ratio"])} | {r["seeds_reaching"]}/{r["seeds"]} | '
       f'{robust_cell(r)} | '
-      f'{within} | {fmt(r["wall_s_to_within_limit"], 0)} | {fmt(r["grad_steps_per_s"])} |'
+      f'{within} | {fmt(r["wall_s_to_within_limit"], 0)} | {close} | {fmt(r["grad_steps_per_s"])} |'
     )
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
@@ -341,8 +344,8 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
       'deterministic evaluation (for the agent the median over its 20 sensor-noise seeds; noisy sensors, 200 s); '
       '"/ oracle" divides by the speed oracle (best fixed gait, clean sensors), "/ limit" by the schedule limit '
       "(best gait schedule at the agent's interface, clean sensors; docs/baselines.md); "
-      f'"env steps to <= {WITHIN}x limit" is the median over the seeds of the env steps at the first '
-      'evaluation within that ratio, a seed that never got there ranked last ("–": the median seed never '
+      f'"env steps to <= {WITHIN}x limit" (and <= {CLOSE}x) is the median over the seeds of the env steps at the '
+      'first evaluation within that ratio, a seed that never got there ranked last ("–": the median seed never '
       'did; the JSON also has it for <= 1.25x the oracle); "robust" is the median of the seeds\' robustness '
       'figures (the same held-out seeds from a randomised start with the training process noise on; "–": '
       'records made before it); zero-shot '

@@ -102,11 +102,16 @@ def readme_rows():
     (r for r in eq if r['method'] in ('sac', 'tqc', 'crossq', 'ppo', 'dreamerv3') and r['limit_ratio']),
     key=lambda r: r['limit_ratio'],
   )
-  peer_text = ', '.join(f'{r["method"]} {_x(r["limit_ratio"])}' for r in peers)
+  steps = lambda r: ' (within 1.5x / 1.25x of the limit at {} / {} env steps)'.format(
+    *(fmt(r.get(k), 0) for k in ('env_steps_to_within_limit', 'env_steps_to_close_to_limit'))
+  )
+  peer_text = ', '.join(
+    f'{r["method"]} {_x(r["limit_ratio"])}' + (steps(r) if r.get('env_steps_to_within_limit') else '') for r in peers
+  )
   rows.append(
     (
       f'Peers on equal terms, default body ({agent["seeds"]} seeds each)',
-      f'agent {_x(agent["limit_ratio"])}; {peer_text}',
+      f'agent {_x(agent["limit_ratio"])}{steps(agent)}; {peer_text}',
       'results-compare-equal.md',
     )
   )
