@@ -100,21 +100,14 @@ def plan(a):
   budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
   every = run.eval_every * run.env_steps_per_iter * cfg.world.action_repeat
   eval_limit = run.eval_time_limit or cfg.world.time_limit
-  sb3_args = [
-    '--env-steps',
-    str(budget),
-    '--eval-every',
-    str(budget if a.quick else every),
-    '--eval-time-limit',
-    str(eval_limit),
-  ]
   # The final evaluation's episodes end where the agent's do (the world's limit): an argument only where
   # that is not the default 200 s, so the full comparison's commands, and its records, stay as they were.
   world_limit = (
     [] if cfg.world.time_limit == WorldConfig.time_limit else ['--final-time-limit', str(cfg.world.time_limit)]
   )
-  sb3_args += world_limit
-  dv3_args = ['--env-steps', str(min(budget, DREAMERV3_ENV_STEPS)), *sb3_args[2:]]
+  cadence = ['--eval-every', str(budget if a.quick else every), '--eval-time-limit', str(eval_limit), *world_limit]
+  sb3_args = ['--env-steps', str(budget), *cadence]
+  dv3_args = ['--env-steps', str(min(budget, DREAMERV3_ENV_STEPS)), *cadence]
   oracle_evals = '24' if a.quick else '600'
   d = lambda *p: os.path.join(a.root, *p)
   gpu = getattr(a, 'dreamerv3_accelerator', 'cpu') == 'gpu'
