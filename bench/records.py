@@ -82,9 +82,21 @@ def canonical(flat):
   return out
 
 
-# What a record's figures depend on: the world, the learners and the references' searches.
-PRODUCERS = ('crawler_env', 'agent', 'pipeline', 'baselines', 'assets', 'train.py', 'evaluate.py')
-PEERS = ('baselines/sb3.py', 'baselines/dreamerv3.py')  # each makes only its own records
+# What counts as the same code: the paths a record's figures depend on. Every record: the world, its protocol
+# and the references' searches (WORLD). The agent's (train.py, evaluate.py): also the learner and its wiring
+# (LEARNER). A peer's (`-m baselines.sb3`, `-m baselines.dreamerv3`): its own module, not the agent's.
+WORLD = (
+  'crawler_env',
+  'assets',
+  'rundir',
+  'baselines/__init__.py',
+  'baselines/cache.py',
+  'baselines/limit.py',
+  'baselines/oracle.py',
+  'baselines/shipped',
+)
+LEARNER = ('agent', 'pipeline', 'train.py', 'evaluate.py')
+PEERS = ('baselines/sb3.py', 'baselines/dreamerv3.py')
 WITHIN = 1.5  # the milestone the tables count env steps to: the first evaluation within 1.5x of the limit
 
 
@@ -360,10 +372,15 @@ def write_page(out, heading, table, rows, recs):
 
 
 def producers(rec):
-  """The paths a record's figures depend on: PRODUCERS without the peers' modules its command does not run."""
+  """The paths a record's figures depend on: WORLD, and LEARNER or the peer's module its command runs (a
+  record that names no command: LEARNER)."""
   key = rec.get('key')
   cmd = key.get('cmd', '') if isinstance(key, dict) else ''
-  return (*PRODUCERS, *(f':!{m}' for m in PEERS if f'-m {m[:-3].replace("/", ".")} ' not in f'{cmd} '))
+  module = re.match(r'-m baselines\.(\w+)', cmd)
+  if module is None:
+    return (*WORLD, *LEARNER)
+  path = f'baselines/{module[1]}.py'
+  return (*WORLD, path) if path in PEERS else WORLD
 
 
 def code_note(recs, root=ROOT):
@@ -385,7 +402,7 @@ def code_note(recs, root=ROOT):
   lost = sum(bool(c) and not c.endswith('+') and not date[c] for c, _ in made)  # a commit this history lacks
   dirty = sum(bool(c) and c.endswith('+') for c, _ in made)
   unnamed = sum(not c for c, _ in made)
-  what = f"this checkout's {', '.join(PRODUCERS)} (a peer's module only for its own records)"
+  what = "this checkout's world (`bench.records.WORLD`) and learner (the agent's `LEARNER`, a peer's own module)"
   if k == n:
     return f"Code: all {n} records were made by {what}, unchanged since each record's commit."
   d, h = max(lasts).split()

@@ -444,17 +444,16 @@ def test_a_page_says_which_records_the_code_it_stands_beside_made(tmp_path, monk
   d = commit('docs/z.md', 'words\n', '2026-12-07')  # docs only: its records are this code's
   e = commit('baselines/dreamerv3.py', 'x = 1\n', '2026-12-09')  # one peer's module: only its records change
   sb3, dv3 = (dict(cmd=f'-m baselines.{m} --logdir {{run}}') for m in ('sb3', 'dreamerv3'))
-  what = (
-    "this checkout's crawler_env, agent, pipeline, baselines, assets, train.py, evaluate.py (a peer's module "
-    'only for its own records)'
-  )
+  what = "this checkout's world (`bench.records.WORLD`) and learner (the agent's `LEARNER`, a peer's own module)"
   assert code_note([dict(code=c), dict(code=d, key=sb3), dict(code=e, key=dv3)], root=tmp_path) == (
     f"Code: all 3 records were made by {what}, unchanged since each record's commit."
   )
-  recs = [dict(code=x) for x in (a, b, b, c, d, d + '+', '0' * 40)] + [{}, dict(code=d, key=dv3)]
+  # A peer's record made before the agent's change (c) is still this code's; one made before the world's (b) is not.
+  peers = [dict(code=b, key=sb3), dict(code=a, key=sb3)]
+  recs = [dict(code=x) for x in (a, b, b, c, d, d + '+', '0' * 40)] + [{}, dict(code=d, key=dv3)] + peers
   assert code_note(recs, root=tmp_path) == (
-    f"Code: 2 of 9 records were made by {what}, unchanged since each one's commit; the other 7 by code that "
-    f'differs from it (last changed at {e[:7]}, 2026-12-09) and were not rerun since: 4 at commits from '
+    f"Code: 3 of 11 records were made by {what}, unchanged since each one's commit; the other 8 by code that "
+    f'differs from it (last changed at {e[:7]}, 2026-12-09) and were not rerun since: 5 at commits from '
     '2026-12-01 to 2026-12-07; 1 at commits not in this history; 1 with uncommitted changes; 1 before records '
     "named their commit. Their figures are that code's."
   )
