@@ -3,15 +3,17 @@
 Latent S = (s1, w1, s2, w2, z): a rigid block (s1, w1), an internal block (s2, w2) and free dims z.
 The prior's mean integrates positions by velocities, s <- s + w dt; learned networks give the velocity
 updates: F1(w1, w2) for the rigid motion (translation invariant), F2(s2, w1, w2, a, z) for the
-internal motion. A body of N masses has N - 1 links and an internal block per link: S = (s1, w1,
-s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
+internal motion (grounded: one network `fw`(w1, s2, w2, z, a) gives both, a step's friction being one
+function of the step's motion). A body of N masses has N - 1 links and an internal block per link:
+S = (s1, w1, s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
 
 Grounded (cfg.ground.on, `agent/ground.py`): s1 is the centre of mass's displacement in POSITION_UNIT, s2
 each link's strain in ground.strain_unit (0: the body's strain scale), because the TOF decoder is the
 physics' own map (`PhysicalTOF`: distance = offset - each mass's displacement) and the posterior corrects
-the prior's kinematics by the TOF innovation (the reading minus what the prior expects), as a Kalman filter
-would. The rest of the model is
-translation invariant: the GRU and the IMU decoder never see s1.
+the prior's kinematics by the TOF innovation (the reading minus what the prior expects, which the TOF
+encoder reads in place of the reading), as a Kalman filter would. The rest of the model is translation
+invariant: the GRU and the IMU decoder never see s1. Its per-step maps are matrices (`_maps`), so that the
+filter's loop, which runs once per step of every sequence, is a few products rather than many slices.
 """
 
 import torch
@@ -49,9 +51,11 @@ class WorldModel(nn.Module):
     self.gru = nn.GRUCell(h, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
     L = self.links
-    # Grounded, F1 sees what F2 sees (but s1): a 0.1 s step's mean friction depends on the step's motion.
-    self.f1 = mlp(1 + 2 * L + act_dim + cfg.free_latent if self.grounded else 1 + L, h, 2, 1)
-    self.f2 = mlp(1 + 2 * L + act_dim + cfg.free_latent, h, 2, L)
+    if self.grounded:  # F1 and F2 as one network of all but s1: a 0.1 s step's mean friction depends on its motion
+      self.fw = mlp(1 + 2 * L + cfg.free_latent + act_dim, h, 2, 1 + L)
+    else:
+      self.f1 = mlp(1 + L, h, 2, 1)
+      self.f2 = mlp(1 + 2 * L + act_dim + cfg.free_latent, h, 2, L)
     self.prior_net = mlp(cfg.deter, h, 2)
     self.prior_head = GaussianHead(h, self.latent, cfg.min_std)
     # Posterior ("state transition (obs)", 1 x 100).
@@ -63,6 +67,21 @@ class WorldModel(nn.Module):
     if self.grounded and gr.position_gain > 0:
       g = torch.tensor(float(gr.position_gain))
       self.position_gain = nn.Parameter(torch.log(g / (1 - g)))  # a logit: the gain stays in (0, 1)
+    if self.grounded:
+      P, dt = self.phys, self.dt
+      w = [1] + list(range(2 + L, P))  # the velocities' slots; each one's position sits before it
+      x = [0] + list(range(2, 2 + L))
+      vel = torch.zeros(1 + L, P)  # fw's output into the velocities, per step: w += fw dt (w2's scaled)
+      vel[range(1 + L), w] = torch.tensor([dt] + [dt * self.f2_scale] * L)
+      advance = torch.zeros(P, P)  # positions by the new velocities: x += w dt
+      advance[w, x] = dt
+      tie = torch.eye(P)  # a posterior's velocity correction, and dt times it on its position
+      tie[x, x] = 0.0
+      tie[w, x] = dt
+      self.register_buffer('vel_map', vel)
+      self.register_buffer('advance', advance)
+      self.register_buffer('tie', tie)
+      self.register_buffer('s1_slot', torch.eye(P)[0])
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     masses = masses or [1.0] * (self.links + 1)
@@ -84,22 +103,39 @@ class WorldModel(nn.Module):
     mean, std = self.posterior(h, a_emb, z_emb)
     return h, mean, std, mean + std * eps
 
-  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, start, reset, tof_map):
-    """observe's grounded step, the TOF decoder and the position update as the linear maps `tof_map` (A, c, g)
-    of PhysicalTOF.affine; also returns the prior's kinematic mean."""
-    A, c, g = tof_map
+  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, keep, pin, maps):
+    """observe's grounded step with `_maps`' matrices; also returns the prior's kinematic mean."""
+    A, c, G = maps
     h = self.gru(self._rnn(s, a), h)
     kin = self.kinematics(s, a)
     innov = tof - torch.addmm(c, kin, A.T)
     z_mean, z_std = self.enc_tof_head(self.enc_tof(innov))
-    mean, std = self.posterior(h, a_emb, z_mean + z_std * z_eps, kin, reset, innov, innov @ g[:, None])
-    mean = self.pin(mean, start)
+    mean, std = self._grounded_posterior(h, a_emb, z_mean + z_std * z_eps, innov, kin, keep, pin, G)
     return h, mean, std, mean + std * eps, kin
 
-  @staticmethod
-  def pin(mean, start):
-    """A grounded posterior's mean with s1 = 0 where an episode starts (start: (B, 1) of 0/1)."""
-    return torch.cat([mean[..., :1] * (1.0 - start), mean[..., 1:]], -1)
+  def _maps(self):
+    """(A, c, G): the TOF decoder as the affine map it is (prediction = phys @ A.T + c, `PhysicalTOF.affine`)
+    and the position gain's update of the physical block by the innovation (innov @ G: s1 moves by gain x the
+    innovation's centre of mass; None without a gain)."""
+    A, c, g = self.dec_tof.affine()
+    G = None
+    if self.position_gain is not None:
+      G = (torch.sigmoid(self.position_gain) * g)[:, None] * torch.eye(self.phys, device=g.device)[0]
+    return A, c, G
+
+  def _grounded_posterior(self, h, a_emb, z_emb, innov, kin, keep, pin, G):
+    """The grounded posterior (see `posterior`); keep: (B, 1), 0 where the carry was reset; pin: (B, P), the
+    physical block's mask that sets s1 to 0 where an episode starts (`pin_mask`)."""
+    P = self.phys
+    mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
+    d = mean[..., :P]
+    step = d @ self.tie if G is None else torch.addmm(innov @ G, d, self.tie)
+    phys = (kin + keep * step + (1.0 - keep) * d) * pin
+    return torch.cat([phys, mean[..., P:]], -1), std
+
+  def pin_mask(self, start):
+    """1 but 1 - start in s1's slot: a grounded physical block times it has s1 = 0 where start is 1."""
+    return 1.0 - start * self.s1_slot
 
   def _img_cell(self, h, s, a, eps):
     h = self.gru(self._rnn(s, a), h)
@@ -141,41 +177,33 @@ class WorldModel(nn.Module):
     """The prior's mean of the physical block: positions advance by the velocities (the previous ones;
     grounded, the new ones, so that w is the step's mean velocity the TOF decoder assumes)."""
     L, P = self.links, self.phys
+    if self.grounded:
+      w = s_prev[..., :P] + self.fw(torch.cat([s_prev[..., 1:], action], -1)) @ self.vel_map
+      return w + w @ self.advance
     s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
     s2, w2 = s_prev[..., 2 : 2 + L], s_prev[..., 2 + L : P]
     free = s_prev[..., P:]
-    rest = torch.cat([s2, w1, w2, action, free], -1)
-    w1n = w1 + self.f1(rest if self.grounded else torch.cat([w1, w2], -1)) * self.dt
-    w2n = w2 + self.f2(rest) * (self.dt * self.f2_scale)
-    v1, v2 = (w1n, w2n) if self.grounded else (w1, w2)
-    return torch.cat([s1 + v1 * self.dt, w1n, s2 + v2 * self.dt, w2n], -1)
+    w1n = w1 + self.f1(torch.cat([w1, w2], -1)) * self.dt
+    w2n = w2 + self.f2(torch.cat([s2, w1, w2, action, free], -1)) * self.dt
+    return torch.cat([s1 + w1 * self.dt, w1n, s2 + w2 * self.dt, w2n], -1)
 
   def prior(self, h, s_prev, action):
     """q(S_t | h_t) with the kinematic mean."""
     mean, std = self.prior_head(self.prior_net(h))
     return torch.cat([self.kinematics(s_prev, action), mean[..., self.phys :]], -1), std
 
-  def posterior(self, h, a_emb, z_emb, kin=None, reset=None, innov=None, com=None):
-    """p(S_t | h_t, A_t, Z_t). Grounded, its physical mean is the prior's kinematics kin plus a correction of
-    the velocities, which moves the positions by dt times as much (so w stays the step's mean velocity);
-    only where the carry was reset (reset: (B, 1) of 0/1) are the positions corrected on their own. With a
-    position gain, s1 also moves by gain x the TOF innovation's centre of mass (innov: the normalised
-    innovation; com: its centre of mass, where already computed), a Kalman filter's position update: what the
-    velocities alone cannot undo once it is off."""
-    mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
+  def posterior(self, h, a_emb, z_emb, kin=None, reset=None, innov=None, start=None):
+    """p(S_t | h_t, A_t, Z_t). Grounded (kin given), Z_t embeds the TOF innovation (innov: normalised) and the
+    physical mean is the prior's kinematics kin plus a correction of the velocities, which moves the positions
+    by dt times as much (so w stays the step's mean velocity); only where the carry was reset (reset: (B, 1)
+    of 0/1) are the positions corrected on their own. With a position gain, s1 also moves by gain x the
+    innovation's centre of mass, a Kalman filter's position update: what the velocities alone cannot undo
+    once it is off. Where an episode starts (start: (B, 1), default none) s1 is 0."""
     if kin is None:
-      return mean, std
-    L, P = self.links, self.phys
-    d = mean[..., :P]
-    dw1, dw2 = d[..., 1:2], d[..., 2 + L : P]
-    tied = lambda free, dw: dw * self.dt if reset is None else reset * free + (1.0 - reset) * dw * self.dt
-    ds1 = tied(d[..., 0:1], dw1)
-    if self.position_gain is not None and innov is not None:
-      keep = 1.0 if reset is None else 1.0 - reset
-      com = self.dec_tof.com_innovation(innov) if com is None else com
-      ds1 = ds1 + keep * torch.sigmoid(self.position_gain) * com
-    corr = torch.cat([ds1, dw1, tied(d[..., 2 : 2 + L], dw2), dw2], -1)
-    return torch.cat([kin + corr, mean[..., P:]], -1), std
+      return self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
+    keep = 1.0 if reset is None else 1.0 - reset
+    pin = 1.0 if start is None else self.pin_mask(start)
+    return self._grounded_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._maps()[2])
 
   def img_step(self, state, action, sample=True, eps=None):
     """One prior step: h_t = f(h_{t-1}, S_{t-1}, u_{t-1}), S_t ~ q(S_t | h_t); eps: the draw's standard
@@ -194,12 +222,15 @@ class WorldModel(nn.Module):
     state = {k: v * keep for k, v in state.items()}
     action = action * keep
     prior_state, prior = self.img_step(state, action, sample=False)
-    kin = prior[0][..., : self.phys] if self.grounded else None
-    innov = None if kin is None else tof - self.dec_tof(kin)
-    a_emb, z_emb = self.encode(imu, tof if kin is None else innov, sample, noise)
-    mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov)
-    if kin is not None:
-      mean = self.pin(mean, (is_first if is_start is None else is_start).float()[:, None])
+    if self.grounded:
+      kin = prior[0][..., : self.phys]
+      innov = tof - self.dec_tof(kin)
+      a_emb, z_emb = self.encode(imu, innov, sample, noise)
+      start = (is_first if is_start is None else is_start).float()[:, None]
+      mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov, start)
+    else:
+      a_emb, z_emb = self.encode(imu, tof, sample, noise)
+      mean, std = self.posterior(prior_state['h'], a_emb, z_emb)
     if not sample:
       s = mean
     else:
@@ -261,12 +292,7 @@ class WorldModel(nn.Module):
     e, L = self.cfg.embed, self.latent
     # Noise in observe's order (per step: A_t, Z_t, then the posterior sample).
     dev = actions.device
-    noise = torch.stack(
-      [
-        torch.cat([torch.randn(B, e, device=dev), torch.randn(B, e, device=dev), torch.randn(B, L, device=dev)], -1)
-        for _ in range(T)
-      ]
-    )
+    noise = torch.stack([torch.cat([torch.randn(B, n, device=dev) for n in (e, e, L)], -1) for _ in range(T)])
     a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
     a_emb = a_mean + a_std * noise[..., :e].transpose(0, 1)
     if not self.grounded:  # grounded, the TOF encoder sees the innovation, which needs the step's prior
@@ -274,7 +300,10 @@ class WorldModel(nn.Module):
       z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
     keep = 1.0 - is_first.float()
     start = (is_first if is_start is None else is_start).float()
-    tof_map = self.dec_tof.affine() if self.grounded else None
+    z_eps, post_eps = noise[..., e : 2 * e], noise[..., 2 * e :]
+    if self.grounded:
+      pins = self.pin_mask(start[..., None])
+    maps = self._maps() if self.grounded else None
     h, s = state['h'], state['s']
     hs, ss, s_prev, acts, post_m, post_s, kins = [], [], [], [], [], [], []
     for t in range(T):
@@ -283,12 +312,11 @@ class WorldModel(nn.Module):
       s_prev.append(s)
       acts.append(a)
       if self.grounded:
-        z_eps, eps = noise[t, :, e : 2 * e], noise[t, :, 2 * e :]
-        cell = self._obs_cell_grounded(h, s, a, a_emb[:, t], tof[:, t], z_eps, eps, start[:, t, None], 1 - k, tof_map)
+        cell = self._obs_cell_grounded(h, s, a, a_emb[:, t], tof[:, t], z_eps[t], post_eps[t], k, pins[:, t], maps)
         h, mean, std, s, kin = cell
         kins.append(kin)
       else:
-        h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], noise[t, :, 2 * e :])
+        h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], post_eps[t])
       hs.append(h)
       ss.append(s)
       post_m.append(mean)

@@ -132,6 +132,46 @@ def test_grounded_prior_moves_positions_by_the_new_velocities():
   torch.testing.assert_close(kin[0, 2], w2 * 0.1)
 
 
+def _three_mass_model(f2_scale=100.0):
+  cfg = make_config('smoke', bare(f2_scale=f2_scale)).learner
+  torch.manual_seed(0)
+  return WorldModel(cfg, 30, 30, 6, 0.1, links=2, masses=[1.0, 2.0, 1.0])
+
+
+def test_the_grounded_step_matrices_by_hand_on_three_masses():
+  """kinematics and the posterior's correction as matrices (`vel_map`, `advance`, `tie`), against the update
+  written out slot by slot on a body of two links: (s1, w1, s2a, s2b, w2a, w2b)."""
+  wm = _three_mass_model()
+  dt, scale = 0.1, 100.0
+  out = torch.tensor([0.5, -2.0, 3.0])  # fw's output: w1's and each link's w2's rate (w2's in f2_scale units)
+  with torch.no_grad():
+    wm.fw[-1].weight.zero_()
+    wm.fw[-1].bias.copy_(out)
+    s = torch.zeros(1, wm.latent)
+    s[0, :6] = torch.tensor([1.0, 0.2, 0.3, -0.4, 0.05, -0.06])
+    kin = wm.kinematics(s, torch.zeros(1, 6))[0]
+  w1, w2a, w2b = 0.2 + dt * 0.5, 0.05 + dt * scale * -2.0, -0.06 + dt * scale * 3.0
+  want = [1.0 + dt * w1, w1, 0.3 + dt * w2a, -0.4 + dt * w2b, w2a, w2b]
+  torch.testing.assert_close(kin, torch.tensor(want))
+  # The posterior: a velocity correction d moves its position by dt d; at a reset, positions take d as it is.
+  d = torch.tensor([[9.0, 1.0, 8.0, 7.0, 2.0, -3.0]])
+  with torch.no_grad():
+    wm.post_head.linear.weight.zero_()
+    wm.post_head.linear.bias.zero_()
+    wm.post_head.linear.bias[:6] = d[0]
+    h, emb = torch.zeros(2, wm.cfg.deter), torch.zeros(2, wm.cfg.embed)
+    kin2 = kin.expand(2, -1)
+    mean, _ = wm.posterior(h, emb, emb, kin2, torch.tensor([[0.0], [1.0]]), torch.zeros(2, 30))
+  step = [dt * 1.0, 1.0, dt * 2.0, dt * -3.0, 2.0, -3.0]
+  torch.testing.assert_close(mean[0, :6], kin + torch.tensor(step))
+  torch.testing.assert_close(mean[1, :6], kin + d[0])
+  with torch.no_grad():  # an episode's start pins s1 to 0 and nothing else
+    pinned, _ = wm.posterior(h, emb, emb, kin2, torch.zeros(2, 1), torch.zeros(2, 30), torch.tensor([[1.0], [0.0]]))
+  torch.testing.assert_close(pinned[0, 0], torch.tensor(0.0))
+  torch.testing.assert_close(pinned[0, 1:6], mean[0, 1:6])
+  torch.testing.assert_close(pinned[1, :6], mean[0, :6])
+
+
 @pytest.mark.parametrize('ground', [False, True])
 def test_fused_grounded_step_gives_the_plain_steps_losses(ground):
   from agent.agent import Agent
