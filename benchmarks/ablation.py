@@ -58,8 +58,9 @@ EASY_ROWS = ('literal', 'project (cpu preset)')
 
 
 # The cpu preset as the ablation was made with (commit d369e6c's): 60 iterations, training episodes that end
-# at the goal, no selection seeds, the paper's entropy scale and a uniform prefill.
+# at the goal, no selection seeds, the paper's entropy scale and a uniform prefill, and no grounded block.
 CPU60 = [
+  'ground.on=false',
   'iterations=60',
   'model_input=action',
   'train_goal=0.0',
@@ -74,7 +75,7 @@ CPU60 = [
 def overrides(row, quick=False):
   """The row's field=value list: the ablation's base, literal switches, the row's switch, budget in control
   steps."""
-  base = [] if quick else CPU60
+  base = ['ground.on=false'] if quick else CPU60  # the plain model's switches: no grounded block
   cfg = make_config('smoke' if quick else 'cpu', base)
   sw = dict(LITERAL, **ROWS[row])
   k = sw['action_repeat']

@@ -71,7 +71,7 @@ VARIANTS = tuple(
 
 
 def plan(a, grounded=True, variant=(), tag=''):
-  extra = ['ground.on=true', *variant] if grounded else []
+  extra = ['ground.on=true', *variant] if grounded else ['ground.on=false']
   ns = argparse.Namespace(bodies=a.body, seeds=a.seeds, preset='cpu', root=a.root, overrides=extra + a.overrides)
   trials = bodies.plan(ns)
   if tag:  # cpu-TAG: its own records and run directories

@@ -186,9 +186,11 @@ PRESETS = {
   'paper': {},
   # One agent for a body family (docs/results-adaptive.md): a body drawn per training episode from
   # crawler2.json, 160 iterations to a 0.5 m training goal, a body-identification head, and a quarter of
-  # the episodes played by a schedule searched for the episode's body (pipeline/teacher.py).
+  # the episodes played by a schedule searched for the episode's body (pipeline/teacher.py). The plain model:
+  # the grounded block reads one body's masses, and a family's vary.
   'family': dict(
     _CPU,
+    **{'ground.on': False},
     bodies=os.path.join(ASSETS_DIR, 'families', 'crawler2.json'),
     train_goal=0.5,
     iterations=160,

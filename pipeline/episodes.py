@@ -63,9 +63,13 @@ def load_weights(agent, logdir, which='last'):
 def _shape_mismatch(agent, saved):
   """The first weight whose shape differs between a saved agent and this one, in words, or None."""
   for part in ('wm', 'ac'):
-    own = getattr(agent, part).state_dict()
-    for k, v in (saved.get(part) or {}).items() if isinstance(saved, dict) else ():
-      if k in own and hasattr(v, 'shape') and tuple(v.shape) != tuple(own[k].shape):
+    module = getattr(agent, part)
+    own = module.state_dict()
+    learned = [k for k, _ in module.named_parameters()]  # a weight names the sensor or part; buffers after
+    got = (saved.get(part) or {}) if isinstance(saved, dict) else {}
+    for k in learned + [k for k in own if k not in learned]:
+      v = got.get(k)
+      if hasattr(v, 'shape') and tuple(v.shape) != tuple(own[k].shape):
         return f'{part}.{k} is {tuple(v.shape)} in the checkpoint and {tuple(own[k].shape)} here'
   return None
 

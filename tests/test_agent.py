@@ -16,6 +16,9 @@ IMU, TOF, ACT, DT = 20, 20, 6, 0.1
 
 
 def small_cfg(**kw):
+  """The plain model fed the gait parameters: the learner's machinery on made-up sensor sizes (the grounded
+  block, which reads the body's masses and forces, is tests/test_latent.py's)."""
+  kw = dict({'ground.on': False, 'model_input': 'action'}, **kw)
   return make_config('smoke', [f'{k}={v}' for k, v in kw.items()]).learner
 
 

@@ -316,14 +316,16 @@ def test_a_record_resolves_by_its_stored_config_not_a_presets_name():
     Trial('agent/default/0', '/tmp/x', python('train.py', '--xml', 'assets/crawler.xml', '--preset', preset, *extra))
   )
   family = key('family', 'iterations=120')
-  spelled = key('cpu', 'bodies=x.json', 'train_goal=0.5', 'iterations=120', 'body_id=1', 'teacher_episodes=0.25')
+  spelled = key(
+    'cpu', 'bodies=x.json', 'ground.on=false', 'train_goal=0.5', 'iterations=120', 'body_id=1', 'teacher_episodes=0.25'
+  )
   assert same_work(family, spelled)  # the family preset is the cpu preset with these fields
   assert not same_work(family, key('family', 'iterations=121'))
   assert not same_work(family, dict(family, cmd=family['cmd'] + ' --seed 1'))  # another seed, another trial
   # A record made before version 1.0: the old flat fields, the removed switches at their off values.
   old = {k: v for k, v in make_config('cpu').flat().items() if not k.startswith('ground.')}
   old.update(ground=False, position_gain=0.0, fused=True, compile=False, imitate=0.0, act='actor', recurrent_in=100)
-  now = key('cpu')
+  now = key('cpu', 'ground.on=false')  # those records are the plain model's
   assert same_work(dict(now, config=old), now)
   assert not same_work(dict(now, config=dict(old, imitate=1.0)), now)  # it ran the imitation term
   assert not same_work(dict(now, config=dict(old, recurrent_in=64)), now)  # a GRU input the code no longer has

@@ -177,7 +177,7 @@ def test_the_gym_env_gives_the_drawn_body_in_its_info():
 def test_episodes_csv_has_each_episodes_body(tmp_path):
   from pipeline.trainer import Trainer
 
-  cfg = make_config('smoke', [f'bodies={FAMILY}', 'train_time_limit=0.3'])
+  cfg = make_config('smoke', [f'bodies={FAMILY}', 'ground.on=false', 'train_time_limit=0.3'])
   tr = Trainer(cfg, str(tmp_path))
   drawn = [tr.view.body_params]
   while len(drawn) < 3:
@@ -197,7 +197,11 @@ def test_training_refuses_a_grounded_family_and_a_broken_one_before_any_work(tmp
   with pytest.raises(rundir.RunError, match='a family.s masses vary'):
     train(logdir=str(tmp_path / 'a'), preset='smoke', overrides=[f'bodies={FAMILY}', 'ground.on=true'])
   with pytest.raises(family.FamilyError, match='mass: the range'):
-    train(logdir=str(tmp_path / 'b'), preset='smoke', overrides=[f'bodies={_family(tmp_path, mass=[1, 0.5])}'])
+    train(
+      logdir=str(tmp_path / 'b'),
+      preset='smoke',
+      overrides=[f'bodies={_family(tmp_path, mass=[1, 0.5])}', 'ground.on=false'],
+    )
   assert not os.path.exists(tmp_path / 'a') and not os.path.exists(tmp_path / 'b')
 
 
@@ -260,7 +264,7 @@ def test_a_body_id_run_stores_each_steps_body_code_and_keeps_its_head_on_one_bod
   from pipeline.evaluation import load_run
   from pipeline.trainer import Trainer, train
 
-  cfg = make_config('smoke', [f'bodies={FAMILY}', 'train_time_limit=0.3', 'body_id=1'])
+  cfg = make_config('smoke', [f'bodies={FAMILY}', 'ground.on=false', 'train_time_limit=0.3', 'body_id=1'])
   tr = Trainer(cfg, str(tmp_path / 'run'))
   codes = [tr.view.body_code]
   while len(codes) < 3:
@@ -288,7 +292,7 @@ def test_a_body_id_run_stores_each_steps_body_code_and_keeps_its_head_on_one_bod
     train(logdir=str(tmp_path / 'one'), preset='smoke', overrides=['body_id=1'])
   with pytest.raises(ValueError, match='every field .* is fixed'):
     fixed = _family(tmp_path, mass=0.2, stiffness=50)
-    train(logdir=str(tmp_path / 'fixed'), preset='smoke', overrides=[f'bodies={fixed}', 'body_id=1'])
+    train(logdir=str(tmp_path / 'fixed'), preset='smoke', overrides=[f'bodies={fixed}', 'ground.on=false', 'body_id=1'])
 
 
 def test_any_compiled_body_is_coded_by_the_family_and_a_drawn_one_round_trips():

@@ -178,7 +178,8 @@ def test_fused_grounded_step_gives_the_plain_steps_losses(ground):
 
   results = []
   for fused in (False, True):
-    cfg = make_config('smoke', [f'ground.on={ground}', 'ground.imu_physics=0', 'ac_warmup=0']).learner
+    over = [f'ground.on={ground}', 'ground.imu_physics=0', 'model_input=action', 'ac_warmup=0']
+    cfg = make_config('smoke', over).learner
     torch.manual_seed(0)
     agent = Agent(cfg, 20, 20, 6, 0.1, masses=[1.0, 1.0])
     if not fused:  # the per-step loops, the reference maths
@@ -262,12 +263,14 @@ def test_forecast_video_figure_and_errors_against_the_simulator(grounded_run, tm
   assert one['forecast_com_drift_m']['1'] == pytest.approx(drift, rel=1e-6)
 
 
-@pytest.mark.xdist_group('smoke_run')  # one worker builds the shared run
-def test_an_ungrounded_run_has_no_forecast_crawler(smoke_run, tmp_path):
+def test_an_ungrounded_run_has_no_forecast_crawler(tmp_path):
   """One clear error before any episode runs, from the function and from the command."""
   from pipeline.evaluation import evaluate_run
 
-  run = smoke_run
+  run = str(tmp_path / 'plain')
+  cmd = [sys.executable, os.path.join(ROOT, 'train.py'), '--logdir', run, '--preset', 'smoke', '--no-eval']
+  out = subprocess.run(cmd + ['ground.on=false', 'iterations=1'], capture_output=True, text=True, cwd=ROOT)
+  assert out.returncode == 0, out.stderr[-2000:]
   with pytest.raises(ValueError, match=r'no grounded physical block \(ground.on=false\).*ground.on=true'):
     evaluate_run(run, episodes=2, out_dir=str(tmp_path / 'e'), forecast_video=True)
   assert not os.path.exists(tmp_path / 'e' / 'eval.json')

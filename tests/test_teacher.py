@@ -52,7 +52,9 @@ def test_playback_holds_the_last_action_past_the_schedule():
 
 
 def test_a_teacher_episode_plays_the_search_for_its_own_drawn_body(tmp_path):
-  tr = _after_prefill(tmp_path, 'fam', [f'bodies={FAMILY}', 'train_time_limit=0.5', 'teacher_episodes=1'])
+  tr = _after_prefill(
+    tmp_path, 'fam', [f'bodies={FAMILY}', 'ground.on=false', 'train_time_limit=0.5', 'teacher_episodes=1']
+  )
   body = dict(tr.view.body_params)
   assert tr.playback is not None and not tr.actor_episode
   acts = _episode_actions(tr)
@@ -85,7 +87,7 @@ def test_one_body_is_searched_once_and_off_nothing_changes(tmp_path):
 
 
 def test_a_run_resumed_inside_a_teacher_episode_plays_the_rest_of_it(tmp_path):
-  over = [f'bodies={FAMILY}', 'train_time_limit=0.5', 'teacher_episodes=1']
+  over = [f'bodies={FAMILY}', 'ground.on=false', 'train_time_limit=0.5', 'teacher_episodes=1']
   tr = _after_prefill(tmp_path, 'res', over)
   tr.collect(2)
   tr.save()
