@@ -3,8 +3,8 @@
 Latent S = (s1, w1, s2, w2, z): a rigid block (s1, w1), an internal block (s2, w2) and free dims z.
 The prior's mean integrates positions by velocities, s <- s + w dt; learned networks give the velocity
 updates: F1(w1, w2) for the rigid motion (translation invariant), F2(s2, w1, w2, a, z) for the
-internal motion (grounded: one network `fw`(w1, s2, w2, z, a) gives both, a step's friction being one
-function of the step's motion). A body of N masses has N - 1 links and an internal block per link:
+internal motion (grounded: both of (w1, s2, w2, z, a), a step's friction being a function of the step's
+motion). A body of N masses has N - 1 links and an internal block per link:
 S = (s1, w1, s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
 
 Grounded (cfg.ground.on, `agent/ground.py`): s1 is the centre of mass's displacement in POSITION_UNIT, s2
@@ -51,8 +51,9 @@ class WorldModel(nn.Module):
     self.gru = nn.GRUCell(h, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
     L = self.links
-    if self.grounded:  # F1 and F2 as one network of all but s1: a 0.1 s step's mean friction depends on its motion
-      self.fw = mlp(1 + 2 * L + cfg.free_latent + act_dim, h, 2, 1 + L)
+    if self.grounded:  # F1 sees what F2 sees (but s1): a 0.1 s step's mean friction depends on its motion
+      self.f1 = mlp(1 + 2 * L + cfg.free_latent + act_dim, h, 2, 1)
+      self.f2 = mlp(1 + 2 * L + cfg.free_latent + act_dim, h, 2, L)
     else:
       self.f1 = mlp(1 + L, h, 2, 1)
       self.f2 = mlp(1 + 2 * L + act_dim + cfg.free_latent, h, 2, L)
@@ -178,7 +179,8 @@ class WorldModel(nn.Module):
     grounded, the new ones, so that w is the step's mean velocity the TOF decoder assumes)."""
     L, P = self.links, self.phys
     if self.grounded:
-      w = s_prev[..., :P] + self.fw(torch.cat([s_prev[..., 1:], action], -1)) @ self.vel_map
+      rest = torch.cat([s_prev[..., 1:], action], -1)
+      w = s_prev[..., :P] + torch.cat([self.f1(rest), self.f2(rest)], -1) @ self.vel_map
       return w + w @ self.advance
     s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
     s2, w2 = s_prev[..., 2 : 2 + L], s_prev[..., 2 + L : P]

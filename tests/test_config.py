@@ -99,8 +99,8 @@ def _rows(path):
 def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path):
   """A fixed seed of the grounded block writes the committed metrics.csv (tests/data), wall-clock aside: a
   change to its numbers comes with a new reference. The group's move (version 1.0) kept f4ee308's numbers
-  exactly; the reference was remade when the IMU term's friction came to see the step's forces, and when F1 and
-  F2 became one network and the filter's step matrices (`WorldModel._maps`)."""
+  exactly; the reference was remade when the IMU term's friction came to see the step's forces, and for the filter's
+  step matrices (`WorldModel._maps`)."""
   run = str(tmp_path / 'g')
   cmd = [sys.executable, 'train.py', '--logdir', run, '--preset', 'smoke', '--no-eval', 'seed=3']
   cmd += ['ground.on=true', 'model_input=force']

@@ -143,10 +143,11 @@ def test_the_grounded_step_matrices_by_hand_on_three_masses():
   written out slot by slot on a body of two links: (s1, w1, s2a, s2b, w2a, w2b)."""
   wm = _three_mass_model()
   dt, scale = 0.1, 100.0
-  out = torch.tensor([0.5, -2.0, 3.0])  # fw's output: w1's and each link's w2's rate (w2's in f2_scale units)
+  out = torch.tensor([0.5, -2.0, 3.0])  # F1's and F2's outputs: w1's and each link's w2's rate (w2's scaled)
   with torch.no_grad():
-    wm.fw[-1].weight.zero_()
-    wm.fw[-1].bias.copy_(out)
+    for net, b in ((wm.f1, out[:1]), (wm.f2, out[1:])):
+      net[-1].weight.zero_()
+      net[-1].bias.copy_(b)
     s = torch.zeros(1, wm.latent)
     s[0, :6] = torch.tensor([1.0, 0.2, 0.3, -0.4, 0.05, -0.06])
     kin = wm.kinematics(s, torch.zeros(1, 6))[0]
