@@ -94,8 +94,11 @@ class PhysicalTOF(nn.Module):
     Cm, lag = self.C[self.mass], self.lag[:, None]
     pu, su = POSITION_UNIT, self.strain_unit
     A = torch.cat([torch.full_like(lag, -pu), lag * pu, -su * Cm, lag * su * Cm], -1)
-    g = -self.std * self.weight[self.mass] / (self.k * pu)
-    return A / self.std[:, None], (self.offset[self.mass] - self.mean) / self.std, g
+    return A / self.std[:, None], (self.offset[self.mass] - self.mean) / self.std, self.com_weights()
+
+  def com_weights(self):
+    """g (D,): com_innovation(innov) = innov @ g."""
+    return -self.std * self.weight[self.mass] / (self.k * POSITION_UNIT)
 
   def com_innovation(self, innov):
     """The centre of mass's displacement (POSITION_UNITs, (..., 1)) that a normalised TOF innovation (reading

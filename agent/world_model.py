@@ -72,7 +72,7 @@ class WorldModel(nn.Module):
       P, dt = self.phys, self.dt
       w = [1] + list(range(2 + L, P))  # the velocities' slots; each one's position sits before it
       x = [0] + list(range(2, 2 + L))
-      vel = torch.zeros(1 + L, P)  # fw's output into the velocities, per step: w += fw dt (w2's scaled)
+      vel = torch.zeros(1 + L, P)  # F1's and F2's outputs into the velocities: w += F dt (F2's scaled)
       vel[range(1 + L), w] = torch.tensor([dt] + [dt * self.f2_scale] * L)
       advance = torch.zeros(P, P)  # positions by the new velocities: x += w dt
       advance[w, x] = dt
@@ -119,10 +119,11 @@ class WorldModel(nn.Module):
     and the position gain's update of the physical block by the innovation (innov @ G: s1 moves by gain x the
     innovation's centre of mass; None without a gain)."""
     A, c, g = self.dec_tof.affine()
-    G = None
-    if self.position_gain is not None:
-      G = (torch.sigmoid(self.position_gain) * g)[:, None] * torch.eye(self.phys, device=g.device)[0]
-    return A, c, G
+    return A, c, self._gain_map(g)
+
+  def _gain_map(self, g):
+    """innov @ G moves s1 by the position gain times the innovation's centre of mass (innov @ g); None: no gain."""
+    return None if self.position_gain is None else (torch.sigmoid(self.position_gain) * g)[:, None] * self.s1_slot
 
   def _grounded_posterior(self, h, a_emb, z_emb, innov, kin, keep, pin, G):
     """The grounded posterior (see `posterior`); keep: (B, 1), 0 where the carry was reset; pin: (B, P), the
@@ -205,7 +206,7 @@ class WorldModel(nn.Module):
       return self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
     keep = 1.0 if reset is None else 1.0 - reset
     pin = 1.0 if start is None else self.pin_mask(start)
-    return self._grounded_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._maps()[2])
+    return self._grounded_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
 
   def img_step(self, state, action, sample=True, eps=None):
     """One prior step: h_t = f(h_{t-1}, S_{t-1}, u_{t-1}), S_t ~ q(S_t | h_t); eps: the draw's standard
@@ -304,8 +305,7 @@ class WorldModel(nn.Module):
     start = (is_first if is_start is None else is_start).float()
     z_eps, post_eps = noise[..., e : 2 * e], noise[..., 2 * e :]
     if self.grounded:
-      pins = self.pin_mask(start[..., None])
-    maps = self._maps() if self.grounded else None
+      pins, maps = self.pin_mask(start[..., None]), self._maps()
     h, s = state['h'], state['s']
     hs, ss, s_prev, acts, post_m, post_s, kins = [], [], [], [], [], [], []
     for t in range(T):
