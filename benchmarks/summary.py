@@ -128,7 +128,8 @@ def readme_rows():
     )
   )
   lat = _json('results-latent.json')
-  plain, grounded = lat[0], lat[-1]
+  plain = lat[0]
+  grounded = next(r for r in reversed(lat) if r['latent_seeds'])  # the last variant measured
   rows.append(
     (
       f'Physical latent, default body ({grounded["latent_seeds"]} seeds)',
