@@ -4,6 +4,7 @@ reader of docs/ can run them (paths relative to the repository)."""
 import os
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RERUN_STALE_HELP = "also rerun the trials whose record this checkout's code did not make (`bench.records.fresh`)"
 
 
 def shipped_bodies():
@@ -26,9 +27,12 @@ def repo_path(arg):
 
 
 def command(script, argv):
-  """`python SCRIPT ARGS` with repository paths made relative (also inside --flag=PATH)."""
+  """`python SCRIPT ARGS` with repository paths made relative (also inside --flag=PATH); without
+  --rerun-stale, which picks what runs, not what the page shows."""
   args = []
   for a in argv:
+    if a == '--rerun-stale':
+      continue
     if a.startswith('--') and '=' in a:
       k, v = a.split('=', 1)
       a = f'{k}={repo_path(v)}'
@@ -51,6 +55,7 @@ def trial_parser(doc, name, seeds=3, records=None, out=None, cpus=True):
   if cpus:
     p.add_argument('--cpus-per-trial', type=int, default=1)
   p.add_argument('--table-only', action='store_true', help='write the page from the records, run nothing')
+  p.add_argument('--rerun-stale', action='store_true', help=RERUN_STALE_HELP)
   return p
 
 

@@ -273,18 +273,25 @@ def read_record(records, trial):
   return rec
 
 
+def usable(records, trial, rerun_stale=False):
+  """read_record, and with rerun_stale None where this checkout's code did not make the record (`fresh`)."""
+  rec = read_record(records, trial)
+  return None if rec is None or (rerun_stale and not fresh([rec])[0]) else rec
+
+
 def read_records(records, trials):
   """{name: record} of the trials with a usable record (runs nothing)."""
   return {t.name: r for t in trials if (r := read_record(records, t)) is not None}
 
 
-def set_aside_if_stale(trial):
-  """A finished run directory with no record is reused only if its trial.json names this trial's work;
-  one made by another preset, budget or body (or before keys were kept there) is renamed aside, so the
-  trial runs again instead of turning an old run into a new record."""
+def set_aside_if_stale(trial, code=False):
+  """A finished run directory with no record is reused only if its trial.json names this trial's work (and,
+  with code, was made by this checkout's code, `fresh`); another one (or one from before keys were kept
+  there) is renamed aside, so the trial runs again instead of turning an old run into a new record."""
   info = rundir.read_json(trial.run_dir, TRIAL_INFO) or {}
   if 'key' in info and same_work(info['key'], trial_key(trial)):
-    return False
+    if not code or fresh([dict(info, key=info['key'])])[0]:
+      return False
   n = 0
   while os.path.exists(f'{trial.run_dir}.stale{n}'):
     n += 1
@@ -296,17 +303,19 @@ def set_aside_if_stale(trial):
   return True
 
 
-def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, method=None):
+def run_phase(trials, records, engine='auto', address=None, cpus_per_trial=1, method=None, rerun_stale=False):
   """Runs the trials without a usable record and writes a record for each as it finishes; returns
-  {name: record}. A trial's method (for its curve) is the first part of its name unless given."""
+  {name: record}. A trial's method (for its curve) is the first part of its name unless given. rerun_stale:
+  a record (or finished run) that this checkout's code did not make (`fresh`) counts as missing; it stays
+  in place until its trial's new record replaces it, so a stop loses at most the trials in progress."""
   have, todo = {}, []
   for t in trials:
-    rec = read_record(records, t)
+    rec = usable(records, t, rerun_stale)
     if rec is not None:
       have[t.name] = rec
     else:
       if t.finished():
-        set_aside_if_stale(t)
+        set_aside_if_stale(t, code=rerun_stale)
       todo.append(t)
   by_name = {t.name: t for t in todo}
   # Each record is written as its trial ends, so a stop in the middle keeps every finished one.
@@ -362,7 +371,7 @@ def reached(milestones, field):
 def write_page(out, heading, table, rows, recs):
   """A benchmark's page: its heading paragraph, the table and the trial time; its rows as JSON beside it."""
   total, side_by_side, _ = trial_minutes(recs)
-  note = code_note(recs.values())
+  note = code_note(recs.values(), page=out)
   with open(out, 'w') as f:
     f.write(
       f'{heading}\n\n{table}\n\nTrial time: {total:.0f} min summed, {side_by_side:.0f} min two side by side.\n'
@@ -373,34 +382,64 @@ def write_page(out, heading, table, rows, recs):
 
 def producers(rec):
   """The paths a record's figures depend on: WORLD, and LEARNER or the peer's module its command runs (a
-  record that names no command: LEARNER)."""
+  record that names no command: LEARNER; a README run's, `benchmarks/readme.py`: also the install's
+  pyproject.toml)."""
   key = rec.get('key')
   cmd = key.get('cmd', '') if isinstance(key, dict) else ''
   module = re.match(r'-m baselines\.(\w+)', cmd)
   if module is None:
-    return (*WORLD, *LEARNER)
+    return (*WORLD, *LEARNER, *(('pyproject.toml',) if 'commit' in rec else ()))
   path = f'baselines/{module[1]}.py'
   return (*WORLD, path) if path in PEERS else WORLD
 
 
-def code_note(recs, root=ROOT):
-  """A page's sentence on the code its records were made by: how many by this checkout's (their producers
-  unchanged since the commit a record names), and when the rest were made ('' outside git or without records)."""
-  git = lambda *a: subprocess.run(['git', *a], cwd=root, capture_output=True, text=True)
-  made = [(r.get('code'), producers(r)) for r in recs]
-  lasts = {git('log', '-1', '--format=%cs %h', '--', *p).stdout.strip() for _, p in made}
+def made_by(rec):
+  """The commit a record's trial started from ('' where it names none; a README run's record says commit)."""
+  return rec.get('code') or rec.get('commit') or ''
+
+
+def _git(root, *a):
+  return subprocess.run(['git', *a], cwd=root, capture_output=True, text=True)
+
+
+def fresh(recs, root=ROOT):
+  """Per record, whether this checkout's code made it: its commit is in this history, had no uncommitted
+  changes, and its producers are unchanged from it to HEAD. None for every record outside git."""
+  made = [(made_by(r), producers(r)) for r in recs]
+  if _git(root, 'rev-parse', 'HEAD').returncode:
+    return [None] * len(made)
+  same = {}
+  for c, p in set(made):
+    same[c, p] = bool(c) and not c.endswith('+') and _git(root, 'diff', '--quiet', c, 'HEAD', '--', *p).returncode == 0
+  return [same[m] for m in made]
+
+
+AUDIT = 'CRAWLER_RECORDS_AUDIT'  # a file: each page build appends its records' freshness (`benchmarks/results.py`)
+
+
+def code_note(recs, root=ROOT, page=None):
+  """A page's sentence on the code its records were made by: how many by this checkout's (`fresh`), and when
+  the rest were made ('' outside git or without records). With the environment's AUDIT file set, the page
+  (its path) and each record's name, freshness and trial time (a README run's: its total) are appended to it as
+  one JSON line."""
+  recs = list(recs)
+  ok = fresh(recs, root)
+  if page and os.environ.get(AUDIT):
+    line = dict(
+      page=os.path.abspath(page),
+      records=[[r.get('name'), k, r.get('trial_s') or r.get('total_s')] for r, k in zip(recs, ok)],
+    )
+    with open(os.environ[AUDIT], 'a') as f:
+      f.write(json.dumps(line) + '\n')
+  made = [(made_by(r), producers(r)) for r in recs]
+  lasts = {_git(root, 'log', '-1', '--format=%cs %h', '--', *p).stdout.strip() for _, p in made}
   if not made or '' in lasts:  # outside git
     return ''
-  same = {
-    (c, p): not c.endswith('+') and git('diff', '--quiet', c, 'HEAD', '--', *p).returncode == 0
-    for c, p in set(made)
-    if c
-  }
-  date = {c: git('log', '-1', '--format=%cs', c).stdout.strip() for c, _ in same if not c.endswith('+')}
-  old = [date[c] for c, p in made if c and not same[c, p] and date.get(c)]
-  n, k = len(made), sum(bool(c) and same[c, p] for c, p in made)
+  date = {c: _git(root, 'log', '-1', '--format=%cs', c).stdout.strip() for c, _ in made if c and not c.endswith('+')}
+  old = [date[c] for (c, _), k in zip(made, ok) if c and not k and date.get(c)]
+  n, k = len(made), sum(ok)
   lost = sum(bool(c) and not c.endswith('+') and not date[c] for c, _ in made)  # a commit this history lacks
-  dirty = sum(bool(c) and c.endswith('+') for c, _ in made)
+  dirty = sum(c.endswith('+') for c, _ in made)
   unnamed = sum(not c for c, _ in made)
   what = "this checkout's world (`bench.records.WORLD`) and learner (the agent's `LEARNER`, a peer's own module)"
   if k == n:

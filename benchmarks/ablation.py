@@ -22,7 +22,7 @@ import sys
 # bench/ is the repository's, not the installed package's: the scripts find it beside them.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bench.common import ROOT, command, fmt, repo_path, shipped_bodies
+from bench.common import RERUN_STALE_HELP, ROOT, command, fmt, repo_path, shipped_bodies
 from bench.records import (
   WITHIN,
   limit_of,
@@ -197,13 +197,19 @@ def main(argv=None):
   p.add_argument('--quick', action='store_true', help='smoke-size networks and budget: minutes, for tests')
   p.add_argument('--only', help='comma-separated body/row names (e.g. default/literal) to run; the table shows all')
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-ablation.md'))
+  p.add_argument('--table-only', action='store_true', help='write the page from the records, run nothing')
+  p.add_argument('--rerun-stale', action='store_true', help=RERUN_STALE_HELP)
   a = p.parse_args(argv)
   records = a.records or (
     os.path.join(a.root, 'records') if a.quick else os.path.join(ROOT, 'docs', 'results', 'ablation')
   )
   only = set(a.only.split(',')) if a.only else None
   try:
-    recs = run_phase(plan(a, only), records, a.engine, a.address, a.cpus_per_trial, method='agent')
+    recs = {}
+    if not a.table_only:
+      recs = run_phase(
+        plan(a, only), records, a.engine, a.address, a.cpus_per_trial, method='agent', rerun_stale=a.rerun_stale
+      )
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   # The table shows every row with records, also those --only left out.

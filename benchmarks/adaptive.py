@@ -123,12 +123,14 @@ def ship_references(bodies, preset, workers=2):
     return {b: f.result() for b, f in futures.items()}
 
 
-def _runnable(trials, records):
-  """The trials that can run now: a record missing and the source agent's checkpoint on this disk."""
+def _runnable(trials, records, rerun_stale=False):
+  """The trials that can run now: a record missing (`rec_mod.usable`) and the source agent's checkpoint on
+  this disk."""
   return [
     t
     for t in trials
-    if rec_mod.read_record(records, t) is None and os.path.isfile(os.path.join(t.inputs['src'], 'checkpoint.best.pt'))
+    if rec_mod.usable(records, t, rerun_stale) is None
+    and os.path.isfile(os.path.join(t.inputs['src'], 'checkpoint.best.pt'))
   ]
 
 
@@ -363,13 +365,17 @@ def main(argv=None):
   pick = lambda ts: [t for t in ts if not a.only or any(fnmatch.fnmatch(t.name, p) for p in a.only.split(','))]
   try:
     if not a.table_only:
-      run_phase(pick(train), a.records, a.engine, a.address, a.cpus_per_trial, method='agent')
+      run_phase(
+        pick(train), a.records, a.engine, a.address, a.cpus_per_trial, method='agent', rerun_stale=a.rerun_stale
+      )
       if a.phase == 'all':
-        todo = _runnable(pick(evals), a.records)
+        todo = _runnable(pick(evals), a.records, a.rerun_stale)
         if todo:
           for body, lim in ship_references(bodies, a.preset).items():
             print(f'limit   {body}: {fmt(lim)} s', flush=True)
-          run_phase(todo, a.records, a.engine, a.address, a.cpus_per_trial, method='zeroshot')
+          run_phase(
+            todo, a.records, a.engine, a.address, a.cpus_per_trial, method='zeroshot', rerun_stale=a.rerun_stale
+          )
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   recs = read_records(a.records, train + evals)

@@ -190,7 +190,7 @@ def main(argv=None):
   todo = [] if a.table_only else [t for t in trials if only is None or t.name in only]
   try:
     if todo:
-      run_phase(todo, a.records, a.engine, a.address, a.cpus_per_trial, method='agent')
+      run_phase(todo, a.records, a.engine, a.address, a.cpus_per_trial, method='agent', rerun_stale=a.rerun_stale)
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   recs = read_records(a.records, trials)

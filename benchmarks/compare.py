@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import rundir
-from bench.common import ROOT, command, fmt, repo_path, script, shipped_bodies
+from bench.common import RERUN_STALE_HELP, ROOT, command, fmt, repo_path, script, shipped_bodies
 from bench.records import (
   WITHIN,
   code_note,
@@ -325,7 +325,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
     )
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
-  note = code_note(recs.values())
+  note = code_note(recs.values(), page=out_md)
   with open(out_md, 'w') as f:
     f.write(
       '# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` from the trial records '
@@ -444,6 +444,7 @@ def main(argv=None):
     action='store_true',
     help='write the table from the usable records and run nothing (a comparison in progress)',
   )
+  p.add_argument('--rerun-stale', action='store_true', help=RERUN_STALE_HELP)
   a = p.parse_args(argv)
   if a.quick:
     a.seeds = a.variant_seeds = 1
@@ -487,8 +488,8 @@ def main(argv=None):
       print(f'rerun   {t.name}: a phase-2 trial needs its checkpoint, which only its record survived', flush=True)
       os.remove(path)
   try:
-    recs = run_phase(p1, records, a.engine, a.address, a.cpus_per_trial)
-    recs.update(run_phase(p2, records, a.engine, a.address, a.cpus_per_trial))
+    recs = run_phase(p1, records, a.engine, a.address, a.cpus_per_trial, rerun_stale=a.rerun_stale)
+    recs.update(run_phase(p2, records, a.engine, a.address, a.cpus_per_trial, rerun_stale=a.rerun_stale))
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   if part:

@@ -190,7 +190,7 @@ def main(argv=None):
   run = [t for (_, _, tag), (_, ts) in zip(VARIANTS, variants) if a.variants is None or tag in a.variants for t in ts]
   try:
     if not a.table_only:
-      run_phase(run, a.records, a.engine, a.address, method='agent')
+      run_phase(run, a.records, a.engine, a.address, method='agent', rerun_stale=a.rerun_stale)
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   plain = read_records(a.plain, plan(argparse.Namespace(**dict(vars(a), seeds=a.plain_seeds)), grounded=False))

@@ -28,8 +28,8 @@ import time
 # bench/ is the repository's, not the installed package's: the scripts find it beside them.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bench.common import ROOT, command, fmt, script
-from bench.records import code_note
+from bench.common import RERUN_STALE_HELP, ROOT, command, fmt, script
+from bench.records import code_note, fresh
 from bench.runner import code_version
 
 RECORDS = os.path.join(ROOT, 'docs', 'results', 'limits')
@@ -48,6 +48,14 @@ def load_limit_records(records=RECORDS):
       with open(os.path.join(records, f)) as fh:
         out.append(json.load(fh))
   return out
+
+
+def _usable(path, rerun_stale=False):
+  """Whether a trial's record is there (and, with rerun_stale, made by this checkout's code)."""
+  if not os.path.exists(path):
+    return False
+  with open(path) as f:
+    return not rerun_stale or bool(fresh([json.load(f)])[0])
 
 
 def interface(name):
@@ -117,7 +125,7 @@ def _search(rec, prefix):
   return min(times) if times else None
 
 
-def table(recs, argv):
+def table(recs, argv, page=None):
   order = {(b, i): n for n, (b, i) in enumerate((b, i) for i in INTERFACES for b in _body_order())}
   recs = sorted(recs, key=lambda r: order.get((r['body'], f'k{r["action_repeat"]}-{r["gait_phase"]}'), 1e9))
   lines = [
@@ -151,7 +159,7 @@ def table(recs, argv):
       f'{fmt(r["strong_s"])} | '
       f'{fmt(r.get("check_s"))} | {fmt(ratio, 3)}{met} | {fmt(sy, 3)} | {fmt(r["trial_s"], 0)} |'
     )
-  note = code_note(recs)
+  note = code_note(recs, page=page)
   return '\n'.join(lines) + '\n' + (f'\n{note}\n' if note else '')
 
 
@@ -170,6 +178,7 @@ def main(argv=None):
   p.add_argument('--records', default=RECORDS)
   p.add_argument('--out', default=OUT)
   p.add_argument('--table-only', action='store_true')
+  p.add_argument('--rerun-stale', action='store_true', help=RERUN_STALE_HELP)
   a = p.parse_args(argv)
   pick = script('bodies').bodies
 
@@ -178,7 +187,7 @@ def main(argv=None):
   for i in ifaces:
     interface(i)
   if not a.table_only:
-    todo = [(b, i) for b, i in plan(list(xmls), ifaces) if not os.path.exists(record_path(a.records, b, i))]
+    todo = [(b, i) for b, i in plan(list(xmls), ifaces) if not _usable(record_path(a.records, b, i), a.rerun_stale)]
     print(f'{len(todo)} trials to run', flush=True)
     ctx = multiprocessing.get_context('spawn')
     with concurrent.futures.ProcessPoolExecutor(max(1, a.lanes), mp_context=ctx) as pool:
@@ -189,7 +198,7 @@ def main(argv=None):
         print(f'{b} {i}: receding {r["yardstick_s"]} strong {r["strong_s"]} check {r.get("check_s")}', flush=True)
   recs = load_limit_records(a.records)
   with open(a.out, 'w') as f:
-    f.write(table(recs, [x for x in argv if x != '--table-only']))
+    f.write(table(recs, [x for x in argv if x not in ('--table-only', '--rerun-stale')], a.out))
   print(f'wrote {a.out} ({len(recs)} records)')
 
 

@@ -148,7 +148,7 @@ def main(argv=None):
   trials = plan(a)
   try:
     if not a.table_only:
-      run_phase(trials, a.records, a.engine, a.address, a.cpus_per_trial, method='peer')
+      run_phase(trials, a.records, a.engine, a.address, a.cpus_per_trial, method='peer', rerun_stale=a.rerun_stale)
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   recs = read_records(a.records, trials)

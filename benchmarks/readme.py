@@ -29,6 +29,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import crawler_env
 import rundir
 from bench.common import ROOT, fmt
+from bench.records import code_note
 from crawler_env.agent_view import time_ratio
 from pipeline import references
 from pipeline.config import make_config
@@ -66,8 +67,8 @@ def _timed(cmd, cwd, env, log):
   return time.perf_counter() - t
 
 
-def table(records):
-  """The page: one row per record, oldest first."""
+def table(records, page=None):
+  """The page: one row per record, oldest first, and its Code: line (`bench.records.code_note`)."""
   recs = []
   for path in sorted(glob.glob(os.path.join(records, '*.json'))):
     with open(path) as f:
@@ -96,7 +97,8 @@ def table(records):
       f'| {fmt(p["final_evaluation_total_s"], 0)} | {fmt(med)} | {fmt(r["limit_ratio"])} | {fmt(time_ratio(med, now))} '
       f'| {fmt(r["time_to_goal_p90_s"] / med if med else None)} | {fmt(r["mj_steps_per_s"], 0)} |'
     )
-  return head + '\n'.join(rows) + '\n'
+  note = code_note(recs, page=page)
+  return head + '\n'.join(rows) + '\n' + (f'\n{note}\n' if note else '')
 
 
 def main(argv=None):
@@ -108,7 +110,7 @@ def main(argv=None):
   a = p.parse_args(argv)
   if a.table_only:
     with open(a.out, 'w') as f:
-      f.write(table(a.records))
+      f.write(table(a.records, a.out))
     return
   commit = subprocess.run(['git', 'rev-parse', 'HEAD'], cwd=ROOT, capture_output=True, text=True, check=True).stdout
   commit = commit.strip()
@@ -149,7 +151,7 @@ def main(argv=None):
   if not a.keep:
     shutil.rmtree(work, ignore_errors=True)
   with open(a.out, 'w') as f:
-    f.write(table(a.records))
+    f.write(table(a.records, a.out))
   p90 = rec['time_to_goal_p90_s'] / rec['time_to_goal_s'] if rec['time_to_goal_s'] else None
   print(
     json.dumps(

@@ -381,8 +381,8 @@ def test_a_wall_entry_carries_its_own_overrides():
 
 
 def test_the_committed_comparison_is_this_codes():
-  """Every trial of `python benchmarks/compare.py` at its defaults has a usable committed record but DreamerV3's,
-  which await a GPU (docs/baselines.md): a change to what a trial runs must come with its rerun."""
+  """Every trial of `python benchmarks/compare.py` at its defaults has a usable committed record but the DreamerV3
+  trials still running (issue 55, one core each): a change to what a trial runs must come with its rerun."""
   import argparse
 
   from benchmark_scripts import load
@@ -394,9 +394,9 @@ def test_the_committed_comparison_is_this_codes():
   p1, p2, _ = compare.plan(a)
   recs = read_records(os.path.join(ROOT, compare.RECORDS), p1 + p2)
   missing = sorted(t.name for t in p1 + p2 if t.name not in recs)
-  assert len(p1) + len(p2) == 158 and len(recs) == 141
   seeds = lambda b: range(5 if b == 'default' else 3)
-  assert missing == sorted(f'dreamerv3/{b}/{s}' for b in ('default', *compare.HARD) for s in seeds(b))
+  dv3 = {f'dreamerv3/{b}/{s}' for b in ('default', *compare.HARD) for s in seeds(b)}
+  assert len(p1) + len(p2) == 158 and len(recs) >= 141 and set(missing) <= dv3 and 'dreamerv3/default/0' in recs
 
 
 def test_a_finished_run_of_other_work_is_set_aside_not_recorded(tmp_path, capsys):

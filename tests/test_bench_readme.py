@@ -48,5 +48,8 @@ def test_the_table_gives_each_records_parts_and_ratios(tmp_path, monkeypatch):
   )
   (tmp_path / 'a.json').write_text(json.dumps(rec))
   monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.25)  # the current limit
-  row = table(str(tmp_path)).splitlines()[-1]
+  lines = table(str(tmp_path)).splitlines()
+  row = next(line for line in reversed(lines) if line.startswith('| abcdef1'))
+  # Its commit is no commit of this history: the page says its figures are other code's.
+  assert lines[-1].startswith('Code: 0 of 1 records') and '1 at commits not in this history' in lines[-1]
   assert row == '| abcdef1 | 2026-12-16 13:00 | 9.0 | 150 | 10 | 360 | 20 | 1.50 | 1.13 | 1.20 | 1.02 | 200,000 |'
