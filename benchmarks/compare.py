@@ -45,7 +45,7 @@ from bench.records import (
   trial_minutes,
 )
 from bench.runner import Trial, python
-from crawler_env.agent_view import WorldConfig
+from crawler_env.agent_view import WorldConfig, time_ratio
 from crawler_env.stats import MEDIAN_NOTE, median_time
 from pipeline import plots
 from pipeline.config import make_config
@@ -290,6 +290,34 @@ def table(recs, names):
   return rows
 
 
+def at_steps(recs, names, steps):
+  """Rows of the learners at equal env steps: per seed, the last evaluation during training at or before
+  `steps` (its curve; none there: a failure), the median over seeds with failures last, and / limit."""
+  rows = []
+  for body in names:
+    limit = collect(recs, 'limit', body)
+    lim = limit[0]['eval']['time_to_goal_s'] if limit else None
+    for m in LEARNERS:
+      times = []
+      for r in collect(recs, m, body):
+        c = r.get('curve') or {}
+        seen = [t for x, t in zip(c.get('env_steps', []), c.get('time_to_goal_s', [])) if x <= steps]
+        times.append(seen[-1] if seen else None)
+      if times:
+        med = median_time(times)
+        rows.append(
+          dict(
+            method=m,
+            body=body,
+            seeds=len(times),
+            time_to_goal_s=med,
+            seed_times_s=times,
+            limit_ratio=time_ratio(med, lim),
+          )
+        )
+  return rows
+
+
 def cost(recs):
   """The comparison's price in trial time, from its records."""
   total, side_by_side, untimed = trial_minutes(recs)
@@ -326,6 +354,23 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
   text = '\n'.join(lines)
   rel = os.path.relpath(figdir, os.path.dirname(out_md))
   note = code_note(recs.values(), page=out_md)
+  dv3 = sorted({n.split('/')[1] for n in recs if n.startswith('dreamerv3/')}, key=names.index)
+  equal = ''
+  if dv3:
+    steps = min(budget, DREAMERV3_ENV_STEPS)
+    head = '| method | body | seeds | median time to goal (s) | seeds (s) | / limit |\n|---|---|---|---|---|---|\n'
+    body = '\n'.join(
+      f'| {r["method"]} | {r["body"]} | {r["seeds"]} | {fmt(r["time_to_goal_s"]) if r["time_to_goal_s"] else "fails"} '
+      f'| {seed_times(r["seed_times_s"])} | {fmt(r["limit_ratio"])} |'
+      for r in at_steps(recs, dv3, steps)
+    )
+    equal = (
+      f'\n\n## At equal env steps: {steps:,}\n\nDreamerV3 trains for {steps:,} control steps, not {budget:,}: at '
+      "sheeprl's CPU cost one trial of the full budget does not fit in a session (docs/baselines.md). Here every "
+      "learner on its bodies at that many: each seed's last evaluation during training at or before it (the "
+      'evaluations of the curves above, not the final held-out ones; none by then counts as a failure), the '
+      'median over seeds.\n\n' + head + body
+    )
   with open(out_md, 'w') as f:
     f.write(
       '# Comparison table\n\nMade by `' + command('benchmarks/compare.py', argv) + '` from the trial records '
@@ -344,6 +389,7 @@ def write(rows, recs, out_md, figdir, root, budget, argv, names, missing=(), rec
       'records made before it); zero-shot '
       'trials do not train.\n\n'
       + text
+      + equal
       + f'\n\n{cost(recs)}'
       + (f' Trials still to run: {", ".join(missing)}.' if missing else '')
       + (f'\n\n{note}' if note else '')
