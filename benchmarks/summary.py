@@ -14,7 +14,7 @@ import sys
 # bench/ is the repository's, not the installed package's: the scripts find it beside them.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from bench.common import ROOT, fmt
+from bench.common import ROOT, fmt, script
 
 BEGIN = '<!-- results: made by `python benchmarks/summary.py` from the committed records; do not edit -->'
 END = '<!-- /results -->'
@@ -105,12 +105,21 @@ def readme_rows():
   steps = lambda r: ' (within 1.5x / 1.25x of the limit at {} / {} env steps)'.format(
     *(fmt(r.get(k), 0) for k in ('env_steps_to_within_limit', 'env_steps_to_close_to_limit'))
   )
+  dv3_steps = script('compare').DREAMERV3_ENV_STEPS
+  budget = lambda r: (
+    f' ({r["seeds"]} seed{"s" * (r["seeds"] > 1)} of {dv3_steps:,} env steps'
+    + ('' if r.get('env_steps_to_within_limit') else ', none within 1.5x of the limit')
+    + ')'
+    if r['method'] == 'dreamerv3'
+    else ''
+  )
   peer_text = ', '.join(
-    f'{r["method"]} {_x(r["limit_ratio"])}' + (steps(r) if r.get('env_steps_to_within_limit') else '') for r in peers
+    f'{r["method"]} {_x(r["limit_ratio"])}' + (steps(r) if r.get('env_steps_to_within_limit') else '') + budget(r)
+    for r in peers
   )
   rows.append(
     (
-      f'Peers on equal terms, default body ({agent["seeds"]} seeds each)',
+      f'Peers on equal terms, default body ({agent["seeds"]} seeds each unless said)',
       f'agent {_x(agent["limit_ratio"])}{steps(agent)}; {peer_text}',
       'results-compare-equal.md',
     )
