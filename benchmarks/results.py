@@ -25,6 +25,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 
 # bench/ is the repository's, not the installed package's: the scripts find it beside them.
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -107,7 +108,7 @@ def readme_step(records_dir, dry=False):
   ok = dict(zip(recs, fresh(list(recs.values()))))
   days = {recs[f]['made'][:10] for f in recs if ok[f]}
   if len(days) < README_RUNS:
-    today = __import__('time').strftime('%Y-%m-%d')
+    today = time.strftime('%Y-%m-%d')
     if today in days:
       return f'readme: a record of this code made today; the next run on another day ({len(days)} of {README_RUNS})'
     if not dry:
