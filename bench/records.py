@@ -2,6 +2,7 @@
 rerun, in this clone or a fresh one, reuses every trial made by the same command on the same compiled
 body and runs only the missing ones (compare.py and ablation.py share them)."""
 
+import functools
 import hashlib
 import json
 import os
@@ -290,7 +291,7 @@ def set_aside_if_stale(trial, code=False):
   there) is renamed aside, so the trial runs again instead of turning an old run into a new record."""
   info = rundir.read_json(trial.run_dir, TRIAL_INFO) or {}
   if 'key' in info and same_work(info['key'], trial_key(trial)):
-    if not code or fresh([dict(info, key=info['key'])])[0]:
+    if not code or fresh([info])[0]:
       return False
   n = 0
   while os.path.exists(f'{trial.run_dir}.stale{n}'):
@@ -402,16 +403,25 @@ def _git(root, *a):
   return subprocess.run(['git', *a], cwd=root, capture_output=True, text=True)
 
 
+@functools.lru_cache(maxsize=None)
+def _git_out(root, *a):
+  """(status, stdout) of a git query, asked once per process: a page's records share a few commits and producer
+  sets, and a history does not change under a running benchmark's feet."""
+  run = _git(root, *a)
+  return run.returncode, run.stdout.strip()
+
+
 def fresh(recs, root=ROOT):
   """Per record, whether this checkout's code made it: its commit is in this history, had no uncommitted
   changes, and its producers are unchanged from it to HEAD. None for every record outside git."""
   made = [(made_by(r), producers(r)) for r in recs]
-  if _git(root, 'rev-parse', 'HEAD').returncode:
+  head = _git_out(str(root), 'rev-parse', 'HEAD')
+  if head[0]:
     return [None] * len(made)
-  same = {}
-  for c, p in set(made):
-    same[c, p] = bool(c) and not c.endswith('+') and _git(root, 'diff', '--quiet', c, 'HEAD', '--', *p).returncode == 0
-  return [same[m] for m in made]
+  same = lambda c, p: (
+    bool(c) and not c.endswith('+') and _git_out(str(root), 'diff', '--quiet', c, head[1], '--', *p)[0] == 0
+  )
+  return [same(c, p) for c, p in made]
 
 
 AUDIT = 'CRAWLER_RECORDS_AUDIT'  # a file: each page build appends its records' freshness (`benchmarks/results.py`)
@@ -432,10 +442,12 @@ def code_note(recs, root=ROOT, page=None):
     with open(os.environ[AUDIT], 'a') as f:
       f.write(json.dumps(line) + '\n')
   made = [(made_by(r), producers(r)) for r in recs]
-  lasts = {_git(root, 'log', '-1', '--format=%cs %h', '--', *p).stdout.strip() for _, p in made}
+  lasts = {_git_out(str(root), 'log', '-1', '--format=%cs %h', '--', *p)[1] for p in {p for _, p in made}}
   if not made or '' in lasts:  # outside git
     return ''
-  date = {c: _git(root, 'log', '-1', '--format=%cs', c).stdout.strip() for c, _ in made if c and not c.endswith('+')}
+  date = {
+    c: _git_out(str(root), 'log', '-1', '--format=%cs', c)[1] for c in {c for c, _ in made if c and not c.endswith('+')}
+  }
   old = [date[c] for (c, _), k in zip(made, ok) if c and not k and date.get(c)]
   n, k = len(made), sum(ok)
   lost = sum(bool(c) and not c.endswith('+') and not date[c] for c, _ in made)  # a commit this history lacks
