@@ -11,6 +11,7 @@ import dataclasses
 MODEL_INPUTS = ('action', 'force')  # model_input
 KL_MODES = ('dreamer', 'paper')  # kl
 IMU_FORMS = ('free', 'newton')  # ground.imu_form
+GROUND_FORMS = ('filter', 'light')  # ground.form
 
 
 @dataclasses.dataclass
@@ -20,6 +21,11 @@ class GroundConfig:
   (`docs/results-latent.md`)."""
 
   on: bool = False
+  # 'light': the plain model's networks (its prior's F1, F2 and its TOF encoder of the readings); the
+  # posterior's physical block is constant-velocity kinematics, corrected by the position gain on the TOF
+  # innovation and by the network's velocity corrections. 'filter': F1 and F2 of the step's motion inside the
+  # filter's loop and the TOF encoder on the innovation (slower per step; learns stiff_body later).
+  form: str = 'light'
   # Initial gain (0-1, learned) of a direct correction of s1 by the TOF's centre-of-mass innovation; 0: s1
   # moves by the corrected velocities only.
   position_gain: float = 0.1
@@ -45,7 +51,7 @@ class GroundConfig:
   def bare(cls, on=True):
     """The block with none of its refinements (the first grounded variant measured): no position gain, learned
     offsets, no IMU term, s2 in centimetres, F2 unscaled."""
-    return cls(on, 0.0, False, 0, 0.0, 'free', 10.0, 0.01, 1.0)
+    return cls(on, 'filter', 0.0, False, 0, 0.0, 'free', 10.0, 0.01, 1.0)
 
   def refinements(self):
     """{field: value} of the group but its switch: the variant it names."""

@@ -41,6 +41,8 @@ class WorldModel(nn.Module):
     self.f2_scale = cfg.ground.f2_scale if cfg.ground.on else 1.0
     self.latent = self.phys + cfg.free_latent
     self.grounded = bool(cfg.ground.on)
+    self.filter = self.grounded and cfg.ground.form == 'filter'
+    self.light = self.grounded and cfg.ground.form == 'light'
     self._in = 1 if self.grounded else 0  # the GRU and the IMU decoder skip a grounded s1
     h, e = cfg.hidden, cfg.embed
     self.enc_imu = mlp(imu_dim, h, 2)
@@ -51,7 +53,7 @@ class WorldModel(nn.Module):
     self.gru = nn.GRUCell(h, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
     L = self.links
-    if self.grounded:  # F1 sees what F2 sees (but s1): a 0.1 s step's mean friction depends on its motion
+    if self.filter:  # F1 sees what F2 sees (but s1): a 0.1 s step's mean friction depends on its motion
       self.f1 = mlp(1 + 2 * L + cfg.free_latent + act_dim, h, 2, 1)
       self.f2 = mlp(1 + 2 * L + cfg.free_latent + act_dim, h, 2, L)
     else:
@@ -68,7 +70,17 @@ class WorldModel(nn.Module):
     if self.grounded and gr.position_gain > 0:
       g = torch.tensor(float(gr.position_gain))
       self.position_gain = nn.Parameter(torch.log(g / (1 - g)))  # a logit: the gain stays in (0, 1)
-    if self.grounded:
+    if self.light:
+      P = self.phys
+      drift = torch.eye(P)  # constant velocity: positions advance by dt x the velocities (row-vector form)
+      drift[[1] + list(range(2 + L, P)), [0] + list(range(2, 2 + L))] = self.dt
+      self.register_buffer('drift', drift)
+      tie = torch.eye(P)  # the network's velocity correction, and dt times it on its position
+      x, w = [0] + list(range(2, 2 + L)), [1] + list(range(2 + L, P))
+      tie[x, x] = 0.0
+      tie[w, x] = self.dt
+      self.register_buffer('tie', tie)
+    if self.filter:
       P, dt = self.phys, self.dt
       w = [1] + list(range(2 + L, P))  # the velocities' slots; each one's position sits before it
       x = [0] + list(range(2, 2 + L))
@@ -82,7 +94,8 @@ class WorldModel(nn.Module):
       self.register_buffer('vel_map', vel)
       self.register_buffer('advance', advance)
       self.register_buffer('tie', tie)
-      self.register_buffer('s1_slot', torch.eye(P)[0])
+    if self.grounded:
+      self.register_buffer('s1_slot', torch.eye(self.phys)[0])
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     masses = masses or [1.0] * (self.links + 1)
@@ -135,6 +148,18 @@ class WorldModel(nn.Module):
     phys = (kin + keep * step + (1.0 - keep) * d) * pin
     return torch.cat([phys, mean[..., P:]], -1), std
 
+  def _light_posterior(self, h, a_emb, z_emb, innov, kin, keep, pin, G):
+    """The light posterior: constant-velocity kinematics kin, plus the network's velocity corrections, which
+    move the positions by dt times as much (where the carry was reset, keep 0, the network sets the positions
+    too), plus the position gain's move of s1 (innov @ G; G None: no gain); s1 pinned to 0 where an episode
+    starts."""
+    P = self.phys
+    mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
+    d = mean[..., :P]
+    step = keep * (d @ self.tie) + (1.0 - keep) * d
+    phys = (kin + (step if G is None else torch.addmm(step, innov, G))) * pin
+    return torch.cat([phys, mean[..., P:]], -1), std
+
   def pin_mask(self, start):
     """1 but 1 - start in s1's slot: a grounded physical block times it has s1 = 0 where start is 1."""
     return 1.0 - start * self.s1_slot
@@ -179,7 +204,7 @@ class WorldModel(nn.Module):
     """The prior's mean of the physical block: positions advance by the velocities (the previous ones;
     grounded, the new ones, so that w is the step's mean velocity the TOF decoder assumes)."""
     L, P = self.links, self.phys
-    if self.grounded:
+    if self.filter:
       rest = torch.cat([s_prev[..., 1:], action], -1)
       w = s_prev[..., :P] + torch.cat([self.f1(rest), self.f2(rest)], -1) @ self.vel_map
       return w + w @ self.advance
@@ -204,6 +229,10 @@ class WorldModel(nn.Module):
     once it is off. Where an episode starts (start: (B, 1), default none) s1 is 0."""
     if kin is None:
       return self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
+    if self.light:
+      keep = 1.0 if reset is None else 1.0 - reset
+      pin = 1.0 if start is None else self.pin_mask(start)
+      return self._light_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
     keep = 1.0 if reset is None else 1.0 - reset
     pin = 1.0 if start is None else self.pin_mask(start)
     return self._grounded_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
@@ -225,7 +254,13 @@ class WorldModel(nn.Module):
     state = {k: v * keep for k, v in state.items()}
     action = action * keep
     prior_state, prior = self.img_step(state, action, sample=False)
-    if self.grounded:
+    if self.light:  # the posterior corrects constant-velocity kinematics (cheap in the loop), not the prior's
+      kin = state['s'][..., : self.phys] @ self.drift
+      innov = tof - self.dec_tof(kin)
+      a_emb, z_emb = self.encode(imu, tof, sample, noise)
+      start = (is_first if is_start is None else is_start).float()[:, None]
+      mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov, start)
+    elif self.grounded:
       kin = prior[0][..., : self.phys]
       innov = tof - self.dec_tof(kin)
       a_emb, z_emb = self.encode(imu, innov, sample, noise)
@@ -298,14 +333,17 @@ class WorldModel(nn.Module):
     noise = torch.stack([torch.cat([torch.randn(B, n, device=dev) for n in (e, e, L)], -1) for _ in range(T)])
     a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
     a_emb = a_mean + a_std * noise[..., :e].transpose(0, 1)
-    if not self.grounded:  # grounded, the TOF encoder sees the innovation, which needs the step's prior
+    if not self.filter:  # the filter's TOF encoder sees the innovation, which needs the step's prior
       z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
       z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
     keep = 1.0 - is_first.float()
     start = (is_first if is_start is None else is_start).float()
     z_eps, post_eps = noise[..., e : 2 * e], noise[..., 2 * e :]
-    if self.grounded:
+    if self.filter:
       pins, maps = self.pin_mask(start[..., None]), self._maps()
+    if self.light:
+      pins, G = self.pin_mask(start[..., None]), self._gain_map(self.dec_tof.com_weights())
+      A, c, _ = self.dec_tof.affine()
     h, s = state['h'], state['s']
     hs, ss, s_prev, acts, post_m, post_s, kins = [], [], [], [], [], [], []
     for t in range(T):
@@ -313,7 +351,13 @@ class WorldModel(nn.Module):
       h, s, a = h * k, s * k, actions[:, t] * k
       s_prev.append(s)
       acts.append(a)
-      if self.grounded:
+      if self.light:
+        h = self.gru(self._rnn(s, a), h)
+        base = s[:, : self.phys] @ self.drift
+        innov = tof[:, t] - torch.addmm(c, base, A.T)
+        mean, std = self._light_posterior(h, a_emb[:, t], z_emb[:, t], innov, base, k, pins[:, t], G)
+        s = mean + std * post_eps[t]
+      elif self.filter:
         cell = self._obs_cell_grounded(h, s, a, a_emb[:, t], tof[:, t], z_eps[t], post_eps[t], k, pins[:, t], maps)
         h, mean, std, s, kin = cell
         kins.append(kin)
@@ -324,7 +368,7 @@ class WorldModel(nn.Module):
       post_m.append(mean)
       post_s.append(std)
     stack = lambda xs: torch.stack(xs, 1)
-    if self.grounded:  # the loop's kinematic means, not computed again
+    if self.filter:  # the loop's kinematic means, not computed again
       mean, std = self.prior_head(self.prior_net(stack(hs)))
       prior = torch.cat([stack(kins), mean[..., self.phys :]], -1), std
     else:

@@ -53,6 +53,8 @@ RENAMED = dict(
   strain_unit='ground.strain_unit',
   f2_scale='ground.f2_scale',
 )
+# Fields added since records kept their config, at the value every earlier record ran.
+ADDED = {'ground.form': 'filter'}
 # Old flat ground fields at their old defaults (the bare block), which the group's defaults no longer are.
 OLD_GROUND = GroundConfig.bare().refinements()
 # A body is named by the key's body_hash (the compiled body, or the family file's text), not by its path.
@@ -76,6 +78,10 @@ def canonical(flat):
   if any(k in OLD_GROUND for k in flat) and 'ground.on' in out:  # a stored config from before the group
     defaults = {f'ground.{k}': v for k, v in OLD_GROUND.items()}
     out = {**defaults, **out}
+  for k, v in ADDED.items():
+    if k in out or 'ground.on' not in out:
+      continue
+    out[k] = v
   for k in BODY_FIELDS:
     out.pop(k, None)
   if not out.get('ground.on', False):

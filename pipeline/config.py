@@ -5,7 +5,7 @@ import math
 import os
 
 import rundir
-from agent.config import IMU_FORMS, KL_MODES, MODEL_INPUTS, LearnerConfig
+from agent.config import GROUND_FORMS, IMU_FORMS, KL_MODES, MODEL_INPUTS, LearnerConfig
 from crawler_env import gait, protocol
 from crawler_env.agent_view import WorldConfig
 from crawler_env.crawler import ASSETS_DIR
@@ -259,6 +259,7 @@ CHOICES = {
   'model_input': MODEL_INPUTS,
   'kl': KL_MODES,
   'ground.imu_form': IMU_FORMS,
+  'ground.form': GROUND_FORMS,
   'prefill_gaits': tuple(PREFILL_MODES),
   'final': ('best', 'last'),
 }

@@ -329,10 +329,14 @@ def test_a_record_resolves_by_its_stored_config_not_a_presets_name():
   assert same_work(dict(now, config=old), now)
   assert not same_work(dict(now, config=dict(old, imitate=1.0)), now)  # it ran the imitation term
   assert not same_work(dict(now, config=dict(old, recurrent_in=64)), now)  # a GRU input the code no longer has
-  grounded = key('cpu', 'ground.on=true', 'model_input=force')
+  grounded = key('cpu', 'ground.on=true', 'ground.form=filter', 'model_input=force')
   flat = dict(old, ground=True, model_input='force', position_gain=0.1, start_offsets=True, start_steps=1)
   flat.update(imu_physics=1.0, imu_form='newton', imu_spring=100.0, strain_unit=0.0, f2_scale=100.0)
-  assert same_work(dict(grounded, config=flat), grounded)  # the group's defaults are that variant
+  assert same_work(dict(grounded, config=flat), grounded)  # the group's defaults are that variant (the filter's)
+  # A stored group from before ground.form ran the filter, which is not the light form.
+  group = {k: v for k, v in grounded['config'].items() if k != 'ground.form'}
+  assert same_work(dict(grounded, config=group), grounded)
+  assert not same_work(dict(grounded, config=group), key('cpu', 'ground.on=true', 'model_input=force'))
   # but for the strain's unit, now the body's own (0) where that variant named 0.1 m.
   assert not same_work(dict(grounded, config=dict(flat, strain_unit=0.1)), grounded)
   assert not same_work(dict(grounded, config=dict(flat, position_gain=0.0)), grounded)

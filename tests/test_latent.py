@@ -173,13 +173,47 @@ def test_the_grounded_step_matrices_by_hand_on_three_masses():
   torch.testing.assert_close(pinned[1, :6], mean[0, :6])
 
 
-@pytest.mark.parametrize('ground', [False, True])
+def test_the_light_posterior_by_hand_on_three_masses():
+  """The light form's posterior, slot by slot on (s1, w1, s2a, s2b, w2a, w2b): constant-velocity kinematics
+  of the previous state, the network's velocity corrections moving the positions by dt times as much (at a
+  reset the positions take them as they are), s1 moved by the gain times the innovation's centre of mass,
+  and s1 pinned to 0 where an episode starts."""
+  cfg = make_config('smoke', bare(form='light', position_gain=0.25)).learner
+  torch.manual_seed(0)
+  wm = WorldModel(cfg, 30, 30, 6, 0.1, links=2, masses=[1.0, 2.0, 1.0])
+  assert wm.light and not wm.filter
+  wm.dec_tof.set_norm(np.full(30, 1.5), np.full(30, 0.2))
+  dt = 0.1
+  prev = torch.tensor([[1.0, 0.2, 0.3, -0.4, 0.05, -0.06]])
+  want_kin = torch.tensor([[1.0 + dt * 0.2, 0.2, 0.3 + dt * 0.05, -0.4 - dt * 0.06, 0.05, -0.06]])
+  torch.testing.assert_close(prev @ wm.drift, want_kin)
+  d = torch.tensor([[9.0, 1.0, 8.0, 7.0, 2.0, -3.0]])
+  with torch.no_grad():
+    wm.post_head.linear.weight.zero_()
+    wm.post_head.linear.bias.zero_()
+    wm.post_head.linear.bias[:6] = d[0]
+    h, emb = torch.zeros(3, wm.cfg.deter), torch.zeros(3, wm.cfg.embed)
+    kin = want_kin.expand(3, -1)
+    # Every reading 0.05 m short of the prediction: every mass 5 cm further on, the centre of mass too.
+    innov = torch.full((3, 30), -0.05 / 0.2)
+    reset, start = torch.tensor([[0.0], [1.0], [0.0]]), torch.tensor([[0.0], [0.0], [1.0]])
+    mean, _ = wm.posterior(h, emb, emb, kin, reset, innov, start)
+  gain = 0.25 * 0.05 / POSITION_UNIT  # s1's move: gain x the innovation's centre of mass, in POSITION_UNITs
+  step = torch.tensor([dt * 1.0 + gain, 1.0, dt * 2.0, dt * -3.0, 2.0, -3.0])
+  torch.testing.assert_close(mean[0, :6], kin[0] + step)
+  torch.testing.assert_close(mean[1, :6], kin[0] + d[0] + torch.eye(6)[0] * gain)
+  torch.testing.assert_close(mean[2, 0], torch.tensor(0.0))
+  torch.testing.assert_close(mean[2, 1:6], mean[0, 1:6])
+
+
+@pytest.mark.parametrize('ground', [False, 'filter', 'light'])
 def test_fused_grounded_step_gives_the_plain_steps_losses(ground):
   from agent.agent import Agent
 
   results = []
   for fused in (False, True):
-    over = [f'ground.on={ground}', 'ground.imu_physics=0', 'model_input=action', 'ac_warmup=0']
+    form = [f'ground.form={ground}'] if ground else []
+    over = [f'ground.on={bool(ground)}', *form, 'ground.imu_physics=0', 'model_input=action', 'ac_warmup=0']
     cfg = make_config('smoke', over).learner
     torch.manual_seed(0)
     agent = Agent(cfg, 20, 20, 6, 0.1, masses=[1.0, 1.0])
