@@ -142,6 +142,7 @@ def test_the_latent_pages_last_row_is_the_grounded_groups_defaults():
 
   name, overrides, _ = load('latent').VARIANTS[-1]
   assert "the group's defaults" in name
-  assert make_config('cpu', ['ground.on=true', *overrides]).learner.ground == GroundConfig(on=True)
+  filt = GroundConfig(on=True, form='filter')  # the page's variants are the filter's
+  assert make_config('cpu', ['ground.on=true', *overrides]).learner.ground == filt
   _, before, _ = load('latent').VARIANTS[-2]
-  assert make_config('cpu', ['ground.on=true', *before]).learner.ground != GroundConfig(on=True)
+  assert make_config('cpu', ['ground.on=true', *before]).learner.ground != filt

@@ -69,6 +69,7 @@ def test_the_ground_group_is_one_nested_field_and_round_trips():
   assert isinstance(g, GroundConfig) and g.on and g.position_gain == 0.2
   assert {f.name for f in dataclasses.fields(GroundConfig)} == {
     'on',
+    'form',
     'position_gain',
     'start_offsets',
     'start_steps',
@@ -96,19 +97,20 @@ def _rows(path):
     return [{k: v for k, v in r.items() if k != 'wall_s'} for r in csv.DictReader(f)]
 
 
-def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path):
-  """A fixed seed of the grounded block writes the committed metrics.csv (tests/data), wall-clock aside: a
-  change to its numbers comes with a new reference. The group's move (version 1.0) kept f4ee308's numbers
-  exactly; the reference was remade when the IMU term's friction came to see the step's forces, and for the filter's
-  step matrices (`WorldModel._maps`)."""
+@pytest.mark.parametrize('form, reference', [('filter', 'grounded_smoke_seed3'), ('light', 'grounded_light_smoke_seed3')])
+def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path, form, reference):
+  """A fixed seed of the grounded block, in each form, writes the committed metrics.csv (tests/data),
+  wall-clock aside: a change to its numbers comes with a new reference. The group's move (version 1.0) kept
+  f4ee308's numbers exactly; the filter's reference was remade when the IMU term's friction came to see the
+  step's forces, and for the filter's step matrices (`WorldModel._maps`)."""
   run = str(tmp_path / 'g')
   cmd = [sys.executable, 'train.py', '--logdir', run, '--preset', 'smoke', '--no-eval', 'seed=3']
-  cmd += ['ground.on=true', 'model_input=force']
+  cmd += ['ground.on=true', f'ground.form={form}', 'model_input=force']
   out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
   assert out.returncode == 0, out.stderr[-2000:]
   got, want = (
     _rows(os.path.join(run, 'metrics.csv')),
-    _rows(os.path.join(ROOT, 'tests', 'data', 'grounded_smoke_seed3_metrics.csv')),
+    _rows(os.path.join(ROOT, 'tests', 'data', f'{reference}_metrics.csv')),
   )
   assert len(got) == len(want) == 4 and got[0].keys() == want[0].keys()
   for g, w in zip(got, want):
