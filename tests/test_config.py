@@ -97,7 +97,10 @@ def _rows(path):
     return [{k: v for k, v in r.items() if k != 'wall_s'} for r in csv.DictReader(f)]
 
 
-@pytest.mark.parametrize('form, reference', [('filter', 'grounded_smoke_seed3'), ('light', 'grounded_light_smoke_seed3')])
+REFERENCES = [('filter', 'grounded_smoke_seed3'), ('light', 'grounded_light_smoke_seed3')]
+
+
+@pytest.mark.parametrize('form, reference', REFERENCES)
 def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path, form, reference):
   """A fixed seed of the grounded block, in each form, writes the committed metrics.csv (tests/data),
   wall-clock aside: a change to its numbers comes with a new reference. The group's move (version 1.0) kept
