@@ -132,6 +132,16 @@ def test_grounded_prior_moves_positions_by_the_new_velocities():
   torch.testing.assert_close(kin[0, 2], w2 * 0.1)
 
 
+def _posterior_emits(wm, d):
+  """The posterior network's output set to d in the physical slots and 0 elsewhere, whatever its inputs."""
+  d = torch.tensor([d])
+  with torch.no_grad():
+    wm.post_head.linear.weight.zero_()
+    wm.post_head.linear.bias.zero_()
+    wm.post_head.linear.bias[: d.shape[1]] = d[0]
+  return d
+
+
 def _three_mass_model(f2_scale=100.0):
   cfg = make_config('smoke', bare(f2_scale=f2_scale)).learner
   torch.manual_seed(0)
@@ -155,11 +165,8 @@ def test_the_grounded_step_matrices_by_hand_on_three_masses():
   want = [1.0 + dt * w1, w1, 0.3 + dt * w2a, -0.4 + dt * w2b, w2a, w2b]
   torch.testing.assert_close(kin, torch.tensor(want))
   # The posterior: a velocity correction d moves its position by dt d; at a reset, positions take d as it is.
-  d = torch.tensor([[9.0, 1.0, 8.0, 7.0, 2.0, -3.0]])
+  d = _posterior_emits(wm, [9.0, 1.0, 8.0, 7.0, 2.0, -3.0])
   with torch.no_grad():
-    wm.post_head.linear.weight.zero_()
-    wm.post_head.linear.bias.zero_()
-    wm.post_head.linear.bias[:6] = d[0]
     h, emb = torch.zeros(2, wm.cfg.deter), torch.zeros(2, wm.cfg.embed)
     kin2 = kin.expand(2, -1)
     mean, _ = wm.posterior(h, emb, emb, kin2, torch.tensor([[0.0], [1.0]]), torch.zeros(2, 30))
@@ -187,11 +194,8 @@ def test_the_light_posterior_by_hand_on_three_masses():
   prev = torch.tensor([[1.0, 0.2, 0.3, -0.4, 0.05, -0.06]])
   want_kin = torch.tensor([[1.0 + dt * 0.2, 0.2, 0.3 + dt * 0.05, -0.4 - dt * 0.06, 0.05, -0.06]])
   torch.testing.assert_close(prev @ wm.drift, want_kin)
-  d = torch.tensor([[9.0, 1.0, 8.0, 7.0, 2.0, -3.0]])
+  d = _posterior_emits(wm, [9.0, 1.0, 8.0, 7.0, 2.0, -3.0])
   with torch.no_grad():
-    wm.post_head.linear.weight.zero_()
-    wm.post_head.linear.bias.zero_()
-    wm.post_head.linear.bias[:6] = d[0]
     h, emb = torch.zeros(3, wm.cfg.deter), torch.zeros(3, wm.cfg.embed)
     kin = want_kin.expand(3, -1)
     # Every reading 0.05 m short of the prediction: every mass 5 cm further on, the centre of mass too.
