@@ -75,11 +75,6 @@ class WorldModel(nn.Module):
       drift = torch.eye(P)  # constant velocity: positions advance by dt x the velocities (row-vector form)
       drift[[1] + list(range(2 + L, P)), [0] + list(range(2, 2 + L))] = self.dt
       self.register_buffer('drift', drift)
-      tie = torch.eye(P)  # the network's velocity correction, and dt times it on its position
-      x, w = [0] + list(range(2, 2 + L)), [1] + list(range(2 + L, P))
-      tie[x, x] = 0.0
-      tie[w, x] = self.dt
-      self.register_buffer('tie', tie)
     if self.filter:
       P, dt = self.phys, self.dt
       w = [1] + list(range(2 + L, P))  # the velocities' slots; each one's position sits before it
@@ -88,14 +83,16 @@ class WorldModel(nn.Module):
       vel[range(1 + L), w] = torch.tensor([dt] + [dt * self.f2_scale] * L)
       advance = torch.zeros(P, P)  # positions by the new velocities: x += w dt
       advance[w, x] = dt
-      tie = torch.eye(P)  # a posterior's velocity correction, and dt times it on its position
-      tie[x, x] = 0.0
-      tie[w, x] = dt
       self.register_buffer('vel_map', vel)
       self.register_buffer('advance', advance)
-      self.register_buffer('tie', tie)
     if self.grounded:
-      self.register_buffer('s1_slot', torch.eye(self.phys)[0])
+      P = self.phys
+      x, w = [0] + list(range(2, 2 + L)), [1] + list(range(2 + L, P))
+      tie = torch.eye(P)  # a posterior's velocity correction, and dt times it on its position
+      tie[x, x] = 0.0
+      tie[w, x] = self.dt
+      self.register_buffer('tie', tie)
+      self.register_buffer('s1_slot', torch.eye(P)[0])
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     masses = masses or [1.0] * (self.links + 1)
@@ -229,12 +226,10 @@ class WorldModel(nn.Module):
     once it is off. Where an episode starts (start: (B, 1), default none) s1 is 0."""
     if kin is None:
       return self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
-    if self.light:
-      keep = 1.0 if reset is None else 1.0 - reset
-      pin = 1.0 if start is None else self.pin_mask(start)
-      return self._light_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
     keep = 1.0 if reset is None else 1.0 - reset
     pin = 1.0 if start is None else self.pin_mask(start)
+    if self.light:
+      return self._light_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
     return self._grounded_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
 
   def img_step(self, state, action, sample=True, eps=None):
@@ -260,7 +255,7 @@ class WorldModel(nn.Module):
       a_emb, z_emb = self.encode(imu, tof, sample, noise)
       start = (is_first if is_start is None else is_start).float()[:, None]
       mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov, start)
-    elif self.grounded:
+    elif self.filter:
       kin = prior[0][..., : self.phys]
       innov = tof - self.dec_tof(kin)
       a_emb, z_emb = self.encode(imu, innov, sample, noise)
