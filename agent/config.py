@@ -11,21 +11,16 @@ import dataclasses
 MODEL_INPUTS = ('action', 'force')  # model_input
 KL_MODES = ('dreamer', 'paper')  # kl
 IMU_FORMS = ('free', 'newton')  # ground.imu_form
-GROUND_FORMS = ('filter', 'light')  # ground.form
 
 
 @dataclasses.dataclass
 class GroundConfig:
   """The grounded physical block (`agent/ground.py`), switched by `on`: s1 the centre of mass, s2 the strains,
-  a physical TOF decoder and a Kalman-style posterior. The other fields are its best variant
+  a physical TOF decoder and a posterior that corrects constant-velocity kinematics, with a Kalman-style
+  position gain on the TOF innovation. The other fields are its refinements, each measured
   (`docs/results-latent.md`)."""
 
   on: bool = False
-  # 'light': the plain model's networks (its prior's F1, F2 and its TOF encoder of the readings); the
-  # posterior's physical block is constant-velocity kinematics, corrected by the position gain on the TOF
-  # innovation and by the network's velocity corrections. 'filter': F1 and F2 of the step's motion inside the
-  # filter's loop and the TOF encoder on the innovation (slower per step; learns stiff_body later).
-  form: str = 'light'
   # Initial gain (0-1, learned) of a direct correction of s1 by the TOF's centre-of-mass innovation; 0: s1
   # moves by the corrected velocities only.
   position_gain: float = 0.1
@@ -42,16 +37,14 @@ class GroundConfig:
   imu_form: str = 'newton'
   imu_spring: float = 100.0  # N/m, the Newton form's starting spring (its pull sets s2's sign early)
   # Metres per unit of s2 (the strain; m/s per unit of w2; 0: the body's strain scale, the strain at which a
-  # spring holds its motor's full force, 0.1 m on the paper's body, 1.25 cm on the stiff one) and the scale of
-  # F2's output (units of w2 per s^2 per unit): a strain that swings centimetres each step needs both.
+  # spring holds its motor's full force, 0.1 m on the paper's body, 1.25 cm on the stiff one).
   strain_unit: float = 0.0
-  f2_scale: float = 100.0
 
   @classmethod
   def bare(cls, on=True):
-    """The block with none of its refinements (the first grounded variant measured): no position gain, learned
-    offsets, no IMU term, s2 in centimetres, F2 unscaled."""
-    return cls(on, 'filter', 0.0, False, 0, 0.0, 'free', 10.0, 0.01, 1.0)
+    """The block with none of its refinements: no position gain, learned offsets, no IMU term, s2 in
+    centimetres."""
+    return cls(on, 0.0, False, 0, 0.0, 'free', 10.0, 0.01)
 
   def refinements(self):
     """{field: value} of the group but its switch: the variant it names."""

@@ -3,17 +3,16 @@
 Latent S = (s1, w1, s2, w2, z): a rigid block (s1, w1), an internal block (s2, w2) and free dims z.
 The prior's mean integrates positions by velocities, s <- s + w dt; learned networks give the velocity
 updates: F1(w1, w2) for the rigid motion (translation invariant), F2(s2, w1, w2, a, z) for the
-internal motion (grounded: both of (w1, s2, w2, z, a), a step's friction being a function of the step's
-motion). A body of N masses has N - 1 links and an internal block per link:
+internal motion. A body of N masses has N - 1 links and an internal block per link:
 S = (s1, w1, s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
 
 Grounded (cfg.ground.on, `agent/ground.py`): s1 is the centre of mass's displacement in POSITION_UNIT, s2
 each link's strain in ground.strain_unit (0: the body's strain scale), because the TOF decoder is the
-physics' own map (`PhysicalTOF`: distance = offset - each mass's displacement) and the posterior corrects
-the prior's kinematics by the TOF innovation (the reading minus what the prior expects, which the TOF
-encoder reads in place of the reading), as a Kalman filter would. The rest of the model is translation
-invariant: the GRU and the IMU decoder never see s1. Its per-step maps are matrices (`_maps`), so that the
-filter's loop, which runs once per step of every sequence, is a few products rather than many slices.
+physics' own map (`PhysicalTOF`: distance = offset - each mass's displacement) and the posterior's physical
+block is the previous state's constant-velocity kinematics (a fixed matrix, cheap in the loop), corrected by
+the network's velocity corrections and by a learned position gain on the TOF innovation (the reading minus what
+those kinematics predict), as a Kalman filter's position update would. The rest of the model is translation
+invariant: the GRU and the IMU decoder never see s1.
 """
 
 import torch
@@ -38,11 +37,8 @@ class WorldModel(nn.Module):
     super().__init__()
     self.cfg, self.dt, self.act_dim, self.links = cfg, dt, act_dim, int(links)
     self.phys = phys_size(self.links)
-    self.f2_scale = cfg.ground.f2_scale if cfg.ground.on else 1.0
     self.latent = self.phys + cfg.free_latent
     self.grounded = bool(cfg.ground.on)
-    self.filter = self.grounded and cfg.ground.form == 'filter'
-    self.light = self.grounded and cfg.ground.form == 'light'
     self._in = 1 if self.grounded else 0  # the GRU and the IMU decoder skip a grounded s1
     h, e = cfg.hidden, cfg.embed
     self.enc_imu = mlp(imu_dim, h, 2)
@@ -53,12 +49,8 @@ class WorldModel(nn.Module):
     self.gru = nn.GRUCell(h, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
     L = self.links
-    if self.filter:  # F1 sees what F2 sees (but s1): a 0.1 s step's mean friction depends on its motion
-      self.f1 = mlp(1 + 2 * L + cfg.free_latent + act_dim, h, 2, 1)
-      self.f2 = mlp(1 + 2 * L + cfg.free_latent + act_dim, h, 2, L)
-    else:
-      self.f1 = mlp(1 + L, h, 2, 1)
-      self.f2 = mlp(1 + 2 * L + act_dim + cfg.free_latent, h, 2, L)
+    self.f1 = mlp(1 + L, h, 2, 1)
+    self.f2 = mlp(1 + 2 * L + act_dim + cfg.free_latent, h, 2, L)
     self.prior_net = mlp(cfg.deter, h, 2)
     self.prior_head = GaussianHead(h, self.latent, cfg.min_std)
     # Posterior ("state transition (obs)", 1 x 100).
@@ -70,24 +62,12 @@ class WorldModel(nn.Module):
     if self.grounded and gr.position_gain > 0:
       g = torch.tensor(float(gr.position_gain))
       self.position_gain = nn.Parameter(torch.log(g / (1 - g)))  # a logit: the gain stays in (0, 1)
-    if self.light:
-      P = self.phys
-      drift = torch.eye(P)  # constant velocity: positions advance by dt x the velocities (row-vector form)
-      drift[[1] + list(range(2 + L, P)), [0] + list(range(2, 2 + L))] = self.dt
-      self.register_buffer('drift', drift)
-    if self.filter:
-      P, dt = self.phys, self.dt
-      w = [1] + list(range(2 + L, P))  # the velocities' slots; each one's position sits before it
-      x = [0] + list(range(2, 2 + L))
-      vel = torch.zeros(1 + L, P)  # F1's and F2's outputs into the velocities: w += F dt (F2's scaled)
-      vel[range(1 + L), w] = torch.tensor([dt] + [dt * self.f2_scale] * L)
-      advance = torch.zeros(P, P)  # positions by the new velocities: x += w dt
-      advance[w, x] = dt
-      self.register_buffer('vel_map', vel)
-      self.register_buffer('advance', advance)
     if self.grounded:
       P = self.phys
-      x, w = [0] + list(range(2, 2 + L)), [1] + list(range(2 + L, P))
+      x, w = [0] + list(range(2, 2 + L)), [1] + list(range(2 + L, P))  # positions' and velocities' slots
+      drift = torch.eye(P)  # constant velocity: positions advance by dt x the velocities (row-vector form)
+      drift[w, x] = self.dt
+      self.register_buffer('drift', drift)
       tie = torch.eye(P)  # a posterior's velocity correction, and dt times it on its position
       tie[x, x] = 0.0
       tie[w, x] = self.dt
@@ -114,42 +94,15 @@ class WorldModel(nn.Module):
     mean, std = self.posterior(h, a_emb, z_emb)
     return h, mean, std, mean + std * eps
 
-  def _obs_cell_grounded(self, h, s, a, a_emb, tof, z_eps, eps, keep, pin, maps):
-    """observe's grounded step with `_maps`' matrices; also returns the prior's kinematic mean."""
-    A, c, G = maps
-    h = self.gru(self._rnn(s, a), h)
-    kin = self.kinematics(s, a)
-    innov = tof - torch.addmm(c, kin, A.T)
-    z_mean, z_std = self.enc_tof_head(self.enc_tof(innov))
-    mean, std = self._grounded_posterior(h, a_emb, z_mean + z_std * z_eps, innov, kin, keep, pin, G)
-    return h, mean, std, mean + std * eps, kin
-
-  def _maps(self):
-    """(A, c, G): the TOF decoder as the affine map it is (prediction = phys @ A.T + c, `PhysicalTOF.affine`)
-    and the position gain's update of the physical block by the innovation (innov @ G: s1 moves by gain x the
-    innovation's centre of mass; None without a gain)."""
-    A, c, g = self.dec_tof.affine()
-    return A, c, self._gain_map(g)
-
   def _gain_map(self, g):
     """innov @ G moves s1 by the position gain times the innovation's centre of mass (innov @ g); None: no gain."""
     return None if self.position_gain is None else (torch.sigmoid(self.position_gain) * g)[:, None] * self.s1_slot
 
   def _grounded_posterior(self, h, a_emb, z_emb, innov, kin, keep, pin, G):
-    """The grounded posterior (see `posterior`); keep: (B, 1), 0 where the carry was reset; pin: (B, P), the
-    physical block's mask that sets s1 to 0 where an episode starts (`pin_mask`)."""
-    P = self.phys
-    mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
-    d = mean[..., :P]
-    step = d @ self.tie if G is None else torch.addmm(innov @ G, d, self.tie)
-    phys = (kin + keep * step + (1.0 - keep) * d) * pin
-    return torch.cat([phys, mean[..., P:]], -1), std
-
-  def _light_posterior(self, h, a_emb, z_emb, innov, kin, keep, pin, G):
-    """The light posterior: constant-velocity kinematics kin, plus the network's velocity corrections, which
-    move the positions by dt times as much (where the carry was reset, keep 0, the network sets the positions
-    too), plus the position gain's move of s1 (innov @ G; G None: no gain); s1 pinned to 0 where an episode
-    starts."""
+    """`posterior`'s grounded mean: constant-velocity kinematics kin, plus the network's velocity corrections,
+    which move the positions by dt times as much (where the carry was reset, keep 0, the network sets the
+    positions too), plus the position gain's move of s1 (innov @ G; G None: no gain); s1 pinned to 0 where an
+    episode starts (pin, `pin_mask`)."""
     P = self.phys
     mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
     d = mean[..., :P]
@@ -198,13 +151,9 @@ class WorldModel(nn.Module):
     return a_mean + a_std * noise[:, :e], z_mean + z_std * noise[:, e : 2 * e]
 
   def kinematics(self, s_prev, action):
-    """The prior's mean of the physical block: positions advance by the velocities (the previous ones;
-    grounded, the new ones, so that w is the step's mean velocity the TOF decoder assumes)."""
+    """The prior's mean of the physical block: positions advance by the previous velocities, the velocities
+    by F1 and F2."""
     L, P = self.links, self.phys
-    if self.filter:
-      rest = torch.cat([s_prev[..., 1:], action], -1)
-      w = s_prev[..., :P] + torch.cat([self.f1(rest), self.f2(rest)], -1) @ self.vel_map
-      return w + w @ self.advance
     s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
     s2, w2 = s_prev[..., 2 : 2 + L], s_prev[..., 2 + L : P]
     free = s_prev[..., P:]
@@ -218,18 +167,16 @@ class WorldModel(nn.Module):
     return torch.cat([self.kinematics(s_prev, action), mean[..., self.phys :]], -1), std
 
   def posterior(self, h, a_emb, z_emb, kin=None, reset=None, innov=None, start=None):
-    """p(S_t | h_t, A_t, Z_t). Grounded (kin given), Z_t embeds the TOF innovation (innov: normalised) and the
-    physical mean is the prior's kinematics kin plus a correction of the velocities, which moves the positions
-    by dt times as much (so w stays the step's mean velocity); only where the carry was reset (reset: (B, 1)
-    of 0/1) are the positions corrected on their own. With a position gain, s1 also moves by gain x the
-    innovation's centre of mass, a Kalman filter's position update: what the velocities alone cannot undo
-    once it is off. Where an episode starts (start: (B, 1), default none) s1 is 0."""
+    """p(S_t | h_t, A_t, Z_t). Grounded (kin given: the previous state's constant-velocity kinematics), the
+    physical mean is kin plus a correction of the velocities, which moves the positions by dt times as much;
+    only where the carry was reset (reset: (B, 1) of 0/1) are the positions set on their own. With a position
+    gain, s1 also moves by gain x the centre of mass of the TOF innovation (innov: the normalised readings
+    minus what kin predicts), a Kalman filter's position update: what the velocities alone cannot undo once it
+    is off. Where an episode starts (start: (B, 1), default none) s1 is 0."""
     if kin is None:
       return self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
     keep = 1.0 if reset is None else 1.0 - reset
     pin = 1.0 if start is None else self.pin_mask(start)
-    if self.light:
-      return self._light_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
     return self._grounded_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
 
   def img_step(self, state, action, sample=True, eps=None):
@@ -249,20 +196,13 @@ class WorldModel(nn.Module):
     state = {k: v * keep for k, v in state.items()}
     action = action * keep
     prior_state, prior = self.img_step(state, action, sample=False)
-    if self.light:  # the posterior corrects constant-velocity kinematics (cheap in the loop), not the prior's
+    a_emb, z_emb = self.encode(imu, tof, sample, noise)
+    if self.grounded:  # the posterior corrects constant-velocity kinematics (cheap in the loop), not the prior's
       kin = state['s'][..., : self.phys] @ self.drift
       innov = tof - self.dec_tof(kin)
-      a_emb, z_emb = self.encode(imu, tof, sample, noise)
-      start = (is_first if is_start is None else is_start).float()[:, None]
-      mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov, start)
-    elif self.filter:
-      kin = prior[0][..., : self.phys]
-      innov = tof - self.dec_tof(kin)
-      a_emb, z_emb = self.encode(imu, innov, sample, noise)
       start = (is_first if is_start is None else is_start).float()[:, None]
       mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov, start)
     else:
-      a_emb, z_emb = self.encode(imu, tof, sample, noise)
       mean, std = self.posterior(prior_state['h'], a_emb, z_emb)
     if not sample:
       s = mean
@@ -328,34 +268,27 @@ class WorldModel(nn.Module):
     noise = torch.stack([torch.cat([torch.randn(B, n, device=dev) for n in (e, e, L)], -1) for _ in range(T)])
     a_mean, a_std = self.enc_imu_head(self.enc_imu(imu))
     a_emb = a_mean + a_std * noise[..., :e].transpose(0, 1)
-    if not self.filter:  # the filter's TOF encoder sees the innovation, which needs the step's prior
-      z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
-      z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
+    z_mean, z_std = self.enc_tof_head(self.enc_tof(tof))
+    z_emb = z_mean + z_std * noise[..., e : 2 * e].transpose(0, 1)
     keep = 1.0 - is_first.float()
     start = (is_first if is_start is None else is_start).float()
-    z_eps, post_eps = noise[..., e : 2 * e], noise[..., 2 * e :]
-    if self.filter:
-      pins, maps = self.pin_mask(start[..., None]), self._maps()
-    if self.light:
+    post_eps = noise[..., 2 * e :]
+    if self.grounded:
       pins, G = self.pin_mask(start[..., None]), self._gain_map(self.dec_tof.com_weights())
       A, c, _ = self.dec_tof.affine()
     h, s = state['h'], state['s']
-    hs, ss, s_prev, acts, post_m, post_s, kins = [], [], [], [], [], [], []
+    hs, ss, s_prev, acts, post_m, post_s = [], [], [], [], [], []
     for t in range(T):
       k = keep[:, t, None]
       h, s, a = h * k, s * k, actions[:, t] * k
       s_prev.append(s)
       acts.append(a)
-      if self.light:
+      if self.grounded:
         h = self.gru(self._rnn(s, a), h)
         base = s[:, : self.phys] @ self.drift
         innov = tof[:, t] - torch.addmm(c, base, A.T)
-        mean, std = self._light_posterior(h, a_emb[:, t], z_emb[:, t], innov, base, k, pins[:, t], G)
+        mean, std = self._grounded_posterior(h, a_emb[:, t], z_emb[:, t], innov, base, k, pins[:, t], G)
         s = mean + std * post_eps[t]
-      elif self.filter:
-        cell = self._obs_cell_grounded(h, s, a, a_emb[:, t], tof[:, t], z_eps[t], post_eps[t], k, pins[:, t], maps)
-        h, mean, std, s, kin = cell
-        kins.append(kin)
       else:
         h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], post_eps[t])
       hs.append(h)
@@ -363,11 +296,7 @@ class WorldModel(nn.Module):
       post_m.append(mean)
       post_s.append(std)
     stack = lambda xs: torch.stack(xs, 1)
-    if self.filter:  # the loop's kinematic means, not computed again
-      mean, std = self.prior_head(self.prior_net(stack(hs)))
-      prior = torch.cat([stack(kins), mean[..., self.phys :]], -1), std
-    else:
-      prior = self.prior(stack(hs), stack(s_prev), stack(acts))
+    prior = self.prior(stack(hs), stack(s_prev), stack(acts))
     states = dict(h=stack(hs), s=stack(ss))
     return states, prior, (stack(post_m), stack(post_s)), dict(h=h, s=s)
 

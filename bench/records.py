@@ -12,7 +12,6 @@ import subprocess
 import numpy as np
 
 import rundir
-from agent.config import GroundConfig
 from baselines import cache
 from bench.common import ROOT
 from bench.runner import TRIAL_INFO, code_version, iter_trials
@@ -41,6 +40,7 @@ REMOVED = dict(
   act_latent='sample',
   explore_episodes=0.0,
   body_replay=0.0,
+  **{'ground.form': 'light', 'ground.f2_scale': None},  # the filter form and its F2 scale (docs/history.md)
 )
 RENAMED = dict(
   ground='ground.on',
@@ -53,10 +53,9 @@ RENAMED = dict(
   strain_unit='ground.strain_unit',
   f2_scale='ground.f2_scale',
 )
-# Fields added since records kept their config, at the value every earlier record ran.
-ADDED = {'ground.form': 'filter'}
-# Old flat ground fields at their old defaults (the bare block), which the group's defaults no longer are.
-OLD_GROUND = GroundConfig.bare().refinements()
+# A grounded config without `ground.form` that names one of these ran the filter form: the old flat fields
+# (before the group) or the group before `ground.form` came, both with an F2 scale, which today's has not.
+FILTER_ERA = ('ground', 'f2_scale', 'ground.f2_scale')
 # A body is named by the key's body_hash (the compiled body, or the family file's text), not by its path.
 BODY_FIELDS = ('xml', 'bodies')
 
@@ -66,22 +65,21 @@ def canonical(flat):
   the code no longer has: renamed fields mapped, removed fields dropped at the value the code now computes
   with, the body's path and (with the ground block off) the group's fields left out."""
   out = {}
+  on = bool(flat.get('ground.on', flat.get('ground', False)))
   for k, v in flat.items():
-    if k in REMOVED:
-      if v != REMOVED[k] and REMOVED[k] is not None:
+    name = RENAMED.get(k, k)
+    if name.startswith('ground.') and not on and name != 'ground.on':
+      continue  # the group's fields mean nothing with it off
+    if name in REMOVED:
+      if v != REMOVED[name] and REMOVED[name] is not None:
         return None
       continue
-    out[RENAMED.get(k, k)] = v
+    out[name] = v
   # recurrent_in was the GRU's input projection; the code now sizes it as `hidden`.
   if 'recurrent_in' in out and out.pop('recurrent_in') != out.get('hidden'):
     return None
-  if any(k in OLD_GROUND for k in flat) and 'ground.on' in out:  # a stored config from before the group
-    defaults = {f'ground.{k}': v for k, v in OLD_GROUND.items()}
-    out = {**defaults, **out}
-  for k, v in ADDED.items():
-    if k in out or 'ground.on' not in out:
-      continue
-    out[k] = v
+  if on and 'ground.form' not in flat and any(k in flat for k in FILTER_ERA):
+    return None
   for k in BODY_FIELDS:
     out.pop(k, None)
   if not out.get('ground.on', False):

@@ -1,5 +1,5 @@
 """Every learner on equal terms, side by side on one machine: the schedule limit, speed oracle, box centre and
-random gaits, the agent of the `cpu` preset, SAC, CrossQ and TQC at their sweep's best setting
+random gaits, the agent of the `cpu` preset (its plain model, `ground.on=false`, which the records ran), SAC, CrossQ and TQC at their sweep's best setting
 (`benchmarks/peers.py`), PPO at the library's and sheeprl's DreamerV3, per body, each through the one evaluation
 protocol at the same env-step budget and evaluation cadence; on the hard bodies the default-body agent zero-shot
 and adapted (`--init-from`).
@@ -95,8 +95,9 @@ def plan(a):
   n = a.iterations or (0 if a.quick else ITERATIONS)
   cfg = make_config(preset, [f'iterations={n}'] if n else [])
   run = cfg.run
-  # The preset's own evaluation cadence and selection, which every peer gets too.
-  agent_args = ['--preset', preset, f'iterations={run.iterations}']
+  # The preset's own evaluation cadence and selection, which every peer gets too; the plain model, which the
+  # committed records ran (the grounded block's run is `benchmarks/results.py`'s to make).
+  agent_args = ['--preset', preset, f'iterations={run.iterations}', 'ground.on=false']
   budget = (run.prefill + run.iterations * run.env_steps_per_iter) * cfg.world.action_repeat
   every = run.eval_every * run.env_steps_per_iter * cfg.world.action_repeat
   eval_limit = run.eval_time_limit or cfg.world.time_limit

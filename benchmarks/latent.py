@@ -1,12 +1,12 @@
-"""The grounded latent beside the plain one: `--preset cpu ground.on=true` trained from scratch on a body, side
-by side with the bodies benchmark's `cpu` trials of that body.
+"""The grounded latent beside the plain one, and what each of its refinements brings: `--preset cpu` (the grounded
+block) trained from scratch on a body, each refinement taken away alone, beside `--preset cpu ground.on=false`.
 
   python benchmarks/latent.py [--seeds 3] [--body default] [--root runs/latent] [--records docs/results/latent]
-                              [--plain docs/results/bodies] [--out docs/results-latent.md]
-                              [--engine auto|ray|serial] [--variants pg0.1,so-pg0.1,so1-pg0.1] [--table-only]
+                              [--plain docs/results/bodies-plain] [--out docs/results-latent.md]
+                              [--engine auto|ray|serial] [--variants defaults,no-gain,...] [--table-only]
                               [field=value ...]
-Each grounded trial is a bodies-benchmark trial with ground.on=true (one thread, 20 held-out seeds), its record
-in --records. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
+Each trial is a bodies-benchmark trial (one thread, 20 held-out seeds), the grounded ones' records in --records,
+the plain model's read from --plain. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
 medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit residual of
 the true centre of mass on the filtered s1, of the strain on s2 (fraction of its range), the open-loop
 centre-of-mass forecast error at 0.5, 1 and 2 s and the sensors' at 1 s. Plain records made before the
@@ -33,40 +33,25 @@ HORIZONS = ('0.5', '1', '2')
 
 
 # The grounded variants, each a table row: (name, the group's fields beside ground.on=true, tag in trial names
-# and run dirs). Each row names every field of the group: the group's defaults are the last row.
-FIRST = GroundConfig.bare().refinements()
-SO1 = dict(start_offsets=True, start_steps=1, position_gain=0.1)  # the filter every IMU-term variant builds on
-SCALED = dict(strain_unit=0.1, f2_scale=100)  # s2 in decimetres, F2's output scaled
-NEWTON = dict(SO1, imu_physics=1, imu_form='newton')
+# and run dirs). The group's defaults first, then each refinement taken away alone, then none of them (the
+# bare block); each row names every field of the group.
+DEFAULTS = GroundConfig().refinements()
+BARE = GroundConfig.bare().refinements()
 _ROWS = (
-  ('grounded (`ground.on=true`, none of the rest)', {}, ''),
-  ('grounded, position gain (`position_gain=0.1`)', dict(position_gain=0.1), 'pg0.1'),
+  ("grounded: the group's defaults (`ground.on=true`)", {}, 'defaults'),
+  ('without the position gain (`position_gain=0`)', dict(position_gain=0.0), 'no-gain'),
   (
-    'grounded, start offsets, position gain (`start_offsets=True position_gain=0.1`)',
-    dict(start_offsets=True, position_gain=0.1),
-    'so-pg0.1',
+    'without the start offsets: learned TOF offsets (`start_offsets=False start_steps=0`)',
+    dict(start_offsets=False, start_steps=0),
+    'no-start',
   ),
-  ('grounded, start offsets over the first step too, position gain (`... start_steps=1`)', SO1, 'so1-pg0.1'),
-  ('and the physical IMU term (`... imu_physics=1`)', dict(SO1, imu_physics=1), 'so1-pg0.1-ip1'),
-  (
-    'and s2 in decimetres with F2 scaled (`... imu_physics=1 strain_unit=0.1 f2_scale=100`)',
-    dict(SO1, imu_physics=1, **SCALED),
-    'so1-pg0.1-ip1-su0.1-f100',
-  ),
-  ("and the IMU term in Newton's form (`... imu_form=newton`)", dict(NEWTON, **SCALED), 'so1-pg0.1-ipn1-su0.1-f100'),
-  (
-    'and its spring started at 100 N/m (`... imu_spring=100`)',
-    dict(NEWTON, imu_spring=100, **SCALED),
-    'so1-pg0.1-ipn1-k100-su0.1-f100',
-  ),
-  (
-    "and s2 in the body's strain scale (`... strain_unit=0`, 0.1 m here): the group's defaults",
-    dict(NEWTON, imu_spring=100, strain_unit=0, f2_scale=100),
-    'so1-pg0.1-ipn1-k100-su0-f100',
-  ),
+  ('without the physical IMU term (`imu_physics=0`)', dict(imu_physics=0.0), 'no-imu'),
+  ("with the IMU term's free form (`imu_form=free imu_spring=10`)", dict(imu_form='free', imu_spring=10.0), 'free-imu'),
+  ("with s2 in centimetres, not the body's strain scale (`strain_unit=0.01`)", dict(strain_unit=0.01), 'su0.01'),
+  ('the bare block: none of them', BARE, 'bare'),
 )
 VARIANTS = tuple(
-  (name, [f'ground.{k}={v}' for k, v in dict(FIRST, **fields).items()], tag) for name, fields, tag in _ROWS
+  (name, [f'ground.{k}={v}' for k, v in dict(DEFAULTS, **fields).items()], tag) for name, fields, tag in _ROWS
 )
 
 
@@ -150,8 +135,8 @@ def write(rows, recs, out, argv):
     (
       '# The grounded latent beside the plain one\n\nMade by `'
       + command('benchmarks/latent.py', argv)
-      + '` from the trial records in `docs/results/latent/` (grounded: `--preset cpu ground.on=true`) and '
-      '`docs/results/bodies/` (plain: `--preset cpu`), each trained from scratch on this 2-core machine (one '
+      + '` from the trial records in `docs/results/latent/` (grounded: `--preset cpu` and its variants) and '
+      '`docs/results/bodies-plain/` (plain: `--preset cpu ground.on=false`), each trained from scratch on this 2-core machine (one '
       'thread per trial, two side by side) and evaluated on 20 held-out sensor-noise seeds; medians over seeds. '
       + MEDIAN_NOTE
       + ' The latent columns are eval.json\'s `latent` (docs/agent.md, "The grounded physical block"): RMS '
@@ -177,7 +162,7 @@ def main(argv=None):
   argv = sys.argv[1:] if argv is None else argv
   p = trial_parser(__doc__, 'latent', cpus=False)
   p.add_argument('--body', default='default')
-  p.add_argument('--plain', default=os.path.join(ROOT, 'docs', 'results', 'bodies'))
+  p.add_argument('--plain', default=os.path.join(ROOT, 'docs', 'results', 'bodies-plain'))
   p.add_argument('--plain-seeds', type=int, default=5, help="the plain model's seeds read from --plain")
   p.add_argument(
     '--variants',

@@ -1,11 +1,12 @@
 """The run config: three parts (world, learner, run) behind one `field=value` namespace, and presets."""
 
+import copy
 import dataclasses
 import math
 import os
 
 import rundir
-from agent.config import GROUND_FORMS, IMU_FORMS, KL_MODES, MODEL_INPUTS, LearnerConfig
+from agent.config import IMU_FORMS, KL_MODES, MODEL_INPUTS, LearnerConfig
 from crawler_env import gait, protocol
 from crawler_env.agent_view import WorldConfig
 from crawler_env.crawler import ASSETS_DIR
@@ -141,11 +142,36 @@ class Config:
 
   @classmethod
   def from_dict(cls, d, source='config'):
-    """From config.json's nested layout; unknown or missing parts and fields are a RunError."""
+    """From config.json's nested layout; unknown or missing parts and fields are a RunError, and so is a field
+    this version removed (`RETIRED`) at a value other than the one it now computes with."""
     parts = dict(world=WorldConfig, learner=LearnerConfig, run=RunConfig)
     if not isinstance(d, dict) or set(d) != set(parts):
       raise RunError(f'{source}: expected the parts {sorted(parts)}, got {sorted(d) if isinstance(d, dict) else d!r}')
-    return cls(**{k: _build(parts[k], v, source, k) for k, v in d.items()})
+    return cls(**{k: _build(parts[k], v, source, k) for k, v in _retire(d, source).items()})
+
+
+# Fields a run's config.json may hold that this version removed, with the value it now computes with (None:
+# any, the field being unused): the grounded block's filter form and its F2 scale (docs/history.md).
+RETIRED = {('learner', 'ground', 'form'): 'light', ('learner', 'ground', 'f2_scale'): None}
+
+
+def _retire(d, source):
+  """config.json's dict without RETIRED's fields; one at another value names what this version lacks."""
+  d = copy.deepcopy(d)
+  for path, now in RETIRED.items():
+    *groups, name = path
+    node = d
+    for g in groups:
+      node = node.get(g) if isinstance(node, dict) else None
+    if not isinstance(node, dict) or name not in node:
+      continue
+    value = node.pop(name)
+    if now is not None and value != now:
+      raise RunError(
+        f"{source}: {'.'.join(path)}={value!r} is a model this version no longer has (only {now!r}; "
+        'docs/history.md): train the run again'
+      )
+  return d
 
 
 # One recipe for every body, sized for a 2-core CPU (docs/agent.md, "One recipe for every body"): smaller
@@ -155,8 +181,11 @@ class Config:
 # many starts; evaluations during training stop at 20 s (a slower gait is no best checkpoint), and one near
 # the best runs on to 20 seeds, on which the best checkpoint is chosen; an entropy scale of 3e-3, which keeps
 # the actor trying large forces while the effort penalty outweighs the progress it has seen; a prefill of
-# bang-bang gaits (force amplitudes at the box's bounds), which slide a body that small random forces do not.
+# bang-bang gaits (force amplitudes at the box's bounds), which slide a body that small random forces do not;
+# the grounded physical block (s1 the centre of mass, s2 the strains: `agent/ground.py`), whose IMU term reads
+# the forces. `ground.on=false` is the plain model.
 _CPU = dict(
+  **{'ground.on': True},
   deter=256,
   batch=16,
   seq_len=32,
@@ -182,8 +211,9 @@ _CPU = dict(
 
 PRESETS = {
   'cpu': _CPU,
-  # The paper's sizes and schedule (1000 iterations x 100 gradient steps: many CPU hours).
-  'paper': {},
+  # The paper's sizes and schedule (1000 iterations x 100 gradient steps: many CPU hours), the grounded block
+  # and the GRU fed the forces, as in `cpu`.
+  'paper': {'ground.on': True, 'model_input': 'force'},
   # One agent for a body family (docs/results-adaptive.md): a body drawn per training episode from
   # crawler2.json, 160 iterations to a 0.5 m training goal, a body-identification head, and a quarter of
   # the episodes played by a schedule searched for the episode's body (pipeline/teacher.py). The plain model:
@@ -199,10 +229,12 @@ PRESETS = {
   ),
   # The paper as written (docs/agent.md, "The literal preset"): one reading per 0.01 s step, H = 15 such
   # steps, sin(k omega t) in episode time, the GRU fed u, the latent exactly (s1, w1, s2, w2), the
-  # paper's KL direction; the paper's sizes and schedule.
+  # paper's KL direction; the paper's sizes and schedule; the plain model (the paper names s1 a position
+  # but ties it to none).
   'literal': dict(action_repeat=1, gait_phase='absolute', model_input='force', free_latent=0, kl='paper'),
   # Tiny end-to-end run for tests: well under a minute on one core. No video and 5 final episodes: the tests
-  # that check those ask for them (`tests/conftest.py`'s smoke_run).
+  # that check those ask for them (`tests/conftest.py`'s smoke_run). The plain model, the learner's default:
+  # the tests of the grounded block name it.
   'smoke': dict(
     deter=32,
     hidden=32,
@@ -259,7 +291,6 @@ CHOICES = {
   'model_input': MODEL_INPUTS,
   'kl': KL_MODES,
   'ground.imu_form': IMU_FORMS,
-  'ground.form': GROUND_FORMS,
   'prefill_gaits': tuple(PREFILL_MODES),
   'final': ('best', 'last'),
 }
@@ -290,7 +321,6 @@ POSITIVE = (
   'critic_lr',
   'min_std',
   'grad_clip',
-  'ground.f2_scale',
 )
 NON_NEGATIVE = (
   'free_latent',

@@ -329,17 +329,25 @@ def test_a_record_resolves_by_its_stored_config_not_a_presets_name():
   assert same_work(dict(now, config=old), now)
   assert not same_work(dict(now, config=dict(old, imitate=1.0)), now)  # it ran the imitation term
   assert not same_work(dict(now, config=dict(old, recurrent_in=64)), now)  # a GRU input the code no longer has
-  grounded = key('cpu', 'ground.on=true', 'ground.form=filter', 'model_input=force')
+  grounded = key('cpu', 'ground.on=true')
+  assert same_work(grounded, key('cpu'))  # the cpu preset's model is the grounded one
+  group = grounded['config']
+  assert 'ground.form' not in group and 'ground.f2_scale' not in group
+  # A group stored while the filter form was beside today's (ground.form) is today's where it says light,
+  # whatever its unused F2 scale; the filter's is an idea the code no longer has.
+  light = dict(group, **{'ground.form': 'light', 'ground.f2_scale': 100.0})
+  assert same_work(dict(grounded, config=light), grounded)
+  assert not same_work(dict(grounded, config=dict(light, **{'ground.form': 'filter'})), grounded)
+  # A group from before ground.form, or the old flat fields, ran the filter.
+  assert not same_work(dict(grounded, config=dict(group, **{'ground.f2_scale': 100.0})), grounded)
   flat = dict(old, ground=True, model_input='force', position_gain=0.1, start_offsets=True, start_steps=1)
   flat.update(imu_physics=1.0, imu_form='newton', imu_spring=100.0, strain_unit=0.0, f2_scale=100.0)
-  assert same_work(dict(grounded, config=flat), grounded)  # the group's defaults are that variant (the filter's)
-  # A stored group from before ground.form ran the filter, which is not the light form.
-  group = {k: v for k, v in grounded['config'].items() if k != 'ground.form'}
-  assert same_work(dict(grounded, config=group), grounded)
-  assert not same_work(dict(grounded, config=group), key('cpu', 'ground.on=true', 'model_input=force'))
-  # but for the strain's unit, now the body's own (0) where that variant named 0.1 m.
-  assert not same_work(dict(grounded, config=dict(flat, strain_unit=0.1)), grounded)
-  assert not same_work(dict(grounded, config=dict(flat, position_gain=0.0)), grounded)
+  assert not same_work(dict(grounded, config=flat), grounded)
+  # With the block off, its fields mean nothing, the filter's included.
+  plain = key('cpu', 'ground.on=false')
+  off = dict(plain['config'], **{'ground.form': 'filter', 'ground.f2_scale': 1.0, 'ground.position_gain': 0.5})
+  assert same_work(dict(plain, config=off), plain)
+  assert not same_work(dict(grounded, config=dict(group, **{'ground.position_gain': 0.0})), grounded)
 
 
 def test_wall_benchmark_runs_live_under_their_resolved_config(monkeypatch):

@@ -1,6 +1,7 @@
 """benchmarks/bodies.py: one trial per body and seed, and its table from hand-made records."""
 
 import argparse
+import dataclasses
 
 import pytest
 from benchmark_scripts import load
@@ -136,13 +137,17 @@ def test_limit_of_reads_the_current_limit_of_a_records_body_and_interface():
   assert limit_of(rec('train.py --logdir {run} --preset no_such_preset')) is None
 
 
-def test_the_latent_pages_last_row_is_the_grounded_groups_defaults():
+def test_the_latent_pages_rows_are_the_groups_defaults_then_one_refinement_away_each():
   from agent.config import GroundConfig
   from pipeline.config import make_config
 
-  name, overrides, _ = load('latent').VARIANTS[-1]
-  assert "the group's defaults" in name
-  filt = GroundConfig(on=True, form='filter')  # the page's variants are the filter's
-  assert make_config('cpu', ['ground.on=true', *overrides]).learner.ground == filt
-  _, before, _ = load('latent').VARIANTS[-2]
-  assert make_config('cpu', ['ground.on=true', *before]).learner.ground != filt
+  ground = lambda overrides: make_config('cpu', overrides).learner.ground
+  rows = load('latent').VARIANTS
+  assert "the group's defaults" in rows[0][0] and ground(rows[0][1]) == ground([]) == GroundConfig(on=True)
+  assert ground(rows[-1][1]) == GroundConfig.bare()
+  default = dataclasses.asdict(GroundConfig(on=True))
+  for name, overrides, tag in rows[1:-1]:
+    moved = {k for k, v in dataclasses.asdict(ground(overrides)).items() if v != default[k]}
+    assert moved and all(f'{k}=' in name for k in moved), (tag, moved)  # the row names what it changes
+
+

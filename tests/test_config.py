@@ -25,6 +25,11 @@ def test_five_presets_cpu_the_default_and_at_most_70_fields():
   fam = make_config('family')
   assert os.path.isfile(fam.world.bodies) and (fam.run.iterations, fam.world.train_goal) == (160, 0.5)
   assert (fam.learner.body_id, fam.run.teacher_episodes) == (1.0, 0.25)
+  # The grounded block in the users' presets; the plain model where a family's masses vary, in the paper as
+  # written, and in the tests' tiny preset.
+  on = {name: make_config(name).learner.ground.on for name in PRESETS}
+  assert on == dict(cpu=True, paper=True, family=False, literal=False, smoke=False)
+  assert make_config('paper').learner.model_input == 'force'
 
 
 def test_the_train_command_says_its_default_preset():
@@ -69,7 +74,6 @@ def test_the_ground_group_is_one_nested_field_and_round_trips():
   assert isinstance(g, GroundConfig) and g.on and g.position_gain == 0.2
   assert {f.name for f in dataclasses.fields(GroundConfig)} == {
     'on',
-    'form',
     'position_gain',
     'start_offsets',
     'start_steps',
@@ -77,7 +81,6 @@ def test_the_ground_group_is_one_nested_field_and_round_trips():
     'imu_form',
     'imu_spring',
     'strain_unit',
-    'f2_scale',
   }
   back = Config.from_dict(cfg.to_dict())
   assert back == cfg and isinstance(back.learner.ground, GroundConfig)
@@ -85,6 +88,16 @@ def test_the_ground_group_is_one_nested_field_and_round_trips():
   bad['learner']['ground']['gain'] = 1
   with pytest.raises(RunError, match=r"unknown fields \['gain'\] in learner.ground"):
     Config.from_dict(bad)
+
+
+def test_a_run_config_with_the_removed_filter_fields_loads_where_it_ran_todays_model():
+  cfg = make_config('cpu')
+  old = cfg.to_dict()
+  old['learner']['ground'].update(form='light', f2_scale=100.0)  # a run made beside the filter form
+  assert Config.from_dict(old) == cfg
+  old['learner']['ground']['form'] = 'filter'
+  with pytest.raises(RunError, match=r"x.json: learner.ground.form='filter' is a model this version no longer has"):
+    Config.from_dict(old, 'x.json')
 
 
 def test_train_takes_keyword_arguments_only(tmp_path):
@@ -97,23 +110,18 @@ def _rows(path):
     return [{k: v for k, v in r.items() if k != 'wall_s'} for r in csv.DictReader(f)]
 
 
-REFERENCES = [('filter', 'grounded_smoke_seed3'), ('light', 'grounded_light_smoke_seed3')]
-
-
-@pytest.mark.parametrize('form, reference', REFERENCES)
-def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path, form, reference):
-  """A fixed seed of the grounded block, in each form, writes the committed metrics.csv (tests/data),
-  wall-clock aside: a change to its numbers comes with a new reference. The group's move (version 1.0) kept
-  f4ee308's numbers exactly; the filter's reference was remade when the IMU term's friction came to see the
-  step's forces, and for the filter's step matrices (`WorldModel._maps`)."""
+def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path):
+  """A fixed seed of the grounded block writes the committed metrics.csv (tests/data), wall-clock aside: a
+  change to its numbers comes with a new reference. Made by 743c16e (the block's light form, then beside the
+  filter form); the filter's removal kept its numbers exactly."""
   run = str(tmp_path / 'g')
   cmd = [sys.executable, 'train.py', '--logdir', run, '--preset', 'smoke', '--no-eval', 'seed=3']
-  cmd += ['ground.on=true', f'ground.form={form}', 'model_input=force']
+  cmd += ['ground.on=true', 'model_input=force']
   out = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
   assert out.returncode == 0, out.stderr[-2000:]
   got, want = (
     _rows(os.path.join(run, 'metrics.csv')),
-    _rows(os.path.join(ROOT, 'tests', 'data', f'{reference}_metrics.csv')),
+    _rows(os.path.join(ROOT, 'tests', 'data', 'grounded_smoke_seed3_metrics.csv')),
   )
   assert len(got) == len(want) == 4 and got[0].keys() == want[0].keys()
   for g, w in zip(got, want):

@@ -121,15 +121,14 @@ def test_grounded_model_is_translation_invariant():
     torch.testing.assert_close(wm.dec_tof(f1) - wm.dec_tof(f0), torch.full((4, 20), -3.0 * POSITION_UNIT / 0.2))
 
 
-def test_grounded_prior_moves_positions_by_the_new_velocities():
+def test_grounded_prior_moves_positions_by_the_previous_velocities():
   wm = _model()
   s = torch.zeros(1, wm.latent)
   s[0, 1], s[0, 3] = 2.0, -1.0  # w1, w2
   with torch.no_grad():
     kin = wm.kinematics(s, torch.zeros(1, 6))
-  w1, w2 = kin[0, 1], kin[0, 3]
-  torch.testing.assert_close(kin[0, 0], w1 * 0.1)
-  torch.testing.assert_close(kin[0, 2], w2 * 0.1)
+  torch.testing.assert_close(kin[0, 0], torch.tensor(0.2))
+  torch.testing.assert_close(kin[0, 2], torch.tensor(-0.1))
 
 
 def _posterior_emits(wm, d):
@@ -142,18 +141,18 @@ def _posterior_emits(wm, d):
   return d
 
 
-def _three_mass_model(f2_scale=100.0):
-  cfg = make_config('smoke', bare(f2_scale=f2_scale)).learner
+def _three_mass_model(**kw):
+  cfg = make_config('smoke', bare(**kw)).learner
   torch.manual_seed(0)
   return WorldModel(cfg, 30, 30, 6, 0.1, links=2, masses=[1.0, 2.0, 1.0])
 
 
-def test_the_grounded_step_matrices_by_hand_on_three_masses():
-  """kinematics and the posterior's correction as matrices (`vel_map`, `advance`, `tie`), against the update
-  written out slot by slot on a body of two links: (s1, w1, s2a, s2b, w2a, w2b)."""
+def test_the_grounded_prior_kinematics_by_hand_on_three_masses():
+  """The prior's physical mean written out slot by slot on a body of two links, (s1, w1, s2a, s2b, w2a, w2b):
+  positions by the previous velocities, velocities by F1's and F2's outputs."""
   wm = _three_mass_model()
-  dt, scale = 0.1, 100.0
-  out = torch.tensor([0.5, -2.0, 3.0])  # F1's and F2's outputs: w1's and each link's w2's rate (w2's scaled)
+  dt = 0.1
+  out = torch.tensor([0.5, -2.0, 3.0])  # F1's and F2's outputs: w1's and each link's w2's rate
   with torch.no_grad():
     for net, b in ((wm.f1, out[:1]), (wm.f2, out[1:])):
       net[-1].weight.zero_()
@@ -161,34 +160,17 @@ def test_the_grounded_step_matrices_by_hand_on_three_masses():
     s = torch.zeros(1, wm.latent)
     s[0, :6] = torch.tensor([1.0, 0.2, 0.3, -0.4, 0.05, -0.06])
     kin = wm.kinematics(s, torch.zeros(1, 6))[0]
-  w1, w2a, w2b = 0.2 + dt * 0.5, 0.05 + dt * scale * -2.0, -0.06 + dt * scale * 3.0
-  want = [1.0 + dt * w1, w1, 0.3 + dt * w2a, -0.4 + dt * w2b, w2a, w2b]
+  w1, w2a, w2b = 0.2 + dt * 0.5, 0.05 + dt * -2.0, -0.06 + dt * 3.0
+  want = [1.0 + dt * 0.2, w1, 0.3 + dt * 0.05, -0.4 + dt * -0.06, w2a, w2b]
   torch.testing.assert_close(kin, torch.tensor(want))
-  # The posterior: a velocity correction d moves its position by dt d; at a reset, positions take d as it is.
-  d = _posterior_emits(wm, [9.0, 1.0, 8.0, 7.0, 2.0, -3.0])
-  with torch.no_grad():
-    h, emb = torch.zeros(2, wm.cfg.deter), torch.zeros(2, wm.cfg.embed)
-    kin2 = kin.expand(2, -1)
-    mean, _ = wm.posterior(h, emb, emb, kin2, torch.tensor([[0.0], [1.0]]), torch.zeros(2, 30))
-  step = [dt * 1.0, 1.0, dt * 2.0, dt * -3.0, 2.0, -3.0]
-  torch.testing.assert_close(mean[0, :6], kin + torch.tensor(step))
-  torch.testing.assert_close(mean[1, :6], kin + d[0])
-  with torch.no_grad():  # an episode's start pins s1 to 0 and nothing else
-    pinned, _ = wm.posterior(h, emb, emb, kin2, torch.zeros(2, 1), torch.zeros(2, 30), torch.tensor([[1.0], [0.0]]))
-  torch.testing.assert_close(pinned[0, 0], torch.tensor(0.0))
-  torch.testing.assert_close(pinned[0, 1:6], mean[0, 1:6])
-  torch.testing.assert_close(pinned[1, :6], mean[0, :6])
 
 
-def test_the_light_posterior_by_hand_on_three_masses():
-  """The light form's posterior, slot by slot on (s1, w1, s2a, s2b, w2a, w2b): constant-velocity kinematics
+def test_the_grounded_posterior_by_hand_on_three_masses():
+  """The grounded posterior, slot by slot on (s1, w1, s2a, s2b, w2a, w2b): constant-velocity kinematics
   of the previous state, the network's velocity corrections moving the positions by dt times as much (at a
   reset the positions take them as they are), s1 moved by the gain times the innovation's centre of mass,
   and s1 pinned to 0 where an episode starts."""
-  cfg = make_config('smoke', bare(form='light', position_gain=0.25)).learner
-  torch.manual_seed(0)
-  wm = WorldModel(cfg, 30, 30, 6, 0.1, links=2, masses=[1.0, 2.0, 1.0])
-  assert wm.light and not wm.filter
+  wm = _three_mass_model(position_gain=0.25)
   wm.dec_tof.set_norm(np.full(30, 1.5), np.full(30, 0.2))
   dt = 0.1
   prev = torch.tensor([[1.0, 0.2, 0.3, -0.4, 0.05, -0.06]])
@@ -210,14 +192,13 @@ def test_the_light_posterior_by_hand_on_three_masses():
   torch.testing.assert_close(mean[2, 1:6], mean[0, 1:6])
 
 
-@pytest.mark.parametrize('ground', [False, 'filter', 'light'])
+@pytest.mark.parametrize('ground', [False, True])
 def test_fused_grounded_step_gives_the_plain_steps_losses(ground):
   from agent.agent import Agent
 
   results = []
   for fused in (False, True):
-    form = [f'ground.form={ground}'] if ground else []
-    over = [f'ground.on={bool(ground)}', *form, 'ground.imu_physics=0', 'model_input=action', 'ac_warmup=0']
+    over = [f'ground.on={ground}', 'ground.imu_physics=0', 'model_input=action', 'ac_warmup=0']
     cfg = make_config('smoke', over).learner
     torch.manual_seed(0)
     agent = Agent(cfg, 20, 20, 6, 0.1, masses=[1.0, 1.0])
@@ -346,15 +327,16 @@ def test_an_episode_start_pins_s1_and_sets_the_offsets():
 
 
 def test_the_posterior_moves_positions_only_through_velocities_except_at_a_reset():
-  """Away from a reset, s - kinematics = dt (w - kinematics): w stays the step's mean velocity."""
+  """Away from a reset, s - kin = dt (w - kin), kin the previous state's constant-velocity kinematics: a
+  position moves with its velocity's correction."""
   wm = _model()
   wm.dec_tof.set_norm(np.full(20, 1.5), np.full(20, 0.2))
   g = torch.Generator().manual_seed(3)
   state = dict(h=torch.randn(2, wm.cfg.deter, generator=g), s=torch.randn(2, wm.latent, generator=g))
   a, imu, tof = torch.zeros(2, 6), torch.randn(2, 20, generator=g), torch.randn(2, 20, generator=g)
   with torch.no_grad():
-    _, prior, (mean, _) = wm.obs_step(state, a, imu, tof, torch.tensor([0.0, 1.0]), sample=False)
-    kin = prior[0][:, : wm.phys]
+    _, _, (mean, _) = wm.obs_step(state, a, imu, tof, torch.tensor([0.0, 1.0]), sample=False)
+  kin = state['s'][:, : wm.phys] @ wm.drift * torch.tensor([[1.0], [0.0]])  # the reset row's carry is 0
   d = mean[:, : wm.phys] - kin
   torch.testing.assert_close(d[0, [0, 2]], 0.1 * d[0, [1, 3]])
   assert not torch.allclose(d[1, [0, 2]], 0.1 * d[1, [1, 3]])  # a reset: the positions are set from the TOF
@@ -363,7 +345,7 @@ def test_the_posterior_moves_positions_only_through_velocities_except_at_a_reset
 def test_the_position_gain_moves_s1_by_the_gain_times_the_tof_centre_of_mass_innovation():
   """A reading made by a state whose centre of mass is 0.3 units ahead of the prediction is an innovation of
   +0.3 units (strains alone move no centre of mass: 0); the posterior's s1 then moves by gain x 0.3 beyond
-  what the velocity correction moves it, and not at a reset."""
+  what the velocity correction moves it, after a reset too."""
   dec = PhysicalTOF([1.0, 3.0], 20, 0.1)
   dec.set_norm(np.full(20, 1.5), np.full(20, 0.2))
   pred = torch.tensor([[1.0, 2.0, 0.5, -1.0]])
@@ -387,8 +369,7 @@ def test_the_position_gain_moves_s1_by_the_gain_times_the_tof_centre_of_mass_inn
     m_on, _ = on.posterior(h, a_emb, z_emb, kin, reset, innov)
     m_off, _ = off.posterior(h, a_emb, z_emb, kin, reset, innov)
   shift = 0.25 * on.dec_tof.com_innovation(innov)
-  torch.testing.assert_close(m_on[0, 0], m_off[0, 0] + shift[0, 0])
-  torch.testing.assert_close(m_on[1], m_off[1])  # a reset sets the positions on their own
+  torch.testing.assert_close(m_on[:, 0], m_off[:, 0] + shift[:, 0])  # after a reset too
   torch.testing.assert_close(m_on[:, 1:], m_off[:, 1:])
   with pytest.raises(RunError, match=r'ground.position_gain must be in \[0, 1\), got 1.0'):
     validate(make_config('smoke', bare(position_gain=1.0)))
@@ -612,21 +593,13 @@ def test_physical_imu_with_the_bodys_physics_reads_what_the_accelerometers_read(
   assert rms(np.array([strain[r].mean() for r in rows])) > 2 * ends  # a wrong sign would show
 
 
-def test_strain_unit_and_f2_scale_set_the_strains_metres_and_its_rates_steps():
+def test_strain_unit_sets_the_strains_metres():
   s = torch.tensor([[2.0, 1.0, 3.0, -4.0]])  # s1, w1, s2, w2 on masses 1 and 3 kg: C = (-0.75, 0.25)
   for unit in (0.01, 0.1):
     x, v = PhysicalTOF([1.0, 3.0], 4, 0.1, strain_unit=unit).kinematics(s)
     torch.testing.assert_close(x, torch.tensor([[0.2 - 0.75 * 3 * unit, 0.2 + 0.25 * 3 * unit]]))
     torch.testing.assert_close(v, torch.tensor([[0.1 + 0.75 * 4 * unit, 0.1 - 0.25 * 4 * unit]]))
-  steps = []
-  for scale in (1.0, 100.0):
-    wm = _model(f2_scale=scale, strain_unit=0.1)
-    assert wm.dec_tof.strain_unit == 0.1
-    s = torch.zeros(1, wm.latent)
-    with torch.no_grad():
-      steps.append(wm.kinematics(s, torch.zeros(1, 6))[0, 3])  # w2 after one step from rest
-  torch.testing.assert_close(steps[1], 100.0 * steps[0])
-  assert abs(float(steps[0])) > 0
+  assert _model(strain_unit=0.1).dec_tof.strain_unit == 0.1
 
 
 @pytest.mark.parametrize(
@@ -649,7 +622,7 @@ def test_the_grounded_strain_unit_is_the_bodys_strain_scale_unless_set(body, sca
 
 
 def test_the_tof_decoders_affine_map_is_the_decoder_and_the_position_update():
-  """PhysicalTOF.affine (what the filter's loop uses) against forward and com_innovation, on a 3-mass body with
+  """PhysicalTOF.affine (what the posterior's loop uses) against forward and com_innovation, on a 3-mass body with
   its own offsets and readings' norm."""
   g = torch.Generator().manual_seed(0)
   dec = PhysicalTOF([0.2, 0.3, 0.5], 12, 0.1, learned=True, strain_unit=0.0125)
