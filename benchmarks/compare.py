@@ -1,8 +1,8 @@
 """Every learner on equal terms, side by side on one machine: the schedule limit, speed oracle, box centre and
-random gaits, the agent of the `cpu` preset (its plain model, `ground.on=false`, which the records ran), SAC, CrossQ and TQC at their sweep's best setting
-(`benchmarks/peers.py`), PPO at the library's and sheeprl's DreamerV3, per body, each through the one evaluation
-protocol at the same env-step budget and evaluation cadence; on the hard bodies the default-body agent zero-shot
-and adapted (`--init-from`).
+random gaits, the agent of the `cpu` preset (its plain model, `ground.on=false`, which the records ran), SAC,
+CrossQ and TQC at their sweep's best setting (`benchmarks/peers.py`), PPO at the library's and sheeprl's
+DreamerV3, per body, each through the one evaluation protocol at the same env-step budget and evaluation cadence;
+on the hard bodies the default-body agent zero-shot and adapted (`--init-from`).
 
   python benchmarks/compare.py [--quick] [--root runs/compare] [--seeds 5] [--variant-seeds 3]
                                [--iterations 120] [--bodies default,soft_body,...] [--engine auto|ray|serial]

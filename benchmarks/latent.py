@@ -6,12 +6,12 @@ block) trained from scratch on a body, each refinement taken away alone, beside 
                               [--engine auto|ray|serial] [--variants defaults,no-gain,...] [--table-only]
                               [field=value ...]
 Each trial is a bodies-benchmark trial (one thread, 20 held-out seeds), the grounded ones' records in --records,
-the plain model's read from --plain. The page gives, for the plain and the grounded model, the median of the seeds' 20-episode
-medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit residual of
-the true centre of mass on the filtered s1, of the strain on s2 (fraction of its range), the open-loop
-centre-of-mass forecast error at 0.5, 1 and 2 s and the sensors' at 1 s. Plain records made before the
-latent was measured have no such figures; each cell says how many seeds it rests on. Targets (issue 26):
-residual <= 1 cm and <= 10%, forecast <= 1 cm at 1 s and <= 3 cm at 2 s, no slower than the plain model.
+the plain model's read from --plain. The page gives, for the plain and the grounded model, the median of the
+seeds' 20-episode medians and its ratio to the limit, and eval.json's `latent` (median over seeds): the affine-fit
+residual of the true centre of mass on the filtered s1, of the strain on s2 (fraction of its range), the
+open-loop centre-of-mass forecast error at 0.5, 1 and 2 s and the sensors' at 1 s. Plain records made before the
+latent was measured have no such figures; each cell says how many seeds it rests on. Targets (issue 26): residual
+<= 1 cm and <= 10%, forecast <= 1 cm at 1 s and <= 3 cm at 2 s, no slower than the plain model.
 Prints, does not assert.
 """
 
@@ -136,8 +136,9 @@ def write(rows, recs, out, argv):
       '# The grounded latent beside the plain one\n\nMade by `'
       + command('benchmarks/latent.py', argv)
       + '` from the trial records in `docs/results/latent/` (grounded: `--preset cpu` and its variants) and '
-      '`docs/results/bodies-plain/` (plain: `--preset cpu ground.on=false`), each trained from scratch on this 2-core machine (one '
-      'thread per trial, two side by side) and evaluated on 20 held-out sensor-noise seeds; medians over seeds. '
+      '`docs/results/bodies-plain/` (plain: `--preset cpu ground.on=false`), each trained from scratch on this '
+      '2-core machine (one thread per trial, two side by side) and evaluated on 20 held-out sensor-noise seeds; '
+      'medians over seeds. '
       + MEDIAN_NOTE
       + ' The latent columns are eval.json\'s `latent` (docs/agent.md, "The grounded physical block"): RMS '
       'residual of the affine fit of the true centre of mass on the filtered s1 over an episode, of the strain '

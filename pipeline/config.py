@@ -168,7 +168,7 @@ def _retire(d, source):
     value = node.pop(name)
     if now is not None and value != now:
       raise RunError(
-        f"{source}: {'.'.join(path)}={value!r} is a model this version no longer has (only {now!r}; "
+        f'{source}: {".".join(path)}={value!r} is a model this version no longer has (only {now!r}; '
         'docs/history.md): train the run again'
       )
   return d

@@ -149,5 +149,3 @@ def test_the_latent_pages_rows_are_the_groups_defaults_then_one_refinement_away_
   for name, overrides, tag in rows[1:-1]:
     moved = {k for k, v in dataclasses.asdict(ground(overrides)).items() if v != default[k]}
     assert moved and all(f'{k}=' in name for k in moved), (tag, moved)  # the row names what it changes
-
-
