@@ -33,6 +33,8 @@ from pipeline.trainer import train
 from rundir import RunError
 
 LATENT_SHOWN = (
+  'grounded',
+  'com_filter_error_m',
   'com_residual_m',
   'strain_residual_of_range',
   'step_mean_strain_residual_of_range',

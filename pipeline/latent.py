@@ -88,13 +88,16 @@ def episode_measures(agent, ep, k, i0, horizons, names, lat, lat_f, pred):
   com, strain, _ = truth(ep.trace, T, k)
   s1, s2 = lat[:, 0], lat[:, 2 : 2 + wm.links]
   com_res, coef = affine_residual(com, s1)
+  # Grounded, s1 is metres by itself: its error with no fit at all.
+  com_err = float(np.sqrt(np.mean((POSITION_UNIT * s1 - com) ** 2))) if wm.grounded else None
   strain_res = _strain_fit(strain, s2, wm.links)
   mean_res = _strain_fit(step_mean_strain(ep.trace, T, k), s2, wm.links)
   # Grounded, the centre of mass is the model's own s1; otherwise the fit above maps s1 to metres.
   com_f = POSITION_UNIT * lat_f[:, 0] if wm.grounded else coef[0] * lat_f[:, 0] + coef[1]
   n = ep.trace.x.shape[1]
   dec = {kind: readings(pred[kind], [s['obs'][kind] for s in steps], n) for kind in ('imu', 'tof')}
-  out = dict(com_residual_m=com_res, strain_residual_of_range=strain_res, step_mean_strain_residual_of_range=mean_res)
+  out = dict(com_residual_m=com_res, com_filter_error_m=com_err, strain_residual_of_range=strain_res)
+  out.update(step_mean_strain_residual_of_range=mean_res)
   out.update(com_error_m={}, com_drift_m={}, sensor_error={})
   for h in horizons:
     i = i0 + h
@@ -168,6 +171,7 @@ def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=Non
     episodes=len(per),
     seeds=seeds,
     com_residual_m=_median([p['com_residual_m'] for p in per]),
+    com_filter_error_m=_median([p['com_filter_error_m'] for p in per]) if agent.wm.grounded else None,
     strain_residual_of_range=_median([p['strain_residual_of_range'] for p in per]),
     step_mean_strain_residual_of_range=_median([p['step_mean_strain_residual_of_range'] for p in per]),
     forecast_start_s=i0 * dt,

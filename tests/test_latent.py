@@ -281,6 +281,12 @@ def test_forecast_video_figure_and_errors_against_the_simulator(grounded_run, tm
   com_start = ep.trace.s1[3 * view.K] - ep.trace.s1[0]
   drift = abs(POSITION_UNIT * (lat_f[0, 13, 0] - lat_f[0, 3, 0]) - (com_true - com_start))
   assert one['forecast_com_drift_m']['1'] == pytest.approx(drift, rel=1e-6)
+  # s1's own error, no fit: the filtered episode's RMS of POSITION_UNIT s1 less the true centre of mass.
+  n = len(run_batch(agent, [view], [123], max_agent_steps=3 + 10 + 1)[0].steps)  # measure's: to the 1 s horizon
+  lat, *_ = open_loop(agent, [ep.steps[:n]], n)
+  com, _, _ = latent.truth(ep.trace, n, view.K)
+  s1_err = np.sqrt(np.mean((POSITION_UNIT * lat[0, :, 0] - com) ** 2))
+  assert one['com_filter_error_m'] == pytest.approx(s1_err, rel=1e-5) and s1_err >= one['com_residual_m']
 
 
 def test_an_ungrounded_run_has_no_forecast_crawler(tmp_path):
