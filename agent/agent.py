@@ -143,7 +143,9 @@ class Agent:
       self.gait = GaitForces(gait_spec, self.device)
     self.phase_dims = list((gait_spec or {}).get('phase_dims', []))  # omega, dphi: not force amplitudes
     model_in = self.gait.size if self.force_input else act_dim
-    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses, body_dim, strain_scale).to(self.device)
+    motors = self.gait.actuators if self.force_input else 0
+    self.wm = WorldModel(cfg, imu_dim, tof_dim, model_in, dt, links, masses, body_dim, strain_scale, motors)
+    self.wm.to(self.device)
     self._worker = None  # train_many(overlap=True)'s actor-critic process
     feat = self.wm.latent + cfg.deter
     self.ac = ActorCritic(cfg, feat, act_dim).to(self.device)

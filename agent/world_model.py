@@ -2,9 +2,11 @@
 
 Latent S = (s1, w1, s2, w2, z): a rigid block (s1, w1), an internal block (s2, w2) and free dims z.
 The prior's mean integrates positions by velocities, s <- s + w dt; learned networks give the velocity
-updates: F1(w1, w2) for the rigid motion (translation invariant), F2(s2, w1, w2, a, z) for the
-internal motion. A body of N masses has N - 1 links and an internal block per link:
-S = (s1, w1, s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
+updates: F1(w1, w2) for the rigid motion (translation invariant; grounded and fed the forces, also each
+motor's mean force over the step: a 0.1 s step's mean friction depends on how the forces move the masses
+within it), F2(s2, w1, w2, a, z) for the internal motion. A body of N masses has N - 1 links and an
+internal block per link: S = (s1, w1, s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's
+(its `links` argument).
 
 Grounded (cfg.ground.on, `agent/ground.py`): s1 is the centre of mass's displacement in POSITION_UNIT, s2
 each link's strain in ground.strain_unit (0: the body's strain scale), because the TOF decoder is the
@@ -33,7 +35,9 @@ def phys_size(links):
 
 
 class WorldModel(nn.Module):
-  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None, body_dim=0, strain_scale=0.1):
+  def __init__(self, cfg, imu_dim, tof_dim, act_dim, dt, links=1, masses=None, body_dim=0, strain_scale=0.1, motors=0):
+    """act_dim: the step's input, motors' forces time-major (K x motors) where motors > 0, else the gait's
+    parameters."""
     super().__init__()
     self.cfg, self.dt, self.act_dim, self.links = cfg, dt, act_dim, int(links)
     self.phys = phys_size(self.links)
@@ -49,7 +53,8 @@ class WorldModel(nn.Module):
     self.gru = nn.GRUCell(h, cfg.deter)
     # Prior ("state transition (action)", 2 x 100): physics velocity updates plus h-driven parts.
     L = self.links
-    self.f1 = mlp(1 + L, h, 2, 1)
+    self.motors = int(motors) if self.grounded else 0  # F1 reads their step-mean forces
+    self.f1 = mlp(1 + L + self.motors, h, 2, 1)
     self.f2 = mlp(1 + 2 * L + act_dim + cfg.free_latent, h, 2, L)
     self.prior_net = mlp(cfg.deter, h, 2)
     self.prior_head = GaussianHead(h, self.latent, cfg.min_std)
@@ -152,12 +157,15 @@ class WorldModel(nn.Module):
 
   def kinematics(self, s_prev, action):
     """The prior's mean of the physical block: positions advance by the previous velocities, the velocities
-    by F1 and F2."""
+    by F1 (grounded: of the velocities and each motor's step-mean force) and F2."""
     L, P = self.links, self.phys
     s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
     s2, w2 = s_prev[..., 2 : 2 + L], s_prev[..., 2 + L : P]
     free = s_prev[..., P:]
-    w1n = w1 + self.f1(torch.cat([w1, w2], -1)) * self.dt
+    f1_in = [w1, w2]
+    if self.motors:
+      f1_in.append(action.unflatten(-1, (-1, self.motors)).mean(-2))
+    w1n = w1 + self.f1(torch.cat(f1_in, -1)) * self.dt
     w2n = w2 + self.f2(torch.cat([s2, w1, w2, action, free], -1)) * self.dt
     return torch.cat([s1 + w1 * self.dt, w1n, s2 + w2 * self.dt, w2n], -1)
 

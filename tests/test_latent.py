@@ -131,6 +131,29 @@ def test_grounded_prior_moves_positions_by_the_previous_velocities():
   torch.testing.assert_close(kin[0, 2], torch.tensor(-0.1))
 
 
+def test_the_grounded_f1_reads_each_motors_step_mean_force():
+  """Three masses, two motors, K = 3 forces each a step (time-major: u = (t0m0, t0m1, t1m0, ...)): w1's update
+  sees each motor's mean force, not how the step spreads it; the plain F1 (and one told of no motors) reads
+  the velocities alone."""
+  cfg = make_config('smoke', bare(model_input='force')).learner
+  torch.manual_seed(0)
+  wm = WorldModel(cfg, 30, 30, 6, 0.1, links=2, masses=[1.0, 2.0, 1.0], motors=2)
+  s = torch.zeros(1, wm.latent)
+  u = lambda *f: torch.tensor([f], dtype=torch.float32)
+  with torch.no_grad():
+    w1 = lambda m, f: m.kinematics(s, f)[0, 1]
+    spread, bunched, other = u(1, 0, 1, 0, 1, 0), u(3, 0, 0, 0, 0, 0), u(0, 1, 0, 1, 0, 1)
+    torch.testing.assert_close(w1(wm, spread), w1(wm, bunched))  # each motor's mean: (1, 0)
+    assert w1(wm, spread) != w1(wm, other) and w1(wm, spread) != w1(wm, 0 * spread)
+    # The first layer's inputs: w1, the two w2, the two motors' means; nothing else.
+    assert wm.f1[0].in_features == 1 + 2 + 2
+    torch.manual_seed(0)
+    blind = WorldModel(cfg, 30, 30, 6, 0.1, links=2, masses=[1.0, 2.0, 1.0])
+    plain = WorldModel(make_config('smoke', ['ground.on=false']).learner, 30, 30, 6, 0.1, links=2, motors=2)
+    for m in (blind, plain):
+      torch.testing.assert_close(w1(m, spread), w1(m, other))
+
+
 def _posterior_emits(wm, d):
   """The posterior network's output set to d in the physical slots and 0 elsewhere, whatever its inputs."""
   d = torch.tensor([d])
