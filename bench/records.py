@@ -68,7 +68,7 @@ def canonical(flat):
   on = bool(flat.get('ground.on', flat.get('ground', False)))
   for k, v in flat.items():
     name = RENAMED.get(k, k)
-    if name.startswith('ground.') and not on and name != 'ground.on':
+    if name.startswith('ground.') and not on:
       continue  # the group's fields mean nothing with it off
     if name in REMOVED:
       if v != REMOVED[name] and REMOVED[name] is not None:
@@ -82,8 +82,6 @@ def canonical(flat):
     return None
   for k in BODY_FIELDS:
     out.pop(k, None)
-  if not out.get('ground.on', False):
-    out = {k: v for k, v in out.items() if not k.startswith('ground.')}
   return out
 
 
