@@ -264,6 +264,27 @@ class WorldModel(nn.Module):
         conts.append(torch.sigmoid(self.dec_cont(f)[..., 0]))
     return dict(feat=torch.stack(feats), pre=torch.stack(pres), reward=torch.stack(rewards), cont=torch.stack(conts))
 
+  def _grounded_maps(self, tof, start):
+    """`_grounded_posterior` as one product a step: with x = [post_net(.), s_prev], its head (the mean, then
+    the std's logits) is x @ W[0] + bias[:, t], or x @ W[1] + bias[:, t] + untie where the carry was reset
+    (the network's positions untied from its velocities), times pins[:, t] (s1 = 0 at a start).
+
+    The filter's terms are linear in the previous state, kinematics s_P @ drift and the gain's move (tof - c -
+    s_P @ drift @ A.T) @ G, so s_prev enters by drift (I - A.T G) and the readings by the bias."""
+    P, L = self.phys, self.latent
+    Wt, b = self.post_head.linear.weight.T, self.post_head.linear.bias  # (hidden, 2 L), (2 L,)
+    pad = lambda v, value=0.0: F.pad(v, (0, 2 * L - P), value=value)  # a physical block over the head
+    M, bias = self.drift, torch.cat([b[:P] @ self.tie, b[P:]]).expand(*tof.shape[:2], -1)
+    G = self._gain_map(self.dec_tof.com_weights())
+    if G is not None:
+      A, c, _ = self.dec_tof.affine()
+      M = M - self.drift @ A.T @ G
+      bias = bias + pad((tof - c) @ G)
+    Ms = F.pad(M, (0, 2 * L - P, 0, L - P))  # (L, 2 L)
+    tied = torch.cat([Wt[:, :P] @ self.tie, Wt[:, P:]], -1)
+    W = torch.stack([torch.cat([tied, Ms]), torch.cat([Wt, Ms])])
+    return W, bias, pad(b[:P] - b[:P] @ self.tie), pad(self.pin_mask(start[..., None]), 1.0)
+
   def observe_fused(self, state, actions, imu, tof, is_first, is_start=None):
     """`observe` with the same maths and random draws, fewer kernels: the encoders run on the whole
     sequence at once and the prior (needed only for the KL) after the loop; the loop keeps only the
@@ -282,8 +303,9 @@ class WorldModel(nn.Module):
     start = (is_first if is_start is None else is_start).float()
     post_eps = noise[..., 2 * e :]
     if self.grounded:
-      pins, G = self.pin_mask(start[..., None]), self._gain_map(self.dec_tof.com_weights())
-      A, c, _ = self.dec_tof.affine()
+      W, bias, untie, pins = self._grounded_maps(tof, start)
+      bias = bias.unbind(1)
+      special = ((keep < 1) | (start > 0)).any(0).tolist()  # steps with a reset or a start in some row
     h, s = state['h'], state['s']
     hs, ss, s_prev, acts, post_m, post_s = [], [], [], [], [], []
     for t in range(T):
@@ -293,9 +315,12 @@ class WorldModel(nn.Module):
       acts.append(a)
       if self.grounded:
         h = self.gru(self._rnn(s, a), h)
-        base = s[:, : self.phys] @ self.drift
-        innov = tof[:, t] - torch.addmm(c, base, A.T)
-        mean, std = self._grounded_posterior(h, a_emb[:, t], z_emb[:, t], innov, base, k, pins[:, t], G)
+        x = torch.cat([self.post_net(torch.cat([h, a_emb[:, t], z_emb[:, t]], -1)), s], -1)
+        out = torch.addmm(bias[t], x, W[0])
+        if special[t]:  # a reset row's network sets its positions (the untied head); a start's s1 is 0
+          out = (k * out + (1.0 - k) * torch.addmm(bias[t] + untie, x, W[1])) * pins[:, t]
+        mean, raw = out.chunk(2, -1)
+        std = torch.sigmoid(raw + 1.0) + self.post_head.min_std
         s = mean + std * post_eps[t]
       else:
         h, mean, std, s = self._obs_cell(h, s, a, a_emb[:, t], z_emb[:, t], post_eps[t])

@@ -215,8 +215,9 @@ def test_the_grounded_posterior_by_hand_on_three_masses():
   torch.testing.assert_close(mean[2, 1:6], mean[0, 1:6])
 
 
-@pytest.mark.parametrize('ground', [False, True])
-def test_fused_grounded_step_gives_the_plain_steps_losses(ground):
+@pytest.mark.parametrize('ground, masses', [(False, [1.0, 1.0]), (True, [1.0, 1.0]), (True, [1.0, 0.5, 2.0])])
+def test_fused_grounded_step_gives_the_plain_steps_losses(ground, masses):
+  # The fused loop folds the filter into one product a step (`_grounded_maps`); resets and starts mid-sequence.
   from agent.agent import Agent
 
   results = []
@@ -224,21 +225,25 @@ def test_fused_grounded_step_gives_the_plain_steps_losses(ground):
     over = [f'ground.on={ground}', 'ground.imu_physics=0', 'model_input=action', 'ac_warmup=0']
     cfg = make_config('smoke', over).learner
     torch.manual_seed(0)
-    agent = Agent(cfg, 20, 20, 6, 0.1, masses=[1.0, 1.0])
+    D = 10 * len(masses)
+    agent = Agent(cfg, D, D, 6, 0.1, links=len(masses) - 1, masses=masses)
     if not fused:  # the per-step loops, the reference maths
       agent.wm.observe_fused, agent.wm.imagine_fused = agent.wm.observe, agent.wm.imagine
     rng = np.random.default_rng(0)
     B, T = cfg.batch, cfg.seq_len
     batch = dict(
-      imu=rng.normal(size=(B, T, 20)).astype(np.float32),
-      tof=rng.normal(1.5, 0.2, size=(B, T, 20)).astype(np.float32),
+      imu=rng.normal(size=(B, T, D)).astype(np.float32),
+      tof=rng.normal(1.5, 0.2, size=(B, T, D)).astype(np.float32),
       prev_action=rng.uniform(-1, 1, (B, T, 6)).astype(np.float32),
       reward=rng.normal(size=(B, T)).astype(np.float32),
       is_first=np.eye(B, T, 3, dtype=np.float32),
       is_terminal=np.zeros((B, T), np.float32),
     )
-    for row in batch['tof'].reshape(-1, 20)[:50]:
-      agent.observe_stats(dict(imu=np.zeros(20), tof=row))
+    batch['is_start'] = (
+      batch['is_first'] * (np.arange(B) % 2 == 0)[:, None]
+    )  # odd rows: a sequence, not an episode, starts
+    for row in batch['tof'].reshape(-1, D)[:50]:
+      agent.observe_stats(dict(imu=np.zeros(D), tof=row))
     torch.manual_seed(1)
     results.append([agent.train(batch) for _ in range(2)])
   for mp, mf in zip(*results):
