@@ -2,6 +2,7 @@
 
   python benchmarks/learning.py [--preset cpu] [--seed 0] [--logdir runs/bench_learning] [field=value ...]
   python benchmarks/learning.py --throughput [--steps 20] [--threads 0]
+  python benchmarks/learning.py --step-cost [--steps 25] [--against REV] [field=value ...]
   python benchmarks/learning.py --wall [--presets cpu,cpu:entropy=0.001] [--seeds 3] [--root runs/bench_wall]
                                 [field=value ...]
 (--wall keeps each preset's trials in ROOT/PRESET-HASH/, HASH naming the config the preset resolves to; a
@@ -11,7 +12,11 @@ The first trains one run and prints when its evaluation first reached the goal a
 --throughput times `Agent.train` on synthetic batches at the `cpu` and `paper` sizes, the plain
 per-step loops (the reference maths) against the optimised step, alone and overlapped as the
 trainer runs it on 2+ cores, and prints gradient steps per second, the first step's time (where compilation
-happens) and each part's ms. --wall trains N seeds of each
+happens) and each part's ms. --step-cost times the world model's update (`Agent._model_step`, loss, backward and
+the optimiser's step, one thread) of the `cpu` preset's grounded default beside the plain model (ground.on=false),
+and with --against REV beside the grounded model running REV's fused loop (`WorldModel.observe_fused` from git
+show REV:agent/world_model.py), the variants alternating step by step in one process so that the machine's speed
+changes touch each alike; prints the 20th percentile and the median ms of each. --wall trains N seeds of each
 preset side by side in one run (trials on the sweep runner, one core each; finished ones are reused)
 and prints, per seed and as the median, the wall-clock and env steps until the deterministic
 evaluation (median over its seeds) is first within 1.5x of the schedule limit, the final evaluation's
@@ -116,6 +121,55 @@ def main_throughput(a):
       base = base or rate
       parts = f'{ms["world_model_s"]:.0f} | {ms["actor_critic_s"]:.0f}'
       print(f'| {preset} | {name} | {first:.2f} | {rate:.2f} | {rate / base:.2f}x | {parts} |', flush=True)
+
+
+def _loop_at(rev):
+  """`WorldModel.observe_fused` as commit rev's agent/world_model.py has it."""
+  import importlib.util
+  import tempfile
+
+  src = subprocess.run(['git', 'show', f'{rev}:agent/world_model.py'], cwd=ROOT, capture_output=True, text=True)
+  if src.returncode:
+    raise SystemExit(f'--against {rev}: {src.stderr.strip()}')
+  with tempfile.NamedTemporaryFile('w', suffix='.py', delete=False) as f:
+    f.write(src.stdout)
+  spec = importlib.util.spec_from_file_location(f'world_model_{rev}', f.name)
+  module = importlib.util.module_from_spec(spec)
+  spec.loader.exec_module(module)
+  os.unlink(f.name)
+  return module.WorldModel.observe_fused
+
+
+def main_step_cost(a):
+  import types
+
+  import torch
+
+  torch.set_num_threads(1)
+  variants = [('plain (ground.on=false)', ['ground.on=false'], None), ('grounded (default)', [], None)]
+  if a.against:
+    variants.append((f"grounded, {a.against}'s fused loop", [], _loop_at(a.against)))
+  runs = []
+  for name, over, loop in variants:
+    agent, cfg, view = make_agent('cpu', [*a.overrides, *over])
+    if loop is not None:
+      agent.wm.observe_fused = types.MethodType(loop, agent.wm)
+    batch = synthetic_batch(cfg, view)
+    for _ in range(2):
+      agent._model_step(batch)
+    runs.append((name, agent, batch, []))
+  for _ in range(a.steps):
+    for _, agent, batch, ms in runs:
+      t = time.perf_counter()
+      agent._model_step(batch)
+      ms.append(1000 * (time.perf_counter() - t))
+  base = np.percentile(runs[0][3], 20)
+  print(f'torch {torch.__version__}, 1 thread, {a.steps} alternating steps each')
+  print('| model | world-model step, p20 (ms) | median (ms) | p20 against the plain model |')
+  print('|---|---|---|---|')
+  for name, _, _, ms in runs:
+    p20 = np.percentile(ms, 20)
+    print(f'| {name} | {p20:.1f} | {np.median(ms):.1f} | {p20 / base - 1:+.1%} |')
 
 
 def main_run(a):
@@ -247,8 +301,10 @@ def main():
   p.add_argument('--seed', type=int, default=0)
   p.add_argument('--logdir', default=os.path.join(ROOT, 'runs', 'bench_learning'))
   p.add_argument('--throughput', action='store_true')
-  p.add_argument('--steps', type=int, default=20)
+  p.add_argument('--steps', type=int, help='--throughput: 20 by default; --step-cost: 25')
   p.add_argument('--threads', type=int, default=0, help='torch threads for --throughput (0: torch default)')
+  p.add_argument('--step-cost', action='store_true')
+  p.add_argument('--against', help="--step-cost: also time the grounded model with this git revision's fused loop")
   p.add_argument('--wall', action='store_true')
   p.add_argument(
     '--presets',
@@ -259,6 +315,10 @@ def main():
   p.add_argument('--root', default=os.path.join(ROOT, 'runs', 'bench_wall'))
   p.add_argument('overrides', nargs='*')
   a = p.parse_args()
+  if a.step_cost:
+    a.steps = a.steps or 25
+    return main_step_cost(a)
+  a.steps = a.steps or 20
   main_throughput(a) if a.throughput else main_wall(a) if a.wall else main_run(a)
 
 
