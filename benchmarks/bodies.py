@@ -3,7 +3,8 @@
   python benchmarks/bodies.py [--seeds 3] [--preset cpu] [--bodies default,stiff_body,...] [--root runs/bodies]
                               [--records docs/results/bodies] [--out docs/results-bodies.md]
                               [--engine auto|ray|serial] [--cpus-per-trial 1] [--table-only]
-                              [--only default/cpu/3,...] [field=value ...]
+                              [--only default/cpu/3,...] [--beside-plain docs/results/bodies-plain]
+                              [field=value ...]
 Each trial trains the preset from scratch on one body (one thread) and evaluates its best checkpoint on 20
 held-out sensor-noise seeds (123-142, never used by selection, which runs on 10,000 on). Each finished trial
 leaves a small record in --records (committed), and a rerun, here or in a fresh clone, runs only the trials
@@ -11,9 +12,15 @@ without a usable record, so the table can be completed over several sittings. Pe
 median of the seeds' 20-episode medians, the 10th and 90th percentiles of all their episodes, the ratio to
 the body's schedule limit (and the worst seed's), and the median seed's env steps and wall-clock to its
 first evaluation within 1.5x and 1.25x of the limit. A body whose limit search finds no arriving schedule
-shows `none` for the limit and the distance the learner's median episode travelled. Prints, does not assert.
+shows `none` for the limit and the distance the learner's median episode travelled. --beside-plain RECORDS adds
+a second table, each body's trials beside the plain model's (the same trials with ground.on=false, their records
+in RECORDS, run there with --records RECORDS ground.on=false in the same hours): both medians and their change,
+both training times (median over seeds, and each seed's pair's change) and the grounded latent's figures from
+eval.json (s1's fit residual and its own error, the centre-of-mass forecast at 1 and 2 s). Prints, does not
+assert.
 """
 
+import argparse
 import os
 import sys
 
@@ -21,7 +28,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import crawler_env
-from bench.common import command, fmt, repo_path, shipped_bodies, trial_parser
+from bench.common import ROOT, command, fmt, repo_path, shipped_bodies, trial_parser
 from bench.records import (
   limit_of,
   milestone,
@@ -108,7 +115,73 @@ def table(recs, names, preset, seeds, limits=None):
   return rows
 
 
-def write(rows, recs, out, argv, preset):
+PLAIN = 'ground.on=false'  # the plain model: the trials --beside-plain reads
+
+
+def _change(a, b):
+  return f'{a / b - 1:+.1%}' if a and b else '–'
+
+
+def _latent_cm(runs, *path):
+  """The median over the records' eval.json `latent` of the figure at path, in cm ('–' where none has it)."""
+  vals = []
+  for r in runs:
+    v = r['eval'].get('latent') or {}
+    for k in path:
+      v = v.get(k) if isinstance(v, dict) else None
+    vals.append(v)
+  vals = [v for v in vals if v is not None]
+  return fmt(100 * median_time(vals), 2) if vals else '–'
+
+
+def beside(recs, plain, names, preset, seeds):
+  """The side-by-side table's lines: per body with a pair, the grounded trials (recs) against the plain
+  model's (plain), seed s beside seed s."""
+  head = [
+    'body',
+    'pairs',
+    'grounded (s)',
+    'plain (s)',
+    'change',
+    'grounded training (s)',
+    'plain training (s)',
+    'change',
+    "each pair's training change",
+    's1 fit residual (cm)',
+    's1 own error (cm)',
+    'COM forecast 1 s (cm)',
+    'COM forecast 2 s (cm)',
+  ]
+  lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+  wall = lambda r: r['progress']['counters']['wall_s']
+  for body in names:
+    pairs = [(recs.get(n), plain.get(n)) for n in (f'{body}/{preset}/{s}' for s in range(seeds))]
+    pairs = [(g, q) for g, q in pairs if g and q]
+    if not pairs:
+      continue
+    g, q = [p[0] for p in pairs], [p[1] for p in pairs]
+    tg, tq = (median_time([r['eval']['time_to_goal_s'] for r in side]) for side in (g, q))
+    wg, wq = (median_time([wall(r) for r in side]) for side in (g, q))
+    cells = [
+      body,
+      str(len(pairs)),
+      fmt(tg) if tg else 'fails',
+      fmt(tq) if tq else 'fails',
+      _change(tg, tq),
+      fmt(wg, 0),
+      fmt(wq, 0),
+      _change(wg, wq),
+      ', '.join(_change(wall(a), wall(b)) for a, b in pairs),
+      _latent_cm(g, 'com_residual_m'),
+      _latent_cm(g, 'com_filter_error_m'),
+      _latent_cm(g, 'forecast_com_error_m', '1'),
+      _latent_cm(g, 'forecast_com_error_m', '2'),
+    ]
+    lines.append('| ' + ' | '.join(cells) + ' |')
+  return lines
+
+
+def write(rows, recs, out, argv, preset, plain_lines=None, plain_dir=None):
   head = [
     'body',
     'median (s)',
@@ -144,6 +217,19 @@ def write(rows, recs, out, argv, preset):
       cells += [f'{fmt(r[f"env_steps_to_{x}x"], 0)} ({r[f"seeds_to_{x}x"]}/{r["seeds"]})', fmt(r[f'wall_s_to_{x}x'], 0)]
     cells.append(fmt(r['train_wall_s'], 0))
     lines.append('| ' + ' | '.join(cells) + ' |')
+  if plain_lines:
+    lines += [
+      '',
+      f'## Beside the plain model (`{PLAIN}`, records in `{os.path.relpath(plain_dir, ROOT)}/`)',
+      '',
+      "Each grounded seed trained in the same hours as the plain model's same seed, one thread each, the two at "
+      'once; medians over the pairs. "s1 fit residual": the RMS residual of the affine fit of the true centre of '
+      'mass on the filtered s1 over an episode; "s1 own error": the grounded s1 (x 0.1 m) against the centre of '
+      "mass, no fit; the forecast: the open-loop centre-of-mass error from a posterior at 0.5 s (eval.json's "
+      '`latent`, docs/agent.md).',
+      '',
+      *plain_lines,
+    ]
   text = '\n'.join(lines)
   write_page(
     out,
@@ -177,6 +263,7 @@ def main(argv=None):
   p = trial_parser(__doc__, 'bodies')
   p.add_argument('--preset', default='cpu')
   p.add_argument('--bodies', help=f'comma-separated (default: {",".join(BODIES)})')
+  p.add_argument('--beside-plain', help="records of the plain model's trials (ground.on=false): a side-by-side table")
   p.add_argument('--only', help='comma-separated trial names (body/preset/seed) to run; the table shows all')
   p.add_argument('overrides', nargs='*', help='field=value for every trial')
   a = p.parse_args(argv)
@@ -194,7 +281,15 @@ def main(argv=None):
   except ConnectionError as e:
     raise SystemExit(f'error: {e}') from None
   recs = read_records(a.records, trials)
-  print(write(table(recs, list(bodies(a.bodies)), a.preset, a.seeds), recs, a.out, argv, a.preset))
+  names = list(bodies(a.bodies))
+  plain_lines = None
+  if a.beside_plain:
+    ns = argparse.Namespace(**dict(vars(a), overrides=[*a.overrides, PLAIN]))
+    plain = read_records(a.beside_plain, plan(ns))
+    plain_lines = beside(recs, plain, names, a.preset, a.seeds)
+    recs = dict(recs, **{f'plain:{k}': v for k, v in plain.items()})
+  rows = table(recs, names, a.preset, a.seeds)
+  print(write(rows, recs, a.out, argv, a.preset, plain_lines, a.beside_plain))
 
 
 if __name__ == '__main__':

@@ -71,6 +71,31 @@ def test_a_body_with_no_limit_and_no_arrival_shows_the_distance(tmp_path):
   assert '| crawler4 | fails (0.40 m) |' in text and '| none |' in text
 
 
+def test_beside_the_plain_model_pairs_seed_with_seed_and_takes_medians():
+  def rec(t, wall, res=None, own=None, f1=None):
+    r = _rec(t, [t] * 20, 1.3, wall=wall)
+    if res is not None:
+      r['eval']['latent'] = dict(
+        com_residual_m=res, com_filter_error_m=own, forecast_com_error_m={'1': f1, '2': 2 * f1}
+      )
+    return r
+
+  grounded = {
+    'default/cpu/0': rec(1.46, 700.0, 0.007, 0.015, 0.03),
+    'default/cpu/1': rec(1.49, 1000.0, 0.010, 0.020, 0.01),
+    'default/cpu/2': rec(1.40, 900.0, 0.008, 0.012, 0.04),  # no plain seed 2: not a pair
+    'stiff_body/cpu/0': rec(2.0, 500.0),
+  }
+  plain = {'default/cpu/0': rec(1.5, 640.0), 'default/cpu/1': rec(1.52, 900.0), 'crawler3/cpu/0': rec(2.0, 1.0)}
+  head, _, row = bodies.beside(grounded, plain, ['default', 'stiff_body', 'crawler3'], 'cpu', 3)
+  cells = row.strip('| ').split(' | ')
+  assert cells[:4] == ['default', '2', '1.48', '1.51']  # the pairs' medians: (1.46 + 1.49) / 2, (1.5 + 1.52) / 2
+  assert cells[4] == f'{1.475 / 1.51 - 1:+.1%}' == '-2.3%'
+  assert cells[5:9] == ['850', '770', f'{850 / 770 - 1:+.1%}', '+9.4%, +11.1%']  # 700 / 640, 1000 / 900
+  assert cells[9:] == ['0.85', '1.75', '2.00', '4.00']  # cm: medians of the two pairs' grounded figures
+  assert head.startswith('| body | pairs |')
+
+
 def test_table_only_reads_the_records_and_runs_nothing(tmp_path, capsys):
   import json
 
