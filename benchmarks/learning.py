@@ -12,12 +12,12 @@ The first trains one run and prints when its evaluation first reached the goal a
 --throughput times `Agent.train` on synthetic batches at the `cpu` and `paper` sizes, the plain
 per-step loops (the reference maths) against the optimised step, alone and overlapped as the
 trainer runs it on 2+ cores, and prints gradient steps per second, the first step's time (where compilation
-happens) and each part's ms. --step-cost times the world model's update (`Agent._model_step`, loss, backward and
-the optimiser's step, one thread) of the `cpu` preset's grounded default beside the plain model (ground.on=false),
-and with --against REV beside the grounded model running REV's fused loop (`WorldModel.observe_fused` from git
-show REV:agent/world_model.py), the variants alternating step by step in one process so that the machine's speed
-changes touch each alike; prints the 20th percentile and the median ms of each. --wall trains N seeds of each
-preset side by side in one run (trials on the sweep runner, one core each; finished ones are reused)
+happens) and each part's ms. --step-cost times the world model's update of a train step (`Agent.timing`'s
+world_model_s: loss, backward and the optimiser's step, one thread) of the `cpu` preset's grounded default beside
+the plain model (ground.on=false), and with --against REV beside the grounded model running REV's fused loop
+(`WorldModel.observe_fused` from git show REV:agent/world_model.py), the variants alternating step by step in one
+process so that the machine's speed changes touch each alike; prints the 20th percentile and the median ms of
+each. --wall trains N seeds of each preset side by side in one run (trials on the sweep runner, one core each; finished ones are reused)
 and prints, per seed and as the median, the wall-clock and env steps until the deterministic
 evaluation (median over its seeds) is first within 1.5x of the schedule limit, the final evaluation's
 ratio to the limit and the gradient steps per second. Prints, does not assert.
@@ -156,13 +156,13 @@ def main_step_cost(a):
       agent.wm.observe_fused = types.MethodType(loop, agent.wm)
     batch = synthetic_batch(cfg, view)
     for _ in range(2):
-      agent._model_step(batch)
+      agent.train(batch)
     runs.append((name, agent, batch, []))
   for _ in range(a.steps):
     for _, agent, batch, ms in runs:
-      t = time.perf_counter()
-      agent._model_step(batch)
-      ms.append(1000 * (time.perf_counter() - t))
+      before = agent.timing['world_model_s']
+      agent.train(batch)
+      ms.append(1000 * (agent.timing['world_model_s'] - before))
   base = np.percentile(runs[0][3], 20)
   print(f'torch {torch.__version__}, 1 thread, {a.steps} alternating steps each')
   print('| model | world-model step, p20 (ms) | median (ms) | p20 against the plain model |')
