@@ -17,8 +17,8 @@ world_model_s: loss, backward and the optimiser's step, one thread) of the `cpu`
 the plain model (ground.on=false), and with --against REV beside the grounded model running REV's fused loop
 (`WorldModel.observe_fused` from git show REV:agent/world_model.py), the variants alternating step by step in one
 process so that the machine's speed changes touch each alike; prints the 20th percentile and the median ms of
-each. --wall trains N seeds of each preset side by side in one run (trials on the sweep runner, one core each; finished ones are reused)
-and prints, per seed and as the median, the wall-clock and env steps until the deterministic
+each. --wall trains N seeds of each preset side by side in one run (trials on the sweep runner, one core each;
+finished ones are reused) and prints, per seed and as the median, the wall-clock and env steps until the deterministic
 evaluation (median over its seeds) is first within 1.5x of the schedule limit, the final evaluation's
 ratio to the limit and the gradient steps per second. Prints, does not assert.
 """
