@@ -1,10 +1,10 @@
 """Physics-informed recurrent latent world model (paper, Section III).
 
 Latent S = (s1, w1, s2, w2, z): a rigid block (s1, w1), an internal block (s2, w2) and free dims z.
-The prior's mean integrates positions by velocities, s <- s + w dt; learned networks give the velocity
-updates: F1(w1, w2) for the rigid motion (translation invariant; grounded and fed the forces, also each
-motor's mean force over the step: a 0.1 s step's mean friction depends on how the forces move the masses
-within it), F2(s2, w1, w2, a, z) for the internal motion. A body of N masses has N - 1 links and an
+The prior's mean integrates positions by the new velocities (semi-implicit Euler: w <- w + F dt, s <- s + w dt,
+a velocity the mean over the step it ends); learned networks give the velocity updates: F1(w1, w2) for the
+rigid motion (translation invariant; grounded and fed the forces, also each motor's mean force over the step:
+a 0.1 s step's mean friction depends on how the forces move the masses within it), F2(s2, w1, w2, a, z) for the internal motion. A body of N masses has N - 1 links and an
 internal block per link: S = (s1, w1, s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's
 (its `links` argument).
 
@@ -156,7 +156,7 @@ class WorldModel(nn.Module):
     return a_mean + a_std * noise[:, :e], z_mean + z_std * noise[:, e : 2 * e]
 
   def kinematics(self, s_prev, action):
-    """The prior's mean of the physical block: positions advance by the previous velocities, the velocities
+    """The prior's mean of the physical block: positions advance by the new velocities, the velocities
     by F1 (grounded: of the velocities and each motor's step-mean force) and F2."""
     L, P = self.links, self.phys
     s1, w1 = s_prev[..., 0:1], s_prev[..., 1:2]
@@ -167,7 +167,9 @@ class WorldModel(nn.Module):
       f1_in.append(action.unflatten(-1, (-1, self.motors)).mean(-2))
     w1n = w1 + self.f1(torch.cat(f1_in, -1)) * self.dt
     w2n = w2 + self.f2(torch.cat([s2, w1, w2, action, free], -1)) * self.dt
-    return torch.cat([s1 + w1 * self.dt, w1n, s2 + w2 * self.dt, w2n], -1)
+    # Semi-implicit: a velocity is the mean over the step it ends (the TOF decoder's and the posterior's reading),
+    # so the positions advance by the new ones.
+    return torch.cat([s1 + w1n * self.dt, w1n, s2 + w2n * self.dt, w2n], -1)
 
   def prior(self, h, s_prev, action):
     """q(S_t | h_t) with the kinematic mean."""

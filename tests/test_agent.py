@@ -131,9 +131,11 @@ def test_prior_positions_integrate_velocities_exactly(links):
   h = torch.randn(7, cfg.deter)
   a = torch.rand(7, ACT)
   mean, std = wm.prior(h, s_prev, a)
-  torch.testing.assert_close(mean[:, 0], s_prev[:, 0] + DT * s_prev[:, 1])
-  for j in range(links):  # each link's strain advances by its own rate
-    torch.testing.assert_close(mean[:, 2 + j], s_prev[:, 2 + j] + DT * s_prev[:, 2 + links + j])
+  # Semi-implicit: the positions advance by the step's new velocities.
+  torch.testing.assert_close(mean[:, 0], s_prev[:, 0] + DT * mean[:, 1])
+  for j in range(links):  # each link's strain advances by its own new rate
+    torch.testing.assert_close(mean[:, 2 + j], s_prev[:, 2 + j] + DT * mean[:, 2 + links + j])
+  assert not torch.allclose(mean[:, 1], s_prev[:, 1])  # F1 moved the velocity, so the two integrators differ
   # F1 sees only velocities: shifting the positions leaves the rigid velocity update unchanged.
   shifted = s_prev.clone()
   shifted[:, 0] += 5.0
