@@ -4,9 +4,9 @@ Latent S = (s1, w1, s2, w2, z): a rigid block (s1, w1), an internal block (s2, w
 The prior's mean integrates positions by the new velocities (semi-implicit Euler: w <- w + F dt, s <- s + w dt,
 a velocity the mean over the step it ends); learned networks give the velocity updates: F1(w1, w2) for the
 rigid motion (translation invariant; grounded and fed the forces, also each motor's mean force over the step:
-a 0.1 s step's mean friction depends on how the forces move the masses within it), F2(s2, w1, w2, a, z) for the internal motion. A body of N masses has N - 1 links and an
-internal block per link: S = (s1, w1, s_2..s_N, w_2..w_N, z), F1 and F2 taking and giving every link's
-(its `links` argument).
+a 0.1 s step's mean friction depends on how the forces move the masses within it), F2(s2, w1, w2, a, z) for the
+internal motion. A body of N masses has N - 1 links and an internal block per link: S = (s1, w1, s_2..s_N,
+w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
 
 Grounded (cfg.ground.on, `agent/ground.py`): s1 is the centre of mass's displacement in POSITION_UNIT, s2
 each link's strain in ground.strain_unit (0: the body's strain scale), because the TOF decoder is the
