@@ -121,14 +121,16 @@ def test_grounded_model_is_translation_invariant():
     torch.testing.assert_close(wm.dec_tof(f1) - wm.dec_tof(f0), torch.full((4, 20), -3.0 * POSITION_UNIT / 0.2))
 
 
-def test_grounded_prior_moves_positions_by_the_previous_velocities():
+def test_grounded_prior_moves_positions_by_the_new_velocities():
   wm = _model()
   s = torch.zeros(1, wm.latent)
   s[0, 1], s[0, 3] = 2.0, -1.0  # w1, w2
   with torch.no_grad():
     kin = wm.kinematics(s, torch.zeros(1, 6))
-  torch.testing.assert_close(kin[0, 0], torch.tensor(0.2))
-  torch.testing.assert_close(kin[0, 2], torch.tensor(-0.1))
+  # Semi-implicit: 0.1 s of the updated velocities, whatever F1 and F2 made of them.
+  torch.testing.assert_close(kin[0, 0], 0.1 * kin[0, 1])
+  torch.testing.assert_close(kin[0, 2], 0.1 * kin[0, 3])
+  assert abs(float(kin[0, 1]) - 2.0) > 1e-4 and abs(float(kin[0, 3]) + 1.0) > 1e-4
 
 
 def test_the_grounded_f1_reads_each_motors_step_mean_force():
@@ -172,7 +174,7 @@ def _three_mass_model(**kw):
 
 def test_the_grounded_prior_kinematics_by_hand_on_three_masses():
   """The prior's physical mean written out slot by slot on a body of two links, (s1, w1, s2a, s2b, w2a, w2b):
-  positions by the previous velocities, velocities by F1's and F2's outputs."""
+  velocities by F1's and F2's outputs, positions by the new velocities (semi-implicit)."""
   wm = _three_mass_model()
   dt = 0.1
   out = torch.tensor([0.5, -2.0, 3.0])  # F1's and F2's outputs: w1's and each link's w2's rate
@@ -184,7 +186,7 @@ def test_the_grounded_prior_kinematics_by_hand_on_three_masses():
     s[0, :6] = torch.tensor([1.0, 0.2, 0.3, -0.4, 0.05, -0.06])
     kin = wm.kinematics(s, torch.zeros(1, 6))[0]
   w1, w2a, w2b = 0.2 + dt * 0.5, 0.05 + dt * -2.0, -0.06 + dt * 3.0
-  want = [1.0 + dt * 0.2, w1, 0.3 + dt * 0.05, -0.4 + dt * -0.06, w2a, w2b]
+  want = [1.0 + dt * w1, w1, 0.3 + dt * w2a, -0.4 + dt * w2b, w2a, w2b]
   torch.testing.assert_close(kin, torch.tensor(want))
 
 
