@@ -106,7 +106,7 @@ class WorldModel(nn.Module):
   def _grounded_posterior(self, h, a_emb, z_emb, innov, kin, keep, pin, G):
     """`posterior`'s grounded mean: constant-velocity kinematics kin, plus the network's velocity corrections,
     which move the positions by dt times as much (where the carry was reset, keep 0, the network sets the
-    positions too), plus the position gain's move of s1 (innov @ G; G None: no gain); s1 pinned to 0 where an
+    positions too), plus the position gain's move of s1 (innov @ G; G None: no gain); the block at rest where an
     episode starts (pin, `pin_mask`)."""
     P = self.phys
     mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
@@ -116,8 +116,9 @@ class WorldModel(nn.Module):
     return torch.cat([phys, mean[..., P:]], -1), std
 
   def pin_mask(self, start):
-    """1 but 1 - start in s1's slot: a grounded physical block times it has s1 = 0 where start is 1."""
-    return 1.0 - start * self.s1_slot
+    """1 - start over the physical block: times it, the block is at rest (s1 = 0, no strain, no speed) where an
+    episode starts, as the crawler is."""
+    return (1.0 - start).expand(*start.shape[:-1], self.phys)
 
   def _img_cell(self, h, s, a, eps):
     h = self.gru(self._rnn(s, a), h)
@@ -201,7 +202,7 @@ class WorldModel(nn.Module):
     """Prior then posterior for one observed step; is_first resets the carry. sample=False takes the
     posterior's mean (and the embeddings' means) instead of a draw; noise: (B, noise_size) standard
     normals for the draws (default: fresh from torch's generator). is_start: where an episode starts
-    (default: is_first), which pins a grounded s1 to 0."""
+    (default: is_first), where a grounded physical block is at rest."""
     keep = (1.0 - is_first.float())[:, None]
     state = {k: v * keep for k, v in state.items()}
     action = action * keep
@@ -269,7 +270,7 @@ class WorldModel(nn.Module):
   def _grounded_maps(self, tof, start):
     """`_grounded_posterior` as one product a step: with x = [post_net(.), s_prev], its head (the mean, then
     the std's logits) is x @ W[0] + bias[:, t], or x @ W[1] + bias[:, t] + untie where the carry was reset
-    (the network's positions untied from its velocities), times pins[:, t] (s1 = 0 at a start).
+    (the network's positions untied from its velocities), times pins[:, t] (the block at rest at a start).
 
     The filter's terms are linear in the previous state, kinematics s_P @ drift and the gain's move (tof - c -
     s_P @ drift @ A.T) @ G, so s_prev enters by drift (I - A.T G) and the readings by the bias."""

@@ -194,7 +194,7 @@ def test_the_grounded_posterior_by_hand_on_three_masses():
   """The grounded posterior, slot by slot on (s1, w1, s2a, s2b, w2a, w2b): constant-velocity kinematics
   of the previous state, the network's velocity corrections moving the positions by dt times as much (at a
   reset the positions take them as they are), s1 moved by the gain times the innovation's centre of mass,
-  and s1 pinned to 0 where an episode starts."""
+  and the block at rest where an episode starts."""
   wm = _three_mass_model(position_gain=0.25)
   wm.dec_tof.set_norm(np.full(30, 1.5), np.full(30, 0.2))
   dt = 0.1
@@ -213,8 +213,8 @@ def test_the_grounded_posterior_by_hand_on_three_masses():
   step = torch.tensor([dt * 1.0 + gain, 1.0, dt * 2.0, dt * -3.0, 2.0, -3.0])
   torch.testing.assert_close(mean[0, :6], kin[0] + step)
   torch.testing.assert_close(mean[1, :6], kin[0] + d[0] + torch.eye(6)[0] * gain)
-  torch.testing.assert_close(mean[2, 0], torch.tensor(0.0))
-  torch.testing.assert_close(mean[2, 1:6], mean[0, 1:6])
+  torch.testing.assert_close(mean[2, :6], torch.zeros(6))  # at rest where the episode starts
+  torch.testing.assert_close(mean[2, 6:], mean[0, 6:])
 
 
 @pytest.mark.parametrize('ground, masses', [(False, [1.0, 1.0]), (True, [1.0, 1.0]), (True, [1.0, 0.5, 2.0])])
@@ -340,8 +340,8 @@ def test_an_ungrounded_run_has_no_forecast_crawler(tmp_path):
   assert out.returncode != 0 and out.stderr.strip().count('\n') == 0 and 'ground.on=true' in out.stderr
 
 
-def test_an_episode_start_pins_s1_and_sets_the_offsets():
-  """Where an episode starts the crawler is at the origin: s1 = 0 there, and the offsets are the readings of
+def test_an_episode_start_pins_the_block_at_rest_and_sets_the_offsets():
+  """Where an episode starts the crawler is at rest at the origin: its physical block is 0 there, and the offsets are the readings of
   the starts only (a replayed chunk's first step also resets the carry, but the crawler is anywhere)."""
   wm = _model()
   wm.dec_tof.set_norm(np.full(20, 1.5), np.full(20, 0.2))
@@ -359,7 +359,7 @@ def test_an_episode_start_pins_s1_and_sets_the_offsets():
     _, _, (mean, _) = wm.obs_step(
       state, torch.zeros(B, 6), torch.zeros(B, 20), tof[:, 0], is_first[:, 0], False, None, is_start[:, 0]
     )
-  assert mean[0, 0] == 0 and mean[1, 0] != 0
+  assert (mean[0, : wm.phys] == 0).all() and (mean[1, : wm.phys] != 0).all()
 
 
 def test_the_posterior_moves_positions_only_through_velocities_except_at_a_reset():
@@ -371,7 +371,9 @@ def test_the_posterior_moves_positions_only_through_velocities_except_at_a_reset
   state = dict(h=torch.randn(2, wm.cfg.deter, generator=g), s=torch.randn(2, wm.latent, generator=g))
   a, imu, tof = torch.zeros(2, 6), torch.randn(2, 20, generator=g), torch.randn(2, 20, generator=g)
   with torch.no_grad():
-    _, _, (mean, _) = wm.obs_step(state, a, imu, tof, torch.tensor([0.0, 1.0]), sample=False)
+    # Row 1 resets its carry where a replayed chunk starts, not an episode (the crawler is anywhere).
+    reset, start = torch.tensor([0.0, 1.0]), torch.zeros(2)
+    _, _, (mean, _) = wm.obs_step(state, a, imu, tof, reset, sample=False, is_start=start)
   kin = state['s'][:, : wm.phys] @ wm.drift * torch.tensor([[1.0], [0.0]])  # the reset row's carry is 0
   d = mean[:, : wm.phys] - kin
   torch.testing.assert_close(d[0, [0, 2]], 0.1 * d[0, [1, 3]])
