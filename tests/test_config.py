@@ -113,8 +113,8 @@ def _rows(path):
 def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path):
   """A fixed seed of the grounded block writes the committed metrics.csv (tests/data), wall-clock aside: a
   change to its numbers comes with a new reference. Remade when the grounded F1 came to read each motor's
-  step-mean force (the filter form's removal before it kept 743c16e's numbers exactly), and when the prior's
-  kinematics became semi-implicit."""
+  step-mean force (the filter form's removal before it kept 743c16e's numbers exactly), when the prior's
+  kinematics became semi-implicit, and when the block came to rest at an episode's start."""
   run = str(tmp_path / 'g')
   cmd = [sys.executable, 'train.py', '--logdir', run, '--preset', 'smoke', '--no-eval', 'seed=3']
   cmd += ['ground.on=true', 'model_input=force']
