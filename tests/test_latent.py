@@ -341,8 +341,9 @@ def test_an_ungrounded_run_has_no_forecast_crawler(tmp_path):
 
 
 def test_an_episode_start_pins_the_block_at_rest_and_sets_the_offsets():
-  """Where an episode starts the crawler is at rest at the origin: its physical block is 0 there, and the offsets are the readings of
-  the starts only (a replayed chunk's first step also resets the carry, but the crawler is anywhere)."""
+  """Where an episode starts the crawler is at rest at the origin: its physical block is 0 there, and the
+  offsets are the readings of the starts only (a replayed chunk's first step also resets the carry, but the
+  crawler is anywhere)."""
   wm = _model()
   wm.dec_tof.set_norm(np.full(20, 1.5), np.full(20, 0.2))
   B, T = 2, 3
