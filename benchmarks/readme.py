@@ -6,8 +6,10 @@ Clones the committed HEAD into a temporary directory, runs the README's quicksta
 trains a gait) verbatim there, its install part and its training part timed apart, and writes a record
 named by the commit: the wall-clock of each part, profile.json's breakdown (references, training,
 final evaluation), eval.json's median, spread and ratio to the limit, and this machine's raw physics
-rate (`mj_step`s per second) so that a slow day shows as one. Targets (issue 24): <= 10 minutes from
-`pip install` to eval.json, median <= 1.15x the limit, p90 <= 1.2x the median. The page --out is a
+rate (`mj_step`s per second) so that a slow day shows as one, and eval.json's `latent`: whether the model is
+grounded, s1's distance from the centre of mass and the open-loop centre-of-mass forecast's error at 1 and 2 s.
+Targets (issues 24, 54): <= 10 minutes from `pip install` to eval.json, median <= 1.15x the limit, p90 <= 1.2x the
+median; grounded, s1 within 1 cm. The page --out is a
 table of every record (rebuilt alone by --table-only). Prints, does not assert.
 """
 
@@ -35,6 +37,13 @@ from pipeline import references
 from pipeline.config import make_config
 
 TRAIN_MARK = 'python train.py'
+# eval.json's `latent` figures a record keeps: (record field, path in `latent`).
+LATENT = (
+  ('s1_fit_residual_m', ('com_residual_m',)),
+  ('s1_error_m', ('com_filter_error_m',)),
+  ('forecast_com_1s_m', ('forecast_com_error_m', '1')),
+  ('forecast_com_2s_m', ('forecast_com_error_m', '2')),
+)
 
 
 def readme_command(path=os.path.join(ROOT, 'README.md')):
@@ -58,6 +67,22 @@ def physics_rate(seconds=2.0):
       mujoco.mj_step(m, d)
     n += 1000
   return n / (time.perf_counter() - t0)
+
+
+def latent_figures(ev):
+  """{grounded, and each LATENT field} from eval.json (None where the run measured none)."""
+  lat = ev.get('latent') or {}
+  out = dict(grounded=lat.get('grounded'))
+  for field, path in LATENT:
+    v = lat
+    for k in path:
+      v = v.get(k) if isinstance(v, dict) else None
+    out[field] = v
+  return out
+
+
+def _cm(v):
+  return fmt(100 * v, 1) if v is not None else '–'
 
 
 def _timed(cmd, cwd, env, log):
@@ -84,9 +109,13 @@ def table(records, page=None):
     'to goal are the 20 held-out noise seeds of the final evaluation; "mj_step/s" is this machine\'s raw physics '
     'rate when the record was made (a slow day shows as a low one); "/ limit" divides by the limit the run '
     f'measured against, "/ limit now" by the current one ({fmt(now)} s, the best of several searches, '
-    '`docs/results-limits.md`). Targets: <= 10 min in all, <= 1.15x the limit, p90 <= 1.2x the median.\n\n'
+    '`docs/results-limits.md`); "grounded" and the centimetres are eval.json\'s `latent` (s1 fit: the RMS '
+    'residual of the affine fit of the centre of mass on the filtered s1; forecast: the open-loop centre-of-mass '
+    'error 1 and 2 s after a posterior at 0.5 s; "–" where a record predates them). Targets: <= 10 min in all, '
+    '<= 1.15x the limit, p90 <= 1.2x the median; grounded, s1 fit <= 1 cm.\n\n'
     '| commit | made | total (min) | install (s) | references (s) | training (s) | final evaluation (s) | median (s) '
-    '| / limit | / limit now | p90 / median | mj_step/s |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n'
+    '| / limit | / limit now | p90 / median | mj_step/s | grounded | s1 fit (cm) | forecast 1 / 2 s (cm) |\n'
+    '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n'
   )
   rows = []
   for r in recs:
@@ -95,7 +124,9 @@ def table(records, page=None):
       f'| {r["commit"][:7]} | {r.get("made", "–")} | {fmt(r["total_s"] / 60, 1)} | {fmt(r["install_s"], 0)} '
       f'| {fmt(p["references_s"], 0)} | {fmt(p["training_total_s"] - p["references_s"], 0)} '
       f'| {fmt(p["final_evaluation_total_s"], 0)} | {fmt(med)} | {fmt(r["limit_ratio"])} | {fmt(time_ratio(med, now))} '
-      f'| {fmt(r["time_to_goal_p90_s"] / med if med else None)} | {fmt(r["mj_steps_per_s"], 0)} |'
+      f'| {fmt(r["time_to_goal_p90_s"] / med if med else None)} | {fmt(r["mj_steps_per_s"], 0)} '
+      f'| {"–" if r.get("grounded") is None else str(r["grounded"]).lower()} | {_cm(r.get("s1_fit_residual_m"))} '
+      f'| {_cm(r.get("forecast_com_1s_m"))} / {_cm(r.get("forecast_com_2s_m"))} |'
     )
   note = code_note(recs, page=page)
   return head + '\n'.join(rows) + '\n' + (f'\n{note}\n' if note else '')
@@ -145,6 +176,7 @@ def main(argv=None):
     limit_ratio=ev['limit_ratio'],
     episode_times_s=times,
     mj_steps_per_s=rate,
+    **latent_figures(ev),
   )
   os.makedirs(a.records, exist_ok=True)
   rundir.write_json(a.records, commit[:12] + '.json', rec)
@@ -163,6 +195,10 @@ def main(argv=None):
         limit_ratio=fmt(rec['limit_ratio']),
         p90_over_median=fmt(p90),
         mj_steps_per_s=fmt(rate, 0),
+        grounded=rec['grounded'],
+        s1_fit_cm=_cm(rec['s1_fit_residual_m']),
+        forecast_1s_cm=_cm(rec['forecast_com_1s_m']),
+        forecast_2s_cm=_cm(rec['forecast_com_2s_m']),
       ),
       indent=2,
     )

@@ -52,4 +52,45 @@ def test_the_table_gives_each_records_parts_and_ratios(tmp_path, monkeypatch):
   row = next(line for line in reversed(lines) if line.startswith('| abcdef1'))
   # Its commit is no commit of this history: the page says its figures are other code's.
   assert lines[-1].startswith('Code: 0 of 1 records') and '1 at commits not in this history' in lines[-1]
-  assert row == '| abcdef1 | 2026-12-16 13:00 | 9.0 | 150 | 10 | 360 | 20 | 1.50 | 1.13 | 1.20 | 1.02 | 200,000 |'
+  # A record from before the latent columns shows none.
+  parts = '| abcdef1 | 2026-12-16 13:00 | 9.0 | 150 | 10 | 360 | 20 | 1.50 | 1.13 | 1.20 | 1.02 | 200,000 |'
+  assert row == parts + ' – | – | – / – |'
+
+
+def test_a_record_keeps_the_latent_figures_of_eval_json(tmp_path, monkeypatch):
+  import json
+
+  mod = load('readme')
+  from pipeline import references
+
+  ev = dict(
+    latent=dict(
+      grounded=True, com_residual_m=0.0071, com_filter_error_m=0.012, forecast_com_error_m={'1': 0.0094, '2': 0.0625}
+    )
+  )
+  got = mod.latent_figures(ev)
+  assert got == dict(
+    grounded=True, s1_fit_residual_m=0.0071, s1_error_m=0.012, forecast_com_1s_m=0.0094, forecast_com_2s_m=0.0625
+  )
+  # A plain run's eval.json has no filter error; one without `latent` has nothing.
+  assert mod.latent_figures(dict(latent=dict(grounded=False, com_residual_m=0.2)))['s1_error_m'] is None
+  assert mod.latent_figures({}) == dict.fromkeys(['grounded', *(f for f, _ in mod.LATENT)])
+  rec = dict(
+    commit='abcdef1234567',
+    total_s=600.0,
+    install_s=60.0,
+    profile=dict(references_s=0.0, training_total_s=500.0, final_evaluation_total_s=20.0, total_s=540.0),
+    time_to_goal_s=1.5,
+    time_to_goal_p90_s=1.5,
+    limit_ratio=1.2,
+    mj_steps_per_s=1e5,
+    **got,
+  )
+  (tmp_path / 'a.json').write_text(json.dumps(rec))
+  monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.25)
+  row = next(line for line in table_lines(mod, tmp_path) if line.startswith('| abcdef1'))
+  assert row.endswith('| 100,000 | true | 0.7 | 0.9 / 6.2 |')
+
+
+def table_lines(mod, path):
+  return mod.table(str(path)).splitlines()
