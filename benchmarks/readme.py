@@ -1,7 +1,7 @@
 """The README's main command as a new user runs it: a fresh clone, a fresh venv, an empty reference cache.
 
   python benchmarks/readme.py [--records docs/results/readme] [--out docs/results-readme.md] [--keep DIR]
-                              [--table-only]
+                              [--figures docs/figures/readme] [--table-only]
 Clones the committed HEAD into a temporary directory, runs the README's quickstart line (the one that
 trains a gait) verbatim there, its install part and its training part timed apart, and writes a record
 named by the commit: the wall-clock of each part, profile.json's breakdown (references, training,
@@ -9,7 +9,8 @@ final evaluation), eval.json's median, spread and ratio to the limit, and this m
 rate (`mj_step`s per second) so that a slow day shows as one, and eval.json's `latent`: whether the model is
 grounded, s1's distance from the centre of mass and the open-loop centre-of-mass forecast's error at 1 and 2 s.
 Targets (issues 24, 54): <= 10 minutes from `pip install` to eval.json, median <= 1.15x the limit, p90 <= 1.2x the
-median; grounded, s1 within 1 cm. The page --out is a
+median; grounded, s1 within 1 cm. The run's FIGURES (forecast.png, the README's figure of the latent) are copied
+to --figures. The page --out is a
 table of every record (rebuilt alone by --table-only). Prints, does not assert.
 """
 
@@ -37,6 +38,7 @@ from pipeline import references
 from pipeline.config import make_config
 
 TRAIN_MARK = 'python train.py'
+FIGURES = ('forecast.png',)  # the run's figures the README shows
 # eval.json's `latent` figures a record keeps: (record field, path in `latent`).
 LATENT = (
   ('s1_fit_residual_m', ('com_residual_m',)),
@@ -136,6 +138,7 @@ def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
   p.add_argument('--records', default=os.path.join(ROOT, 'docs', 'results', 'readme'))
   p.add_argument('--out', default=os.path.join(ROOT, 'docs', 'results-readme.md'))
+  p.add_argument('--figures', default=os.path.join(ROOT, 'docs', 'figures', 'readme'))
   p.add_argument('--keep', help='clone into this directory and keep it (default: a temporary one, removed)')
   p.add_argument('--table-only', action='store_true', help='rebuild --out from the records, run nothing')
   a = p.parse_args(argv)
@@ -178,6 +181,9 @@ def main(argv=None):
     mj_steps_per_s=rate,
     **latent_figures(ev),
   )
+  os.makedirs(a.figures, exist_ok=True)
+  for name in FIGURES:
+    shutil.copyfile(os.path.join(run, name), os.path.join(a.figures, name))
   os.makedirs(a.records, exist_ok=True)
   rundir.write_json(a.records, commit[:12] + '.json', rec)
   if not a.keep:
