@@ -1,5 +1,7 @@
 """benchmarks/readme.py finds the README's training line and splits it where training starts."""
 
+import json
+
 import pytest
 from benchmark_scripts import load
 
@@ -29,12 +31,8 @@ def test_the_shipped_readme_has_its_line():
   assert training.startswith('MUJOCO_GL=egl python train.py')
 
 
-def test_the_table_gives_each_records_parts_and_ratios(tmp_path, monkeypatch):
-  import json
-
-  table = load('readme').table
-  from pipeline import references
-
+def _record(**over):
+  """A readme record as `main` writes it (the latent fields left to `over`)."""
   rec = dict(
     commit='abcdef1234567',
     made='2026-12-16 13:00',
@@ -46,10 +44,21 @@ def test_the_table_gives_each_records_parts_and_ratios(tmp_path, monkeypatch):
     limit_ratio=1.5 / 1.33,
     mj_steps_per_s=200000.0,
   )
+  return dict(rec, **over)
+
+
+def _table(tmp_path, monkeypatch, rec):
+  """The page's lines made from rec alone, against a current limit of 1.25 s, and rec's row."""
+  from pipeline import references
+
   (tmp_path / 'a.json').write_text(json.dumps(rec))
-  monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.25)  # the current limit
-  lines = table(str(tmp_path)).splitlines()
-  row = next(line for line in reversed(lines) if line.startswith('| abcdef1'))
+  monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.25)
+  lines = load('readme').table(str(tmp_path)).splitlines()
+  return lines, next(line for line in reversed(lines) if line.startswith('| abcdef1'))
+
+
+def test_the_table_gives_each_records_parts_and_ratios(tmp_path, monkeypatch):
+  lines, row = _table(tmp_path, monkeypatch, _record())
   # Its commit is no commit of this history: the page says its figures are other code's.
   assert lines[-1].startswith('Code: 0 of 1 records') and '1 at commits not in this history' in lines[-1]
   # A record from before the latent columns shows none.
@@ -58,11 +67,7 @@ def test_the_table_gives_each_records_parts_and_ratios(tmp_path, monkeypatch):
 
 
 def test_a_record_keeps_the_latent_figures_of_eval_json(tmp_path, monkeypatch):
-  import json
-
   mod = load('readme')
-  from pipeline import references
-
   ev = dict(
     latent=dict(
       grounded=True, com_residual_m=0.0071, com_filter_error_m=0.012, forecast_com_error_m={'1': 0.0094, '2': 0.0625}
@@ -75,22 +80,5 @@ def test_a_record_keeps_the_latent_figures_of_eval_json(tmp_path, monkeypatch):
   # A plain run's eval.json has no filter error; one without `latent` has nothing.
   assert mod.latent_figures(dict(latent=dict(grounded=False, com_residual_m=0.2)))['s1_error_m'] is None
   assert mod.latent_figures({}) == dict.fromkeys(['grounded', *(f for f, _ in mod.LATENT)])
-  rec = dict(
-    commit='abcdef1234567',
-    total_s=600.0,
-    install_s=60.0,
-    profile=dict(references_s=0.0, training_total_s=500.0, final_evaluation_total_s=20.0, total_s=540.0),
-    time_to_goal_s=1.5,
-    time_to_goal_p90_s=1.5,
-    limit_ratio=1.2,
-    mj_steps_per_s=1e5,
-    **got,
-  )
-  (tmp_path / 'a.json').write_text(json.dumps(rec))
-  monkeypatch.setattr(references, 'limit_s', lambda cfg, compute=True: 1.25)
-  row = next(line for line in table_lines(mod, tmp_path) if line.startswith('| abcdef1'))
-  assert row.endswith('| 100,000 | true | 0.7 | 0.9 / 6.2 |')
-
-
-def table_lines(mod, path):
-  return mod.table(str(path)).splitlines()
+  _, row = _table(tmp_path, monkeypatch, _record(**got))
+  assert row.endswith('| 200,000 | true | 0.7 | 0.9 / 6.2 |')
