@@ -19,6 +19,11 @@ def fmt(x, nd=2):
   return '–' if x is None else (f'{x:,.0f}' if nd == 0 else f'{x:.{nd}f}')
 
 
+def cm(x, nd=1):
+  """A table cell of metres in centimetres ('–' for None)."""
+  return fmt(None if x is None else 100 * x, nd)
+
+
 def repo_path(arg):
   """An argument that is a path inside the repository, written relative to it (others unchanged)."""
   if os.path.isabs(arg) and os.path.commonpath([os.path.abspath(arg), ROOT]) == ROOT:

@@ -396,6 +396,14 @@ def producers(rec):
   return (*WORLD, path) if path in PEERS else WORLD
 
 
+def latent_at(ev, *path):
+  """The figure at path in an eval.json's `latent` (None where the run measured none)."""
+  v = ev.get('latent') or {}
+  for k in path:
+    v = v.get(k) if isinstance(v, dict) else None
+  return v
+
+
 def made_by(rec):
   """The commit a record's trial started from ('' where it names none; a README run's record says commit)."""
   return rec.get('code') or rec.get('commit') or ''

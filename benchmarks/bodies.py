@@ -28,8 +28,9 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import crawler_env
-from bench.common import ROOT, command, fmt, repo_path, shipped_bodies, trial_parser
+from bench.common import ROOT, cm, command, fmt, repo_path, shipped_bodies, trial_parser
 from bench.records import (
+  latent_at,
   limit_of,
   milestone,
   reached,
@@ -124,14 +125,8 @@ def _change(a, b):
 
 def _latent_cm(runs, *path):
   """The median over the records' eval.json `latent` of the figure at path, in cm ('–' where none has it)."""
-  vals = []
-  for r in runs:
-    v = r['eval'].get('latent') or {}
-    for k in path:
-      v = v.get(k) if isinstance(v, dict) else None
-    vals.append(v)
-  vals = [v for v in vals if v is not None]
-  return fmt(100 * median_time(vals), 2) if vals else '–'
+  vals = [v for v in (latent_at(r['eval'], *path) for r in runs) if v is not None]
+  return cm(median_time(vals) if vals else None, 2)
 
 
 def beside(recs, plain, names, preset, seeds):

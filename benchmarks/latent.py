@@ -23,7 +23,7 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from agent.config import GroundConfig
-from bench.common import ROOT, command, fmt, script, trial_parser
+from bench.common import ROOT, cm, command, fmt, script, trial_parser
 from bench.records import limit_of, read_records, run_phase, seed_cells, write_page
 from crawler_env.stats import MEDIAN_NOTE, median_time
 
@@ -91,10 +91,6 @@ def row(name, runs, limit_s=None):
   return out
 
 
-def _cm(x):
-  return fmt(100 * x, 1) if x is not None else '–'
-
-
 def write(rows, recs, out, argv):
   head = [
     'model',
@@ -120,11 +116,11 @@ def write(rows, recs, out, argv):
       fmt(r['time_to_goal_s']),
       fmt(r['limit_ratio']),
       str(r['latent_seeds']),
-      _cm(r['com_residual_m']),
+      cm(r['com_residual_m']),
       fmt(100 * s2, 0) if s2 is not None else '–',
       fmt(100 * sm, 0) if sm is not None else '–',
-      *[_cm(r[f'com_error_{h}s_m']) for h in HORIZONS],
-      *[_cm(r[f'com_drift_{h}s_m']) for h in HORIZONS[1:]],
+      *[cm(r[f'com_error_{h}s_m']) for h in HORIZONS],
+      *[cm(r[f'com_drift_{h}s_m']) for h in HORIZONS[1:]],
       sens,
       fmt(r['train_wall_s'], 0),
     ]

@@ -10,8 +10,7 @@ rate (`mj_step`s per second) so that a slow day shows as one, and eval.json's `l
 grounded, s1's distance from the centre of mass and the open-loop centre-of-mass forecast's error at 1 and 2 s.
 Targets (issues 24, 54): <= 10 minutes from `pip install` to eval.json, median <= 1.15x the limit, p90 <= 1.2x the
 median; grounded, s1 within 1 cm. The run's FIGURES (forecast.png, the README's figure of the latent) are copied
-to --figures. The page --out is a
-table of every record (rebuilt alone by --table-only). Prints, does not assert.
+to --figures. The page --out is a table of every record (rebuilt alone by --table-only). Prints, does not assert.
 """
 
 import argparse
@@ -31,8 +30,8 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import crawler_env
 import rundir
-from bench.common import ROOT, fmt
-from bench.records import code_note
+from bench.common import ROOT, cm, fmt
+from bench.records import code_note, latent_at
 from crawler_env.agent_view import time_ratio
 from pipeline import references
 from pipeline.config import make_config
@@ -73,18 +72,7 @@ def physics_rate(seconds=2.0):
 
 def latent_figures(ev):
   """{grounded, and each LATENT field} from eval.json (None where the run measured none)."""
-  lat = ev.get('latent') or {}
-  out = dict(grounded=lat.get('grounded'))
-  for field, path in LATENT:
-    v = lat
-    for k in path:
-      v = v.get(k) if isinstance(v, dict) else None
-    out[field] = v
-  return out
-
-
-def _cm(v):
-  return fmt(100 * v, 1) if v is not None else '–'
+  return dict(grounded=latent_at(ev, 'grounded'), **{field: latent_at(ev, *path) for field, path in LATENT})
 
 
 def _timed(cmd, cwd, env, log):
@@ -127,8 +115,8 @@ def table(records, page=None):
       f'| {fmt(p["references_s"], 0)} | {fmt(p["training_total_s"] - p["references_s"], 0)} '
       f'| {fmt(p["final_evaluation_total_s"], 0)} | {fmt(med)} | {fmt(r["limit_ratio"])} | {fmt(time_ratio(med, now))} '
       f'| {fmt(r["time_to_goal_p90_s"] / med if med else None)} | {fmt(r["mj_steps_per_s"], 0)} '
-      f'| {"–" if r.get("grounded") is None else str(r["grounded"]).lower()} | {_cm(r.get("s1_fit_residual_m"))} '
-      f'| {_cm(r.get("forecast_com_1s_m"))} / {_cm(r.get("forecast_com_2s_m"))} |'
+      f'| {"–" if r.get("grounded") is None else str(r["grounded"]).lower()} | {cm(r.get("s1_fit_residual_m"))} '
+      f'| {cm(r.get("forecast_com_1s_m"))} / {cm(r.get("forecast_com_2s_m"))} |'
     )
   note = code_note(recs, page=page)
   return head + '\n'.join(rows) + '\n' + (f'\n{note}\n' if note else '')
@@ -202,9 +190,9 @@ def main(argv=None):
         p90_over_median=fmt(p90),
         mj_steps_per_s=fmt(rate, 0),
         grounded=rec['grounded'],
-        s1_fit_cm=_cm(rec['s1_fit_residual_m']),
-        forecast_1s_cm=_cm(rec['forecast_com_1s_m']),
-        forecast_2s_cm=_cm(rec['forecast_com_2s_m']),
+        s1_fit_cm=cm(rec['s1_fit_residual_m']),
+        forecast_1s_cm=cm(rec['forecast_com_1s_m']),
+        forecast_2s_cm=cm(rec['forecast_com_2s_m']),
       ),
       indent=2,
     )
