@@ -169,6 +169,7 @@ class Agent:
     self._since_start = 0 if start else self._since_start + 1
     if self.wm.grounded:  # the physical TOF decoder predicts in the observations' normalised units
       self.wm.dec_tof.set_norm(self.norm['tof'].mean, self.norm['tof'].std)
+      self.wm.com_acc.set_norm(self.norm['imu'].mean, self.norm['imu'].std)
       if self.wm.imu_physics is not None:
         self.wm.imu_physics.set_norm(self.norm['imu'].mean, self.norm['imu'].std)
       if self.cfg.ground.start_offsets and self._since_start <= self.cfg.ground.start_steps:

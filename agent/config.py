@@ -16,14 +16,15 @@ IMU_FORMS = ('free', 'newton')  # ground.imu_form
 @dataclasses.dataclass
 class GroundConfig:
   """The grounded physical block (`agent/ground.py`), switched by `on`: s1 the centre of mass, s2 the strains,
-  a physical TOF decoder and a posterior that corrects constant-velocity kinematics, with a Kalman-style
-  position gain on the TOF innovation. The other fields are its refinements, each measured
-  (`docs/results-latent.md`)."""
+  a physical TOF decoder and a posterior that corrects measured kinematics: the centre of mass a Kalman
+  filter that the accelerometers drive and the TOF innovation corrects, the strains the network's. The
+  fields after the two noises are its refinements, each measured (`docs/results-latent.md`)."""
 
   on: bool = False
-  # Initial gain (0-1, learned) of a direct correction of s1 by the TOF's centre-of-mass innovation; 0: s1
-  # moves by the corrected velocities only.
-  position_gain: float = 0.1
+  tof_noise: float = 0.2  # m, a TOF reading's noise (the sensors' figure, paper sigma_tof): the filter's R
+  # m/s, the accelerometers' error in one agent step's change of the centre of mass's velocity (their noise
+  # and the motion between readings): the filter's process noise
+  velocity_noise: float = 0.002
   # The TOF offsets are the mean reading at episode starts (the crawler at rest, x = 0), not learned.
   start_offsets: bool = True
   # With start_offsets: the readings of this many agent steps after a start join the mean (0: the reset's
@@ -42,13 +43,14 @@ class GroundConfig:
 
   @classmethod
   def bare(cls, on=True):
-    """The block with none of its refinements: no position gain, learned offsets, no IMU term, s2 in
-    centimetres."""
-    return cls(on, 0.0, False, 0, 0.0, 'free', 10.0, 0.01)
+    """The block with none of its refinements: learned offsets, no IMU term, s2 in centimetres."""
+    return cls(
+      on, start_offsets=False, start_steps=0, imu_physics=0.0, imu_form='free', imu_spring=10.0, strain_unit=0.01
+    )
 
   def refinements(self):
-    """{field: value} of the group but its switch: the variant it names."""
-    return {k: v for k, v in dataclasses.asdict(self).items() if k != 'on'}
+    """{field: value} of the group's refinements: the variant it names."""
+    return {k: v for k, v in dataclasses.asdict(self).items() if k not in ('on', 'tof_noise', 'velocity_noise')}
 
 
 @dataclasses.dataclass

@@ -127,6 +127,87 @@ class PhysicalTOF(nn.Module):
     self.ready.fill_(True)
 
 
+class ComAcceleration(nn.Module):
+  """What the accelerometers say the centre of mass's mean velocity gained from one agent step to the next, in
+  w1's units: the mass-weighted readings (the internal forces cancel) integrated over the control steps.
+
+  A reading stands for the end of its control step, so of reading k (from 0) of K, (k + 1) / K of its control
+  step's change of velocity falls in the next agent step's mean and the rest in its own step's (`forward`'s
+  `later` and `now`). The readings' constant bias on the centre of mass (0.05 m/s^2 on every shipped body) is
+  learned (`bias`, m/s^2, from 0): the TOF's positions tell it, a step's readings do not.
+  """
+
+  def __init__(self, masses, imu_dim, dt):
+    super().__init__()
+    n = len(masses)
+    if imu_dim % n:
+      raise ValueError(f'imu_dim {imu_dim} is not a multiple of the {n} masses')
+    k = imu_dim // n
+    m = torch.as_tensor(masses, dtype=torch.float32)
+    share = (dt / k) * (m / m.sum()).repeat(k) / POSITION_UNIT  # readings are reading-major: k * n + i
+    rise = ((torch.arange(k, dtype=torch.float32) + 1) / k).repeat_interleave(n)
+    self.register_buffer('now', share * (1 - rise), persistent=False)
+    self.register_buffer('later', share * rise, persistent=False)
+    self.register_buffer('mean', torch.zeros(imu_dim))
+    self.register_buffer('std', torch.ones(imu_dim))
+    self.bias = nn.Parameter(torch.zeros(()))
+
+  def set_norm(self, mean, std):
+    self.mean.copy_(torch.as_tensor(mean, dtype=torch.float32))
+    self.std.copy_(torch.as_tensor(std, dtype=torch.float32))
+
+  def forward(self, imu):
+    """(now, later), (..., 1) each, from normalised readings (..., D): the step's change of its own mean velocity
+    over the previous step's, and what it adds to the next step's, the bias taken out."""
+    raw = imu * self.std + self.mean
+    return (raw @ self.now - self.bias * self.now.sum())[..., None], (raw @ self.later - self.bias * self.later.sum())[
+      ..., None
+    ]
+
+
+RESET_SPEED_STD = 0.5  # m/s: what a replayed chunk's first step (the crawler anywhere) is taken to know of its speed
+
+
+class ComKalman(nn.Module):
+  """The Kalman gains of the centre of mass's (s1, w1): the accelerometers drive it (`ComAcceleration`, their
+  error `velocity_noise` m/s a step), the TOF innovation's centre of mass corrects it (`PhysicalTOF.
+  com_innovation`, which reads s1 - mean lag x w1 of the step's readings, `tof_noise` m a reading).
+
+  The gains depend on the steps since the carry started, not on the readings: where an episode starts the
+  block is at rest and known (covariance 0); after a reset elsewhere the network's guess is good to one step's
+  TOF in position and RESET_SPEED_STD in speed. Covariances (..., 3) are (pp, pv, vv) in s1's and w1's units.
+  """
+
+  def __init__(self, masses, tof_dim, dt, tof_noise, velocity_noise):
+    super().__init__()
+    n = len(masses)
+    if tof_dim % n:
+      raise ValueError(f'tof_dim {tof_dim} is not a multiple of the {n} masses')
+    k = tof_dim // n
+    w = torch.as_tensor(masses, dtype=torch.float64)
+    w = w / w.sum()
+    self.dt, self.h = float(dt), -(k - 1) / 2 * float(dt) / k
+    self.r = float(tof_noise**2 * (w**2).sum() / k) / POSITION_UNIT**2  # the innovation's variance
+    self.q = (float(velocity_noise) / POSITION_UNIT) ** 2
+    p0 = torch.tensor([self.r, 0.0, (RESET_SPEED_STD / POSITION_UNIT) ** 2])
+    self.register_buffer('p0', p0, persistent=False)
+
+  def restart(self, cov, first, start):
+    """cov where the carry went on, the reset's or the start's covariance where it started (first: (..., 1)
+    of 0/1; start: where that was an episode's start)."""
+    return cov * (1.0 - first) + first * (1.0 - start) * self.p0
+
+  def forward(self, cov):
+    """(the covariance after a step, the gains (..., 2) on s1 and w1) from the covariance before it."""
+    pp, pv, vv = cov.unbind(-1)
+    dt, h = self.dt, self.h
+    vq = vv + self.q  # the velocity's error grows by the accelerometers', the position's by dt times it
+    pp, pv, vv = pp + 2 * dt * pv + dt * dt * vq, pv + dt * vq, vq
+    a, b = pp + h * pv, pv + h * vv  # P H' for the innovation's H = (1, h)
+    s = a + h * b + self.r
+    return torch.stack([pp - a * a / s, pv - a * b / s, vv - b * b / s], -1), torch.stack([a / s, b / s], -1)
+
+
 ACC_UNIT = 100.0  # m/s^2 per unit of a physical IMU coefficient: Adam's steps (~lr each) reach B_u / m in a few hundred
 FRICTION_UNIT = 10.0  # m/s^2 per unit of the friction network's output (F_sigma / m is 5 on the default body)
 # The Newton form's link coefficients: Adam's steps of ~lr = 1e-4 move a spring by ~1 N/m (50 on the paper's

@@ -11,10 +11,10 @@ w_2..w_N, z), F1 and F2 taking and giving every link's (its `links` argument).
 Grounded (cfg.ground.on, `agent/ground.py`): s1 is the centre of mass's displacement in POSITION_UNIT, s2
 each link's strain in ground.strain_unit (0: the body's strain scale), because the TOF decoder is the
 physics' own map (`PhysicalTOF`: distance = offset - each mass's displacement) and the posterior's physical
-block is the previous state's constant-velocity kinematics (a fixed matrix, cheap in the loop), corrected by
-the network's velocity corrections and by a learned position gain on the TOF innovation (the reading minus what
-those kinematics predict), as a Kalman filter's position update would. The rest of the model is translation
-invariant: the GRU and the IMU decoder never see s1.
+block is the previous state's kinematics (a fixed matrix, cheap in the loop) with the centre of mass's change
+of velocity that the accelerometers measure (`ComAcceleration`), corrected on the centre of mass by its Kalman
+gains on the TOF innovation (the readings minus what those kinematics predict; `ComKalman`) and on the strains
+by the network. The rest of the model is translation invariant: the GRU and the IMU decoder never see s1.
 """
 
 import torch
@@ -23,7 +23,7 @@ from torch import nn
 from torch.distributions import kl_divergence
 
 from agent.config import KL_MODES
-from agent.ground import PhysicalIMU, PhysicalTOF
+from agent.ground import ComAcceleration, ComKalman, PhysicalIMU, PhysicalTOF
 from agent.nets import GaussianHead, gaussian, mlp, sg
 
 PHYS = 4  # (s1, w1, s2, w2) on the two-mass body
@@ -61,12 +61,8 @@ class WorldModel(nn.Module):
     # Posterior ("state transition (obs)", 1 x 100).
     self.post_net = mlp(cfg.deter + 2 * e, h, 1)
     self.post_head = GaussianHead(h, self.latent, cfg.min_std)
-    self.position_gain = None
     gr = cfg.ground
     self.strain_unit = gr.strain_unit or float(strain_scale)  # m per unit of a grounded s2
-    if self.grounded and gr.position_gain > 0:
-      g = torch.tensor(float(gr.position_gain))
-      self.position_gain = nn.Parameter(torch.log(g / (1 - g)))  # a logit: the gain stays in (0, 1)
     if self.grounded:
       P = self.phys
       x, w = [0] + list(range(2, 2 + L)), [1] + list(range(2 + L, P))  # positions' and velocities' slots
@@ -76,13 +72,19 @@ class WorldModel(nn.Module):
       tie = torch.eye(P)  # a posterior's velocity correction, and dt times it on its position
       tie[x, x] = 0.0
       tie[w, x] = self.dt
+      # The network corrects the strains; the centre of mass is the Kalman filter's: left to the network, its
+      # correction undid the accelerometers' (docs/history.md).
+      tie[1] = 0.0
       self.register_buffer('tie', tie)
-      self.register_buffer('s1_slot', torch.eye(P)[0])
+      # The accelerometers' change of w1, and dt times it on s1 (positions advance by the new velocities).
+      self.register_buffer('w1_move', torch.eye(P)[1] + self.dt * torch.eye(P)[0])
     feat = self.latent + cfg.deter
     self.dec_imu = mlp(feat - self._in, h, 2, imu_dim)
     masses = masses or [1.0] * (self.links + 1)
     if self.grounded:
       self.dec_tof = PhysicalTOF(masses, tof_dim, dt, learned=not gr.start_offsets, strain_unit=self.strain_unit)
+      self.com_acc = ComAcceleration(masses, imu_dim, dt)
+      self.kalman = ComKalman(masses, tof_dim, dt, gr.tof_noise, gr.velocity_noise)
     else:
       self.dec_tof = mlp(feat, h, 2, tof_dim)
     self.imu_physics = None
@@ -99,20 +101,16 @@ class WorldModel(nn.Module):
     mean, std = self.posterior(h, a_emb, z_emb)
     return h, mean, std, mean + std * eps
 
-  def _gain_map(self, g):
-    """innov @ G moves s1 by the position gain times the innovation's centre of mass (innov @ g); None: no gain."""
-    return None if self.position_gain is None else (torch.sigmoid(self.position_gain) * g)[:, None] * self.s1_slot
-
-  def _grounded_posterior(self, h, a_emb, z_emb, innov, kin, keep, pin, G):
-    """`posterior`'s grounded mean: constant-velocity kinematics kin, plus the network's velocity corrections,
-    which move the positions by dt times as much (where the carry was reset, keep 0, the network sets the
-    positions too), plus the position gain's move of s1 (innov @ G; G None: no gain); the block at rest where an
+  def _grounded_posterior(self, h, a_emb, z_emb, innov, kin, keep, pin, gains):
+    """`posterior`'s grounded mean: the measured kinematics kin, plus the network's correction of the strains'
+    rates, which moves the strains by dt times as much, plus the Kalman gains (B, 2) times the innovation's centre
+    of mass on (s1, w1); where the carry was reset (keep 0) the network sets the whole block; at rest where an
     episode starts (pin, `pin_mask`)."""
     P = self.phys
     mean, std = self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
     d = mean[..., :P]
-    step = keep * (d @ self.tie) + (1.0 - keep) * d
-    phys = (kin + (step if G is None else torch.addmm(step, innov, G))) * pin
+    com = self.dec_tof.com_innovation(innov) * F.pad(gains, (0, P - 2))
+    phys = (kin + keep * (d @ self.tie + com) + (1.0 - keep) * d) * pin
     return torch.cat([phys, mean[..., P:]], -1), std
 
   def pin_mask(self, start):
@@ -133,7 +131,12 @@ class WorldModel(nn.Module):
 
   def initial(self, batch):
     z = torch.zeros(batch, self.latent, device=self.gru.weight_hh.device)
-    return dict(h=torch.zeros(batch, self.cfg.deter, device=z.device), s=z)
+    out = dict(h=torch.zeros(batch, self.cfg.deter, device=z.device), s=z)
+    if self.grounded:  # the filter's carry: the last step's readings' share of the next step's velocity, and the
+      # centre of mass's covariance (at rest: known)
+      out['owed'] = torch.zeros(batch, 1, device=z.device)
+      out['cov'] = torch.zeros(batch, 3, device=z.device)
+    return out
 
   @staticmethod
   def feat(state):
@@ -177,18 +180,18 @@ class WorldModel(nn.Module):
     mean, std = self.prior_head(self.prior_net(h))
     return torch.cat([self.kinematics(s_prev, action), mean[..., self.phys :]], -1), std
 
-  def posterior(self, h, a_emb, z_emb, kin=None, reset=None, innov=None, start=None):
-    """p(S_t | h_t, A_t, Z_t). Grounded (kin given: the previous state's constant-velocity kinematics), the
-    physical mean is kin plus a correction of the velocities, which moves the positions by dt times as much;
-    only where the carry was reset (reset: (B, 1) of 0/1) are the positions set on their own. With a position
-    gain, s1 also moves by gain x the centre of mass of the TOF innovation (innov: the normalised readings
-    minus what kin predicts), a Kalman filter's position update: what the velocities alone cannot undo once it
-    is off. Where an episode starts (start: (B, 1), default none) s1 is 0."""
+  def posterior(self, h, a_emb, z_emb, kin=None, reset=None, innov=None, start=None, gains=None):
+    """p(S_t | h_t, A_t, Z_t). Grounded (kin given: the previous state's kinematics with the accelerometers'
+    change of w1), the physical mean is kin plus the network's correction of the strains' rates, which moves the
+    strains by dt times as much, plus the Kalman gains (gains: (B, 2)) times the TOF innovation's centre of mass
+    (innov: the normalised readings minus what kin predicts) on s1 and w1; where the carry was reset (reset:
+    (B, 1) of 0/1) the network sets the block. Where an episode starts (start: (B, 1), default none) it is at
+    rest."""
     if kin is None:
       return self.post_head(self.post_net(torch.cat([h, a_emb, z_emb], -1)))
     keep = 1.0 if reset is None else 1.0 - reset
     pin = 1.0 if start is None else self.pin_mask(start)
-    return self._grounded_posterior(h, a_emb, z_emb, innov, kin, keep, pin, self._gain_map(self.dec_tof.com_weights()))
+    return self._grounded_posterior(h, a_emb, z_emb, innov, kin, keep, pin, gains)
 
   def img_step(self, state, action, sample=True, eps=None):
     """One prior step: h_t = f(h_{t-1}, S_{t-1}, u_{t-1}), S_t ~ q(S_t | h_t); eps: the draw's standard
@@ -208,18 +211,24 @@ class WorldModel(nn.Module):
     action = action * keep
     prior_state, prior = self.img_step(state, action, sample=False)
     a_emb, z_emb = self.encode(imu, tof, sample, noise)
-    if self.grounded:  # the posterior corrects constant-velocity kinematics (cheap in the loop), not the prior's
-      kin = state['s'][..., : self.phys] @ self.drift
+    if self.grounded:  # the posterior corrects the measured kinematics (cheap in the loop), not the prior's
+      now, later = self.com_acc(imu)
+      kin = state['s'][..., : self.phys] @ self.drift + keep * (state['owed'] + now) * self.w1_move
       innov = tof - self.dec_tof(kin)
       start = (is_first if is_start is None else is_start).float()[:, None]
-      mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov, start)
+      cov, gains = self.kalman(state['cov'])
+      cov = self.kalman.restart(cov, 1.0 - keep, start)
+      mean, std = self.posterior(prior_state['h'], a_emb, z_emb, kin, is_first.float()[:, None], innov, start, gains)
     else:
       mean, std = self.posterior(prior_state['h'], a_emb, z_emb)
     if not sample:
       s = mean
     else:
       s = mean + std * (torch.randn_like(std) if noise is None else noise[:, 2 * self.cfg.embed :])
-    return dict(h=prior_state['h'], s=s), prior, (mean, std)
+    out = dict(h=prior_state['h'], s=s)
+    if self.grounded:
+      out['owed'], out['cov'] = later, cov
+    return out, prior, (mean, std)
 
   def observe(self, state, actions, imu, tof, is_first, is_start=None):
     """Posterior states over a (B, T) sequence; returns stacked states, priors, posteriors."""
@@ -267,23 +276,17 @@ class WorldModel(nn.Module):
         conts.append(torch.sigmoid(self.dec_cont(f)[..., 0]))
     return dict(feat=torch.stack(feats), pre=torch.stack(pres), reward=torch.stack(rewards), cont=torch.stack(conts))
 
-  def _grounded_maps(self, tof, start):
-    """`_grounded_posterior` as one product a step: with x = [post_net(.), s_prev], its head (the mean, then
-    the std's logits) is x @ W[0] + bias[:, t], or x @ W[1] + bias[:, t] + untie where the carry was reset
-    (the network's positions untied from its velocities), times pins[:, t] (the block at rest at a start).
-
-    The filter's terms are linear in the previous state, kinematics s_P @ drift and the gain's move (tof - c -
-    s_P @ drift @ A.T) @ G, so s_prev enters by drift (I - A.T G) and the readings by the bias."""
+  def _grounded_maps(self, tof, start, dw1):
+    """`_grounded_posterior` but the Kalman term as one product a step: with x = [post_net(.), s_prev], its head
+    (the mean, then the std's logits) is x @ W[0] + bias[:, t], or x @ W[1] + bias[:, t] + untie where the carry
+    was reset (the network's positions untied from its velocities), times pins[:, t] (the block at rest at a
+    start). The kinematics are linear in the previous state and the accelerometers' change of w1 (dw1: (B, T,
+    1)): s_P @ drift + dw1 w1_move."""
     P, L = self.phys, self.latent
     Wt, b = self.post_head.linear.weight.T, self.post_head.linear.bias  # (hidden, 2 L), (2 L,)
     pad = lambda v, value=0.0: F.pad(v, (0, 2 * L - P), value=value)  # a physical block over the head
-    M, bias = self.drift, torch.cat([b[:P] @ self.tie, b[P:]]).expand(*tof.shape[:2], -1)
-    G = self._gain_map(self.dec_tof.com_weights())
-    if G is not None:
-      A, c, _ = self.dec_tof.affine()
-      M = M - self.drift @ A.T @ G
-      bias = bias + pad((tof - c) @ G)
-    Ms = F.pad(M, (0, 2 * L - P, 0, L - P))  # (L, 2 L)
+    bias = torch.cat([b[:P] @ self.tie, b[P:]]).expand(*tof.shape[:2], -1) + pad(dw1 * self.w1_move)
+    Ms = F.pad(self.drift, (0, 2 * L - P, 0, L - P))  # (L, 2 L)
     tied = torch.cat([Wt[:, :P] @ self.tie, Wt[:, P:]], -1)
     W = torch.stack([torch.cat([tied, Ms]), torch.cat([Wt, Ms])])
     return W, bias, pad(b[:P] - b[:P] @ self.tie), pad(self.pin_mask(start[..., None]), 1.0)
@@ -306,8 +309,22 @@ class WorldModel(nn.Module):
     start = (is_first if is_start is None else is_start).float()
     post_eps = noise[..., 2 * e :]
     if self.grounded:
-      W, bias, untie, pins = self._grounded_maps(tof, start)
+      now, later = self.com_acc(imu)
+      owed = torch.cat([state['owed'][:, None], later[:, :-1]], 1)  # each step's share of the last one's readings
+      dw1 = keep[..., None] * (owed + now)
+      W, bias, untie, pins = self._grounded_maps(tof, start, dw1)
       bias = bias.unbind(1)
+      # The Kalman term: its gains follow the resets alone; the innovation's centre of mass is linear in s_prev,
+      # (tof - c - kin @ A.T) @ g with kin = s_P @ drift + dw1 w1_move.
+      A, c, g = self.dec_tof.affine()
+      Ag = A.T @ g
+      innov0 = ((tof - c) @ g - dw1[..., 0] * (self.w1_move @ Ag)).unbind(1)
+      innov_s = self.drift @ Ag
+      cov, gains = state['cov'], []
+      for t in range(T):
+        cov, gain = self.kalman(cov)
+        cov = self.kalman.restart(cov, 1.0 - keep[:, t, None], start[:, t, None])
+        gains.append(F.pad(gain, (0, 2 * L - 2)))
       special = ((keep < 1) | (start > 0)).any(0).tolist()  # steps with a reset or a start in some row
     h, s = state['h'], state['s']
     hs, ss, s_prev, acts, post_m, post_s = [], [], [], [], [], []
@@ -320,6 +337,7 @@ class WorldModel(nn.Module):
         h = self.gru(self._rnn(s, a), h)
         x = torch.cat([self.post_net(torch.cat([h, a_emb[:, t], z_emb[:, t]], -1)), s], -1)
         out = torch.addmm(bias[t], x, W[0])
+        out = out + (innov0[t] - s[:, : self.phys] @ innov_s)[:, None] * gains[t]
         if special[t]:  # a reset row's network sets its positions (the untied head); a start's s1 is 0
           out = (k * out + (1.0 - k) * torch.addmm(bias[t] + untie, x, W[1])) * pins[:, t]
         mean, raw = out.chunk(2, -1)
@@ -334,7 +352,8 @@ class WorldModel(nn.Module):
     stack = lambda xs: torch.stack(xs, 1)
     prior = self.prior(stack(hs), stack(s_prev), stack(acts))
     states = dict(h=stack(hs), s=stack(ss))
-    return states, prior, (stack(post_m), stack(post_s)), dict(h=h, s=s)
+    last = dict(h=h, s=s, **(dict(owed=later[:, -1], cov=cov) if self.grounded else {}))
+    return states, prior, (stack(post_m), stack(post_s)), last
 
   def imagine_fused(self, policy, start, horizon, noise=None):
     """`imagine` with the reward and continuation decoders run once on all imagined states."""

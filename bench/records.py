@@ -40,7 +40,8 @@ REMOVED = dict(
   act_latent='sample',
   explore_episodes=0.0,
   body_replay=0.0,
-  **{'ground.form': 'light', 'ground.f2_scale': None},  # the filter form and its F2 scale (docs/history.md)
+  # The filter form, its F2 scale, and the learned position gain the Kalman filter replaced (docs/history.md).
+  **{'ground.form': 'light', 'ground.f2_scale': None, 'ground.position_gain': 0.1},
 )
 RENAMED = dict(
   ground='ground.on',

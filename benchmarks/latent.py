@@ -3,7 +3,7 @@ block) trained from scratch on a body, each refinement taken away alone, beside 
 
   python benchmarks/latent.py [--seeds 3] [--body default] [--root runs/latent] [--records docs/results/latent]
                               [--plain docs/results/bodies-plain] [--out docs/results-latent.md]
-                              [--engine auto|ray|serial] [--variants defaults,no-gain,...] [--table-only]
+                              [--engine auto|ray|serial] [--variants defaults,no-start,...] [--table-only]
                               [field=value ...]
 Each trial is a bodies-benchmark trial (one thread, 20 held-out seeds), the grounded ones' records in --records,
 the plain model's read from --plain. The page gives, for the plain and the grounded model, the median of the
@@ -39,7 +39,6 @@ DEFAULTS = GroundConfig().refinements()
 BARE = GroundConfig.bare().refinements()
 _ROWS = (
   ("grounded: the group's defaults (`ground.on=true`)", {}, 'defaults'),
-  ('without the position gain (`position_gain=0`)', dict(position_gain=0.0), 'no-gain'),
   (
     'without the start offsets: learned TOF offsets (`start_offsets=False start_steps=0`)',
     dict(start_offsets=False, start_steps=0),

@@ -155,8 +155,15 @@ def main_step_cost(a):
     if loop is not None:
       agent.wm.observe_fused = types.MethodType(loop, agent.wm)
     batch = synthetic_batch(cfg, view)
-    for _ in range(2):
-      agent.train(batch)
+    try:
+      for _ in range(2):
+        agent.train(batch)
+    except (TypeError, AttributeError, KeyError) as e:
+      if loop is None:
+        raise
+      raise SystemExit(
+        f"--against {a.against}: its fused loop does not run on today's model ({e}); compare one of the same model"
+      )
     runs.append((name, agent, batch, []))
   for _ in range(a.steps):
     for _, agent, batch, ms in runs:

@@ -150,9 +150,14 @@ class Config:
     return cls(**{k: _build(parts[k], v, source, k) for k, v in _retire(d, source).items()})
 
 
-# Fields a run's config.json may hold that this version removed, with the value it now computes with (None:
-# any, the field being unused): the grounded block's filter form and its F2 scale (docs/history.md).
-RETIRED = {('learner', 'ground', 'form'): 'light', ('learner', 'ground', 'f2_scale'): None}
+# Fields a run's config.json may hold that this version removed, with the value it ran with by default (None:
+# any, the field being unused): the grounded block's filter form, its F2 scale, and the learned position gain
+# the Kalman filter replaced (docs/history.md). A run made before a removal has no checkpoint this version loads.
+RETIRED = {
+  ('learner', 'ground', 'form'): 'light',
+  ('learner', 'ground', 'f2_scale'): None,
+  ('learner', 'ground', 'position_gain'): 0.1,
+}
 
 
 def _retire(d, source):
@@ -321,6 +326,7 @@ POSITIVE = (
   'critic_lr',
   'min_std',
   'grad_clip',
+  'ground.velocity_noise',
 )
 NON_NEGATIVE = (
   'free_latent',
@@ -342,6 +348,7 @@ NON_NEGATIVE = (
   'limit_rounds',
   'limit_restarts',
   'limit_polish',
+  'ground.tof_noise',
   'ground.start_steps',
   'ground.imu_physics',
   'ground.imu_spring',
@@ -367,8 +374,6 @@ def validate(cfg, training=True):
       v = f[name]
       if not (math.isfinite(v) and ok(v)):
         raise RunError(f'{name} must be a finite number {what}, got {v!r}')
-  if not 0 <= f['ground.position_gain'] < 1:
-    raise RunError(f'ground.position_gain must be in [0, 1), got {f["ground.position_gain"]!r}')
   if not (f['device'] == 'cpu' or f['device'].startswith('cuda')):
     raise RunError(f"device must be 'cpu' or 'cuda[:N]', got {f['device']!r}")
   for check in (

@@ -50,14 +50,25 @@ def load_weights(agent, logdir, which='last'):
   try:
     agent.load_state_dict(ckpt['agent'], optimizers=False)
   except (KeyError, RuntimeError, ValueError, TypeError) as e:
-    what = _shape_mismatch(agent, ckpt['agent'])
-    detail = (
-      f'{what} (a body with other sensors or actuators, e.g. another number of segments, needs its own run)'
-      if what
-      else f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}'
-    )
+    what, missing = _shape_mismatch(agent, ckpt['agent']), _missing(agent, ckpt['agent'])
+    if what:
+      detail = f'{what} (a body with other sensors or actuators, e.g. another number of segments, needs its own run)'
+    elif missing:
+      detail = f'it has no {missing}: an older version of the model made it (train the run again)'
+    else:
+      detail = f'{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ""}'
     raise RunError(f'checkpoint in {logdir} does not fit this agent: {detail}') from None
   return ckpt['counters']
+
+
+def _missing(agent, saved):
+  """The first of this agent's weights and buffers that a saved agent lacks, named, or None."""
+  for part in ('wm', 'ac'):
+    got = (saved.get(part) or {}) if isinstance(saved, dict) else {}
+    for k in getattr(agent, part).state_dict():
+      if isinstance(got, dict) and k not in got:
+        return f'{part}.{k}'
+  return None
 
 
 def _shape_mismatch(agent, saved):

@@ -41,6 +41,12 @@ def start_step(start_s, dt, n_steps, say=print):
   return i
 
 
+def complete_steps(episode, k):
+  """The episode's agent steps from the reset that ran all their k control steps: a step the episode ended
+  within holds padded readings (its last one repeated), which no sensor made."""
+  return min(len(episode.steps), (len(episode.trace) - 1) // k + 1)
+
+
 def truth(trace, n_steps, k):
   """The simulator's state at each agent step: centre-of-mass displacement (T,), strains (T, N - 1),
   displacements (T, N)."""
@@ -140,9 +146,9 @@ def measure(agent, cfg, seeds, start_s=START_S, horizons_s=HORIZONS_S, views=Non
   i0 = int(round(start_s / dt))
   episodes = run_batch(agent, views[: len(seeds)], seeds, max_agent_steps=i0 + max(hs) + 1)
   i0 = start_step(start_s, dt, min(len(e.steps) for e in episodes), say)
-  # Every episode filtered, then forecast, in one batch each (cut to the shortest episode).
+  # Every episode filtered, then forecast, in one batch each, cut to the shortest episode's complete steps.
   steps = [e.steps for e in episodes]
-  T = min(len(x) for x in steps)
+  T = min(complete_steps(e, k) for e in episodes)
   lat, _, _, filtered = open_loop(agent, steps, T)
   lat_f, _, _, pred = open_loop(agent, steps, i0 + 1)
   names = views[0].segment_names

@@ -160,6 +160,14 @@ def test_an_agent_of_another_body_is_one_clear_error(tmp_path):
   with pytest.raises(RunError, match=r'wm.enc_imu.0.weight is \(32, 20\) in the checkpoint and \(32, 30\) here'):
     load_weights(three, str(tmp_path))
   assert load_weights(two, str(tmp_path)) == dict(iteration=0)
+  # A checkpoint of an older grounded model (before the accelerometers drove its filter) names what it lacks.
+  cfg = make_config('smoke', ['ground.on=true', 'model_input=force'])
+  two = make_agent(cfg, make_view(cfg, 0))
+  old = two.state_dict()
+  old['wm'] = {k: v for k, v in old['wm'].items() if not k.startswith('com_acc.')}
+  rundir.save_checkpoint(str(tmp_path), dict(agent=old, counters=dict(iteration=0)))
+  with pytest.raises(RunError, match=r'it has no wm.com_acc.bias: an older version of the model made it'):
+    load_weights(two, str(tmp_path))
 
 
 @pytest.mark.parametrize(

@@ -45,7 +45,8 @@ def test_the_train_command_says_its_default_preset():
     ('gamma=1.5', 'gamma must be a finite number in [0, 1], got 1.5'),
     ('batch=0', 'batch must be a finite number > 0, got 0'),
     ('free_bits=nan', 'free_bits must be a finite number >= 0, got nan'),
-    ('ground.position_gain=1', 'ground.position_gain must be in [0, 1), got 1.0'),
+    ('ground.velocity_noise=0', 'ground.velocity_noise must be a finite number > 0, got 0.0'),
+    ('ground.tof_noise=-0.1', 'ground.tof_noise must be a finite number >= 0, got -0.1'),
     ('device=tpu', "device must be 'cpu' or 'cuda[:N]', got 'tpu'"),
     ('select_episodes=3', 'select_episodes must be 0 or more than eval_episodes (5), got 3'),
     ('body_id=1', 'body_id needs a family (bodies=FILE)'),
@@ -69,12 +70,13 @@ def test_a_bad_override_is_one_run_error():
 
 
 def test_the_ground_group_is_one_nested_field_and_round_trips():
-  cfg = make_config('smoke', ['ground.on=true', 'ground.position_gain=0.2'])
+  cfg = make_config('smoke', ['ground.on=true', 'ground.velocity_noise=0.005'])
   g = cfg.learner.ground
-  assert isinstance(g, GroundConfig) and g.on and g.position_gain == 0.2
+  assert isinstance(g, GroundConfig) and g.on and g.velocity_noise == 0.005
   assert {f.name for f in dataclasses.fields(GroundConfig)} == {
     'on',
-    'position_gain',
+    'tof_noise',
+    'velocity_noise',
     'start_offsets',
     'start_steps',
     'imu_physics',
@@ -98,6 +100,12 @@ def test_a_run_config_with_the_removed_filter_fields_loads_where_it_ran_todays_m
   old['learner']['ground']['form'] = 'filter'
   with pytest.raises(RunError, match=r"x.json: learner.ground.form='filter' is a model this version no longer has"):
     Config.from_dict(old, 'x.json')
+  # The learned position gain the Kalman filter replaced: its default loads, another value ran another model.
+  old['learner']['ground'].update(form='light', position_gain=0.1)
+  assert Config.from_dict(old) == cfg
+  old['learner']['ground']['position_gain'] = 0.0
+  with pytest.raises(RunError, match=r'learner.ground.position_gain=0.0 is a model this version no longer has'):
+    Config.from_dict(old, 'x.json')
 
 
 def test_train_takes_keyword_arguments_only(tmp_path):
@@ -114,7 +122,8 @@ def test_a_grounded_seed_gives_the_numbers_it_gave(tmp_path):
   """A fixed seed of the grounded block writes the committed metrics.csv (tests/data), wall-clock aside: a
   change to its numbers comes with a new reference. Remade when the grounded F1 came to read each motor's
   step-mean force (the filter form's removal before it kept 743c16e's numbers exactly), when the prior's
-  kinematics became semi-implicit, and when the block came to rest at an episode's start."""
+  kinematics became semi-implicit, when the block came to rest at an episode's start, and when the centre of mass
+  became a Kalman filter of the accelerometers and the TOF."""
   run = str(tmp_path / 'g')
   cmd = [sys.executable, 'train.py', '--logdir', run, '--preset', 'smoke', '--no-eval', 'seed=3']
   cmd += ['ground.on=true', 'model_input=force']

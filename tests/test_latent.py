@@ -191,11 +191,11 @@ def test_the_grounded_prior_kinematics_by_hand_on_three_masses():
 
 
 def test_the_grounded_posterior_by_hand_on_three_masses():
-  """The grounded posterior, slot by slot on (s1, w1, s2a, s2b, w2a, w2b): constant-velocity kinematics
-  of the previous state, the network's velocity corrections moving the positions by dt times as much (at a
-  reset the positions take them as they are), s1 moved by the gain times the innovation's centre of mass,
-  and the block at rest where an episode starts."""
-  wm = _three_mass_model(position_gain=0.25)
+  """The grounded posterior, slot by slot on (s1, w1, s2a, s2b, w2a, w2b): the kinematics it is given, the
+  network's corrections of the strains' rates moving the strains by dt times as much, (s1, w1) moved by the
+  Kalman gains times the innovation's centre of mass (the network's own correction of them unused); at a reset
+  the network sets every slot; the block at rest where an episode starts."""
+  wm = _three_mass_model()
   wm.dec_tof.set_norm(np.full(30, 1.5), np.full(30, 0.2))
   dt = 0.1
   prev = torch.tensor([[1.0, 0.2, 0.3, -0.4, 0.05, -0.06]])
@@ -208,11 +208,12 @@ def test_the_grounded_posterior_by_hand_on_three_masses():
     # Every reading 0.05 m short of the prediction: every mass 5 cm further on, the centre of mass too.
     innov = torch.full((3, 30), -0.05 / 0.2)
     reset, start = torch.tensor([[0.0], [1.0], [0.0]]), torch.tensor([[0.0], [0.0], [1.0]])
-    mean, _ = wm.posterior(h, emb, emb, kin, reset, innov, start)
-  gain = 0.25 * 0.05 / POSITION_UNIT  # s1's move: gain x the innovation's centre of mass, in POSITION_UNITs
-  step = torch.tensor([dt * 1.0 + gain, 1.0, dt * 2.0, dt * -3.0, 2.0, -3.0])
+    gains = torch.tensor([[0.25, 0.5]]).expand(3, -1)
+    mean, _ = wm.posterior(h, emb, emb, kin, reset, innov, start, gains)
+  com = 0.05 / POSITION_UNIT  # the innovation's centre of mass, in POSITION_UNITs
+  step = torch.tensor([0.25 * com, 0.5 * com, dt * 2.0, dt * -3.0, 2.0, -3.0])
   torch.testing.assert_close(mean[0, :6], kin[0] + step)
-  torch.testing.assert_close(mean[1, :6], kin[0] + d[0] + torch.eye(6)[0] * gain)
+  torch.testing.assert_close(mean[1, :6], kin[0] + d[0])
   torch.testing.assert_close(mean[2, :6], torch.zeros(6))  # at rest where the episode starts
   torch.testing.assert_close(mean[2, 6:], mean[0, 6:])
 
@@ -319,6 +320,24 @@ def test_forecast_video_figure_and_errors_against_the_simulator(grounded_run, tm
   assert one['com_filter_error_m'] == pytest.approx(s1_err, rel=1e-5) and s1_err >= one['com_residual_m']
 
 
+def test_the_latent_measures_leave_out_a_step_the_episode_ended_within():
+  """A step cut short by the episode's end holds padded readings: 4 control steps of 10 into step 4, the
+  complete steps are the reset and steps 1-3; an episode of whole steps keeps them all."""
+  import types
+
+  cut = types.SimpleNamespace(steps=[None] * 5, trace=[None] * (1 + 3 * 10 + 4))
+  whole = types.SimpleNamespace(steps=[None] * 5, trace=[None] * (1 + 4 * 10))
+  assert latent.complete_steps(cut, 10) == 4 and latent.complete_steps(whole, 10) == 5
+  view = AgentView(WorldConfig(goal=0.02), seed=0)  # 2 cm: reached within a step by a full push
+  view.reset()
+  done, n = False, 0
+  while not done:
+    done = view.step(np.ones(view.act_dim))[2]
+    n += 1
+  ep = types.SimpleNamespace(steps=[None] * (n + 1), trace=view.trace())
+  assert (len(view.trace()) - 1) % view.K != 0 and latent.complete_steps(ep, view.K) == n
+
+
 def test_an_ungrounded_run_has_no_forecast_crawler(tmp_path):
   """One clear error before any episode runs, from the function and from the command."""
   from pipeline.evaluation import evaluate_run
@@ -364,27 +383,112 @@ def test_an_episode_start_pins_the_block_at_rest_and_sets_the_offsets():
 
 
 def test_the_posterior_moves_positions_only_through_velocities_except_at_a_reset():
-  """Away from a reset, s - kin = dt (w - kin), kin the previous state's constant-velocity kinematics: a
-  position moves with its velocity's correction."""
+  """Away from a reset, s2 - kin = dt (w2 - kin), kin the previous state's kinematics with the accelerometers'
+  change of w1 (the last step's owed share and this step's, dt times it on s1): a strain moves with its rate's
+  correction; (s1, w1) with the Kalman gains."""
   wm = _model()
   wm.dec_tof.set_norm(np.full(20, 1.5), np.full(20, 0.2))
+  wm.com_acc.set_norm(np.full(20, 0.3), np.full(20, 2.0))
+  with torch.no_grad():
+    wm.com_acc.bias.fill_(0.07)
   g = torch.Generator().manual_seed(3)
   state = dict(h=torch.randn(2, wm.cfg.deter, generator=g), s=torch.randn(2, wm.latent, generator=g))
+  state['owed'] = torch.randn(2, 1, generator=g)
+  state['cov'] = torch.tensor([[0.3, 0.1, 0.2]]).expand(2, -1)
   a, imu, tof = torch.zeros(2, 6), torch.randn(2, 20, generator=g), torch.randn(2, 20, generator=g)
   with torch.no_grad():
     # Row 1 resets its carry where a replayed chunk starts, not an episode (the crawler is anywhere).
     reset, start = torch.tensor([0.0, 1.0]), torch.zeros(2)
-    _, _, (mean, _) = wm.obs_step(state, a, imu, tof, reset, sample=False, is_start=start)
-  kin = state['s'][:, : wm.phys] @ wm.drift * torch.tensor([[1.0], [0.0]])  # the reset row's carry is 0
+    out, _, (mean, _) = wm.obs_step(state, a, imu, tof, reset, sample=False, is_start=start)
+  # By hand: 10 readings per mass, masses 1 and 2; reading k drives control step k + 1, so its share of this
+  # step's mean velocity is (9 - k) / 10 of a control step's change (0.01 s x reading), the rest the next's.
+  raw = (imu * 2.0 + 0.3).reshape(2, 10, 2) @ torch.tensor([1 / 3, 2 / 3]) - 0.07  # the centre of mass's, unbiased
+  k = torch.arange(10.0)
+  now = (0.01 * raw * (9 - k) / 10).sum(-1) / POSITION_UNIT
+  torch.testing.assert_close(out['owed'][:, 0], (0.01 * raw * (k + 1) / 10).sum(-1) / POSITION_UNIT)
+  kin = state['s'][:, : wm.phys] @ wm.drift
+  kin[:, 1] += state['owed'][:, 0] + now
+  kin[:, 0] += 0.1 * (state['owed'][:, 0] + now)
+  kin = kin * torch.tensor([[1.0], [0.0]])  # the reset row's carry is 0
   d = mean[:, : wm.phys] - kin
-  torch.testing.assert_close(d[0, [0, 2]], 0.1 * d[0, [1, 3]])
-  assert not torch.allclose(d[1, [0, 2]], 0.1 * d[1, [1, 3]])  # a reset: the positions are set from the TOF
+  # (s1, w1) move by the Kalman gains times the innovation's centre of mass; the strain by dt x its rate's move.
+  cov, gains = wm.kalman(state['cov'])
+  innov = wm.dec_tof.com_innovation(tof - wm.dec_tof(kin))
+  torch.testing.assert_close(d[0, :2], gains[0] * innov[0])
+  torch.testing.assert_close(d[0, 2], 0.1 * d[0, 3])
+  assert not torch.allclose(d[1, 2], 0.1 * d[1, 3])  # a reset: the positions are set from the TOF
+  torch.testing.assert_close(out['cov'][0], cov[0])
+  torch.testing.assert_close(out['cov'][1], wm.kalman.p0)  # after a reset the network's guess, not rest
 
 
-def test_the_position_gain_moves_s1_by_the_gain_times_the_tof_centre_of_mass_innovation():
+def test_the_accelerometers_give_the_change_of_the_centre_of_mass_mean_velocity_the_simulator_makes():
+  """ComAcceleration against the simulator's own centre of mass (noise-free readings, a random gait on two
+  bodies): the steps' changes of mean velocity within 30% RMS, where taking each step's mean reading for its own
+  step's change (no split between steps) is off by more than their size."""
+  from agent.ground import ComAcceleration
+
+  rng = np.random.default_rng(0)
+  for xml in ('', 'assets/variants/crawler3.xml'):
+    view = AgentView(WorldConfig(xml=xml), seed=0, sensor_noise=False)
+    view.reset()
+    base = rng.uniform(-1, 1, view.act_dim)
+    for _ in range(30):
+      if view.step(np.clip(base + 0.3 * rng.normal(size=view.act_dim), -1, 1))[2]:
+        break
+    tr, K, dt = view.trace(), view.K, view.dt
+    T = (len(tr) - 1) // K
+    v = np.diff(tr.s1[: T * K + 1 : K]) / dt  # each agent step's mean velocity, m/s
+    imu = torch.as_tensor(tr.imu[1 : T * K + 1].reshape(T, -1), dtype=torch.float32)  # each step's readings
+    with torch.no_grad():
+      now, later = (
+        x[:, 0].double().numpy() * POSITION_UNIT for x in ComAcceleration(view.masses, imu.shape[1], dt)(imu)
+      )
+    err = now[1:] + later[:-1] - np.diff(v)
+    lumped = dt * (tr.imu[1 : T * K + 1].reshape(T, K, -1) @ (np.array(view.masses) / sum(view.masses))).mean(1)
+    rms = lambda x: float(np.sqrt(np.mean(x**2)))
+    assert rms(err) < 0.3 * rms(np.diff(v)), (xml, rms(err), rms(np.diff(v)))
+    assert rms(lumped[1:] - np.diff(v)) > rms(np.diff(v)), xml
+
+
+def test_the_kalman_gains_are_the_riccati_recursions_in_matrix_form():
+  """ComKalman against the textbook filter in matrices: x = (s1, w1) advanced by F = [[1, dt], [0, 1]] with
+  process noise q (dt^2, dt; dt, 1), read as s1 - mean lag x w1 with the TOF innovation's variance; from rest
+  (covariance 0) and from a reset (the network's guess: one step's TOF, RESET_SPEED_STD of speed)."""
+  from agent.ground import RESET_SPEED_STD, ComKalman
+
+  masses, k, dt, tof_noise, v_noise = [1.0, 3.0], 10, 0.1, 0.2, 0.004
+  kal = ComKalman(masses, 2 * k, dt, tof_noise, v_noise)
+  w = np.array(masses) / sum(masses)
+  r = tof_noise**2 * np.sum(w**2) / k / POSITION_UNIT**2
+  q = (v_noise / POSITION_UNIT) ** 2
+  F_, Q = np.array([[1, dt], [0, 1]]), q * np.array([[dt * dt, dt], [dt, 1]])
+  H = np.array([[1.0, -(k - 1) / 2 * dt / k]])
+  rest = np.zeros((2, 2))
+  reset = np.diag([r, (RESET_SPEED_STD / POSITION_UNIT) ** 2])
+  cov = kal.restart(torch.zeros(2, 3), torch.ones(2, 1), torch.tensor([[1.0], [0.0]]))
+  for P in (rest, reset):
+    torch.testing.assert_close(
+      cov[0 if P is rest else 1].double(), torch.tensor([P[0, 0], P[0, 1], P[1, 1]]), atol=1e-6, rtol=1e-6
+    )
+  P = [rest, reset]
+  for _ in range(30):
+    cov, gains = kal(cov)
+    for i in range(2):
+      Pp = F_ @ P[i] @ F_.T + Q
+      K = Pp @ H.T / (H @ Pp @ H.T + r)
+      P[i] = (np.eye(2) - K @ H) @ Pp
+      torch.testing.assert_close(gains[i].double(), torch.tensor(K[:, 0]), atol=1e-6, rtol=1e-4)
+      torch.testing.assert_close(
+        cov[i].double(), torch.tensor([P[i][0, 0], P[i][0, 1], P[i][1, 1]]), atol=1e-6, rtol=1e-4
+      )
+  # From rest the gains grow from 0 as the accelerometers' error builds up; from a reset they start high.
+  assert float(kal(kal.restart(torch.zeros(1, 3), torch.ones(1, 1), torch.ones(1, 1)))[1][0, 0]) < 0.01
+
+
+def test_the_tof_innovation_centre_of_mass_and_the_kalman_move_on_s1_and_w1_only():
   """A reading made by a state whose centre of mass is 0.3 units ahead of the prediction is an innovation of
-  +0.3 units (strains alone move no centre of mass: 0); the posterior's s1 then moves by gain x 0.3 beyond
-  what the velocity correction moves it, after a reset too."""
+  +0.3 units (strains alone move no centre of mass: 0); the posterior's (s1, w1) then move by the gains times
+  it beyond what the network moves them, and nothing else does; after a reset the network sets them."""
   dec = PhysicalTOF([1.0, 3.0], 20, 0.1)
   dec.set_norm(np.full(20, 1.5), np.full(20, 0.2))
   pred = torch.tensor([[1.0, 2.0, 0.5, -1.0]])
@@ -394,24 +498,22 @@ def test_the_position_gain_moves_s1_by_the_gain_times_the_tof_centre_of_mass_inn
   torch.testing.assert_close(dec.com_innovation(dec(ahead) - dec(pred)), torch.tensor([[0.3]]))
   torch.testing.assert_close(dec.com_innovation(dec(strained) - dec(pred)), torch.tensor([[0.0]]), atol=1e-6, rtol=0)
 
-  on, off = _model(position_gain=0.25), _model()
-  off.load_state_dict({k: v for k, v in on.state_dict().items() if k != 'position_gain'})
+  wm = _model()
   g = torch.Generator().manual_seed(3)
   h, a_emb, z_emb = (
-    torch.randn(2, on.cfg.deter, generator=g),
+    torch.randn(2, wm.cfg.deter, generator=g),
     torch.randn(2, 4, generator=g),
     torch.randn(2, 4, generator=g),
   )
-  kin, innov = torch.randn(2, on.phys, generator=g), torch.randn(2, 20, generator=g)
-  reset = torch.tensor([[0.0], [1.0]])
+  kin, innov = torch.randn(2, wm.phys, generator=g), torch.randn(2, 20, generator=g)
+  reset, gains = torch.tensor([[0.0], [1.0]]), torch.tensor([[0.2, 0.7], [0.2, 0.7]])
   with torch.no_grad():
-    m_on, _ = on.posterior(h, a_emb, z_emb, kin, reset, innov)
-    m_off, _ = off.posterior(h, a_emb, z_emb, kin, reset, innov)
-  shift = 0.25 * on.dec_tof.com_innovation(innov)
-  torch.testing.assert_close(m_on[:, 0], m_off[:, 0] + shift[:, 0])  # after a reset too
-  torch.testing.assert_close(m_on[:, 1:], m_off[:, 1:])
-  with pytest.raises(RunError, match=r'ground.position_gain must be in \[0, 1\), got 1.0'):
-    validate(make_config('smoke', bare(position_gain=1.0)))
+    m_on, _ = wm.posterior(h, a_emb, z_emb, kin, reset, innov, gains=gains)
+    m_off, _ = wm.posterior(h, a_emb, z_emb, kin, reset, innov, gains=torch.zeros(2, 2))
+  shift = gains[0] * wm.dec_tof.com_innovation(innov)[0]
+  torch.testing.assert_close(m_on[0, :2], m_off[0, :2] + shift)
+  torch.testing.assert_close(m_on[0, 2:], m_off[0, 2:])
+  torch.testing.assert_close(m_on[1], m_off[1])  # after a reset
 
 
 def test_a_grounded_checkpoint_from_before_the_mass_shares_still_loads():
