@@ -26,6 +26,16 @@ def com_offsets(masses):
   return ((j < i).double() - behind[None, :]).float()
 
 
+def per_mass(masses, dim, name):
+  """(readings per mass, each mass's share of the total mass (N,)) of a sensor's dim readings, reading-major;
+  ValueError where dim is not a whole number of readings per mass."""
+  n = len(masses)
+  if dim % n:
+    raise ValueError(f'{name} {dim} is not a multiple of the {n} masses')
+  m = torch.as_tensor(masses, dtype=torch.float32)
+  return dim // n, m / m.sum()
+
+
 def mass_kinematics(s, links, C, strain_unit=STRAIN_UNIT):
   """Each mass's displacement (m) and step-mean velocity (m/s), (..., N) each, from a grounded latent s."""
   s1, w1 = s[..., 0:1], s[..., 1:2]
@@ -46,13 +56,10 @@ class PhysicalTOF(nn.Module):
     super().__init__()
     n = len(masses)
     self.strain_unit = float(strain_unit)
-    if tof_dim % n:
-      raise ValueError(f'tof_dim {tof_dim} is not a multiple of the {n} masses')
-    k = tof_dim // n
+    k, share = per_mass(masses, tof_dim, 'tof_dim')
     self.n, self.k, self.links = n, k, n - 1
     self.register_buffer('C', com_offsets(masses))
-    m = torch.as_tensor(masses, dtype=torch.float32)
-    self.register_buffer('weight', m / m.sum())  # each mass's share of the centre of mass
+    self.register_buffer('weight', share)  # each mass's share of the centre of mass
     lag = (k - 1 - torch.arange(k, dtype=torch.float32)) * (dt / k)
     self.register_buffer('lag', lag.repeat_interleave(n))  # readings are reading-major: k * n + i
     self.register_buffer('mass', torch.arange(tof_dim) % n)
@@ -139,13 +146,9 @@ class ComAcceleration(nn.Module):
 
   def __init__(self, masses, imu_dim, dt):
     super().__init__()
-    n = len(masses)
-    if imu_dim % n:
-      raise ValueError(f'imu_dim {imu_dim} is not a multiple of the {n} masses')
-    k = imu_dim // n
-    m = torch.as_tensor(masses, dtype=torch.float32)
-    share = (dt / k) * (m / m.sum()).repeat(k) / POSITION_UNIT  # readings are reading-major: k * n + i
-    rise = ((torch.arange(k, dtype=torch.float32) + 1) / k).repeat_interleave(n)
+    k, share = per_mass(masses, imu_dim, 'imu_dim')
+    share = (dt / k) * share.repeat(k) / POSITION_UNIT  # readings are reading-major: k * n + i
+    rise = ((torch.arange(k, dtype=torch.float32) + 1) / k).repeat_interleave(len(masses))
     self.register_buffer('now', share * (1 - rise), persistent=False)
     self.register_buffer('later', share * rise, persistent=False)
     self.register_buffer('mean', torch.zeros(imu_dim))
@@ -180,12 +183,7 @@ class ComKalman(nn.Module):
 
   def __init__(self, masses, tof_dim, dt, tof_noise, velocity_noise):
     super().__init__()
-    n = len(masses)
-    if tof_dim % n:
-      raise ValueError(f'tof_dim {tof_dim} is not a multiple of the {n} masses')
-    k = tof_dim // n
-    w = torch.as_tensor(masses, dtype=torch.float64)
-    w = w / w.sum()
+    k, w = per_mass(masses, tof_dim, 'tof_dim')
     self.dt, self.h = float(dt), -(k - 1) / 2 * float(dt) / k
     self.r = float(tof_noise**2 * (w**2).sum() / k) / POSITION_UNIT**2  # the innovation's variance
     self.q = (float(velocity_noise) / POSITION_UNIT) ** 2
@@ -246,9 +244,7 @@ class PhysicalIMU(nn.Module):
     self.strain_unit = float(strain_unit)
     if form not in IMU_FORMS:
       raise ValueError(f'imu_form must be one of {IMU_FORMS}, got {form!r}')
-    if imu_dim % n:
-      raise ValueError(f'imu_dim {imu_dim} is not a multiple of the {n} masses')
-    self.n, self.k, self.links, self.dt, self.form = n, imu_dim // n, n - 1, dt, form
+    self.n, self.k, self.links, self.dt, self.form = n, per_mass(masses, imu_dim, 'imu_dim')[0], n - 1, dt, form
     if force_dim % self.k:
       raise ValueError(f'force_dim {force_dim} is not a multiple of the {self.k} readings per step')
     self.actuators = force_dim // self.k
