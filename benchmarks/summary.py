@@ -152,9 +152,19 @@ def readme_rows():
   return rows
 
 
+def freshness(page):
+  """How many of a page's records this checkout's code made, from its Code: line: '' when all of them, else
+  ' (K of N records this code's; the rest from earlier commits)'."""
+  code = page_parts(page)[2] or ''
+  m = re.match(r'Code: (\d+) of (\d+) records', code)
+  return f" ({m[1]} of {m[2]} records this code's; the rest from earlier commits)" if m else ''
+
+
 def readme_block():
   lines = [BEGIN, '', '| | result | page |', '|---|---|---|']
-  lines += [f'| {what} | {result} | [`docs/{page}`](docs/{page}) |' for what, result, page in readme_rows()]
+  lines += [
+    f'| {what} | {result} | [`docs/{page}`](docs/{page}){freshness(page)} |' for what, result, page in readme_rows()
+  ]
   return '\n'.join([*lines, '', END])
 
 
